@@ -1,0 +1,128 @@
+"""Command line: ``chutefem run | validate | limit`` (typer).
+
+Every command turns a :class:`~chutefem.errors.ChutefemError` into a
+one-paragraph message on stderr and its exit code (2: input, 1: solver);
+Ctrl-C exits 130 and leaves no result folder behind (see output.py).
+"""
+
+from __future__ import annotations
+
+import functools
+import os
+import sys
+import textwrap
+from pathlib import Path
+from typing import Annotated, Optional
+
+import typer
+from rich.console import Console
+
+from .errors import ChutefemError
+
+app = typer.Typer(
+    add_completion=False,
+    no_args_is_help=True,
+    pretty_exceptions_enable=False,
+    help="chutefem: steady 2D dense binary granular chute flows (mu(I) rheology + segregation).",
+)
+out = Console(highlight=False, soft_wrap=True)
+err = Console(stderr=True, highlight=False, soft_wrap=True)
+
+CaseArg = Annotated[Optional[Path], typer.Argument(help="case file (YAML); omitted: the built-in default case")]
+SetOpt = Annotated[
+    Optional[list[str]], typer.Option("--set", help="override a field: key.path=value (repeatable)")
+]
+OutOpt = Annotated[Optional[Path], typer.Option("--out", help="output folder (default runs/<name>/<method>/)")]
+ForceOpt = Annotated[bool, typer.Option("--force", help="replace an existing output folder")]
+
+
+def _fail(message: str, code: int) -> None:
+    err.print(textwrap.fill(message, width=100, break_long_words=False, break_on_hyphens=False), style="red")
+    raise typer.Exit(code)
+
+
+def guarded(fn):
+    """Map chutefem errors to messages and exit codes; no traceback for users."""
+
+    @functools.wraps(fn)
+    def wrapper(*args, **kwargs):
+        try:
+            return fn(*args, **kwargs)
+        except ChutefemError as exc:
+            msg = f"error: {exc}"
+            failed = getattr(exc, "failed_dir", None)
+            if failed is not None:
+                msg += f" The last state is kept for inspection in {failed} (not a result)."
+            _fail(msg, exc.exit_code)
+        except KeyboardInterrupt:
+            _fail("interrupted: no result was written (partial output removed).", 130)
+        except typer.Exit:
+            raise
+        except Exception as exc:  # a bug in chutefem, not the user's fault
+            if os.environ.get("CHUTEFEM_DEBUG"):
+                raise
+            _fail(
+                f"internal error ({type(exc).__name__}: {exc}). This is a bug in chutefem; rerun with "
+                "CHUTEFEM_DEBUG=1 for the traceback and report it with the case file.",
+                1,
+            )
+
+    return wrapper
+
+
+@app.command()
+@guarded
+def validate(
+    cases: Annotated[list[Path], typer.Argument(help="one or more case files")],
+    set_: SetOpt = None,
+) -> None:
+    """Check case files without solving (schema, scene rules, flowing window)."""
+    from .config import load_case
+
+    for path in cases:
+        case = load_case(path, set_ or [])
+        case.check_flowing_window()
+        notes = []
+        if case.scene == "flow":
+            notes.append("material.b and material.c are not used by scene 'flow'")
+        out.print(f"{path}: valid ({case.scene} scene '{case.name}')" + (f"; note: {'; '.join(notes)}" if notes else ""))
+
+
+@app.command()
+@guarded
+def limit(case_file: CaseArg = None, out_dir: OutOpt = None, set_: SetOpt = None, force: ForceOpt = False) -> None:
+    """Print and write the fully developed state the case tends to."""
+    from .config import load_case
+    from .workflows import write_limit
+
+    case = load_case(case_file, set_ or [])
+    target, state = write_limit(case, out_dir, force)
+    for k, v in state.summary().items():
+        out.print(f"  {k:12s} = {v:.10g}")
+    out.print(f"fully developed state written to {target}/ (summary.json, profiles.csv)")
+
+
+@app.command()
+@guarded
+def run(
+    case_file: CaseArg = None,
+    out_dir: OutOpt = None,
+    method: Annotated[str, typer.Option(help="fem (default) | marching | paper")] = "fem",
+    set_: SetOpt = None,
+    force: ForceOpt = False,
+) -> None:
+    """Solve a case and write summary.json, profiles.csv and ParaView fields."""
+    from .config import load_case
+    from .workflows import run_case
+
+    case = load_case(case_file, set_ or [])
+    target = run_case(case, method, out_dir, force, log=out.print)
+    out.print(f"outputs written to {target}/")
+
+
+def main() -> None:
+    app(prog_name="chutefem")
+
+
+if __name__ == "__main__":
+    sys.exit(main())

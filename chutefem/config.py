@@ -1,0 +1,451 @@
+"""Case files: the validated schema, loading from YAML and command-line overrides.
+
+A case is data, checked up front: every block is a frozen pydantic model that
+forbids unknown keys, so a misspelt option fails at once with its key path.
+Defaults are those of MODEL.md. Scene rules (which blocks a scene uses) are
+checked here too, so a solver never sees a case it cannot honour.
+"""
+
+from __future__ import annotations
+
+import difflib
+import math
+from pathlib import Path
+from typing import Any, Literal
+
+import numpy as np
+import yaml
+from pydantic import (
+    BaseModel,
+    ConfigDict,
+    Field,
+    ValidationError,
+    ValidationInfo,
+    field_validator,
+    model_validator,
+)
+
+from .errors import InputError, NoSteadyFlowError
+from .physics import DEFAULT_SHEAR_RATE_FLOOR, Laws, Rheology, flowing_window_deg
+
+MU_S_DEFAULT = math.tan(math.radians(20.16))
+MU_M_DEFAULT = math.tan(math.radians(37.65))
+PHI_MAX = 0.74  # densest sphere packing
+
+Scene = Literal["flow", "segregation", "coupled"]
+
+
+class _Block(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True, validate_default=True)
+
+
+class Chute(_Block):
+    theta_deg: float = Field(25.0, gt=0.0, lt=90.0, description="inclination in degrees, in (0, 90)")
+    length: float = Field(1000.0, gt=0.0, description="chute length L in grain diameters, > 0")
+
+
+class Material(_Block):
+    density_ratio: float | None = Field(
+        None, ge=1.0, description="rho_H/rho_L, >= 1 (binary scenes; default 2.0)"
+    )
+    solids_fraction: float = Field(0.58, gt=0.0, le=PHI_MAX, description="solids fraction phi in (0, 0.74]")
+    mu_s: float = Field(MU_S_DEFAULT, gt=0.0, description="static friction mu_s > 0, below mu_m")
+    mu_m: float = Field(MU_M_DEFAULT, gt=0.0, description="limiting friction mu_m > mu_s")
+    I0: float = Field(0.434, gt=0.0, description="rheology constant I0 > 0")
+    a: float = Field(0.0, ge=0.0, lt=10.0, description="stress anisotropy a in [0, 10), with a tan(theta) < 1")
+    b: float = Field(0.041, gt=0.0, description="diffusion constant b > 0 (D = b gd d^2)")
+    c: float = Field(3.0, gt=0.0, description="drag coefficient c > 0 (Stokes: 3)")
+
+    @model_validator(mode="after")
+    def _friction_order(self):
+        if not self.mu_s < self.mu_m:
+            raise ValueError(
+                f"mu_s = {self.mu_s:g} must be smaller than mu_m = {self.mu_m:g} "
+                "(mu(I) rises from mu_s at I = 0 to mu_m as I -> infinity)"
+            )
+        return self
+
+
+def _read_table(path: Path, value_name: str, lo: float, hi: float) -> np.ndarray:
+    """Read a two-column CSV (y, value); header optional. Raises ValueError."""
+    if not path.is_file():
+        raise ValueError(f"table file {path} does not exist (paths are relative to the case file)")
+    try:
+        raw = np.genfromtxt(path, delimiter=",", comments="#", dtype=float, invalid_raise=True)
+    except ValueError as exc:
+        raise ValueError(f"table file {path} is not a two-column CSV of numbers (y,{value_name}): {exc}") from None
+    if raw.ndim == 2 and raw.shape[0] >= 1 and np.isnan(raw[0]).all():
+        raw = raw[1:]  # header line
+    if raw.ndim != 2 or raw.shape[1] != 2:
+        raise ValueError(
+            f"table file {path} must have exactly two columns (y,{value_name}); found shape {raw.shape}"
+        )
+    if raw.shape[0] < 2:
+        raise ValueError(f"table file {path} needs at least two rows; found {raw.shape[0]}")
+    if not np.isfinite(raw).all():
+        bad = int(np.argwhere(~np.isfinite(raw))[0, 0]) + 1
+        raise ValueError(f"table file {path} has a missing, NaN or infinite entry in data row {bad}")
+    y, v = raw[:, 0], raw[:, 1]
+    if not (np.diff(y) > 0).all():
+        raise ValueError(f"table file {path}: y must be strictly increasing")
+    if y[0] < 0:
+        raise ValueError(f"table file {path}: y must be >= 0 (y is the height above the base)")
+    if (v < lo).any() or (v > hi).any():
+        raise ValueError(f"table file {path}: {value_name} must lie in [{lo:g}, {hi:g}]")
+    return raw
+
+
+class VelocityInlet(_Block):
+    profile: Literal["linear", "bagnold", "table"] = Field("linear", description="linear | bagnold | table")
+    mean: float | None = Field(None, gt=0.0, description="mean inlet velocity U > 0 (linear, bagnold; default 5)")
+    file: Path | None = Field(None, description="CSV of y,u (profile: table)")
+
+    _absolute_file = field_validator("file")(lambda cls, v, info: _resolve(v, info) if v is not None else v)
+
+    @model_validator(mode="before")
+    @classmethod
+    def _defaults(cls, data: Any):
+        if isinstance(data, dict) and data.get("profile", "linear") in ("linear", "bagnold"):
+            data = {"mean": 5.0, **data}
+        return data
+
+    @model_validator(mode="after")
+    def _consistent(self):
+        if self.profile == "table":
+            if self.file is None:
+                raise ValueError("profile 'table' needs 'file: <CSV with columns y,u>'")
+            if self.mean is not None:
+                raise ValueError("'mean' is not used with profile 'table' (the table sets the profile): remove it")
+            _read_table(self.file, "u", 0.0, math.inf)
+        elif self.file is not None:
+            raise ValueError(f"'file' is only used with profile 'table', not '{self.profile}': remove it")
+        return self
+
+
+class ConcentrationInlet(_Block):
+    profile: Literal["uniform", "table"] = Field("uniform", description="uniform | table")
+    value: float | None = Field(
+        None, ge=0.0, le=1.0, description="heavy fraction f_T in [0, 1], strictly inside for a mixture"
+    )
+    file: Path | None = Field(None, description="CSV of y,f (profile: table)")
+
+    _absolute_file = field_validator("file")(lambda cls, v, info: _resolve(v, info) if v is not None else v)
+
+    @model_validator(mode="before")
+    @classmethod
+    def _defaults(cls, data: Any):
+        if isinstance(data, dict) and data.get("profile", "uniform") == "uniform":
+            data = {"value": 0.5, **data}
+        return data
+
+    @model_validator(mode="after")
+    def _consistent(self):
+        if self.profile == "table":
+            if self.file is None:
+                raise ValueError("profile 'table' needs 'file: <CSV with columns y,f>'")
+            if self.value is not None:
+                raise ValueError("'value' is not used with profile 'table': remove it")
+            _read_table(self.file, "f", 0.0, 1.0)
+        else:
+            if self.file is not None:
+                raise ValueError("'file' is only used with profile 'table', not 'uniform': remove it")
+            if self.value in (0.0, 1.0):
+                raise ValueError(
+                    f"value = {self.value:g} is a single species, not a mixture: use 0 < value < 1, "
+                    "or scene 'flow' for a monodisperse layer"
+                )
+        return self
+
+
+class Inlet(_Block):
+    height: float = Field(25.0, gt=0.0, description="inlet layer height h0 > 0 (grain diameters)")
+    velocity: VelocityInlet = VelocityInlet()
+    concentration: ConcentrationInlet | None = None
+
+
+class Base(_Block):
+    slip_velocity: float = Field(0.0, ge=0.0, description="basal slip velocity u_b >= 0")
+
+
+class PrescribedFlow(_Block):
+    """Kinematics of a segregation scene (MODEL.md, Scenes)."""
+
+    kind: Literal["fully_developed", "uniform_shear"] = Field(
+        "fully_developed", description="fully_developed | uniform_shear"
+    )
+    shear_rate: float | None = Field(
+        None, gt=0.0, description="uniform shear rate gd0 > 0 (uniform_shear; default: the inlet's mean shear rate)"
+    )
+    slip_fraction: float | None = Field(
+        None, ge=0.0, lt=1.0, description="u_b as a fraction of the inlet free-surface velocity, in [0, 1)"
+    )
+
+    @model_validator(mode="after")
+    def _consistent(self):
+        if self.kind == "fully_developed" and (self.shear_rate is not None or self.slip_fraction is not None):
+            raise ValueError(
+                "shear_rate and slip_fraction belong to kind 'uniform_shear'; a fully developed flow "
+                "takes its slip from base.slip_velocity"
+            )
+        return self
+
+
+class ModelOptions(_Block):
+    transport: Literal["paper"] = Field(
+        "paper", description="paper (v_y neglected, non-conservative species equation, as in MODEL.md)"
+    )
+
+
+class Numerics(_Block):
+    nx: int = Field(250, ge=2, le=100_000, description="cells along the chute, >= 2")
+    nxi: int = Field(25, ge=2, le=10_000, description="cells (FEM) or points (marching) across the layer, >= 2")
+    degree: int = Field(1, ge=1, le=2, description="Lagrange degree of the FEM fields, 1 or 2")
+    supg: bool = Field(True, description="SUPG stabilisation of the x-transport (FEM)")
+    surface_grading: float = Field(
+        1.0, ge=1.0, le=100.0, description="ratio of the base-most to the surface-most cell height in xi, >= 1"
+    )
+    rtol: float = Field(1e-6, gt=0.0, lt=1.0, description="marching step-error tolerance (adaptive stepping)")
+    dx: float | None = Field(None, gt=0.0, description="fixed marching step (unset: adaptive with rtol)")
+    newton_rtol: float = Field(1e-10, gt=0.0, lt=1.0, description="Newton relative residual tolerance")
+    newton_max_it: int = Field(30, ge=1, le=1000, description="Newton iterations per continuation step")
+    shear_rate_floor: float = Field(
+        DEFAULT_SHEAR_RATE_FLOOR, gt=0.0, le=1e-2, description="regularisation delta of |gd| (physics.py)"
+    )
+
+
+class Case(_Block):
+    name: str = Field(
+        "rho2_theta25", pattern=r"^[A-Za-z0-9][A-Za-z0-9_.+-]*$", max_length=120,
+        description="case name, used for the output folder (letters, digits, _ . + -)",
+    )
+    scene: Scene = Field("coupled", description="flow | segregation | coupled")
+    chute: Chute = Chute()
+    material: Material = Material()
+    inlet: Inlet = Inlet()
+    base: Base = Base()
+    flow: PrescribedFlow | None = Field(None, description="prescribed kinematics (segregation scene only)")
+    model: ModelOptions = ModelOptions()
+    numerics: Numerics = Numerics()
+
+    @model_validator(mode="before")
+    @classmethod
+    def _scene_defaults(cls, data: Any):
+        """Fill scene-dependent defaults so that a minimal file is a complete case."""
+        if not isinstance(data, dict):
+            return data
+        data = dict(data)
+        scene = data.get("scene", "coupled")
+        if scene in ("segregation", "coupled"):
+            inlet = dict(data.get("inlet") or {})
+            inlet.setdefault("concentration", {})
+            data["inlet"] = inlet
+            mat = dict(data.get("material") or {})
+            mat.setdefault("density_ratio", 2.0)
+            data["material"] = mat
+        if scene == "segregation":
+            data.setdefault("flow", {})
+        return data
+
+    @model_validator(mode="after")
+    def _scene_rules(self):
+        s = self.scene
+        if s == "flow":
+            if self.inlet.concentration is not None:
+                raise ValueError("scene 'flow' is monodisperse and has no f field: remove inlet.concentration")
+            r = self.material.density_ratio
+            if r is not None and r != 1.0:
+                raise ValueError(
+                    f"scene 'flow' is monodisperse but material.density_ratio = {r:g}: "
+                    "remove it (or set 1), or use scene 'coupled' for a binary mixture"
+                )
+        if s != "segregation" and self.flow is not None:
+            raise ValueError(f"block 'flow' (prescribed kinematics) is only used by scene 'segregation', not '{s}'")
+        if self.base.slip_velocity >= self.inlet_mean_velocity_or_inf():
+            raise ValueError(
+                f"base.slip_velocity = {self.base.slip_velocity:g} must be below the inlet mean velocity "
+                f"{self.inlet.velocity.mean:g}"
+            )
+        if self.flow is not None and self.flow.kind == "uniform_shear" and self.flow.slip_fraction and self.base.slip_velocity:
+            raise ValueError(
+                "both flow.slip_fraction and base.slip_velocity are set: a uniform-shear flow takes its slip "
+                "from slip_fraction only; remove base.slip_velocity"
+            )
+        if self.material.a * math.tan(math.radians(self.chute.theta_deg)) >= 1.0:
+            raise ValueError(
+                f"material.a = {self.material.a:g} with theta = {self.chute.theta_deg:g} deg gives "
+                "1 - a tan(theta) <= 0: a non-positive pressure. Use a < 1/tan(theta)"
+            )
+        return self
+
+    def inlet_mean_velocity_or_inf(self) -> float:
+        m = self.inlet.velocity.mean
+        return math.inf if m is None else m
+
+    # -- derived -------------------------------------------------------------
+    @property
+    def binary(self) -> bool:
+        return self.scene != "flow"
+
+    @property
+    def density_ratio(self) -> float:
+        return self.material.density_ratio if self.binary else 1.0
+
+    def laws(self) -> Laws:
+        m = self.material
+        return Laws(
+            theta=math.radians(self.chute.theta_deg),
+            phi=m.solids_fraction,
+            rheology=Rheology(m.mu_s, m.mu_m, m.I0),
+            r=self.density_ratio,
+            a=m.a,
+            b=m.b,
+            c=m.c,
+            delta=self.numerics.shear_rate_floor,
+        )
+
+    def check_flowing_window(self) -> None:
+        """Raise NoSteadyFlowError unless mu_s < tan/(1 - a tan) < mu_m."""
+        laws = self.laws()
+        rh = laws.rheology
+        if rh.mu_s < laws.mu_star < rh.mu_m:
+            return
+        lo, hi = flowing_window_deg(rh, self.material.a)
+        side = "stops (friction exceeds gravity)" if laws.mu_star <= rh.mu_s else "accelerates without bound"
+        raise NoSteadyFlowError(
+            f"chute.theta_deg = {self.chute.theta_deg:g} lies outside the flowing window "
+            f"{lo:.2f} deg < theta < {hi:.2f} deg set by mu_s = {rh.mu_s:.4f}, mu_m = {rh.mu_m:.4f} "
+            f"and a = {self.material.a:g}: there is no steady flowing state (the layer {side}). "
+            "Choose an inclination inside the window or change the friction parameters."
+        )
+
+
+def _resolve(path: Path, info: ValidationInfo) -> Path:
+    base = (info.context or {}).get("base_dir") if info is not None else None
+    p = Path(path).expanduser()
+    return p if p.is_absolute() or base is None else Path(base) / p
+
+
+# -- loading -----------------------------------------------------------------
+
+def _field_description(model: type[BaseModel], loc: tuple) -> str | None:
+    """Walk the schema along an error location to the field's description."""
+    cur: Any = model
+    desc = None
+    for key in loc:
+        if not (isinstance(cur, type) and issubclass(cur, BaseModel)) or key not in cur.model_fields:
+            return desc
+        field = cur.model_fields[key]
+        desc = field.description
+        ann = field.annotation
+        nxt = None
+        for cand in getattr(ann, "__args__", (ann,)):
+            if isinstance(cand, type) and issubclass(cand, BaseModel):
+                nxt = cand
+        cur = nxt
+    return desc
+
+
+def _known_keys(model: type[BaseModel], loc: tuple) -> list[str]:
+    cur: Any = model
+    for key in loc:
+        if not (isinstance(cur, type) and issubclass(cur, BaseModel)) or key not in cur.model_fields:
+            return []
+        ann = cur.model_fields[key].annotation
+        cur = next((c for c in getattr(ann, "__args__", (ann,)) if isinstance(c, type) and issubclass(c, BaseModel)), None)
+    return list(cur.model_fields) if cur is not None else []
+
+
+def format_validation_error(err: ValidationError, source: str) -> str:
+    lines = []
+    for e in err.errors():
+        loc = tuple(str(p) for p in e["loc"] if not str(p).startswith("function-"))
+        path = ".".join(loc) or "(top level)"
+        if e["type"] == "extra_forbidden":
+            known = _known_keys(Case, loc[:-1])
+            hint = difflib.get_close_matches(loc[-1], known, n=1)
+            msg = f"unknown key '{path}'"
+            msg += f" (did you mean '{hint[0]}'?)" if hint else ""
+            msg += f"; allowed here: {', '.join(known)}" if known else ""
+        else:
+            text = e["msg"].removeprefix("Value error, ")
+            shown = e.get("input")
+            value = f" = {shown!r}" if shown is not None and not isinstance(shown, dict) else ""
+            desc = _field_description(Case, loc)
+            msg = f"{path}{value}: {text}" + (f" [{desc}]" if desc else "")
+        lines.append(msg)
+    return f"invalid case {source}: " + "; ".join(lines) + ". Fix the case file (or the --set override) and retry."
+
+
+def apply_overrides(data: dict, overrides: list[str]) -> dict:
+    """Apply ``key.path=value`` strings (value parsed as YAML) to a nested dict."""
+    data = _deepcopy(data)
+    for item in overrides:
+        if "=" not in item:
+            raise InputError(f"--set {item!r}: expected key.path=value, e.g. --set chute.theta_deg=29")
+        key, raw = item.split("=", 1)
+        parts = [p for p in key.strip().split(".") if p]
+        if not parts:
+            raise InputError(f"--set {item!r}: empty key path")
+        try:
+            value = yaml.safe_load(raw) if raw.strip() else None
+        except yaml.YAMLError:
+            value = raw
+        node = data
+        for i, p in enumerate(parts[:-1]):
+            nxt = node.get(p)
+            if nxt is None:
+                nxt = node[p] = {}
+            if not isinstance(nxt, dict):
+                raise InputError(f"--set {item!r}: '{'.'.join(parts[: i + 1])}' is a value, not a block")
+            node = nxt
+        node[parts[-1]] = value
+    return data
+
+
+def _deepcopy(d):
+    return {k: _deepcopy(v) for k, v in d.items()} if isinstance(d, dict) else d
+
+
+def case_from_dict(data: Any, source: str = "<dict>", base_dir: Path | None = None) -> Case:
+    if not isinstance(data, dict):
+        raise InputError(
+            f"invalid case {source}: the file must be a YAML mapping of blocks (name, scene, chute, ...), "
+            f"not {type(data).__name__}"
+        )
+    try:
+        return Case.model_validate(data, context={"base_dir": base_dir})
+    except ValidationError as err:
+        raise InputError(format_validation_error(err, source)) from None
+
+
+def read_case_dict(path: Path) -> dict:
+    path = Path(path)
+    if path.is_dir():
+        raise InputError(f"case path {path} is a folder; give a YAML case file")
+    try:
+        text = path.read_text()
+    except FileNotFoundError:
+        raise InputError(f"case file {path} does not exist") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise InputError(f"case file {path} cannot be read: {exc}") from None
+    try:
+        data = yaml.safe_load(text)
+    except yaml.YAMLError as exc:
+        mark = getattr(exc, "problem_mark", None)
+        where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark else ""
+        problem = getattr(exc, "problem", None) or str(exc).splitlines()[0]
+        raise InputError(f"case file {path} is not valid YAML{where}: {problem}. Fix the syntax and retry.") from None
+    return {} if data is None else data
+
+
+def load_case(path: Path | None = None, overrides: list[str] | None = None) -> Case:
+    """Load and validate a case file (None: the built-in default case)."""
+    if path is None:
+        data, source, base = {}, "<built-in default>", None
+    else:
+        data, source, base = read_case_dict(Path(path)), str(path), Path(path).resolve().parent
+    if overrides:
+        if not isinstance(data, dict):
+            raise InputError(f"invalid case {source}: the file must be a YAML mapping")
+        data = apply_overrides(data, overrides)
+    return case_from_dict(data, source, base)

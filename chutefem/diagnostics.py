@@ -1,0 +1,157 @@
+"""Derived quantities every solver reports (MODEL.md), from per-column integrals.
+
+A solver hands over, for each station x_j, integrals over its own column
+computed with the quadrature consistent with its discretisation (so that the
+flux it imposes is the flux measured here):
+
+    h(x), U = int_0^1 u dxi, q = int_0^h phi rho u dy, and for binary scenes
+    q_H = int_0^h phi r f u dy, F = int_0^1 f dxi, X = int_0^1 xi f dxi.
+
+From those: v_avg = U, y_com,H = h X / F, y_com,L = h (1/2 - X)/(1 - F),
+Delta y_com = y_com,L - y_com,H, the flux errors and the development lengths
+L_flow and L_seg, with the rules of MODEL.md (null plus a reason when the
+domain is too short; the reference far-field value and how it was obtained
+are reported next to each length).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .config import Case
+from .errors import SolverError
+from .limits import binary_state, fully_developed
+from .output import write_columns_csv
+
+DEVELOPED = 0.95
+SATURATION_WINDOW = 0.2  # last fraction of the domain inspected for saturation
+SATURATION_TOL = 1e-3  # relative change there that counts as saturated
+
+
+@dataclass
+class ColumnIntegrals:
+    x: np.ndarray
+    h: np.ndarray
+    U: np.ndarray
+    q: np.ndarray
+    q_H: np.ndarray | None = None
+    F: np.ndarray | None = None
+    X: np.ndarray | None = None
+
+    @property
+    def v_avg(self):
+        return self.U
+
+    @property
+    def ycom_H(self):
+        return None if self.F is None else self.h * self.X / self.F
+
+    @property
+    def ycom_L(self):
+        return None if self.F is None else self.h * (0.5 - self.X) / (1.0 - self.F)
+
+    @property
+    def dycom(self):
+        return None if self.F is None else self.ycom_L - self.ycom_H
+
+    def profiles(self) -> dict:
+        return {"x": self.x, "h": self.h, "v_avg": self.v_avg, "ycom_H": self.ycom_H,
+                "ycom_L": self.ycom_L, "dycom": self.dycom}
+
+    def write_csv(self, path) -> None:
+        write_columns_csv(path, self.profiles())
+
+
+def check_finite(name: str, values: np.ndarray, x: np.ndarray | None = None) -> None:
+    """Raise a SolverError naming the field and location of the first NaN/Inf."""
+    bad = ~np.isfinite(values)
+    if bad.any():
+        i = int(np.argmax(bad))
+        where = f" at x = {x[i]:.4g}" if x is not None and i < len(x) else ""
+        raise SolverError(f"non-finite {name}{where}: the solve diverged. Try a finer mesh or check the inlet data.")
+
+
+def development_length(x, y, y_inf: float):
+    """First x where y - y(0) reaches 95 % of y_inf - y(0) (linear in between).
+
+    Returns (L, reason): L is None with a reason when not reached.
+    """
+    target = y[0] + DEVELOPED * (y_inf - y[0])
+    span = y_inf - y[0]
+    if abs(span) < 1e-12 * max(1.0, abs(y_inf)):
+        return 0.0, "inlet already fully developed"
+    s = (y - target) * np.sign(span)
+    hit = np.nonzero(s >= 0)[0]
+    if hit.size == 0:
+        frac = (y[-1] - y[0]) / span
+        return None, (f"domain too short: at x = L = {x[-1]:g} the change is {100 * frac:.1f} % of the "
+                      f"way to the far-field value; lengthen chute.length")
+    i = hit[0]
+    if i == 0:
+        return float(x[0]), None
+    t = s[i - 1] / (s[i - 1] - s[i])
+    return float(x[i - 1] + t * (x[i] - x[i - 1])), None
+
+
+def _saturated(x, y) -> bool:
+    tail = x >= x[-1] - SATURATION_WINDOW * (x[-1] - x[0])
+    change = abs(y[-1] - y[0])
+    return change > 0 and np.ptp(y[tail]) <= SATURATION_TOL * change
+
+
+def summarize(case: Case, cols: ColumnIntegrals, f_range: tuple[float, float] | None = None) -> dict:
+    """The result keys shared by every method (summary.json)."""
+    check_finite("h", cols.h, cols.x)
+    check_finite("v_avg", cols.U, cols.x)
+    fd = fully_developed(case)
+    Q = fd.Q
+    out: dict = {
+        "h_inlet": float(cols.h[0]), "h_outlet": float(cols.h[-1]),
+        "v_avg_inlet": float(cols.U[0]), "v_avg_outlet": float(cols.U[-1]),
+        "h_inf": fd.h_inf, "v_inf": fd.v_inf, "Q": Q,
+        "flux_error": float(np.max(np.abs(cols.q / Q - 1.0))),
+    }
+    if case.scene == "flow":
+        out["species_flux_drift"] = None
+        out["f_min"] = out["f_max"] = None
+        out["L_flow"], reason = development_length(cols.x, cols.U, fd.v_inf)
+        out["L_flow_basis"] = "Bagnold state of the inlet mass flux"
+        if reason:
+            out["L_flow_reason"] = reason
+        out["L_seg"], out["L_seg_reason"] = None, "monodisperse flow: no segregation"
+        return out
+
+    drift = cols.q_H / cols.q_H[0] - 1.0
+    out["species_flux_drift"] = float(np.max(np.abs(drift)))
+    out["species_flux_outlet_change"] = float(drift[-1])
+    out["f_min"], out["f_max"] = (float(f_range[0]), float(f_range[1])) if f_range else (None, None)
+    dy = cols.dycom
+    out.update({"ycom_H_outlet": float(cols.ycom_H[-1]), "ycom_L_outlet": float(cols.ycom_L[-1]),
+                "dycom_inlet": float(dy[0]), "dycom_outlet": float(dy[-1])})
+    if case.scene == "segregation":
+        # frozen flow: the heavy flux is conserved, the far field is exact
+        ref_dy, basis = fd.dycom_inf, "equilibrium of the prescribed flow (exact)"
+        out["L_flow"], out["L_flow_reason"] = None, "prescribed flow: no flow development"
+    else:
+        far = binary_state(case.laws(), Q, float(cols.q_H[-1]), case.base.slip_velocity)
+        out["dycom_inf_outlet_flux"] = far.dycom_inf
+        if _saturated(cols.x, cols.U):
+            v_ref, vbasis = float(cols.U[-1]), "run's own saturated value"
+        else:
+            v_ref, vbasis = far.v_inf, "fully developed state of the outlet heavy flux (estimate)"
+        out["L_flow"], reason = development_length(cols.x, cols.U, v_ref)
+        out["L_flow_basis"], out["v_inf_reference"] = vbasis, v_ref
+        if reason:
+            out["L_flow_reason"] = reason
+        if _saturated(cols.x, dy):
+            ref_dy, basis = float(dy[-1]), "run's own saturated value"
+        else:
+            ref_dy, basis = far.dycom_inf, "fully developed state of the outlet heavy flux (estimate)"
+    out["dycom_inf_reference"], out["L_seg_basis"] = ref_dy, basis
+    out["dycom_inf"] = fd.dycom_inf
+    out["L_seg"], reason = development_length(cols.x, dy, ref_dy)
+    if reason:
+        out["L_seg_reason"] = reason
+    return out

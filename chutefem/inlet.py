@@ -1,0 +1,95 @@
+"""Inlet profiles u0(y), f0(y) and the fluxes they carry.
+
+Profiles are plain numpy callables of the height y in [0, h0] (physical, in
+grain diameters), shared by every solver so that all of them start from the
+same data. The mass flux Q and the heavy-species mass flux Q_H are evaluated by
+high-order quadrature of the profiles themselves.
+
+- ``linear``: u0 = u_b + 2 (U - u_b) y / h0 (mean U; the paper's default).
+- ``bagnold``: u0 = u_b + (U - u_b) (5/3) [1 - (1 - y/h0)^(3/2)] (mean U).
+- ``table``: a C1 shape-preserving (PCHIP) interpolant of the CSV points,
+  extended with constant values outside the tabulated range. The paper fits a
+  smooth function to DEM data; PCHIP passes through the data without
+  overshoot, which is the safer choice for measured profiles.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Callable
+
+import numpy as np
+from numpy.polynomial.legendre import leggauss
+from scipy.interpolate import PchipInterpolator
+
+from .config import Case, _read_table
+
+Profile = Callable[[np.ndarray], np.ndarray]
+
+
+def _table_profile(path, lo, hi) -> Profile:
+    data = _read_table(path, "value", lo, hi)
+    interp = PchipInterpolator(data[:, 0], data[:, 1], extrapolate=False)
+    y0, y1, v0, v1 = data[0, 0], data[-1, 0], data[0, 1], data[-1, 1]
+
+    def profile(y):
+        y = np.asarray(y, dtype=float)
+        out = interp(np.clip(y, y0, y1))
+        return np.where(y < y0, v0, np.where(y > y1, v1, out))
+
+    return profile
+
+
+@dataclass(frozen=True)
+class InletState:
+    """The inlet data of a case, in physical coordinates."""
+
+    h0: float
+    u: Profile
+    f: Profile | None  # None for a monodisperse flow
+    slip: float
+
+    def column_quadrature(self, n: int = 400) -> tuple[np.ndarray, np.ndarray]:
+        """Gauss points and weights on [0, h0], composite over 8 panels."""
+        xg, wg = leggauss(n // 8)
+        edges = np.linspace(0.0, self.h0, 9)
+        pts = np.concatenate([0.5 * (b - a) * xg + 0.5 * (a + b) for a, b in zip(edges[:-1], edges[1:])])
+        wts = np.concatenate([0.5 * (b - a) * wg for a, b in zip(edges[:-1], edges[1:])])
+        return pts, wts
+
+
+def inlet_state(case: Case) -> InletState:
+    h0 = case.inlet.height
+    ub = case.base.slip_velocity
+    vel = case.inlet.velocity
+    if vel.profile == "linear":
+        U = vel.mean
+        u = lambda y: ub + 2.0 * (U - ub) * np.asarray(y, float) / h0  # noqa: E731
+    elif vel.profile == "bagnold":
+        U = vel.mean
+        u = lambda y: ub + (U - ub) * (5.0 / 3.0) * (1.0 - (1.0 - np.clip(np.asarray(y, float) / h0, 0, 1)) ** 1.5)  # noqa: E731
+    else:
+        u = _table_profile(vel.file, 0.0, np.inf)
+    f = None
+    conc = case.inlet.concentration
+    if conc is not None:
+        if conc.profile == "uniform":
+            fv = conc.value
+            f = lambda y: np.full_like(np.asarray(y, float), fv)  # noqa: E731
+        else:
+            f = _table_profile(conc.file, 0.0, 1.0)
+    return InletState(h0=h0, u=u, f=f, slip=ub)
+
+
+def inlet_fluxes(case: Case, n: int = 400) -> tuple[float, float | None]:
+    """(Q, Q_H): total mass flux phi*int rho u dy and heavy flux phi*r*int f u dy."""
+    st = inlet_state(case)
+    laws = case.laws()
+    y, w = st.column_quadrature(n)
+    u = st.u(y)
+    if st.f is None:
+        return float(laws.phi * np.dot(w, u)), None
+    f = st.f(y)
+    Q = laws.phi * np.dot(w, laws.rho(f) * u)
+    QH = laws.phi * laws.r * np.dot(w, f * u)
+    return float(Q), float(QH)

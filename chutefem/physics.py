@@ -1,0 +1,165 @@
+r"""Constitutive laws of the dense binary granular chute model, written once.
+
+Every law here works on numpy arrays *and* on UFL expressions: functions that
+need an elementary function take the module that provides it (``mod=numpy`` or
+``mod=ufl``), the dolfinx-tutorial ``u_ex(mod)`` pattern. No solver or mesh
+code lives here.
+
+Scales (MODEL.md): length d, velocity sqrt(g d), time sqrt(d/g), density
+rho_L, stress rho_L g d. Every quantity below is nondimensional.
+
+    rho(f)  = 1 + (r - 1) f                           mixture density
+    P       = K phi m,  K = cos(theta) (1 - a tan(theta)),
+              m = integral_y^h rho dy'                 pressure (m: overburden)
+    I       = |gd| / sqrt(P / rho)                     inertial number
+    mu(I)   = mu_s + (mu_m - mu_s) I / (I + I0)        mu(I) rheology
+    tau     = mu(I) P sign(gd)                         shear stress
+    eta     = tau / gd = mu(I) P / |gd|                effective viscosity
+    S       = cos(theta) (r - 1) / (6 c eta)           segregation coefficient,
+              so that v_seg,H = -S (1 - f)
+    D       = b |gd|                                   diffusivity
+
+Regularisation (the only one; documented because it is a modelling choice):
+|gd| is replaced by ``gd_r = sqrt(gd**2 + delta**2)`` with the shear-rate floor
+``delta`` (default 1e-6 sqrt(g/d), ~1e-5 of the smallest shear rate resolved on
+the finest meshes used). It makes tau smooth through gd = 0 (the mu_s yield
+term is otherwise a sign jump) and keeps eta, D finite where the flow is
+locally plug-like. The free-surface limit P -> 0 needs no regularisation: mu is
+evaluated as ``gd_r sqrt(rho) / (gd_r sqrt(rho) + I0 sqrt(P))``, finite at
+P = 0 (mu -> mu_m, tau -> 0); only S ~ 1/P is singular there, which is the
+physics (segregation becomes infinitely fast against a vanishing viscosity)
+and is handled by the discretisations (logit unknown, integrable quadrature).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.special import expit as _np_expit
+
+DEFAULT_SHEAR_RATE_FLOOR = 1.0e-6
+
+
+@dataclass(frozen=True)
+class Rheology:
+    """The mu(I) law of Jop, Forterre & Pouliquen (2006)."""
+
+    mu_s: float
+    mu_m: float
+    I0: float
+
+    def mu(self, I):
+        """Friction coefficient; written without 1/I so that I = 0 is regular."""
+        return self.mu_s + (self.mu_m - self.mu_s) * I / (I + self.I0)
+
+    def inverse(self, mu_target: float) -> float:
+        """The inertial number I with mu(I) = mu_target (mu_s < mu_target < mu_m)."""
+        return self.I0 * (mu_target - self.mu_s) / (self.mu_m - mu_target)
+
+
+@dataclass(frozen=True)
+class Laws:
+    """Constitutive laws of one case: chute angle, grains, closures.
+
+    ``theta`` in radians. ``r`` is the density ratio rho_H/rho_L (r = 1 for a
+    monodisperse flow). ``delta`` is the shear-rate floor described in the
+    module docstring.
+    """
+
+    theta: float
+    phi: float
+    rheology: Rheology
+    r: float = 1.0
+    a: float = 0.0
+    b: float = 0.041
+    c: float = 3.0
+    delta: float = DEFAULT_SHEAR_RATE_FLOOR
+
+    # -- geometry of gravity -------------------------------------------------
+    @property
+    def sin(self) -> float:
+        return math.sin(self.theta)
+
+    @property
+    def cos(self) -> float:
+        return math.cos(self.theta)
+
+    @property
+    def K(self) -> float:
+        """P = K * phi * overburden: cos(theta) (1 - a tan(theta))."""
+        return math.cos(self.theta) * (1.0 - self.a * math.tan(self.theta))
+
+    @property
+    def mu_star(self) -> float:
+        """tau/P in any fully developed state: tan(theta) / (1 - a tan(theta))."""
+        t = math.tan(self.theta)
+        return t / (1.0 - self.a * t)
+
+    @property
+    def B(self) -> float:
+        """S/D = B/tau: the ratio segregation/diffusion, B = cos(theta)(r-1)/(6 c b)."""
+        return self.cos * (self.r - 1.0) / (6.0 * self.c * self.b)
+
+    # -- laws ----------------------------------------------------------------
+    def rho(self, f):
+        """Mixture density 1 + (r - 1) f (in units of rho_L)."""
+        return 1.0 + (self.r - 1.0) * f
+
+    def pressure(self, overburden):
+        """P = K phi * integral_y^h rho dy' (overburden in physical y)."""
+        return self.K * self.phi * overburden
+
+    def abs_shear_rate(self, gd, mod=np):
+        """|gd| regularised by the shear-rate floor delta."""
+        return mod.sqrt(gd * gd + self.delta**2)
+
+    def inertial_number(self, gd, P, rho, mod=np):
+        """I = |gd| sqrt(rho / P): infinite at P = 0 (use only for output)."""
+        return self.abs_shear_rate(gd, mod) * mod.sqrt(rho / P)
+
+    def friction(self, gd, P, rho, mod=np):
+        """mu(I) evaluated without dividing by P: finite (mu_m) at P = 0."""
+        rg = self.abs_shear_rate(gd, mod) * mod.sqrt(rho)
+        rh = self.rheology
+        return rh.mu_s + (rh.mu_m - rh.mu_s) * rg / (rg + rh.I0 * mod.sqrt(P))
+
+    def shear_stress(self, gd, P, rho, mod=np):
+        """tau = mu(I) P gd / |gd|_r (smooth, odd in gd)."""
+        return self.friction(gd, P, rho, mod) * P * gd / self.abs_shear_rate(gd, mod)
+
+    def viscosity(self, gd, P, rho, mod=np):
+        """eta = mu(I) P / |gd|_r."""
+        return self.friction(gd, P, rho, mod) * P / self.abs_shear_rate(gd, mod)
+
+    def segregation_coefficient(self, gd, P, rho, mod=np):
+        """S = cos(theta)(r-1)/(6 c eta); singular like 1/P at the free surface."""
+        return (self.cos * (self.r - 1.0) / (6.0 * self.c)) * self.abs_shear_rate(gd, mod) / (
+            self.friction(gd, P, rho, mod) * P
+        )
+
+    def segregation_velocity(self, f, gd, P, rho, mod=np):
+        """Heavy-species segregation velocity v_seg,H = -S (1 - f) (negative: down)."""
+        return -self.segregation_coefficient(gd, P, rho, mod) * (1.0 - f)
+
+    def diffusivity(self, gd, mod=np):
+        """D = b |gd|_r (d = 1)."""
+        return self.b * self.abs_shear_rate(gd, mod)
+
+
+def flowing_window_deg(rheology: Rheology, a: float) -> tuple[float, float]:
+    """Inclinations (degrees) bounding steady flow: tan/(1 - a tan) = mu_s and = mu_m."""
+    lo = math.degrees(math.atan(rheology.mu_s / (1.0 + a * rheology.mu_s)))
+    hi = math.degrees(math.atan(rheology.mu_m / (1.0 + a * rheology.mu_m)))
+    return lo, hi
+
+
+def logit(f, mod=np):
+    """log(f / (1 - f)): the bounds-preserving unknown used for f."""
+    return np.log(f / (1.0 - f)) if mod is np else mod.ln(f / (1.0 - f))
+
+
+def expit(g, mod=np):
+    """Inverse of logit, f = 1 / (1 + exp(-g)) in (0, 1) (overflow-safe on numpy)."""
+    return _np_expit(g) if mod is np else 1.0 / (1.0 + mod.exp(-g))

@@ -1,0 +1,123 @@
+"""Fully developed limits against independent computations."""
+
+import math
+
+import numpy as np
+import pytest
+from scipy.integrate import quad, solve_ivp
+
+from chutefem.config import load_case
+from chutefem.errors import NoSteadyFlowError
+from chutefem.inlet import inlet_fluxes
+from chutefem.limits import (
+    bagnold_flux, bagnold_height, bagnold_velocity, binary_state, fully_developed, monodisperse_state,
+)
+
+
+def test_bagnold_closed_form_against_quadrature():
+    case = load_case(None, ["scene=flow", "chute.theta_deg=29"])
+    laws = case.laws()
+    Q, _ = inlet_fluxes(case)
+    assert Q == pytest.approx(0.58 * 5.0 * 25.0, rel=1e-14)
+    h = bagnold_height(Q, laws)
+    flux = laws.phi * quad(lambda y: bagnold_velocity(y, h, laws), 0, h, epsabs=0, epsrel=1e-13)[0]
+    assert flux == pytest.approx(Q, rel=1e-11)
+    # shear rate of the profile is I* sqrt(P) with P = K phi (h - y): tau/P = tan(theta)
+    y = 0.37 * h
+    gd = (bagnold_velocity(y + 1e-6, h, laws) - bagnold_velocity(y - 1e-6, h, laws)) / 2e-6
+    P = laws.K * laws.phi * (h - y)
+    assert laws.shear_stress(gd, P, 1.0) / P == pytest.approx(math.tan(laws.theta), rel=1e-7)
+
+
+def test_bagnold_with_slip_conserves_flux():
+    case = load_case(None, ["scene=flow", "base.slip_velocity=1.5"])
+    laws = case.laws()
+    Q, _ = inlet_fluxes(case)
+    h = bagnold_height(Q, laws, slip=1.5)
+    assert bagnold_flux(h, laws, 1.5) == pytest.approx(Q, rel=1e-13)
+    assert h < bagnold_height(Q, laws)
+
+
+def test_limit_theta29_matches_closed_form_h_inf():
+    case = load_case(None, ["scene=flow", "chute.theta_deg=29"])
+    laws = case.laws()
+    I = laws.rheology.I0 * (math.tan(laws.theta) - laws.rheology.mu_s) / (laws.rheology.mu_m - math.tan(laws.theta))
+    h_closed = (72.5 / (0.4 * 0.58 * I * math.sqrt(math.cos(laws.theta) * 0.58))) ** 0.4
+    assert fully_developed(case).h_inf == pytest.approx(h_closed, abs=1e-9)
+
+
+def _shoot_in_y(laws, f_base, M, slip=0.0):
+    """Independent check: integrate the BVP in physical y with an implicit method."""
+    I_star = laws.rheology.inverse(laws.mu_star)
+    B = laws.B
+
+    def rhs(y, z):
+        m, g, u = z[0], z[1], z[2]
+        f = 1.0 / (1.0 + math.exp(-g))
+        rho = 1.0 + (laws.r - 1.0) * f
+        gd = I_star * math.sqrt(laws.K * laws.phi * max(m, 0.0) / rho)
+        return [-rho, -B / (laws.sin * laws.phi * max(m, 1e-300)), gd,
+                laws.phi * rho * u, laws.phi * laws.r * f * u]
+
+    surface = lambda y, z: z[0] - 1e-11 * M  # noqa: E731
+    surface.terminal = True
+    g0 = math.log(f_base / (1 - f_base))
+    sol = solve_ivp(rhs, (0, 10 * M), [M, g0, slip, 0, 0], method="Radau", rtol=1e-11, atol=1e-13, events=surface)
+    return sol.t_events[0][0], sol.y_events[0][0]
+
+
+@pytest.mark.parametrize("r,theta", [(2.0, 25.0), (1.5, 29.0), (2.7, 31.0)])
+def test_binary_state_against_shooting_in_y(r, theta):
+    case = load_case(None, [f"material.density_ratio={r}", f"chute.theta_deg={theta}"])
+    laws = case.laws()
+    Q, QH = inlet_fluxes(case)
+    st = binary_state(laws, Q, QH)
+    M = st.profiles["P"][0] / (laws.K * laws.phi)
+    h, z = _shoot_in_y(laws, st.f_base, M)
+    assert h == pytest.approx(st.h_inf, rel=1e-8)
+    assert z[3] == pytest.approx(Q, rel=1e-8)
+    assert z[4] == pytest.approx(QH, rel=1e-8)
+    # heavy grains at the base, light at the top; f -> 0 at the surface as a power law
+    assert st.profiles["f"][0] > 0.9 and st.profiles["f"][-2] < 0.05
+    assert st.dycom_inf > 0
+
+
+def test_binary_state_with_r_one_is_bagnold():
+    case = load_case(None, ["material.density_ratio=1.0", "chute.theta_deg=29"])
+    st = fully_developed(case)
+    mono = monodisperse_state(case.laws(), 72.5)
+    assert st.h_inf == pytest.approx(mono.h_inf, rel=1e-10)
+    assert st.v_inf == pytest.approx(mono.v_inf, rel=1e-10)
+    assert st.dycom_inf == pytest.approx(0.0, abs=1e-9)
+
+
+def test_segregation_limit_is_zero_flux_equilibrium():
+    """Frozen Bagnold flow: tau = sin(theta) phi rho_T (h - y), so the zero-flux
+    equilibrium is logit f = g0 + A ln(1 - y/h), A = B / (sin(theta) phi rho_T)."""
+    case = load_case(None, ["scene=segregation"])
+    st = fully_developed(case)
+    laws = case.laws()
+    y, f, u = st.profiles["y"], st.profiles["f"], st.profiles["u"]
+    A = laws.B / (laws.sin * laws.phi * laws.rho(0.5))
+    g0 = math.log(st.f_base / (1 - st.f_base))
+    exact = 1.0 / (1.0 + np.exp(-(g0 + A * np.log1p(-y[:-1] / st.h_inf))))
+    assert np.allclose(f[:-1], exact, rtol=1e-7, atol=1e-10)
+    # the prescribed flow conserves int u f dy: the far field carries the inlet's
+    heavy = quad(lambda yy: np.interp(yy, y, u) / (1 + math.exp(-(g0 + A * math.log1p(-yy / st.h_inf)))),
+                 0, st.h_inf, limit=200)[0]
+    assert heavy == pytest.approx(st.Q_H / (laws.phi * laws.r), rel=1e-5)
+
+
+@pytest.mark.parametrize("theta", [20.0, 19.0, 37.7, 38.0, 60.0])
+def test_window_rejects_both_ends(theta):
+    case = load_case(None, [f"chute.theta_deg={theta}"])
+    with pytest.raises(NoSteadyFlowError, match="flowing window 20.16 deg < theta < 37.65 deg"):
+        fully_developed(case)
+
+
+def test_window_accounts_for_anisotropy():
+    # with a = 0.5 the window shifts: tan/(1 - a tan) = mu_s at a smaller angle
+    case = load_case(None, ["material.a=0.5", "chute.theta_deg=19"])
+    lo = math.degrees(math.atan(case.material.mu_s / (1 + 0.5 * case.material.mu_s)))
+    assert lo < 19.0
+    assert fully_developed(case).h_inf > 0
