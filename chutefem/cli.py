@@ -120,6 +120,53 @@ def run(
     out.print(f"outputs written to {target}/")
 
 
+@app.command()
+@guarded
+def sweep(
+    sweep_file: Annotated[Path, typer.Argument(help="sweep file (YAML: name, base, method, grid)")],
+    out_dir: Annotated[Optional[Path], typer.Option("--out", help="output folder (default runs/sweeps/<name>/)")] = None,
+    jobs: Annotated[int, typer.Option("--jobs", "-j", min=1, help="parallel processes on this machine")] = 1,
+) -> None:
+    """Run a parameter sweep, resumably; under mpiexec the points spread over ranks."""
+    from .sweep import run_sweep
+
+    target = run_sweep(sweep_file, out_dir, jobs, progress=_progress)
+    if target is not None and _is_root():
+        out.print(f"sweep results written to {target}/results.csv (one folder per point)")
+
+
+def _is_root() -> bool:
+    try:
+        from mpi4py import MPI
+
+        return MPI.COMM_WORLD.rank == 0
+    except ImportError:  # pragma: no cover
+        return True
+
+
+class _progress:
+    """A rich progress bar over sweep points (already finished points count as done)."""
+
+    def __init__(self, total: int, done: int):
+        from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+
+        self.bar = Progress(TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(),
+                            TimeElapsedColumn(), console=err)
+        self.total, self.done = total, done
+
+    def __enter__(self):
+        self.bar.__enter__()
+        task = self.bar.add_task("sweep", total=self.total, completed=self.done)
+
+        def advance(name: str, status: str):
+            self.bar.update(task, advance=1, description=f"{name}: {status}")
+
+        return advance
+
+    def __exit__(self, *exc):
+        return self.bar.__exit__(*exc)
+
+
 def main() -> None:
     app(prog_name="chutefem")
 

@@ -200,7 +200,7 @@ class Numerics(_Block):
     nx: int = Field(250, ge=2, le=100_000, description="cells along the chute, >= 2")
     nxi: int = Field(25, ge=2, le=10_000, description="cells (FEM) or points (marching) across the layer, >= 2")
     degree: int = Field(1, ge=1, le=2, description="Lagrange degree of the FEM fields, 1 or 2")
-    supg: bool = Field(True, description="SUPG stabilisation of the x-transport (FEM)")
+    supg: bool = Field(False, description="SUPG stabilisation of the x-transport (FEM; off: see fem/forms.py)")
     surface_grading: float = Field(
         1.0, ge=1.0, le=100.0, description="ratio of the base-most to the surface-most cell height in xi, >= 1"
     )

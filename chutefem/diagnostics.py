@@ -111,7 +111,9 @@ def summarize(case: Case, cols: ColumnIntegrals, f_range: tuple[float, float] | 
         "h_inlet": float(cols.h[0]), "h_outlet": float(cols.h[-1]),
         "v_avg_inlet": float(cols.U[0]), "v_avg_outlet": float(cols.U[-1]),
         "h_inf": fd.h_inf, "v_inf": fd.v_inf, "Q": Q,
-        "flux_error": float(np.max(np.abs(cols.q / Q - 1.0))),
+        # a prescribed flow (segregation scene) is not solved for: its flux error is
+        # its conservation along x, measured against its own inlet column
+        "flux_error": float(np.max(np.abs(cols.q / (cols.q[0] if case.scene == "segregation" else Q) - 1.0))),
     }
     if case.scene == "flow":
         out["species_flux_drift"] = None

@@ -10,37 +10,61 @@ prescribed layer by xi = y/h.
 - ``uniform_shear``: u = u_b + gd0 y on h = h0, u_b = slip_fraction times the
   inlet free-surface velocity u0(h0), gd0 = shear_rate (default: the inlet's
   mean shear rate (u0(h0) - u0(0))/h0); the paper's basal-slip experiments.
+
+Like physics.py, the fields take ``mod`` (numpy or ufl) so that the FEM and
+the marching solver use the same formulas.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Callable
 
 import numpy as np
+from scipy.integrate import simpson
 
 from .config import Case
 from .inlet import inlet_fluxes, inlet_state
-from .limits import bagnold_height, bagnold_velocity
-
-Fn = Callable[[np.ndarray], np.ndarray]
+from .limits import bagnold_coefficient, bagnold_height
+from .physics import Laws
 
 
 @dataclass(frozen=True)
 class PrescribedKinematics:
     kind: str
+    laws: Laws
     h: float
     rho_T: float
-    u: Fn
-    gd: Fn
-    P: Fn
-    tau_over_depth: Fn  # tau(y) / (h - y): smooth up to the surface
-    f_inlet: Fn  # f at x = 0 on the prescribed column, as a function of y
-    Q: float  # mass flux of the prescribed flow at density rho_T
-    heavy_volume_flux: float  # int u f dy at the inlet: conserved exactly
+    slip: float
+    C: float = 0.0  # Bagnold coefficient (fully_developed)
+    gd0: float = 0.0  # shear rate (uniform_shear)
+    Q: float = 0.0  # mass flux of the prescribed flow at density rho_T
+    heavy_volume_flux: float = 0.0  # int u f dy at the inlet: conserved exactly
+    f_inlet: object = None  # f at x = 0 on the prescribed column, a function of y
 
-    def eta(self, y):
-        return self.tau_over_depth(y) * (self.h - np.asarray(y, float)) / self.gd(y)
+    def depth(self, y, mod=np):
+        d = self.h - y
+        return np.clip(d, 0.0, None) if mod is np else d
+
+    def u(self, y, mod=np):
+        if self.kind == "fully_developed":
+            return self.slip + self.C * (self.h**1.5 - self.depth(y, mod) ** 1.5)
+        return self.slip + self.gd0 * y
+
+    def gd(self, y, mod=np):
+        if self.kind == "fully_developed":
+            I_star = self.laws.rheology.inverse(self.laws.mu_star)
+            return I_star * mod.sqrt(self.laws.K * self.laws.phi * self.depth(y, mod))
+        return self.gd0 + 0.0 * y
+
+    def P(self, y, mod=np):
+        return self.laws.K * self.laws.phi * self.rho_T * self.depth(y, mod)
+
+    def tau_over_depth(self, y):
+        """tau(y) / (h - y), smooth up to the surface (numpy)."""
+        KphiR = self.laws.K * self.laws.phi * self.rho_T
+        if self.kind == "fully_developed":
+            return np.full_like(np.asarray(y, float), self.laws.mu_star * KphiR)
+        return self.laws.friction(self.gd0, self.P(y), self.rho_T) * KphiR
 
 
 def prescribed_flow(case: Case) -> PrescribedKinematics:
@@ -50,33 +74,20 @@ def prescribed_flow(case: Case) -> PrescribedKinematics:
     yq, wq = st.column_quadrature()
     f_T = float(np.dot(wq, st.f(yq)) / h0)
     rho_T = float(laws.rho(f_T))
-    KphiR = laws.K * laws.phi * rho_T
-    I_star = laws.rheology.inverse(laws.mu_star)
     spec = case.flow
     if spec.kind == "fully_developed":
         Q, _ = inlet_fluxes(case)
         slip = case.base.slip_velocity
         h = bagnold_height(Q, laws, slip, rho_T)
-        u = lambda y: bagnold_velocity(y, h, laws, slip)  # noqa: E731
-        gd = lambda y: I_star * np.sqrt(laws.K * laws.phi * np.clip(h - np.asarray(y, float), 0, None))  # noqa: E731
-        tod = lambda y: np.full_like(np.asarray(y, float), laws.mu_star * KphiR)  # noqa: E731
+        kin = dict(h=h, slip=slip, C=bagnold_coefficient(laws), Q=Q)
     else:
-        h = h0
         u_top = float(st.u(np.array([h0]))[0])
         gd0 = spec.shear_rate if spec.shear_rate is not None else (u_top - float(st.u(np.array([0.0]))[0])) / h0
         ub = (spec.slip_fraction or 0.0) * u_top
-        u = lambda y: ub + gd0 * np.asarray(y, float)  # noqa: E731
-        gd = lambda y: np.full_like(np.asarray(y, float), gd0)  # noqa: E731
-
-        def tod(y):
-            P = KphiR * np.clip(h - np.asarray(y, float), 0, None)
-            return laws.friction(gd0, P, rho_T) * KphiR
-
-        Q = laws.phi * rho_T * (ub * h + 0.5 * gd0 * h * h)
-    P = lambda y: KphiR * np.clip(h - np.asarray(y, float), 0, None)  # noqa: E731
+        kin = dict(h=h0, slip=ub, gd0=gd0, Q=laws.phi * rho_T * (ub * h0 + 0.5 * gd0 * h0 * h0))
+    h = kin["h"]
     f_in = lambda y: st.f(np.asarray(y, float) * h0 / h)  # noqa: E731
+    pk = PrescribedKinematics(spec.kind, laws, rho_T=rho_T, f_inlet=f_in, **kin)
     ys = np.linspace(0.0, h, 4001)
-    from scipy.integrate import simpson
-
-    qh = float(simpson(u(ys) * f_in(ys), x=ys))
-    return PrescribedKinematics(spec.kind, h, rho_T, u, gd, P, tod, f_in, Q, qh)
+    qh = float(simpson(pk.u(ys) * f_in(ys), x=ys))
+    return PrescribedKinematics(spec.kind, laws, rho_T=rho_T, f_inlet=f_in, heavy_volume_flux=qh, **kin)

@@ -77,6 +77,45 @@ def atomic_run_dir(target: Path, force: bool = False, keep_failed: bool = False)
     tmp.rename(target)
 
 
+def check_target(target: Path, force: bool, comm=None) -> None:
+    """Fail early (before a solve) if ``target`` cannot be written; collective."""
+    if comm is None or comm.size == 1:
+        return _check_target(Path(target), force)
+    err = None
+    if comm.rank == 0:
+        try:
+            _check_target(Path(target), force)
+        except InputError as exc:
+            err = str(exc)
+    err = comm.bcast(err, root=0)
+    if err is not None:
+        raise InputError(err)
+
+
+@contextlib.contextmanager
+def collective_run_dir(target: Path, force: bool, comm):
+    """:func:`atomic_run_dir` for MPI: rank 0 owns the folder, every rank writes into it."""
+    if comm.size == 1:
+        with atomic_run_dir(target, force) as tmp:
+            yield tmp
+        return
+    tmp = None
+    if comm.rank == 0:
+        cm = atomic_run_dir(target, force)
+        tmp = cm.__enter__()
+    tmp = comm.bcast(tmp, root=0)
+    try:
+        yield tmp
+        comm.barrier()
+    except BaseException as exc:
+        if comm.rank == 0:
+            cm.__exit__(type(exc), exc, exc.__traceback__)
+        raise
+    if comm.rank == 0:
+        cm.__exit__(None, None, None)
+    comm.barrier()
+
+
 def _jsonable(v):
     if isinstance(v, dict):
         return {k: _jsonable(x) for k, x in v.items()}

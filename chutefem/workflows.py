@@ -27,12 +27,15 @@ def write_limit(case: Case, out_dir: Path | None = None, force: bool = False) ->
     return target, state
 
 
-def run_case(case: Case, method: str, out_dir: Path | None, force: bool, log: Callable = print) -> Path:
+def run_case(case: Case, method: str, out_dir: Path | None, force: bool, log: Callable = print, comm=None) -> Path:
+    """Solve ``case`` with ``method`` into ``out_dir``; ``comm`` (MPI) for the FEM."""
     if method not in METHODS:
         raise InputError(f"--method {method!r} is not known; use one of {', '.join(METHODS)}")
     case.check_flowing_window()
     solver = _solver(method)
     target = Path(out_dir) if out_dir is not None else default_run_dir(case.name, method)
+    if method == "fem":
+        return solver(case, target, force, log, comm=comm)
     return solver(case, target, force, log)
 
 

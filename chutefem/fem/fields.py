@@ -1,0 +1,86 @@
+"""Fields for ParaView, in physical coordinates (the mesh mapped back to y = xi h(x)).
+
+VTX (.bp, ADIOS2) carries the fields at the solver's degree; XDMF (+ HDF5)
+carries them on Q1 (dolfinx writes XDMF functions only at the mesh degree).
+Field names say their units (the scales of MODEL.md: velocity sqrt(g d),
+stress rho_L g d, shear rate sqrt(g/d)). At the free surface P = 0, where I
+and the segregation velocity are infinite, the output (only) evaluates them
+with P + 1e-12. A ``fields.npz`` with the structured nodal arrays
+(x, xi, h, u, f) serves the post-processing scripts.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import ufl
+from dolfinx import fem, io
+
+from . import forms
+from .problem import COMPONENTS, ChuteProblem
+
+P_OUTPUT_FLOOR = 1e-12
+UNITS = {
+    "u": "u [sqrt(g d)]", "f": "f [heavy volume fraction]", "P": "P [rho_L g d]", "gd": "shear_rate [sqrt(g/d)]",
+    "I": "I [-]", "eta": "eta [rho_L d sqrt(g d)]", "v_seg": "v_seg_heavy [sqrt(g d)]",
+}
+
+
+def _expressions(pb: ChuteProblem) -> dict:
+    laws = pb.laws
+    fl = forms.split(pb.w, pb.scene, laws, pb.kin)
+    Pf = fl.P + P_OUTPUT_FLOOR
+    out = {"u": fl.u, "P": fl.P, "gd": fl.gd,
+           "I": laws.inertial_number(fl.gd, Pf, fl.rho_stress, ufl),
+           "eta": laws.viscosity(fl.gd, fl.P, fl.rho_stress, ufl)}
+    if fl.f is not None:
+        out["f"] = fl.f
+        out["v_seg"] = laws.segregation_velocity(fl.f, fl.gd, Pf, fl.rho_stress, ufl)
+    return out
+
+
+def write_fields(pb: ChuteProblem, folder: Path) -> list[str]:
+    msh = pb.mesh
+    exprs = _expressions(pb)
+    spaces = {d: fem.functionspace(msh, ("Lagrange", d)) for d in sorted({pb.degree, 1})}
+    funcs = {}
+    for d, V in spaces.items():
+        funcs[d] = []
+        for key, e in exprs.items():
+            fn = fem.Function(V, name=UNITS[key])
+            e = ufl.as_ufl(e)
+            if ufl.domain.extract_domains(e):
+                fn.interpolate(fem.Expression(e, V.element.interpolation_points))
+            else:  # a constant field (e.g. a prescribed uniform shear rate)
+                fn.x.array[:] = float(e)
+            funcs[d].append(fn)
+    xcol, h = pb.red.xcol, pb.heights()
+    X = msh.geometry.x
+    xi_saved = X[:, 1].copy()
+    X[:, 1] = xi_saved * np.interp(X[:, 0], xcol, h)
+    written = []
+    try:
+        with io.VTXWriter(msh.comm, str(Path(folder) / "fields.bp"), funcs[pb.degree], engine="BP4") as vtx:
+            vtx.write(0.0)
+        written.append("fields.bp")
+        with io.XDMFFile(msh.comm, str(Path(folder) / "fields.xdmf"), "w") as xf:
+            xf.write_mesh(msh)
+            for fn in funcs[1]:
+                xf.write_function(fn, 0.0)
+        written += ["fields.xdmf", "fields.h5"]
+    finally:
+        X[:, 1] = xi_saved
+    snap = pb.snapshot()
+    if msh.comm.rank == 0:
+        comps = COMPONENTS[pb.scene]
+        arrays = {"x": snap["x"], "xi": snap["xi"], "h": h}
+        if "u" in comps:
+            arrays["u"] = snap["comps"][comps.index("u")]
+        else:
+            arrays["u"] = pb.kin.u(np.outer(np.ones_like(snap["x"]), snap["xi"]) * pb.kin.h)
+        if "g" in comps:
+            arrays["f"] = 1.0 / (1.0 + np.exp(-snap["comps"][comps.index("g")]))
+        np.savez_compressed(Path(folder) / "fields.npz", **arrays)
+    written.append("fields.npz")
+    return written

@@ -1,0 +1,180 @@
+r"""Weak forms of the mapped chute model, one function per term.
+
+Coordinates (x, xi), xi = y/h(x): d/dy = (1/h) d/dxi, d/dx|_y = d/dx - xi (h'/h) d/dxi,
+dy = h dxi. Every integral below is over the fixed rectangle and has been
+multiplied by h (so dy -> dxi), test functions v, w, q, lam:
+
+  momentum     int phi rho [u (h u_x - xi h' u_xi) - h sin(theta)] v + int tau v_xi
+  segregation  int u (h f_x - xi h' f_xi) w + int [S f (1-f) + (D/h) f_xi] w_xi
+  overburden   int (m_xi + rho) q_xi,  m = 0 at xi = 1
+  flux         int (phi rho u h - Q) lam,  lam constant on each column
+
+Free surface tau = 0 and the zero species fluxes at xi = 0, 1 are natural.
+The unknown for f is its logit g (f = 1/(1 + e^-g) in (0, 1) for any g):
+bounds are preserved without a cap, and the free-surface power law
+f ~ (1 - xi)^A becomes g ~ A ln(1 - xi), which the weighted (by f(1-f))
+Galerkin form tolerates in the top cell. The overburden form makes the nodal
+m the exact integral of the cell-averaged rho (an H1 projection of the
+first-order ODE m' = -rho, free of the odd-even mode of a Galerkin m' form).
+The flux constraint uses Gauss-Lobatto (trapezoidal) quadrature in x, so it
+holds at every node column exactly, not in an L2 sense.
+
+Optional SUPG (``numerics.supg``) adds tau_s (b . grad test) R to the u and f
+equations, b = (h u, -xi h' u) the mapped transport velocity, R the strong
+residual, tau_s = [(2|b_x|/dx)^2 + (2|b_xi|/dxi)^2 + 9 (4 kappa/dxi^2)^2]^(-1/2)
+with kappa = D/h (species) or eta/(phi rho h) (momentum).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+
+import numpy as np
+import ufl
+
+from ..physics import Laws, expit
+
+
+@dataclass
+class Fields:
+    """UFL views of the unknowns (or prescribed fields) of one scene."""
+
+    u: object
+    h: object
+    rho: object
+    P: object
+    gd: object
+    xi: object
+    g: object = None  # logit f
+    f: object = None
+    m: object = None  # overburden int_xi^1 rho dxi'
+    rho_stress: object = None  # density used in the stresses (rho_T when frozen)
+    mesh: object = None
+
+    @property
+    def hp(self):
+        return self.h.dx(0) if not isinstance(self.h, (int, float)) else 0.0
+
+
+def split(w, scene: str, laws: Laws, kin=None) -> Fields:
+    """Components of the blocked unknown w: flow (u, H), coupled (u, g, m, H), segregation (g)."""
+    mesh = w.ufl_function_space().mesh
+    xi = ufl.SpatialCoordinate(mesh)[1]
+    if scene == "flow":
+        u, h = w[0], w[1]
+        m = 1.0 - xi
+        P = laws.pressure(h * m)
+        return Fields(u=u, h=h, rho=1.0, P=P, gd=u.dx(1) / h, xi=xi, m=m, rho_stress=1.0, mesh=mesh)
+    if scene == "coupled":
+        u, g, m, h = w[0], w[1], w[2], w[3]
+        f = expit(g, ufl)
+        rho = laws.rho(f)
+        return Fields(u=u, h=h, rho=rho, P=laws.pressure(h * m), gd=u.dx(1) / h, xi=xi, g=g, f=f, m=m, rho_stress=rho, mesh=mesh)
+    # segregation: only g; the flow is prescribed on the fixed height kin.h
+    g = w[0] if w.ufl_shape else w
+    f = expit(g, ufl)
+    y = kin.h * xi
+    return Fields(u=kin.u(y, ufl), h=kin.h, rho=laws.rho(f), P=kin.P(y, ufl), gd=kin.gd(y, ufl), xi=xi,
+                  g=g, f=f, rho_stress=kin.rho_T, mesh=mesh)
+
+
+def _transport_velocity(fl: Fields):
+    return ufl.as_vector([fl.h * fl.u, -fl.xi * fl.hp * fl.u])
+
+
+def _supg_tau(b, kappa, mesh, degree):
+    J = ufl.Jacobian(mesh)  # rectangular cells: the diagonal holds dx, dxi
+    hx, hxi = J[0, 0] / degree, J[1, 1] / degree
+    return 1.0 / ufl.sqrt((2 * abs(b[0]) / hx) ** 2 + (2 * abs(b[1]) / hxi) ** 2 + 9.0 * (4.0 * kappa / hxi**2) ** 2)
+
+
+def momentum(fl: Fields, v, laws: Laws, dx, supg: bool = False, degree: int = 1):
+    tau = laws.shear_stress(fl.gd, fl.P, fl.rho_stress, ufl)
+    adv = fl.u * (fl.h * fl.u.dx(0) - fl.xi * fl.hp * fl.u.dx(1))
+    body = laws.phi * fl.rho * (adv - fl.h * laws.sin)
+    F = (body * v + tau * v.dx(1)) * dx
+    if supg:
+        b = _transport_velocity(fl)
+        kappa = laws.viscosity(fl.gd, fl.P, fl.rho_stress, ufl) / (laws.phi * fl.rho * fl.h)
+        F += _supg_tau(b, kappa, fl.mesh, degree) * ufl.dot(b, ufl.grad(v)) * (body - tau.dx(1)) * dx
+    return F
+
+
+def species_flux(fl: Fields, laws: Laws):
+    """Minus the heavy-species flux in xi: S f (1-f) + (D/h) f_xi (times h/h)."""
+    S = laws.segregation_coefficient(fl.gd, fl.P, fl.rho_stress, ufl)
+    D = laws.diffusivity(fl.gd, ufl)
+    return S * fl.f * (1 - fl.f) + (D / fl.h) * fl.f.dx(1), D
+
+
+def segregation(fl: Fields, w, laws: Laws, dx, supg: bool = False, degree: int = 1):
+    flux, D = species_flux(fl, laws)
+    adv = fl.u * (fl.h * fl.f.dx(0) - fl.xi * fl.hp * fl.f.dx(1))
+    F = (adv * w + flux * w.dx(1)) * dx
+    if supg:
+        b = _transport_velocity(fl)
+        F += _supg_tau(b, D / fl.h, fl.mesh, degree) * ufl.dot(b, ufl.grad(w)) * (adv - flux.dx(1)) * dx
+    return F
+
+
+def overburden(fl: Fields, q, dx):
+    return (fl.m.dx(1) + fl.rho) * q.dx(1) * dx
+
+
+def flux_constraint(fl: Fields, lam, laws: Laws, Q, dxq):
+    return (laws.phi * fl.rho * fl.u * fl.h - Q) * lam * dxq
+
+
+def column_rule(degree: int, n_gauss: int | None = None):
+    """Reference-cell rule: Gauss-Lobatto in x (at the Lagrange nodes), Gauss in xi.
+
+    With it, a form tested by a column function reduces to its column integral
+    at each node column exactly (the Lagrange basis is Kronecker at the points).
+    """
+    if degree == 1:
+        gx, wx = np.array([0.0, 1.0]), np.array([0.5, 0.5])
+    elif degree == 2:
+        gx, wx = np.array([0.0, 0.5, 1.0]), np.array([1.0, 4.0, 1.0]) / 6.0
+    else:  # pragma: no cover - the schema allows degree 1 and 2
+        raise ValueError("column rule only for degree 1 and 2")
+    ng = n_gauss if n_gauss is not None else degree + 3
+    gy, wy = np.polynomial.legendre.leggauss(ng)
+    gy, wy = 0.5 * (gy + 1.0), 0.5 * wy
+    X, Y = np.meshgrid(gx, gy, indexing="ij")
+    return np.column_stack([X.ravel(), Y.ravel()]), np.outer(wx, wy).ravel()
+
+
+def measures(mesh, degree: int):
+    """(dx for the volume terms, dxq for the column terms)."""
+    pts, wts = column_rule(degree)
+    dx = ufl.Measure("dx", domain=mesh, metadata={"quadrature_degree": 2 * degree + 2})
+    dxq = ufl.Measure("dx", domain=mesh, metadata={"quadrature_rule": "custom", "quadrature_points": pts,
+                                                  "quadrature_weights": wts})
+    return dx, dxq
+
+
+def residual(W, w, scene: str, laws: Laws, Q, kin=None, supg: bool = False, degree: int = 1):
+    """The residual of a scene: only the pieces that scene needs."""
+    dx, dxq = measures(W.mesh, degree)
+    t = ufl.TestFunction(W)
+    fl = split(w, scene, laws, kin)
+    if scene == "segregation":
+        return segregation(fl, t[0] if t.ufl_shape else t, laws, dx, supg, degree)
+    F = momentum(fl, t[0], laws, dx, supg, degree)
+    if scene == "coupled":
+        F += segregation(fl, t[1], laws, dx, supg, degree) + overburden(fl, t[2], dx)
+    return F + flux_constraint(fl, t[W.num_sub_spaces - 1], laws, Q, dxq)
+
+
+def column_integrands(fl: Fields, laws: Laws) -> dict:
+    """Integrands whose column integrals (int_0^1 . dxi) feed diagnostics.ColumnIntegrals."""
+    out = {"U": fl.u, "q": laws.phi * fl.rho * fl.u * fl.h}
+    if fl.f is not None:
+        out.update({"q_H": laws.phi * laws.r * fl.f * fl.u * fl.h, "F": fl.f, "X": fl.xi * fl.f})
+    return out
+
+
+def with_parameters(laws: Laws, **consts) -> Laws:
+    """A copy of the laws whose named parameters are dolfinx Constants (continuation)."""
+    return dataclasses.replace(laws, **consts)

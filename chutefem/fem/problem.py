@@ -1,0 +1,228 @@
+"""One discrete chute problem: mesh, blocked space, Dirichlet data, Newton, diagnostics.
+
+The unknowns of a scene live in one blocked Lagrange space (components of the
+same degree): flow (u, H), coupled (u, g, m, H), segregation (g). H is tied to
+the 1D column unknowns h_j by the extension in columns.py. Dirichlet data are
+imposed in the reduced space: u = u0(xi h0) and g = logit f0 at the inlet,
+u = u_b at the base, m = 0 at the free surface, h(0) = h0.
+"""
+
+from __future__ import annotations
+
+import resource
+
+import dolfinx_solver  # noqa: F401  (before dolfinx)
+import numpy as np
+from dolfinx import fem
+from dolfinx.fem import petsc as fpetsc
+from mpi4py import MPI
+from petsc4py import PETSc
+from scipy.interpolate import RegularGridInterpolator
+
+from ..config import Case
+from ..inlet import inlet_state
+from ..kinematics import prescribed_flow
+from ..physics import expit
+from . import forms
+from .columns import Reduction
+from .mesh import MeshSpec, create_mesh
+from .newton import ReducedNewton
+
+F_CLIP = 1e-12  # inlet f is clipped to [F_CLIP, 1 - F_CLIP] for its logit
+
+COMPONENTS = {"flow": ("u", "h"), "coupled": ("u", "g", "m", "h"), "segregation": ("g",)}
+
+
+def _logit(f):
+    f = np.clip(f, F_CLIP, 1.0 - F_CLIP)
+    return np.log(f / (1.0 - f))
+
+
+class ChuteProblem:
+    """The discrete problem of ``case`` on ``spec``; ``r`` may be continued."""
+
+    def __init__(self, case: Case, spec: MeshSpec, comm=MPI.COMM_WORLD, prefix: str = "chute_", monitor=None):
+        self.case, self.spec, self.comm = case, spec, comm
+        self.scene = case.scene
+        self.degree = case.numerics.degree
+        self.mesh, self.facet_tags = create_mesh(spec, comm)
+        ncomp = len(COMPONENTS[self.scene])
+        shape = (ncomp,) if ncomp > 1 else ()
+        self.W = fem.functionspace(self.mesh, ("Lagrange", self.degree, shape))
+        self.w = fem.Function(self.W, name="state")
+        self.has_h = self.scene != "segregation"
+        self.red = Reduction(self.W, has_h=self.has_h)
+        self.inlet = inlet_state(case)
+        self.kin = prescribed_flow(case) if self.scene == "segregation" else None
+        # continuation parameter (density ratio) and the flux it implies
+        base_laws = case.laws()
+        self.r_target = base_laws.r
+        self.r_c = fem.Constant(self.mesh, PETSc.ScalarType(base_laws.r))
+        self.Q_c = fem.Constant(self.mesh, PETSc.ScalarType(0.0))
+        self.laws = forms.with_parameters(base_laws, r=self.r_c) if self.scene == "coupled" else base_laws
+        self._fluxes_per_r()
+        self.set_r(self.r_target)
+        F = forms.residual(self.W, self.w, self.scene, self.laws, self.Q_c, self.kin, case.numerics.supg, self.degree)
+        self._dirichlet()
+        n = case.numerics
+        self.newton = ReducedNewton(
+            self.W, self.w, F, self.red, self.bc_idx, self.bc_val, prefix=prefix, monitor=monitor,
+            snes_options={"snes_rtol": n.newton_rtol, "snes_max_it": n.newton_max_it},
+        )
+        self._column_forms()
+
+    # -- data -----------------------------------------------------------------
+    def _fluxes_per_r(self):
+        """Q(r) = Q_vol + (r - 1) Q_f with Q_vol = phi int u0, Q_f = phi int f0 u0."""
+        y, wq = self.inlet.column_quadrature()
+        u0 = self.inlet.u(y)
+        phi = self.case.material.solids_fraction
+        self._Q_vol = phi * float(np.dot(wq, u0))
+        self._Q_f = phi * float(np.dot(wq, self.inlet.f(y) * u0)) if self.inlet.f is not None else 0.0
+
+    def flux(self, r: float) -> float:
+        return self._Q_vol + (r - 1.0) * self._Q_f
+
+    def set_r(self, r: float) -> None:
+        self.r = float(r)
+        self.r_c.value = self.r
+        self.Q_c.value = self.flux(self.r)
+
+    def _dirichlet(self, tol: float = 1e-10):
+        red = self.red
+        X = red.coords_own
+        inlet = np.flatnonzero(np.abs(X[:, 0]) < tol)
+        base = np.flatnonzero(np.abs(X[:, 1]) < tol)
+        surf = np.flatnonzero(np.abs(X[:, 1] - 1.0) < tol)
+        idx, val = [], []
+        h0 = self.inlet.h0
+        comps = COMPONENTS[self.scene]
+        if "u" in comps:
+            idx += list(red.red_local(inlet, 0))
+            val += list(self.inlet.u(X[inlet, 1] * h0))
+            nb = np.setdiff1d(base, inlet)
+            idx += list(red.red_local(nb, 0))
+            val += [self.case.base.slip_velocity] * nb.size
+        if "g" in comps:
+            c = comps.index("g")
+            f_in = self.kin.f_inlet(X[inlet, 1] * self.kin.h) if self.kin else self.inlet.f(X[inlet, 1] * h0)
+            idx += list(red.red_local(inlet, c))
+            val += list(_logit(f_in))
+        if "m" in comps:
+            idx += list(red.red_local(surf, comps.index("m")))
+            val += [0.0] * surf.size
+        if self.has_h:
+            hi = red.h_local([0])
+            idx += list(hi)
+            val += [h0] * hi.size
+        self.bc_idx = np.array(idx, dtype=np.int32)
+        self.bc_val = np.array(val, dtype=float)
+
+    # -- initial guesses ------------------------------------------------------
+    def naive_guess(self):
+        """u, f: the inlet profiles extended along x (m consistent with f); h = h0."""
+        red = self.red
+        xr = red.create_reduced_vector()
+        a = xr.getArray()
+        X = red.coords_own
+        comps = COMPONENTS[self.scene]
+        nonh = a[: red.nnon].reshape(-1, red.bs - red.nh)
+        y, wq = self.inlet.column_quadrature()
+        h0 = self.inlet.h0
+        if "u" in comps:
+            nonh[:, 0] = self.inlet.u(np.clip(X[:, 1], 0.0, 1.0) * h0)
+        if "g" in comps:
+            f_of = self.kin.f_inlet if self.kin else self.inlet.f
+            hh = self.kin.h if self.kin else h0
+            nonh[:, comps.index("g")] = _logit(f_of(X[:, 1] * hh))
+        if "m" in comps:
+            fbar = float(np.dot(wq, self.inlet.f(y))) / h0
+            nonh[:, comps.index("m")] = (1.0 + (self.r - 1.0) * fbar) * (1.0 - X[:, 1])
+        if self.has_h:
+            a[red.nnon:] = h0
+        del a
+        return xr
+
+    def snapshot(self) -> dict:
+        """The solution gathered as structured nodal grids (for mesh sequencing)."""
+        red, xr = self.red, self.newton.xr
+        out = {"x": red.xcol, "comps": []}
+        if self.has_h:
+            out["h"] = red.gather_columns(xr)
+        for c in range(red.bs - red.nh):
+            d = red.gather_component(xr, c)
+            ix = np.searchsorted(red.xcol, d[:, 0] - 1e-9 * max(red.xcol[-1], 1.0))
+            xi = np.unique(np.round(d[:, 1], 12))
+            iy = np.searchsorted(xi, np.round(d[:, 1], 12))
+            grid = np.full((red.xcol.size, xi.size), np.nan)
+            grid[ix, iy] = d[:, 2]
+            out["comps"].append(grid)
+            out["xi"] = xi
+        return out
+
+    def guess_from(self, snap: dict):
+        """Interpolate a snapshot of the same scene (any mesh) as the initial guess."""
+        red = self.red
+        xr = red.create_reduced_vector()
+        a = xr.getArray()
+        X = red.coords_own.copy()
+        X[:, 0] = np.clip(X[:, 0], snap["x"][0], snap["x"][-1])
+        nonh = a[: red.nnon].reshape(-1, red.bs - red.nh)
+        for c, grid in enumerate(snap["comps"]):
+            interp = RegularGridInterpolator((snap["x"], snap["xi"]), grid, bounds_error=False, fill_value=None)
+            nonh[:, c] = interp(X)
+        if self.has_h:
+            a[red.nnon:] = np.interp(red.xcol[red.cstart:red.cend], snap["x"], snap["h"])
+        del a
+        return xr
+
+    def solve(self, xr0):
+        return self.newton.solve(xr0)
+
+    # -- diagnostics ----------------------------------------------------------
+    def _column_forms(self):
+        """Column integrals with the flux constraint's own quadrature (see forms.column_rule)."""
+        import ufl
+
+        V1 = fem.functionspace(self.mesh, ("Lagrange", self.degree))
+        self._colsum = Reduction(V1, has_h=True)
+        lam = ufl.TestFunction(V1)
+        _, dxq = forms.measures(self.mesh, self.degree)
+        fl = forms.split(self.w, self.scene, self.laws, self.kin)
+        integrands = forms.column_integrands(fl, self.laws)
+        integrands["weight"] = 1.0 + 0.0 * fl.xi
+        self._col_forms = {k: fem.form(e * lam * dxq) for k, e in integrands.items()}
+        self._V1 = V1
+
+    def column_integrals(self) -> dict:
+        """name -> per-column int_0^1 (.) dxi, gathered (all ranks)."""
+        b = fpetsc.create_vector(self._V1)
+        br = self._colsum.create_reduced_vector()
+        out = {}
+        for k, f in self._col_forms.items():
+            with b.localForm() as bl:
+                bl.set(0.0)
+            fpetsc.assemble_vector(b, f)
+            b.ghostUpdate(addv=PETSc.InsertMode.ADD, mode=PETSc.ScatterMode.REVERSE)
+            self._colsum.restrict(b, br)
+            out[k] = self._colsum.gather_columns(br)
+        wgt = out.pop("weight")
+        return {k: v / wgt for k, v in out.items()}
+
+    def heights(self) -> np.ndarray:
+        if self.has_h:
+            return self.red.gather_columns(self.newton.xr)
+        return np.full(self.red.xcol.size, self.kin.h)
+
+    def f_range(self):
+        if "g" not in COMPONENTS[self.scene]:
+            return None
+        g = self.red.gather_component(self.newton.xr, COMPONENTS[self.scene].index("g"))[:, 2]
+        f = expit(g)
+        return float(f.min()), float(f.max())
+
+    def unknowns(self) -> int:
+        return int(self.red.nred_global)
+
+    def peak_memory_mb(self) -> float:
+        return self.comm.allreduce(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0, op=MPI.SUM)

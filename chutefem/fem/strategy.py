@@ -1,0 +1,117 @@
+"""Solution strategy: mesh sequencing and continuation in the density ratio, automatic.
+
+Measured in the feasibility study: the coupled r = 2 case converges from a
+naive start only on coarse meshes; on 500 x 50 and finer Newton needs a good
+start. So:
+
+1. Mesh sequencing: the case is first solved on a mesh coarsened 2^k times
+   per direction (k chosen so that the coarsest mesh has <= ~8000 cells), each
+   solution interpolated as the start on the next finer mesh. On the finer
+   levels Newton typically needs ~5 iterations.
+2. Continuation in r (coupled scene) on the coarsest level: r = 1 (which is
+   a monodisperse flow with a passive tracer) to the target, the step grown
+   after easy steps and halved after failures, from the last converged state.
+   If a fine level still fails, the same continuation runs on that level.
+
+The user never tunes this; what was done is reported (stages, iterations).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+from ..config import Case
+from ..errors import SolverError
+from .mesh import MeshSpec
+from .problem import ChuteProblem
+
+MAX_COARSE_CELLS = 8000
+MIN_COARSE_NXI = 10
+MIN_STEP_FRACTION = 1.0 / 256
+
+
+@dataclass
+class SolveReport:
+    stages: list = field(default_factory=list)  # (mesh, r, iterations, converged)
+
+    @property
+    def newton_iterations(self) -> int:
+        return sum(s["iterations"] for s in self.stages)
+
+    @property
+    def continuation_steps(self) -> int:
+        return sum(1 for s in self.stages if s["kind"] == "continuation" and s["converged"])
+
+
+def sequencing_levels(target: MeshSpec) -> list[MeshSpec]:
+    k = 0
+    while (target.coarsened(k).nx * target.coarsened(k).nxi > MAX_COARSE_CELLS
+           and target.coarsened(k + 1).nxi >= MIN_COARSE_NXI):
+        k += 1
+    return [target.coarsened(j) for j in range(k, -1, -1)]
+
+
+def _attempt(pb: ChuteProblem, xr0, kind: str, report: SolveReport, log) -> bool:
+    its, reason = pb.solve(xr0)
+    ok = reason > 0
+    report.stages.append({"kind": kind, "mesh": pb.spec.label, "r": pb.r, "iterations": int(its),
+                          "converged": ok, "residuals": [float(x) for x in pb.newton.history]})
+    log(f"  {kind:12s} mesh {pb.spec.label:>9s}  r = {pb.r:.4g}: "
+        f"{'converged' if ok else 'FAILED'} in {its} Newton iterations")
+    return ok
+
+
+def continuation(pb: ChuteProblem, report: SolveReport, log, start=None) -> bool:
+    """Continue r from 1 (or from the state ``start`` at r = 1) to its target."""
+    r_goal = pb.r_target
+    pb.set_r(1.0)
+    if not _attempt(pb, start if start is not None else pb.naive_guess(), "continuation", report, log):
+        return False
+    r_done, state = 1.0, pb.newton.xr.copy()
+    step = (r_goal - 1.0) / 4.0
+    while r_done < r_goal:
+        r_next = min(r_goal, r_done + step)
+        pb.set_r(r_next)
+        if _attempt(pb, state, "continuation", report, log):
+            r_done, state = r_next, pb.newton.xr.copy()
+            if report.stages[-1]["iterations"] <= 5:
+                step *= 1.5
+        else:
+            step *= 0.5
+            if step < MIN_STEP_FRACTION * (r_goal - 1.0):
+                pb.set_r(r_done)
+                return False
+    return True
+
+
+def solve(case: Case, comm, log=print, monitor=None) -> tuple[ChuteProblem, SolveReport]:
+    n = case.numerics
+    target = MeshSpec(case.chute.length, n.nx, n.nxi, n.surface_grading)
+    report = SolveReport()
+    snap = None
+    pb = None
+    for level, spec in enumerate(sequencing_levels(target)):
+        pb = ChuteProblem(case, spec, comm, prefix=f"chute{level}_", monitor=monitor)
+        ok = False
+        if snap is not None:
+            ok = _attempt(pb, pb.guess_from(snap), "sequencing", report, log)
+        elif pb.scene != "coupled" or pb.r_target == 1.0:
+            ok = _attempt(pb, pb.naive_guess(), "direct", report, log)
+        if not ok and pb.scene == "coupled" and pb.r_target > 1.0:
+            ok = continuation(pb, report, log)
+        if not ok:
+            raise newton_failure(case, pb, report)
+        snap = pb.snapshot()
+    return pb, report
+
+
+def newton_failure(case: Case, pb: ChuteProblem, report: SolveReport) -> SolverError:
+    last = report.stages[-1] if report.stages else {}
+    hist = ", ".join(f"{r:.2e}" for r in last.get("residuals", [])[-6:])
+    return SolverError(
+        f"Newton did not converge for case '{case.name}' at stage '{last.get('kind')}' on mesh "
+        f"{last.get('mesh')} (r = {last.get('r', float('nan')):.4g}; last residuals: {hist}). "
+        "Continuation and mesh sequencing were tried automatically. Check that the case has a steady flowing "
+        "state (inclination well inside the flowing window, inlet not too far from equilibrium), or refine "
+        "numerics.nxi / raise numerics.newton_max_it."
+    )

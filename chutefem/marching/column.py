@@ -1,0 +1,238 @@
+r"""The discrete equations of one station: residual of a scene's column.
+
+Finite volumes in xi (grid.py), cell-centred unknowns, per cell in this order:
+
+* ``coupled``:     u_j, f_j, m_j   (m_j: overburden int rho dxi' at the cell's
+                                    lower face; an auxiliary unknown so that the
+                                    Jacobian stays banded) + h (bordered);
+* ``flow``:        u_j             (rho = 1, m = 1 - xi is known) + h;
+* ``segregation``: f_j             (u, P, eta, gd frozen, h fixed).
+
+With the x-derivative of a station quantity written d(.) = a0 (.) + hist
+(the BDF formula: hist holds the known past stations), the cell equations,
+each divided by its cell width (and scaled to be O(du/dx)), are
+
+momentum  phi rho_j u_j [du_j - xi_j (dh/h) (u_xi)_j] = phi rho_j sin(theta)
+                                      + (tau_{j+1/2} - tau_{j-1/2}) / (h dxi_j),
+          tau_{1/2} from the base node u = u_b, tau_{N+1/2} = 0 (P = 0);
+species   (u_j/h) [d(h f)_j + (G_{j+1/2} - G_{j-1/2})/dxi_j] = -(Phi_{j+1/2} - Phi_{j-1/2})/(h dxi_j),
+          G = -xi h' f (upwind) the mesh-motion flux (conservative, G = 0 at the base),
+          Phi_{1/2} = Phi_{N+1/2} = 0 (no total flux through base or surface);
+overburden m_j - m_{j+1} = rho_j dxi_j, m_{N+1} = 0;
+constraint phi h sum_j rho_j u_j dxi_j = Q   (the row that determines h).
+
+The mesh-motion derivative (u_xi) is a second-order three-point
+difference (grid.py); the face fluxes are in fluxes.py. Every function here
+accepts a leading batch axis (z of shape (..., n)) and complex values, so the
+Jacobian can be assembled from a handful of batched complex-step residuals.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..physics import Laws
+from .fluxes import overburden_log_integral, peclet, species_flux
+from .grid import XiGrid
+
+FIELDS = {"flow": ("u",), "coupled": ("u", "f", "m"), "segregation": ("f",)}
+
+
+@dataclass
+class Frozen:
+    """Prescribed kinematics of a segregation scene, evaluated on the grid."""
+
+    h: float
+    u: np.ndarray  # cell centres
+    k: np.ndarray  # interior faces: D / (h dface)
+    Pe: np.ndarray  # interior faces
+    rho_T: float = 1.0  # density at which the frozen stresses were computed
+
+
+@dataclass
+class Column:
+    """One station's equations for a scene; ``stencil_radius`` in cells."""
+
+    scene: str
+    grid: XiGrid
+    laws: Laws
+    Q: float
+    slip: float
+    u_scale: float
+    frozen: Frozen | None = None
+    stencil_radius: int = 2
+    names: tuple = field(init=False)
+
+    def __post_init__(self):
+        self.names = FIELDS[self.scene]
+
+    # -- layout ----------------------------------------------------------------
+    @property
+    def nv(self) -> int:
+        return len(self.names)
+
+    @property
+    def has_h(self) -> bool:
+        return self.scene != "segregation"
+
+    @property
+    def size(self) -> int:
+        return self.nv * self.grid.n + (1 if self.has_h else 0)
+
+    def split(self, z):
+        """Views of the fields of z (leading batch axes kept): dict name -> (..., N), and h."""
+        N, nv = self.grid.n, self.nv
+        block = z[..., : N * nv].reshape(z.shape[:-1] + (N, nv))
+        out = {name: block[..., i] for i, name in enumerate(self.names)}
+        h = z[..., -1] if self.has_h else None
+        return out, h
+
+    def join(self, fields: dict, h=None) -> np.ndarray:
+        block = np.stack([np.asarray(fields[n], float) for n in self.names], axis=-1).reshape(-1)
+        return np.concatenate([block, [h]]) if self.has_h else block
+
+    # -- pieces ----------------------------------------------------------------
+    def overburden(self, f):
+        """m at the lower faces of the cells for a given f (the m-equations solved)."""
+        rho = self.laws.rho(np.asarray(f, float)) * self.grid.dxi
+        return np.cumsum(rho[::-1])[::-1]
+
+    def faces_of_flow(self, u, rho, m_lower, h):
+        """gd, P, rho at the N faces below each cell (face 0 = base): the shear-stress inputs."""
+        g = self.grid
+        ub = self.slip
+        du = np.concatenate([(u[..., :1] - ub), np.diff(u, axis=-1)], axis=-1)
+        dist = np.concatenate([g.xi[:1], g.dface])
+        gd = du / (h[..., None] * dist)
+        rho_f = np.concatenate([rho[..., :1], 0.5 * (rho[..., 1:] + rho[..., :-1])], axis=-1)
+        P = self.laws.K * self.laws.phi * h[..., None] * m_lower
+        return gd, P, rho_f
+
+    def _fields(self, z):
+        """u, f, rho, m (lower faces), h for any scene, batched."""
+        g, laws = self.grid, self.laws
+        flds, h = self.split(z)
+        if self.scene == "flow":
+            u = flds["u"]
+            f = None
+            rho = np.ones_like(u)
+            m = np.broadcast_to(1.0 - g.faces[:-1], u.shape)
+        elif self.scene == "coupled":
+            u, f, m = flds["u"], flds["f"], flds["m"]
+            rho = laws.rho(f)
+        else:
+            f = flds["f"]
+            u = np.broadcast_to(self.frozen.u, f.shape)
+            rho = None
+            m = None
+            h = np.full(f.shape[:-1], self.frozen.h)
+        return u, f, rho, m, h
+
+    # -- residual ----------------------------------------------------------------
+    def residual(self, z, a0: float, hist: np.ndarray) -> np.ndarray:
+        """Scaled residual of the station equations; hist = known part of the BDF formula."""
+        g, laws = self.grid, self.laws
+        u, f, rho, m, h = self._fields(z)
+        hist_f, hist_h = self.split(hist[..., : self.size])
+        hist_hf = hist[..., self.size:]  # BDF history of h f (coupled: the GCL form below)
+        if self.has_h:
+            dh = a0 * h + hist_h
+            hdot = (dh / h)[..., None] * g.xi  # xi h'/h at the centres
+        out = {}
+        if self.scene in ("flow", "coupled"):
+            gd, P, rho_f = self.faces_of_flow(u, rho, m, h)
+            tau = laws.shear_stress(gd, P, rho_f)
+            tau_up = np.concatenate([tau[..., 1:], np.zeros_like(tau[..., :1])], axis=-1)
+            du = a0 * u + hist_f["u"]
+            uxi = g.ddxi_u_batched(u, self.slip)
+            div = (tau_up - tau) / (laws.phi * h[..., None] * g.dxi)
+            out["u"] = (rho * (u * (du - hdot * uxi) - laws.sin) - div) / self.u_scale
+        if f is not None:
+            if self.scene == "coupled":
+                gd_i, P_i, rho_i = gd[..., 1:], P[..., 1:], rho_f[..., 1:]
+                D = laws.diffusivity(gd_i)
+                mu = laws.friction(gd_i, P_i, rho_i)
+                L = overburden_log_integral(m[..., 1:], rho[..., :-1], rho[..., 1:], g.dxi[:-1], g.dxi[1:])
+                Pe = peclet(laws, mu, L)
+                k = D / (h[..., None] * g.dface)
+                hscale = h[..., None]
+            else:
+                k, Pe, hscale = self.frozen.k, self.frozen.Pe, self.frozen.h
+            phi_i = species_flux(f[..., :-1], f[..., 1:], k, Pe)
+            zero = np.zeros_like(phi_i[..., :1])
+            dPhi = np.concatenate([phi_i, zero], axis=-1) - np.concatenate([zero, phi_i], axis=-1)
+            if self.has_h:
+                # Mesh motion in conservative (geometric-conservation) form:
+                #   h f_x|_y = (h f)_x|_xi + d/dxi (c f),  c = -xi h',
+                # so moving the grid alone never changes int f dy, and a uniform f stays
+                # uniform exactly (discrete GCL: h' is the same BDF formula). The
+                # xi-flux c f vanishes at the base (xi = 0); at every face it takes the
+                # upwind (donor) value: monotone, bounded in [0, 1]. (The
+                # non-conservative three-point form xi h'/h f_xi does not converge in N:
+                # at the unresolved depletion front its product with f_xi ~ 1/dxi
+                # changes the heavy content by O(1) per refinement.)
+                c = -(dh[..., None] * g.faces[1:])  # interior faces and the surface
+                # Surface face: c f(1) with f(1) the trace of the solution (in the y-frame
+                # there is no advection, the domain just grows or shrinks: a receding
+                # surface removes the heavy grains it uncovers, a rising one takes in the
+                # surface value). The trace is the linear extrapolation of the two top
+                # cells, limited to [0, 1]: second order where resolved, 0 on top of an
+                # unresolved depleted layer, never negative. Interior faces: donor cell.
+                trace = self._surface_trace(f)
+                upper = np.concatenate([f[..., 1:], trace[..., None]], axis=-1)
+                lower = np.concatenate([f[..., :-1], trace[..., None]], axis=-1)
+                donor = np.where(c.real > 0, lower, upper)
+                G = c * donor
+                zG = np.zeros_like(G[..., :1])
+                dG = G - np.concatenate([zG, G[..., :-1]], axis=-1)
+                hf_dot = a0 * h[..., None] * f + hist_hf
+                adv = (hf_dot + dG / g.dxi) / h[..., None]
+            else:
+                adv = a0 * f + hist_f["f"]
+            out["f"] = (u * adv + dPhi / (hscale * g.dxi)) / self.u_scale
+        if self.scene == "coupled":
+            m_up = np.concatenate([m[..., 1:], np.zeros_like(m[..., :1])], axis=-1)
+            out["m"] = (m - m_up) / g.dxi - rho
+        block = np.stack([out[n] for n in self.names], axis=-1).reshape(z.shape[:-1] + (-1,))
+        if not self.has_h:
+            return block
+        q = laws.phi * h * np.sum(rho * u * g.dxi, axis=-1)
+        return np.concatenate([block, (q / self.Q - 1.0)[..., None]], axis=-1)
+
+    def _surface_trace(self, f):
+        """f at xi = 1 by linear extrapolation of the two top cells, limited to [0, 1]."""
+        import os
+        if os.environ.get("TRACE") == "pow":
+            return f[..., -1] ** 20
+        g = self.grid
+        t = (1.0 - g.xi[-1]) / g.dface[-1]
+        lin = f[..., -1] + t * (f[..., -1] - f[..., -2])
+        lin = np.where(lin.real < 0.0, 0.0 * lin, lin)
+        return np.where(lin.real > 1.0, 1.0 + 0.0 * lin, lin)
+
+    def transported(self, z) -> np.ndarray:
+        """The station quantities whose x-derivative the equations take: z, and h f (coupled)."""
+        if self.scene != "coupled":
+            return z
+        flds, h = self.split(z)
+        return np.concatenate([z, h * flds["f"]], axis=-1)
+
+    def constraint_gradient(self, z) -> np.ndarray:
+        """Exact row d(q/Q - 1)/dz over the cell unknowns (the h entry comes from the h column)."""
+        g, laws = self.grid, self.laws
+        u, f, rho, m, h = self._fields(z)
+        grads = {"u": laws.phi * h * rho * g.dxi / self.Q}
+        if self.scene == "coupled":
+            grads["f"] = laws.phi * h * (laws.r - 1.0) * u * g.dxi / self.Q
+            grads["m"] = np.zeros_like(u)
+        return np.stack([grads[n] for n in self.names], axis=-1).reshape(-1)
+
+    # -- station quantities ------------------------------------------------------
+    def flux(self, z) -> float:
+        u, f, rho, m, h = self._fields(z)
+        rho = np.ones_like(u) if rho is None else rho
+        if self.scene == "segregation":
+            rho = np.full_like(u, 1.0)  # frozen flow: only the heavy flux is meaningful
+        return float(self.laws.phi * h * self.grid.integrate(rho * u))

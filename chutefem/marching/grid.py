@@ -1,0 +1,98 @@
+r"""Cell-centred finite-volume cells across the layer, xi = y/h in [0, 1].
+
+N cells with faces 0 = xi_{1/2} < ... < xi_{N+1/2} = 1. A geometric grading
+toward the free surface is available: with ``grading`` g >= 1 (ratio of the
+base-most to the surface-most cell height) the widths are
+dxi_j = dxi_1 q^{j-1}, q = g^{-1/(N-1)}. For fixed g this is a smooth map of a
+uniform grid, so refinement at fixed g keeps second-order accuracy.
+
+Weights held here (all depend on the grid only, computed once):
+
+- ``dxi`` cell widths, ``xi`` centres, ``faces``;
+- ``dface`` distance between the centres either side of each interior face;
+- ``d3_u`` / ``d3_f``: three-point (second-order, non-uniform) first-derivative
+  weights at the cell centres, used by the mesh-motion term xi h'/h d/dxi.
+  For u the base node (xi = 0, u = u_b) is part of the stencil of cell 1;
+  for f (no Dirichlet value) the stencil is one-sided at both ends.
+- quadrature: the midpoint rule, int_0^1 g dxi = sum_j g_j dxi_j, is THE
+  quadrature of this discretisation: the flux constraint is imposed with it and
+  every column integral is measured with it (so the measured flux error is the
+  solver's residual, not a quadrature mismatch).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+
+def _three_point_weights(x0: float, nodes: np.ndarray) -> np.ndarray:
+    """Weights w with sum w_k g(nodes_k) = g'(x0) exactly for quadratics."""
+    a, b, c = nodes
+    return np.array([
+        (2 * x0 - b - c) / ((a - b) * (a - c)),
+        (2 * x0 - a - c) / ((b - a) * (b - c)),
+        (2 * x0 - a - b) / ((c - a) * (c - b)),
+    ])
+
+
+@dataclass(frozen=True)
+class XiGrid:
+    faces: np.ndarray  # N + 1
+    xi: np.ndarray  # N cell centres
+    dxi: np.ndarray  # N widths
+    dface: np.ndarray  # N - 1: xi_{j+1} - xi_j
+    d3_u_idx: np.ndarray  # (N, 3) indices into [u_b, u_1..u_N] (0 = base node)
+    d3_u_w: np.ndarray  # (N, 3)
+    d3_f_idx: np.ndarray  # (N, 3) indices into f_1..f_N (0-based)
+    d3_f_w: np.ndarray  # (N, 3)
+
+    @property
+    def n(self) -> int:
+        return self.xi.size
+
+    def integrate(self, g):
+        """Midpoint rule int_0^1 g dxi over the cells (g: cell values, last axis)."""
+        return np.asarray(g) @ self.dxi
+
+    def ddxi_u_batched(self, u, ub):
+        """du/dxi at the centres, base node u(0) = ub in the stencil (u: (..., N))."""
+        base = np.full(u.shape[:-1] + (1,), ub, dtype=u.dtype)
+        ext = np.concatenate([base, u], axis=-1)
+        return np.sum(ext[..., self.d3_u_idx] * self.d3_u_w, axis=-1)
+
+    def ddxi_f_batched(self, f):
+        """df/dxi at the centres (one-sided three-point at both ends; f: (..., N))."""
+        return np.sum(f[..., self.d3_f_idx] * self.d3_f_w, axis=-1)
+
+
+def make_grid(n: int, grading: float = 1.0) -> XiGrid:
+    if n < 3:
+        raise ValueError(f"the marching grid needs at least 3 cells across the layer, got nxi = {n}")
+    if grading == 1.0:
+        dxi = np.full(n, 1.0 / n)
+    else:
+        q = grading ** (-1.0 / (n - 1))
+        dxi = q ** np.arange(n)
+        dxi /= dxi.sum()
+    faces = np.concatenate([[0.0], np.cumsum(dxi)])
+    faces[-1] = 1.0
+    xi = 0.5 * (faces[:-1] + faces[1:])
+    # u: nodes [0 (base), xi_1, ..., xi_N]; index k into that extended array
+    xnodes_u = np.concatenate([[0.0], xi])
+    idx_u = np.empty((n, 3), dtype=int)
+    w_u = np.empty((n, 3))
+    idx_f = np.empty((n, 3), dtype=int)
+    w_f = np.empty((n, 3))
+    for j in range(n):
+        k = j + 1  # position of cell j in the extended array
+        ku = np.array([k - 1, k, k + 1]) if k + 1 <= n else np.array([k - 2, k - 1, k])
+        idx_u[j], w_u[j] = ku, _three_point_weights(xi[j], xnodes_u[ku])
+        kf = np.clip(np.array([j - 1, j, j + 1]), 0, None)
+        if j == 0:
+            kf = np.array([0, 1, 2])
+        elif j == n - 1:
+            kf = np.array([n - 3, n - 2, n - 1])
+        idx_f[j], w_f[j] = kf, _three_point_weights(xi[j], xi[kf])
+    return XiGrid(faces, xi, dxi, np.diff(xi), idx_u, w_u, idx_f, w_f)

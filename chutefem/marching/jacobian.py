@@ -1,0 +1,73 @@
+r"""Exact sparse Jacobian of a column residual by coloured complex-step differentiation.
+
+For an analytic residual R, Im R(z + i eps e) / eps = J e to machine precision
+for any eps (no subtraction, hence no truncation or cancellation error; eps =
+1e-30). The cell equations couple cells at most ``stencil_radius`` = 2 apart,
+so columns whose cells differ by 5 or more share no row: one perturbation
+direction per colour (cell mod 5, field) recovers all their entries at once.
+That is 5 nv + 1 residual evaluations (the +1 perturbs the bordered unknown h,
+whose column is dense), done as ONE batched complex residual call.
+
+The constraint row (phi h sum rho u dxi / Q - 1) depends on every cell, so it
+is not recovered by the colouring: its cell entries are exact closed forms
+(Column.constraint_gradient) and its h entry comes from the h column.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import scipy.sparse as sp
+
+EPS = 1e-30
+
+
+class ColouredJacobian:
+    def __init__(self, column):
+        self.col = column
+        N, nv, r = column.grid.n, column.nv, column.stencil_radius
+        period = 2 * r + 1
+        ncol = min(period, N) * nv
+        nb = N * nv
+        rows_c, cols_c = [], []
+        directions = np.zeros((ncol + (1 if column.has_h else 0), column.size))
+        for c in range(ncol):
+            cell0, v = divmod(c, nv)
+            cells = np.arange(cell0, N, period)
+            cols = cells * nv + v
+            directions[c, cols] = 1.0
+            rr, cc = [], []
+            for k, colidx in zip(cells, cols):
+                lo, hi = max(0, k - r), min(N - 1, k + r)
+                rows = np.arange(lo * nv, (hi + 1) * nv)
+                rr.append(rows)
+                cc.append(np.full(rows.size, colidx))
+            rows_c.append(np.concatenate(rr))
+            cols_c.append(np.concatenate(cc))
+        self.rows_c, self.cols_c = rows_c, cols_c
+        self.nb, self.ncol = nb, ncol
+        if column.has_h:
+            directions[ncol, -1] = 1.0
+        self.directions = directions
+        # the assembled pattern, in a fixed order
+        r_all = list(rows_c)
+        c_all = list(cols_c)
+        n = column.size
+        if column.has_h:
+            r_all += [np.arange(n), np.full(nb, n - 1)]  # h column (all rows), constraint row
+            c_all += [np.full(n, n - 1), np.arange(nb)]
+        self.rows = np.concatenate(r_all)
+        self.cols = np.concatenate(c_all)
+
+    def __call__(self, z, a0, hist) -> tuple[sp.csc_matrix, np.ndarray]:
+        """(J, R): the sparse Jacobian at z and the real residual (from the same call)."""
+        zc = z[None, :] + 1j * EPS * self.directions
+        Rc = self.col.residual(zc, a0, hist)
+        D = Rc.imag / EPS
+        R = Rc[0].real
+        data = [D[c, self.rows_c[c]] for c in range(self.ncol)]
+        if self.col.has_h:
+            data += [D[self.ncol], self.col.constraint_gradient(z)]
+            # the colouring rows never include the constraint row (index nb), so no overlap
+        n = self.col.size
+        J = sp.csc_matrix((np.concatenate(data), (self.rows, self.cols)), shape=(n, n))
+        return J, R

@@ -1,0 +1,87 @@
+"""From a case to the discrete column problem and its inlet station.
+
+The inlet profiles (inlet.py) are projected onto the cells as cell averages
+(4-point Gauss per cell in y = xi h0). The midpoint-rule flux of the projected
+column then differs from the inlet's Q (inlet.inlet_fluxes) by O(N^-2)
+(exactly zero for the linear inlet with uniform f); u - u_b is rescaled by that
+factor so that station 0 carries exactly the Q that every later station is held
+to. The rescaling is within the discretisation error and is reported
+(``inlet_flux_rescale`` in summary.json).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.polynomial.legendre import leggauss
+
+from ..config import Case
+from ..inlet import inlet_fluxes, inlet_state
+from .column import Column, Frozen
+from .fluxes import overburden_log_integral, peclet
+from .grid import XiGrid, make_grid
+
+
+@dataclass
+class Problem:
+    column: Column
+    z0: np.ndarray
+    inlet_flux_rescale: float
+    kinematics: object | None = None
+
+
+def cell_averages(fn, grid: XiGrid, h: float, npts: int = 4) -> np.ndarray:
+    xg, wg = leggauss(npts)
+    a, b = grid.faces[:-1, None], grid.faces[1:, None]
+    xi = 0.5 * (b - a) * xg + 0.5 * (a + b)
+    return (fn(xi * h) * wg).sum(axis=1) / 2.0
+
+
+def build_problem(case: Case, n: int | None = None, grading: float | None = None) -> Problem:
+    laws = case.laws()
+    num = case.numerics
+    grid = make_grid(num.nxi if n is None else n, num.surface_grading if grading is None else grading)
+    scene = case.scene
+    if scene == "segregation":
+        return _segregation_problem(case, grid)
+    Q, _ = inlet_fluxes(case)
+    st = inlet_state(case)
+    h0 = st.h0
+    ub = st.slip
+    u = cell_averages(st.u, grid, h0)
+    f = cell_averages(st.f, grid, h0) if st.f is not None else None
+    rho = laws.rho(f) if f is not None else np.ones_like(u)
+    qb = laws.phi * h0 * grid.integrate(rho * ub)
+    qw = laws.phi * h0 * grid.integrate(rho * (u - ub))
+    s = (Q - qb) / qw
+    u = ub + s * (u - ub)
+    u_scale = case.inlet.velocity.mean or Q / (laws.phi * h0 * float(grid.integrate(rho)))
+    col = Column(scene, grid, laws, Q, ub, u_scale)
+    fields = {"u": u}
+    if scene == "coupled":
+        fields["f"] = f
+        fields["m"] = col.overburden(f)
+    return Problem(col, col.join(fields, h0), float(s))
+
+
+def _segregation_problem(case: Case, grid: XiGrid) -> Problem:
+    from ..kinematics import prescribed_flow
+
+    laws = case.laws()
+    kin = prescribed_flow(case)
+    h = kin.h
+    u = cell_averages(kin.u, grid, h)
+    # same convention as the other scenes: the discrete column carries exactly Q
+    s = kin.Q / (laws.phi * kin.rho_T * h * float(grid.integrate(u)))
+    u = u * s
+    f = cell_averages(kin.f_inlet, grid, h)
+    xf = grid.faces[1:-1]
+    yf = xf * h
+    gd = kin.gd(yf)
+    mu = kin.tau_over_depth(yf) / (laws.K * laws.phi * kin.rho_T)  # tau/P of the frozen flow
+    L = overburden_log_integral(kin.rho_T * (1.0 - xf), kin.rho_T, kin.rho_T, grid.dxi[:-1], grid.dxi[1:])
+    frozen = Frozen(h=h, u=u, k=laws.diffusivity(gd) / (h * grid.dface), Pe=peclet(laws, mu, L), rho_T=kin.rho_T)
+    u_scale = float(grid.integrate(u))
+    col = Column("segregation", grid, laws, kin.Q, float(kin.u(np.array([0.0]))[0]), u_scale, frozen=frozen)
+    return Problem(col, col.join({"f": f}), float(s), kinematics=kin)

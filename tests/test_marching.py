@@ -1,0 +1,170 @@
+"""Verification of the marching solver (chutefem.marching): orders, limits, invariants, outputs.
+
+Every test can fail: rates are asserted from log2 of error ratios, limits
+against the exact fully developed states of chutefem.limits.
+"""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from chutefem.config import load_case
+from chutefem.errors import SolverError
+from chutefem.limits import binary_state, fully_developed, segregation_limit
+from chutefem.marching.fluxes import bernoulli, species_flux
+from chutefem.marching.jacobian import ColouredJacobian
+from chutefem.marching.run import column_integrals, march, run_marching
+from chutefem.marching.setup import build_problem
+
+QUIET = lambda *a: None  # noqa: E731
+
+
+def _outlet(case, **kw):
+    pb, res = march(case, log=QUIET, **kw)
+    return pb, res, column_integrals(pb.column, res.x, res.z)
+
+
+# -- building blocks -------------------------------------------------------------
+
+@pytest.mark.parametrize("scene", ["coupled", "flow", "segregation"])
+def test_coloured_complex_step_jacobian_matches_finite_differences(scene):
+    case = load_case(None, [f"scene={scene}", "numerics.nxi=9", "numerics.surface_grading=3"])
+    pb = build_problem(case)
+    col = pb.column
+    rng = np.random.default_rng(1)
+    z = pb.z0 * (1 + 0.01 * rng.standard_normal(pb.z0.size))
+    a0, hist = 0.7, -0.7 * col.transported(pb.z0)
+    J, R = ColouredJacobian(col)(z, a0, hist)
+    Jfd = np.empty((z.size, z.size))
+    for k in range(z.size):
+        e = np.zeros(z.size)
+        e[k] = 1e-7 * max(1.0, abs(z[k]))
+        Jfd[:, k] = (col.residual(z + e, a0, hist) - col.residual(z - e, a0, hist)) / (2 * e[k])
+    assert np.abs(J.toarray() - Jfd).max() <= 1e-7 * np.abs(Jfd).max()
+
+
+def test_species_flux_detailed_balance_and_bounds():
+    Pe = np.array([0.0, 0.3, 3.0, 40.0])
+    f_lo = np.array([0.3, 0.6, 0.9, 0.99])
+    g_hi = np.log(f_lo / (1 - f_lo)) - Pe  # the discrete equilibrium logit f_{j+1} = logit f_j - Pe
+    f_hi = 1 / (1 + np.exp(-g_hi))
+    assert np.abs(species_flux(f_lo, f_hi, 1.0, Pe)).max() < 1e-14
+    # an empty donor cannot give: no heavy leaves a cell with f = 0, none enters one with f = 1
+    assert (species_flux(np.zeros(4), f_hi, 1.0, Pe) <= 0).all()
+    assert (species_flux(f_lo, np.zeros(4), 1.0, Pe) >= 0).all()
+    assert np.allclose(bernoulli(np.array([1e-9, 0.0])), 1.0)
+
+
+# -- orders ------------------------------------------------------------------------
+
+def test_order_in_dx_is_two_flow_scene():
+    """BDF2 in x: fixed steps 4, 2, 1 against dx = 1/8 (Bagnold-shaped inlet: smooth in x)."""
+    case = load_case(None, ["scene=flow", "chute.length=200", "inlet.velocity.profile=bagnold"])
+    ref = _outlet(case, n=30, dx=0.125)[2]
+    errs = []
+    for dx in (4.0, 2.0, 1.0):
+        c = _outlet(case, n=30, dx=dx)[2]
+        errs.append([abs(c.h[-1] - ref.h[-1]), abs(c.U[-1] - ref.U[-1])])
+    orders = np.log2(np.array(errs[:-1]) / np.array(errs[1:]))
+    assert np.all(np.abs(orders - 2.0) < 0.15), orders
+
+
+def test_order_in_nxi_is_two_flow_scene():
+    """Finite volumes in xi: h and v_avg at x = L, N = 25, 50, 100 (adaptive x, rtol 1e-8)."""
+    case = load_case(None, ["scene=flow", "chute.length=1000"])
+    vals = np.array([[c.h[-1], c.U[-1]] for c in (_outlet(case, n=n, rtol=1e-8)[2] for n in (25, 50, 100, 200))])
+    d = np.abs(np.diff(vals, axis=0))
+    orders = np.log2(d[:-1] / d[1:])
+    assert np.all(np.abs(orders - 2.0) < 0.15), orders
+
+
+def test_order_in_nxi_segregation_scene():
+    """Species transport on the frozen fully developed flow: Delta y_com at x = L."""
+    case = load_case(None, ["scene=segregation", "chute.length=1000"])
+    dy = np.array([_outlet(case, n=n, rtol=1e-8)[2].dycom[-1] for n in (50, 100, 200, 400)])
+    d = np.abs(np.diff(dy))
+    orders = np.log2(d[:-1] / d[1:])
+    assert np.all(orders > 1.8), orders
+
+
+# -- far-field limits -------------------------------------------------------------
+
+def test_flow_tends_to_bagnold_state():
+    case = load_case(None, ["scene=flow", "chute.length=20000", "numerics.nxi=50"])
+    c = _outlet(case)[2]
+    h_inf = fully_developed(case).h_inf
+    assert abs(c.h[-1] / h_inf - 1) < 1e-4
+    assert abs(c.h[-1] - c.h[-20]) < 1e-8 * h_inf  # saturated, not passing through
+
+
+def test_coupled_tends_to_fully_developed_state_of_the_outlet_heavy_flux():
+    case = load_case(None, ["chute.theta_deg=29", "chute.length=100000", "numerics.nxi=50"])
+    pb, res, c = _outlet(case)
+    fd = binary_state(case.laws(), pb.column.Q, float(c.q_H[-1]))
+    f = pb.column.split(res.z[-1])[0]["f"]
+    f_exact = np.interp(pb.column.grid.xi, fd.profiles["xi"], fd.profiles["f"])
+    assert abs(c.h[-1] / fd.h_inf - 1) < 1e-3
+    assert np.abs(f - f_exact).max() < 1e-3
+    assert abs(c.dycom[-1] - fd.dycom_inf) < 1e-3 * fd.dycom_inf
+
+
+def test_segregation_conserves_heavy_flux_and_tends_to_equilibrium():
+    case = load_case(None, ["scene=segregation", "chute.length=100000", "numerics.nxi=50"])
+    pb, res, c = _outlet(case)
+    assert np.abs(c.q_H / c.q_H[0] - 1).max() < 1e-11  # prescribed u: exactly conserved
+    lim = segregation_limit(case)
+    f = pb.column.split(res.z[-1])[0]["f"]
+    f_exact = np.interp(pb.column.grid.xi, lim.profiles["xi"], lim.profiles["f"])
+    assert np.abs(f - f_exact).max() < 1e-3
+    assert abs(c.dycom[-1] / lim.dycom_inf - 1) < 1e-3
+
+
+# -- invariants at every station ---------------------------------------------------
+
+def test_flux_constraint_and_bounds_at_every_station():
+    case = load_case(None, ["numerics.nxi=40"])  # the default case: coupled r = 2, 25 deg, L = 1000
+    pb, res, c = _outlet(case)
+    assert np.abs(c.q / pb.column.Q - 1).max() < 1e-10
+    F = pb.column.split(res.z)[0]["f"]
+    assert F.min() >= 0.0 and F.max() <= 1.0
+    assert np.isfinite(res.z).all()
+
+
+# -- outputs and failure -----------------------------------------------------------
+
+def test_run_marching_writes_the_shared_outputs(tmp_path):
+    case = load_case(None, ["chute.length=200", "numerics.nxi=20"])
+    out = run_marching(case, tmp_path / "run", False, QUIET)
+    s = json.loads((out / "summary.json").read_text())
+    for key in ("case", "scene", "method", "mesh", "unknowns", "newton_iterations", "continuation_steps",
+                "wall_time_s", "converged", "h_outlet", "v_avg_outlet", "L_flow", "L_seg", "flux_error",
+                "species_flux_drift", "f_min", "f_max"):
+        assert key in s, key
+    assert s["method"] == "marching" and s["converged"] and s["flux_error"] < 1e-10
+    lines = (out / "profiles.csv").read_text().splitlines()
+    assert lines[0] == "x,h,v_avg,ycom_H,ycom_L,dycom" and len(lines) == s["mesh"]["steps"] + 2
+    import pyvista as pv
+
+    grid = pv.read(out / "fields.vts")
+    assert {"u", "f", "P", "gd", "I", "eta", "v_seg"} <= set(grid.point_data.keys())
+    assert grid.n_points == 20 * (s["mesh"]["steps"] + 1)
+
+
+def test_newton_failure_raises_solver_error_naming_station():
+    case = load_case(None, ["chute.length=100", "numerics.nxi=10", "numerics.dx=50", "numerics.newton_max_it=1"])
+    with pytest.raises(SolverError, match="station x ="):
+        march(case, log=QUIET)
+
+
+def test_paper_baseline_runs_and_is_labelled(tmp_path):
+    from chutefem.marching.paper import run_paper
+
+    case = load_case(None, ["chute.length=5"])
+    out = run_paper(case, tmp_path / "paper", False, QUIET)
+    s = json.loads((out / "summary.json").read_text())
+    assert s["method"] == "paper" and s["mesh"]["nxi"] == 200 and s["mesh"]["steps"] == 5
+    assert s["flux_error"] < 1e-6
+    assert (out / "profiles.csv").exists() and (out / "fields.vts").exists()
