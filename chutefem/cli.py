@@ -122,6 +122,29 @@ def run(
 
 @app.command()
 @guarded
+def compare(
+    case_file: CaseArg = None,
+    set_: SetOpt = None,
+    reuse: Annotated[bool, typer.Option("--reuse", help="read existing runs/<name>/{fem,marching} instead of solving")] = False,
+    tol_rel: Annotated[Optional[float], typer.Option("--tol-rel", help="max relative difference in h, v_avg")] = None,
+    tol_abs: Annotated[Optional[float], typer.Option("--tol-abs", help="max absolute difference in y_com, fields")] = None,
+) -> None:
+    """Solve with FEM and marching and tabulate their differences (exit 1 beyond tolerance)."""
+    from .compare import RELATIVE, compare_case
+    from .config import load_case
+
+    case = load_case(case_file, set_ or [])
+    report, ok = compare_case(case, reuse, tol_rel, tol_abs, force=True, log=out.print)
+    out.print(f"FEM {report['resolution']['fem']}  vs  marching {report['resolution']['marching']}")
+    for k, v in report["differences"].items():
+        out.print(f"  {k:12s} {'max rel' if k in RELATIVE else 'max abs'} difference {v:.3e}")
+    out.print(f"written to runs/{case.name}/compare/ (compare.json, compare.csv)")
+    if not ok:
+        _fail("differences exceed the given tolerance (see the table above).", 1)
+
+
+@app.command()
+@guarded
 def sweep(
     sweep_file: Annotated[Path, typer.Argument(help="sweep file (YAML: name, base, method, grid)")],
     out_dir: Annotated[Optional[Path], typer.Option("--out", help="output folder (default runs/sweeps/<name>/)")] = None,

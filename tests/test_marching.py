@@ -168,3 +168,17 @@ def test_paper_baseline_runs_and_is_labelled(tmp_path):
     assert s["method"] == "paper" and s["mesh"]["nxi"] == 200 and s["mesh"]["steps"] == 5
     assert s["flux_error"] < 1e-6
     assert (out / "profiles.csv").exists() and (out / "fields.vts").exists()
+
+
+def test_order_in_nxi_coupled_scene_with_surface_grading():
+    """Coupled r = 2, 25 deg, L = 1000 on cells graded 30:1 toward the surface.
+
+    Measured (N = 25..400): orders 1.85-1.96 in h and Delta y_com, ~2.5 in v_avg.
+    On uniform cells the surface boundary layer under the receding inlet surface
+    (thickness ~ C/(u |h'|) ~ 0.1 d) is unresolved and the order is only ~1.2.
+    """
+    case = load_case(None, ["numerics.surface_grading=30"])
+    vals = np.array([[c.h[-1], c.dycom[-1]] for c in (_outlet(case, n=n, rtol=1e-8)[2] for n in (25, 50, 100))])
+    d = np.abs(np.diff(vals, axis=0))
+    orders = np.log2(d[0] / d[1])
+    assert np.all(orders > 1.7), orders

@@ -38,6 +38,19 @@ def _logit(f):
     return np.log(f / (1.0 - f))
 
 
+def _centres(values, rtol: float = 1e-8) -> np.ndarray:
+    """Distinct coordinates up to a tolerance (gmsh nodes of one row differ by ~1e-12)."""
+    v = np.sort(values)
+    starts = np.concatenate([[0], np.flatnonzero(np.diff(v) > rtol * max(np.ptp(v), 1.0)) + 1])
+    return np.array([v[a:b].mean() for a, b in zip(starts, np.append(starts[1:], v.size))])
+
+
+def _cluster(values, centres) -> np.ndarray:
+    """Index of the nearest centre for each value."""
+    i = np.clip(np.searchsorted(centres, values), 1, len(centres) - 1)
+    return np.where(np.abs(values - centres[i - 1]) <= np.abs(values - centres[i]), i - 1, i)
+
+
 class ChuteProblem:
     """The discrete problem of ``case`` on ``spec``; ``r`` may be continued."""
 
@@ -151,11 +164,12 @@ class ChuteProblem:
             out["h"] = red.gather_columns(xr)
         for c in range(red.bs - red.nh):
             d = red.gather_component(xr, c)
-            ix = np.searchsorted(red.xcol, d[:, 0] - 1e-9 * max(red.xcol[-1], 1.0))
-            xi = np.unique(np.round(d[:, 1], 12))
-            iy = np.searchsorted(xi, np.round(d[:, 1], 12))
+            ix = _cluster(d[:, 0], red.xcol)
+            xi = _centres(d[:, 1])
             grid = np.full((red.xcol.size, xi.size), np.nan)
-            grid[ix, iy] = d[:, 2]
+            grid[ix, _cluster(d[:, 1], xi)] = d[:, 2]
+            if np.isnan(grid).any():  # pragma: no cover - the mesh is structured by construction
+                raise RuntimeError("solution snapshot is not a structured grid")
             out["comps"].append(grid)
             out["xi"] = xi
         return out

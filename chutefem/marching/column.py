@@ -37,6 +37,8 @@ from ..physics import Laws
 from .fluxes import overburden_log_integral, peclet, species_flux
 from .grid import XiGrid
 
+SURFACE_BLOCKING_EXPONENT = 20  # see Column._surface_trace
+
 FIELDS = {"flow": ("u",), "coupled": ("u", "f", "m"), "segregation": ("f",)}
 
 
@@ -174,12 +176,11 @@ class Column:
                 # at the unresolved depletion front its product with f_xi ~ 1/dxi
                 # changes the heavy content by O(1) per refinement.)
                 c = -(dh[..., None] * g.faces[1:])  # interior faces and the surface
-                # Surface face: c f(1) with f(1) the trace of the solution (in the y-frame
-                # there is no advection, the domain just grows or shrinks: a receding
-                # surface removes the heavy grains it uncovers, a rising one takes in the
-                # surface value). The trace is the linear extrapolation of the two top
-                # cells, limited to [0, 1]: second order where resolved, 0 on top of an
-                # unresolved depleted layer, never negative. Interior faces: donor cell.
+                # Surface face: c f(1), with f(1) = 0 unless the top is packed with heavy
+                # grains (_surface_trace). This is what makes the coupled scene converge
+                # in N: upwinding f_N there (or extrapolating a trace) removes, at an
+                # unresolved surface boundary layer of thickness ~ C/(u |h'|), heavy
+                # grains the continuum keeps. Interior faces: donor cell.
                 trace = self._surface_trace(f)
                 upper = np.concatenate([f[..., 1:], trace[..., None]], axis=-1)
                 lower = np.concatenate([f[..., :-1], trace[..., None]], axis=-1)
@@ -202,15 +203,18 @@ class Column:
         return np.concatenate([block, (q / self.Q - 1.0)[..., None]], axis=-1)
 
     def _surface_trace(self, f):
-        """f at xi = 1 by linear extrapolation of the two top cells, limited to [0, 1]."""
-        import os
-        if os.environ.get("TRACE") == "pow":
-            return f[..., -1] ** 20
-        g = self.grid
-        t = (1.0 - g.xi[-1]) / g.dface[-1]
-        lin = f[..., -1] + t * (f[..., -1] - f[..., -2])
-        lin = np.where(lin.real < 0.0, 0.0 * lin, lin)
-        return np.where(lin.real > 1.0, 1.0 + 0.0 * lin, lin)
+        """f at the free surface, as seen by the mesh-motion flux: f_N ** p.
+
+        Zero-flux equilibrium over the top half cell gives
+        logit f(1) = logit f_N - int_{xi_N}^1 S h/D dxi = -infinity (S/D ~ 1/P),
+        so f(1) = 0 for any f_N < 1: a receding surface pushes the heavy grains it
+        uncovers down instead of removing them, and a rising one takes in pure light
+        grains. Only a packed top (f_N -> 1, exclusion blocks the segregation flux)
+        lets heavy grains leave. f_N ** p (p = SURFACE_BLOCKING_EXPONENT) is that
+        switch made smooth: < 1e-3 for f_N < 0.7, -> 1 as f_N -> 1, so f_N <= 1 holds
+        and uniform f = 1 stays uniform (discrete GCL).
+        """
+        return f[..., -1] ** SURFACE_BLOCKING_EXPONENT
 
     def transported(self, z) -> np.ndarray:
         """The station quantities whose x-derivative the equations take: z, and h f (coupled)."""

@@ -1,0 +1,70 @@
+"""FEM benchmark: the coupled case r = 2, theta = 25 deg, h0 = 25, linear inlet (mean 5),
+f0 = 0.5, L = 1000 at 250x25, 500x50 and 1000x100 cells, on 1 and 2 MPI ranks.
+
+Each run is a cold start of the command line (`chutefem run`, forms cached by
+dolfinx's JIT cache after the first run), timed from outside; unknowns,
+Newton iterations and peak memory come from summary.json. Prints medians of
+--repeat runs and the 2-rank speed-up measured in the same session.
+
+    python benchmarks/fem_bench.py [--repeat 3] [--levels 250x25,500x50,1000x100] [--ranks 1,2]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import shutil
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def run_once(nx: int, nxi: int, ranks: int, out: Path) -> dict:
+    cmd = [sys.executable, "-m", "chutefem.cli", "run", str(ROOT / "cases" / "default.yaml"),
+           "--set", f"numerics.nx={nx}", "--set", f"numerics.nxi={nxi}", "--out", str(out), "--force"]
+    if ranks > 1:
+        mpiexec = shutil.which("mpiexec", path=str(Path(sys.executable).parent)) or "mpiexec"
+        cmd = [mpiexec, "-n", str(ranks)] + cmd
+    t0 = time.perf_counter()
+    res = subprocess.run(cmd, capture_output=True, text=True, cwd=ROOT, env=dict(os.environ))
+    wall = time.perf_counter() - t0
+    if res.returncode != 0:
+        raise SystemExit(f"run failed ({' '.join(cmd)}):\n{res.stderr}")
+    s = json.loads((out / "summary.json").read_text())
+    return {"wall": wall, "unknowns": s["unknowns"], "its": s["newton_iterations"],
+            "mem": s["peak_memory_mb"], "h_out": s["h_outlet"], "dycom_out": s["dycom_outlet"]}
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--repeat", type=int, default=3)
+    ap.add_argument("--levels", default="250x25,500x50,1000x100")
+    ap.add_argument("--ranks", default="1,2")
+    a = ap.parse_args()
+    tmp = Path(tempfile.mkdtemp(prefix="chutefem_bench_"))
+    print(f"{'mesh':>9s} {'ranks':>5s} {'unknowns':>9s} {'newton':>6s} {'wall s (median)':>16s} "
+          f"{'peak MB':>8s} {'h(L)':>10s} {'dycom(L)':>9s}")
+    medians = {}
+    for level in a.levels.split(","):
+        nx, nxi = map(int, level.split("x"))
+        for ranks in map(int, a.ranks.split(",")):
+            runs = [run_once(nx, nxi, ranks, tmp / f"{level}_{ranks}") for _ in range(a.repeat)]
+            med = statistics.median(r["wall"] for r in runs)
+            medians[(level, ranks)] = med
+            r = runs[-1]
+            print(f"{level:>9s} {ranks:5d} {r['unknowns']:9d} {r['its']:6d} {med:16.2f} {r['mem']:8.0f} "
+                  f"{r['h_out']:10.6f} {r['dycom_out']:9.5f}", flush=True)
+    for level in a.levels.split(","):
+        if (level, 1) in medians and (level, 2) in medians:
+            print(f"speed-up 2 ranks vs 1 on {level}: {medians[(level, 1)] / medians[(level, 2)]:.2f}x")
+    shutil.rmtree(tmp, ignore_errors=True)
+
+
+if __name__ == "__main__":
+    main()
