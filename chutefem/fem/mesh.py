@@ -94,7 +94,7 @@ def create_mesh(spec: MeshSpec, comm=MPI.COMM_WORLD):
 
 
 def write_mesh(spec: MeshSpec, path: Path) -> Path:
-    """Write the gmsh mesh (.msh) to ``path`` and an XDMF copy beside it (meshio)."""
+    """Write the gmsh mesh (.msh) to ``path`` and a VTU copy beside it (meshio, for viewing)."""
     import meshio
 
     path = Path(path)
@@ -108,7 +108,7 @@ def write_mesh(spec: MeshSpec, path: Path) -> Path:
         gmsh.finalize()
     m = meshio.read(path.with_suffix(".msh"))
     quads = [c for c in m.cells if c.type == "quad"]
-    meshio.write(path.with_suffix(".xdmf"), meshio.Mesh(m.points[:, :2], quads))
+    meshio.write(path.with_suffix(".vtu"), meshio.Mesh(m.points, quads))
     return path.with_suffix(".msh")
 
 

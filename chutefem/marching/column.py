@@ -16,13 +16,16 @@ momentum  phi rho_j u_j [du_j - xi_j (dh/h) (u_xi)_j] = phi rho_j sin(theta)
                                       + (tau_{j+1/2} - tau_{j-1/2}) / (h dxi_j),
           tau_{1/2} from the base node u = u_b, tau_{N+1/2} = 0 (P = 0);
 species   (u_j/h) [d(h f)_j + (G_{j+1/2} - G_{j-1/2})/dxi_j] = -(Phi_{j+1/2} - Phi_{j-1/2})/(h dxi_j),
-          G = -xi h' f (upwind) the mesh-motion flux (conservative, G = 0 at the base),
+          G = -xi h' f the mesh-motion flux (donor cell; G = 0 at the base, at the
+          surface f = f_N^20 ~ 0 unless the top is packed, see _surface_trace),
           Phi_{1/2} = Phi_{N+1/2} = 0 (no total flux through base or surface);
 overburden m_j - m_{j+1} = rho_j dxi_j, m_{N+1} = 0;
 constraint phi h sum_j rho_j u_j dxi_j = Q   (the row that determines h).
 
-The mesh-motion derivative (u_xi) is a second-order three-point
-difference (grid.py); the face fluxes are in fluxes.py. Every function here
+In the momentum equation the mesh-motion derivative (u_xi) is a second-order
+three-point difference (grid.py: u is smooth); the species equation uses the
+conservative (geometric-conservation) form above, because f has an unresolved
+boundary layer under a receding surface; the face fluxes are in fluxes.py. Every function here
 accepts a leading batch axis (z of shape (..., n)) and complex values, so the
 Jacobian can be assembled from a handful of batched complex-step residuals.
 """

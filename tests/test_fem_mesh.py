@@ -1,0 +1,32 @@
+"""The mapped-domain mesh: columns aligned, grading as asked, write and read back."""
+
+import numpy as np
+import pytest
+
+import dolfinx_solver  # noqa: F401
+from chutefem.fem.mesh import MeshSpec, create_mesh, read_mesh, write_mesh, xi_nodes
+
+
+@pytest.mark.parametrize("grading", [1.0, 4.0])
+def test_columns_aligned_and_graded(grading):
+    spec = MeshSpec(100.0, 10, 8, grading)
+    msh, tags = create_mesh(spec)
+    X = msh.geometry.x[:, :2]
+    xs = np.unique(np.round(X[:, 0], 6))
+    assert xs.size == spec.nx + 1  # every node sits on one of nx+1 columns
+    assert np.allclose(xs, np.linspace(0, 100, 11), atol=1e-9)
+    xis = np.sort(X[np.abs(X[:, 0] - 50.0) < 1e-6, 1])  # one column (rows agree to ~1e-8)
+    assert np.allclose(xis, xi_nodes(spec), atol=1e-7)
+    sizes = np.diff(xis)
+    assert sizes[0] / sizes[-1] == pytest.approx(grading, rel=1e-6)
+    for name, tag in (("inlet", 1), ("base", 2), ("outlet", 3), ("surface", 4)):
+        assert tags.find(tag).size > 0, name
+
+
+def test_write_and_read_back(tmp_path):
+    spec = MeshSpec(50.0, 6, 4)
+    path = write_mesh(spec, tmp_path / "chute_6x4")
+    assert path.exists() and path.with_suffix(".vtu").exists()
+    msh, tags = read_mesh(path)
+    assert msh.topology.index_map(2).size_global == 24
+    assert np.isclose(msh.geometry.x[:, 0].max(), 50.0)

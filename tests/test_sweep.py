@@ -1,0 +1,44 @@
+"""Sweeps: grid expansion, validation up front, resumability, no half-written points."""
+
+import json
+
+import yaml
+
+from chutefem.sweep import load_sweep
+from conftest import CASES, run_cli
+
+
+def _sweep(tmp_path, grid: dict):
+    p = tmp_path / "s.yaml"
+    p.write_text(yaml.safe_dump({"name": "tiny", "base": str(CASES / "flow.yaml"), "method": "fem", "grid": grid}, sort_keys=False))
+    return p
+
+
+def test_grid_is_the_product_and_validated(tmp_path):
+    spec, base, _, points = load_sweep(CASES / "paper" / "theta29_rho_fT_grid.yaml")
+    assert len(points) == 20
+    assert points[0][0] == "theta_deg-29__density_ratio-1.1__value-0.1"
+    res = run_cli("sweep", _sweep(tmp_path, {"chute.theta_deg": [25, 95]}), "--out", tmp_path / "o")
+    assert res.returncode == 2 and "theta_deg-95" in res.stderr and "Traceback" not in res.stderr
+
+
+def test_sweep_runs_and_resumes(tmp_path):
+    s = _sweep(tmp_path, {"numerics.nx": [20], "numerics.nxi": [6], "chute.length": [200.0],
+                          "chute.theta_deg": [26, 28]})
+    out = tmp_path / "o"
+    res = run_cli("sweep", s, "--out", out, "-j", "2")
+    assert res.returncode == 0, res.stderr
+    rows = (out / "results.csv").read_text().splitlines()
+    assert len(rows) == 3 and "h_outlet" in rows[0]
+    # a half-written point (a temporary folder) and a finished one: resume redoes only the missing
+    first = out / "nx-20__nxi-6__length-200__theta_deg-26"
+    mtime = (first / "summary.json").stat().st_mtime
+    second = out / "nx-20__nxi-6__length-200__theta_deg-28"
+    import shutil
+
+    shutil.rmtree(second)
+    (out / ".nx-20__nxi-6__length-200__theta_deg-28.partial-999").mkdir()
+    res = run_cli("sweep", s, "--out", out)
+    assert res.returncode == 0, res.stderr
+    assert (first / "summary.json").stat().st_mtime == mtime
+    assert json.loads((second / "summary.json").read_text())["converged"] is True
