@@ -6,7 +6,7 @@ and the outlet values h, v_avg, Delta y_com with their errors against a fine
 marching reference (nxi and rtol below). The paper baseline (dx = 1, N_y = 200,
 h by increments) is run once; pass --skip-paper to leave it out.
 
-    PYTHONPATH=. python benchmarks/marching_bench.py [--skip-paper] [--ref-n 800]
+    PYTHONPATH=. python benchmarks/marching_bench.py [--skip-paper] [--ref-n 800] [--ref-grading 30]
 """
 
 from __future__ import annotations
@@ -37,15 +37,16 @@ def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--skip-paper", action="store_true")
     ap.add_argument("--ref-n", type=int, default=800)
-    ap.add_argument("--ref-grading", type=float, default=1.0)
+    ap.add_argument("--ref-grading", type=float, default=30.0)
     args = ap.parse_args()
     case = load_case(None, ["chute.theta_deg=29"])
     rows = []
     wall, ref, info = run_marching(case, args.ref_n, 1e-9, args.ref_grading)
     rows.append((f"reference marching N={args.ref_n} rtol=1e-9", wall, ref, info))
-    for n, rtol in [(25, 1e-6), (50, 1e-6), (100, 1e-6), (200, 1e-6), (200, 1e-8)]:
-        wall, val, info = run_marching(case, n, rtol)
-        rows.append((f"marching N={n} rtol={rtol:g}", wall, val, info))
+    for n, g, rtol in [(25, 1, 1e-6), (100, 1, 1e-6), (25, 30, 1e-6), (50, 30, 1e-6), (100, 30, 1e-6),
+                       (200, 30, 1e-6), (200, 30, 1e-8)]:
+        wall, val, info = run_marching(case, n, rtol, g)
+        rows.append((f"marching N={n} grading={g} rtol={rtol:g}", wall, val, info))
     if not args.skip_paper:
         pm = PaperMarcher(case, QUIET)
         t = time.perf_counter()
@@ -55,10 +56,10 @@ def main():
         rows.append(("paper baseline dx=1 N=200", wall, outlet(c),
                      f"h trials {pm.trials}, Newton its {pm.newton_iterations}"))
     print(f"case: coupled r=2, theta=29, L=1000, h0=25, linear inlet mean 5, f0=0.5")
-    print(f"{'method':38s} {'wall s':>8s} {'h(L)':>10s} {'err':>9s} {'v_avg(L)':>10s} {'err':>9s} "
+    print(f"{'method':44s} {'wall s':>8s} {'h(L)':>10s} {'err':>9s} {'v_avg(L)':>10s} {'err':>9s} "
           f"{'dycom(L)':>10s} {'err':>9s} {'flux err':>9s}  work")
     for name, wall, (h, v, dy, fe), info in rows:
-        print(f"{name:38s} {wall:8.2f} {h:10.6f} {h - ref[0]:9.2e} {v:10.6f} {v - ref[1]:9.2e} "
+        print(f"{name:44s} {wall:8.2f} {h:10.6f} {h - ref[0]:9.2e} {v:10.6f} {v - ref[1]:9.2e} "
               f"{dy:10.6f} {dy - ref[2]:9.2e} {fe:9.1e}  {info}")
 
 

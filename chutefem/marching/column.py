@@ -235,11 +235,3 @@ class Column:
             grads["f"] = laws.phi * h * (laws.r - 1.0) * u * g.dxi / self.Q
             grads["m"] = np.zeros_like(u)
         return np.stack([grads[n] for n in self.names], axis=-1).reshape(-1)
-
-    # -- station quantities ------------------------------------------------------
-    def flux(self, z) -> float:
-        u, f, rho, m, h = self._fields(z)
-        rho = np.ones_like(u) if rho is None else rho
-        if self.scene == "segregation":
-            rho = np.full_like(u, 1.0)  # frozen flow: only the heavy flux is meaningful
-        return float(self.laws.phi * h * self.grid.integrate(rho * u))

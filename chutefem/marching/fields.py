@@ -17,6 +17,7 @@ from pathlib import Path
 import numpy as np
 
 from .column import Column
+from .setup import frozen_viscosity
 
 
 def station_fields(col: Column, z: np.ndarray, kinematics=None) -> dict[str, np.ndarray]:
@@ -27,7 +28,7 @@ def station_fields(col: Column, z: np.ndarray, kinematics=None) -> dict[str, np.
     if col.scene == "segregation":
         y = g.xi * h
         rho_c = np.full(g.n, kinematics.rho_T)
-        P, gd, eta = kinematics.P(y), kinematics.gd(y), kinematics.eta(y)
+        P, gd, eta = kinematics.P(y), kinematics.gd(y), frozen_viscosity(kinematics, y)
         S = laws.cos * (laws.r - 1.0) / (6.0 * laws.c * eta)
         return {"u": np.asarray(u, float), "f": f, "P": P, "gd": gd, "I": laws.inertial_number(gd, P, rho_c),
                 "eta": eta, "v_seg": -S * (1.0 - f), "rho": rho_c}
@@ -58,5 +59,9 @@ def write_vts(path: Path, col: Column, x: np.ndarray, zs: np.ndarray, kinematics
     h = np.array([float(np.asarray(col._fields(z)[4]).reshape(-1)[0]) for z in zs])
     Y = col.grid.xi[None, :] * h[:, None]
     fields = {name: np.array([p[name] for p in per]) for name in per[0]}
-    fields["xi"] = np.repeat(col.grid.xi[None, :], len(x), axis=0)
-    write_structured(path, x, Y, fields)
+    write_structured(path, x, Y, {**fields, "xi": np.repeat(col.grid.xi[None, :], len(x), axis=0)})
+    # the structured arrays shared with the FEM (compare, postprocess): cell centres in xi
+    arrays = {"x": np.asarray(x, float), "xi": col.grid.xi, "h": h, "u": fields["u"]}
+    if "f" in fields:
+        arrays["f"] = fields["f"]
+    np.savez_compressed(Path(path).with_name("fields.npz"), **arrays)

@@ -10,10 +10,10 @@ Weights held here (all depend on the grid only, computed once):
 
 - ``dxi`` cell widths, ``xi`` centres, ``faces``;
 - ``dface`` distance between the centres either side of each interior face;
-- ``d3_u`` / ``d3_f``: three-point (second-order, non-uniform) first-derivative
-  weights at the cell centres, used by the mesh-motion term xi h'/h d/dxi.
-  For u the base node (xi = 0, u = u_b) is part of the stencil of cell 1;
-  for f (no Dirichlet value) the stencil is one-sided at both ends.
+- ``d3_u``: three-point (second-order, non-uniform) first-derivative weights
+  at the cell centres, used by the momentum mesh-motion term xi h'/h u_xi and
+  for gd in the output; the base node (xi = 0, u = u_b) is part of the stencil
+  of cell 1, the surface cell is one-sided from below.
 - quadrature: the midpoint rule, int_0^1 g dxi = sum_j g_j dxi_j, is THE
   quadrature of this discretisation: the flux constraint is imposed with it and
   every column integral is measured with it (so the measured flux error is the
@@ -25,6 +25,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+
+from ..errors import InputError
 
 
 def _three_point_weights(x0: float, nodes: np.ndarray) -> np.ndarray:
@@ -45,8 +47,6 @@ class XiGrid:
     dface: np.ndarray  # N - 1: xi_{j+1} - xi_j
     d3_u_idx: np.ndarray  # (N, 3) indices into [u_b, u_1..u_N] (0 = base node)
     d3_u_w: np.ndarray  # (N, 3)
-    d3_f_idx: np.ndarray  # (N, 3) indices into f_1..f_N (0-based)
-    d3_f_w: np.ndarray  # (N, 3)
 
     @property
     def n(self) -> int:
@@ -62,14 +62,11 @@ class XiGrid:
         ext = np.concatenate([base, u], axis=-1)
         return np.sum(ext[..., self.d3_u_idx] * self.d3_u_w, axis=-1)
 
-    def ddxi_f_batched(self, f):
-        """df/dxi at the centres (one-sided three-point at both ends; f: (..., N))."""
-        return np.sum(f[..., self.d3_f_idx] * self.d3_f_w, axis=-1)
-
 
 def make_grid(n: int, grading: float = 1.0) -> XiGrid:
     if n < 3:
-        raise ValueError(f"the marching grid needs at least 3 cells across the layer, got nxi = {n}")
+        raise InputError(f"numerics.nxi = {n}: the marching solver needs at least 3 cells across the layer "
+                         "(its three-point differences); use nxi >= 3")
     if grading == 1.0:
         dxi = np.full(n, 1.0 / n)
     else:
@@ -83,16 +80,8 @@ def make_grid(n: int, grading: float = 1.0) -> XiGrid:
     xnodes_u = np.concatenate([[0.0], xi])
     idx_u = np.empty((n, 3), dtype=int)
     w_u = np.empty((n, 3))
-    idx_f = np.empty((n, 3), dtype=int)
-    w_f = np.empty((n, 3))
     for j in range(n):
         k = j + 1  # position of cell j in the extended array
         ku = np.array([k - 1, k, k + 1]) if k + 1 <= n else np.array([k - 2, k - 1, k])
         idx_u[j], w_u[j] = ku, _three_point_weights(xi[j], xnodes_u[ku])
-        kf = np.clip(np.array([j - 1, j, j + 1]), 0, None)
-        if j == 0:
-            kf = np.array([0, 1, 2])
-        elif j == n - 1:
-            kf = np.array([n - 3, n - 2, n - 1])
-        idx_f[j], w_f[j] = kf, _three_point_weights(xi[j], xi[kf])
-    return XiGrid(faces, xi, dxi, np.diff(xi), idx_u, w_u, idx_f, w_f)
+    return XiGrid(faces, xi, dxi, np.diff(xi), idx_u, w_u)

@@ -54,6 +54,7 @@ from ..inlet import inlet_fluxes, inlet_state
 from ..output import atomic_run_dir, write_json
 from .fields import write_structured
 from .jacobian import ColouredJacobian
+from .setup import frozen_viscosity
 
 N_Y = 200
 DX = 1.0
@@ -151,7 +152,7 @@ def _lag(laws, y, u, f, ub, kin=None) -> Lagged:
     """Coefficients at the midpoints from the (interpolated) previous profiles."""
     ym = 0.5 * (y[1:] + y[:-1])
     if kin is not None:
-        P, gd, eta = kin.P(ym), kin.gd(ym), kin.eta(ym)
+        P, gd, eta = kin.P(ym), kin.gd(ym), frozen_viscosity(kin, ym)
         S = laws.cos * (laws.r - 1.0) / (6.0 * laws.c * eta)
         return Lagged(eta, S, laws.diffusivity(gd), P)
     rho = laws.rho(f) if f is not None else np.ones_like(u)

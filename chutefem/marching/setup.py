@@ -31,6 +31,19 @@ class Problem:
     kinematics: object | None = None
 
 
+def frozen_viscosity(kin, y) -> np.ndarray:
+    """eta = tau/gd of the prescribed flow, tau = tau_over_depth (h - y); 0 at the surface.
+
+    (kinematics.PrescribedKinematics exposes tau_over_depth and gd; eta is formed
+    here so that this package does not depend on more of its interface.)
+    """
+    y = np.asarray(y, float)
+    tau = kin.tau_over_depth(y) * np.clip(kin.h - y, 0.0, None)
+    gd = kin.gd(y)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return np.where(tau > 0, tau / np.where(gd > 0, gd, 1.0), 0.0)
+
+
 def cell_averages(fn, grid: XiGrid, h: float, npts: int = 4) -> np.ndarray:
     xg, wg = leggauss(npts)
     a, b = grid.faces[:-1, None], grid.faces[1:, None]

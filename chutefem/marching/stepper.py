@@ -40,7 +40,7 @@ SAFETY = 0.9
 GROW_MAX = 2.0
 SHRINK_MIN = 0.2
 LINE_SEARCH_HALVINGS = 10
-ROUNDOFF_UPDATE = 1e-13  # scaled Newton update below which the iterate is converged
+ROUNDOFF_UPDATE = 1e-11  # scaled Newton update below which the iterate is converged (error after it ~1e-22)
 
 
 @dataclass
