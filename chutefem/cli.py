@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import functools
 import os
+import signal
 import sys
 import textwrap
 from pathlib import Path
@@ -46,6 +47,15 @@ def guarded(fn):
 
     @functools.wraps(fn)
     def wrapper(*args, **kwargs):
+        # Ctrl-C inside a PETSc callback comes back wrapped in a PETSc error:
+        # remember that it happened, so it is reported as an interrupt anyway
+        interrupted = []
+
+        def on_sigint(signum, frame):
+            interrupted.append(True)
+            raise KeyboardInterrupt
+
+        previous = signal.signal(signal.SIGINT, on_sigint)
         try:
             return fn(*args, **kwargs)
         except ChutefemError as exc:
@@ -59,6 +69,8 @@ def guarded(fn):
         except typer.Exit:
             raise
         except Exception as exc:  # a bug in chutefem, not the user's fault
+            if interrupted:
+                _fail("interrupted: no result was written (partial output removed).", 130)
             if os.environ.get("CHUTEFEM_DEBUG"):
                 raise
             _fail(
@@ -66,6 +78,8 @@ def guarded(fn):
                 "CHUTEFEM_DEBUG=1 for the traceback and report it with the case file.",
                 1,
             )
+        finally:
+            signal.signal(signal.SIGINT, previous)
 
     return wrapper
 
@@ -77,9 +91,15 @@ def validate(
     set_: SetOpt = None,
 ) -> None:
     """Check case files without solving (schema, scene rules, flowing window)."""
-    from .config import load_case
+    from .config import load_case, read_case_dict
+    from .sweep import load_sweep
 
     for path in cases:
+        raw = read_case_dict(path)
+        if isinstance(raw, dict) and "grid" in raw and "base" in raw:  # a sweep file: check every point
+            spec, _, _, points = load_sweep(path)
+            out.print(f"{path}: valid sweep '{spec.name}' ({len(points)} points, method {spec.method})")
+            continue
         case = load_case(path, set_ or [])
         case.check_flowing_window()
         notes = []

@@ -3,7 +3,8 @@
 Both methods write ``profiles.csv`` (x, h, v_avg, ycom_H, ycom_L, dycom) and
 ``fields.npz`` (x, xi, h, u, f on their own grids). The marching profiles are
 interpolated to the FEM columns; the u and f fields of both are interpolated
-in xi to a common fine grid at the stations x = 0.1 L, 0.25 L, 0.5 L and L.
+in xi to a common fine grid (inside both grids) at the stations x = 0.1 L,
+0.25 L, 0.5 L and L.
 Reported: max relative difference in h and v_avg, max absolute difference in
 y_com,H, y_com,L, Delta y_com and in the fields at the stations.
 """
@@ -58,7 +59,9 @@ def differences(fem_dir: Path, march_dir: Path, length: float) -> dict:
         d = np.abs(pf[k] - other)
         table[k] = float(np.max(d / np.abs(other))) if k in RELATIVE else float(np.max(d))
     ff, fm = np.load(Path(fem_dir) / "fields.npz"), np.load(Path(march_dir) / "fields.npz")
-    xi = np.linspace(0.0, 1.0, 401)
+    # only where both grids have data: the marching values sit at cell centres,
+    # so the end half-cells would be extrapolation, not comparison
+    xi = np.linspace(max(ff["xi"][0], fm["xi"][0]), min(ff["xi"][-1], fm["xi"][-1]), 401)
     for name in ("u", "f"):
         if name not in ff or name not in fm:
             continue

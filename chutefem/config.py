@@ -198,7 +198,7 @@ class ModelOptions(_Block):
 
 class Numerics(_Block):
     nx: int = Field(250, ge=2, le=100_000, description="cells along the chute, >= 2")
-    nxi: int = Field(25, ge=2, le=10_000, description="cells (FEM) or points (marching) across the layer, >= 2")
+    nxi: int = Field(25, ge=2, le=10_000, description="cells across the layer (FEM and marching), >= 2")
     degree: int = Field(1, ge=1, le=2, description="Lagrange degree of the FEM fields, 1 or 2")
     supg: bool = Field(False, description="SUPG stabilisation of the x-transport (FEM; off: see fem/forms.py)")
     surface_grading: float = Field(

@@ -39,6 +39,17 @@ def _check_target(target: Path, force: bool) -> None:
         raise InputError(
             f"output folder {target} already exists. Pass --force to replace it, or choose another --out."
         )
+    # probe now, before any solve: the parent must be creatable and writable
+    try:
+        target.parent.mkdir(parents=True, exist_ok=True)
+        probe = target.parent / f".{target.name}.probe-{os.getpid()}"
+        probe.mkdir()
+        probe.rmdir()
+    except OSError as exc:
+        raise InputError(
+            f"cannot write the output folder {target}: {exc.strerror or exc}. "
+            "Check permissions or choose another --out."
+        ) from None
 
 
 @contextlib.contextmanager

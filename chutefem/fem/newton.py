@@ -49,6 +49,8 @@ class ReducedNewton:
             opts.update(snes_options)
         self.prefix = prefix
         o = PETSc.Options()
+        # abandoned stages (e.g. a failed sequencing level) leave options unread: no exit warning
+        o["options_left"] = 0
         for k, v in opts.items():
             o[prefix + k] = v
         self.snes = PETSc.SNES().create(W.mesh.comm)

@@ -235,6 +235,25 @@ class ChuteProblem:
         f = expit(g)
         return float(f.min()), float(f.max())
 
+    def largest_residual(self) -> str:
+        """Where the last Newton residual is largest: field, (x, xi), value (rank 0 reads)."""
+        red = self.red
+        F = self.newton.Fr.getArray(readonly=True)
+        comps = COMPONENTS[self.scene]
+        best = (-1.0, "")
+        if F.size:
+            i = int(np.argmax(np.abs(F)))
+            val = float(np.abs(F[i]))
+            if i < red.nnon:
+                node, c = divmod(i, red.bs - red.nh)
+                x, xi = red.coords_own[node]
+                where = f"{comps[c]} equation at x = {x:.4g}, xi = {xi:.3g}"
+            else:
+                where = f"flux constraint (h) at x = {red.xcol[red.cstart + i - red.nnon]:.4g}"
+            best = (val if np.isfinite(val) else np.inf, where + (f" (|R| = {val:.2e})" if np.isfinite(val) else " (NaN/Inf)"))
+        allbest = self.comm.allgather(best)
+        return max(allbest, key=lambda b: b[0])[1]
+
     def unknowns(self) -> int:
         return int(self.red.nred_global)
 

@@ -10,9 +10,24 @@ from mpi4py import MPI
 
 from ..config import Case
 from ..diagnostics import ColumnIntegrals, summarize
+from ..errors import SolverError
 from ..output import check_target, collective_run_dir, write_json
 from . import strategy
 from .fields import write_fields
+
+
+def _keep_failed_state(exc: SolverError, target: Path, comm) -> None:
+    """Write the last iterate to <target>.FAILED/ (never mistaken for a result)."""
+    pb = getattr(exc, "problem", None)
+    if pb is None:
+        return
+    failed = target.parent / f"{target.name}.FAILED"
+    with collective_run_dir(failed, True, comm) as tmp:
+        write_fields(pb, tmp)
+        if comm.rank == 0:
+            write_json(tmp / "summary.json", {"converged": False, "error": str(exc), "scene": pb.scene,
+                                              "stages": [{k: v for k, v in s.items()} for s in exc.report.stages]})
+    exc.failed_dir = failed
 
 
 def run_fem(case: Case, target: Path, force: bool, log=print, comm=None) -> Path:
@@ -22,7 +37,11 @@ def run_fem(case: Case, target: Path, force: bool, log=print, comm=None) -> Path
     say = log if comm.rank == 0 else (lambda *a, **k: None)
     say(f"chutefem fem: case '{case.name}' ({case.scene}), mesh {case.numerics.nx} x {case.numerics.nxi}, "
         f"degree {case.numerics.degree}, {comm.size} rank(s)")
-    pb, report = strategy.solve(case, comm, log=say, monitor=lambda it, r: say(f"    newton {it:2d}  |F| = {r:.3e}"))
+    try:
+        pb, report = strategy.solve(case, comm, log=say, monitor=lambda it, r: say(f"    newton {it:2d}  |F| = {r:.3e}"))
+    except SolverError as exc:
+        _keep_failed_state(exc, Path(target), comm)
+        raise
     cols = pb.column_integrals()
     ci = ColumnIntegrals(x=pb.red.xcol, h=pb.heights(), U=cols["U"], q=cols["q"], q_H=cols.get("q_H"),
                          F=cols.get("F"), X=cols.get("X"))

@@ -108,10 +108,16 @@ def solve(case: Case, comm, log=print, monitor=None) -> tuple[ChuteProblem, Solv
 def newton_failure(case: Case, pb: ChuteProblem, report: SolveReport) -> SolverError:
     last = report.stages[-1] if report.stages else {}
     hist = ", ".join(f"{r:.2e}" for r in last.get("residuals", [])[-6:])
-    return SolverError(
+    reason = pb.newton.snes.getConvergedReason()
+    why = "the residual became NaN/Inf" if reason == -4 else f"SNES reason {reason}"
+    err = SolverError(
         f"Newton did not converge for case '{case.name}' at stage '{last.get('kind')}' on mesh "
-        f"{last.get('mesh')} (r = {last.get('r', float('nan')):.4g}; last residuals: {hist}). "
+        f"{last.get('mesh')} (r = {last.get('r', float('nan')):.4g}; {why}; last residuals: {hist}; "
+        f"largest residual: {pb.largest_residual()}). "
         "Continuation and mesh sequencing were tried automatically. Check that the case has a steady flowing "
         "state (inclination well inside the flowing window, inlet not too far from equilibrium), or refine "
         "numerics.nxi / raise numerics.newton_max_it."
     )
+    err.problem = pb  # the last state, for inspection
+    err.report = report
+    return err

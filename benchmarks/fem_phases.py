@@ -1,0 +1,78 @@
+"""Time per phase of one FEM solve (in-process; forms must be JIT-cached).
+
+Wraps the strategy's building blocks with time.perf_counter and reports, per
+mesh level: mesh generation, problem set-up (space, Reduction, forms),
+Newton (split into residual assembly, Jacobian assembly + PtAP, and the rest
+= MUMPS analysis/factorisation/solve), snapshot/interpolation. Extra PETSc
+options may be passed with PETSC_OPTIONS.
+
+    python benchmarks/fem_phases.py [--nx 1000 --nxi 100]
+"""
+from __future__ import annotations
+
+import argparse
+import time
+from collections import defaultdict
+
+import dolfinx_solver  # noqa: F401  (before dolfinx)
+from mpi4py import MPI
+
+from chutefem.config import load_case
+from chutefem.fem import mesh as fmesh, problem as fproblem, strategy
+
+T = defaultdict(float)
+
+
+def timed(mod, name, key):
+    f = getattr(mod, name)
+
+    def g(*a, **k):
+        t0 = time.perf_counter()
+        try:
+            return f(*a, **k)
+        finally:
+            T[key(a) if callable(key) else key] += time.perf_counter() - t0
+    setattr(mod, name, g)
+
+
+def main():
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--case", default="cases/default.yaml")
+    ap.add_argument("--nx", type=int, default=1000)
+    ap.add_argument("--nxi", type=int, default=100)
+    a = ap.parse_args()
+    comm = MPI.COMM_WORLD
+    case = load_case(a.case, overrides=[f"numerics.nx={a.nx}", f"numerics.nxi={a.nxi}"])
+    timed(fproblem, "create_mesh", lambda args: f"{args[0].label} mesh")
+    CP = fproblem.ChuteProblem
+    orig_init, orig_solve = CP.__init__, CP.solve
+
+    def init(self, case, spec, *args, **kw):
+        t0 = time.perf_counter()
+        orig_init(self, case, spec, *args, **kw)
+        T[f"{spec.label} setup(incl. mesh)"] += time.perf_counter() - t0
+
+    def solve(self, xr0):
+        nw = self.newton
+        a0, p0 = nw.t_asm, nw.t_ptap
+        t0 = time.perf_counter()
+        r = orig_solve(self, xr0)
+        lab = self.spec.label
+        T[f"{lab} newton total"] += time.perf_counter() - t0
+        T[f"{lab}   assembly (F+J)"] += nw.t_asm - a0
+        T[f"{lab}   ptap"] += nw.t_ptap - p0
+        T[f"{lab}   its"] += r[0]
+        return r
+    CP.__init__, CP.solve = init, solve
+    timed(CP, "snapshot", "snapshot")
+    timed(CP, "guess_from", "guess_from")
+    t0 = time.perf_counter()
+    strategy.solve(case, comm, log=lambda *x: None)
+    T["TOTAL strategy.solve"] = time.perf_counter() - t0
+    if comm.rank == 0:
+        for k in sorted(T):
+            print(f"{k:32s} {T[k]:8.3f}")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,211 @@
+"""FEM solutions against the exact limits of the model (chutefem/limits.py) and its invariants.
+
+(a) The flow scene reaches the Bagnold state far downstream (L = 10000).
+(b) The coupled scene reaches the fully developed coupled state of the OUTLET
+    heavy flux (the paper's model does not conserve the heavy flux, MODEL.md),
+    in a chute long enough for segregation to saturate (theta = 31, L = 40000).
+(c) The total mass flux is imposed at every column (flux_error at solver
+    tolerance); f stays in [0, 1] for every shipped case file.
+
+The far-field defects are discretisation errors of the cross-stream (xi)
+direction: they are measured on two or three nxi and must fall at second order.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import dolfinx_solver  # noqa: F401  (before dolfinx / petsc4py)
+import numpy as np
+import pytest
+from mpi4py import MPI
+
+from chutefem.config import load_case
+from chutefem.fem import strategy
+from chutefem.fem.run import run_fem
+from chutefem.limits import bagnold_velocity, binary_state, fully_developed
+from chutefem.physics import expit
+
+ROOT = Path(__file__).resolve().parents[1]
+CASES = ROOT / "cases"
+
+
+def _quiet(*args, **kwargs):
+    pass
+
+
+def solve(path, overrides):
+    case = load_case(path, overrides)
+    pb, report = strategy.solve(case, MPI.COMM_SELF, log=_quiet)
+    return case, pb, report
+
+
+def outlet_profile(pb, comp: int):
+    snap = pb.snapshot()
+    return snap["xi"], snap["comps"][comp][-1], snap
+
+
+def column_at(pb, frac: float) -> int:
+    x = pb.red.xcol
+    return int(np.searchsorted(x, frac * x[-1]))
+
+
+# -- (a) flow: Bagnold far field --------------------------------------------------
+
+FLOW_LONG = ["chute.length=10000", "numerics.nx=250", "numerics.newton_max_it=80"]
+
+
+@pytest.mark.slow
+def test_flow_reaches_bagnold_state_far_downstream(record_property):
+    """L = 10000, 250 x 100: outlet h within 1e-4 of h_inf; the defect falls at ~2nd order in nxi."""
+    defects = {}
+    for nxi in (25, 50, 100):
+        case, pb, report = solve(CASES / "flow.yaml", FLOW_LONG + [f"numerics.nxi={nxi}"])
+        fd = fully_developed(case)
+        h = pb.heights()
+        defects[nxi] = h[-1] - fd.h_inf
+        # the outlet is in the far field: flat over the last 20 % of the chute
+        assert abs(h[column_at(pb, 0.8)] - h[-1]) < 1e-8
+    record_property("h_outlet_minus_h_inf", defects)
+    assert abs(defects[100]) < 1e-4, defects
+    orders = np.log2(abs(defects[25] / defects[50])), np.log2(abs(defects[50] / defects[100]))
+    record_property("orders", orders)
+    assert all(1.7 <= o <= 2.3 for o in orders), orders
+    # the outlet velocity profile is Bagnold's
+    xi, u, _ = outlet_profile(pb, 0)
+    u_b = bagnold_velocity(xi * fd.h_inf, fd.h_inf, case.laws())
+    record_property("u_outlet_max_error", float(np.max(np.abs(u - u_b))))
+    assert np.max(np.abs(u - u_b)) < 2e-3 * u_b.max()
+    cols = pb.column_integrals()
+    assert abs(cols["U"][-1] - fd.v_inf) < 1e-4 * fd.v_inf
+
+
+# -- (b) coupled: fully developed state of the outlet heavy flux --------------------
+
+COUPLED_LONG = ["chute.theta_deg=31", "chute.length=40000", "numerics.nx=125", "numerics.newton_max_it=150"]
+
+
+def _coupled_far_field(nxi):
+    case, pb, report = solve(None, COUPLED_LONG + [f"numerics.nxi={nxi}"])
+    laws = case.laws()
+    cols = pb.column_integrals()
+    Q = pb.flux(pb.r)
+    far = binary_state(laws, Q, float(cols["q_H"][-1]))
+    h = pb.heights()
+    xi, g, snap = outlet_profile(pb, 1)
+    f_out = expit(g)
+    f_far = np.interp(xi * far.h_inf, far.profiles["y"], far.profiles["f"])
+    # saturation: nothing changes over the last 20 % of the chute
+    j = column_at(pb, 0.8)
+    sat_h = abs(h[j] - h[-1])
+    sat_f = float(np.max(np.abs(expit(snap["comps"][1][j]) - f_out)))
+    return {
+        "h_defect": float(h[-1] - far.h_inf), "f_defect": float(np.max(np.abs(f_out - f_far))),
+        "sat_h": float(sat_h), "sat_f": sat_f, "heavy_flux_drift": float(cols["q_H"][-1] / cols["q_H"][0] - 1.0),
+        "h_inf_inlet_flux": fully_developed(case).h_inf, "h_outlet": float(h[-1]),
+        "flux_error": float(np.max(np.abs(cols["q"] / Q - 1.0))),
+    }
+
+
+@pytest.mark.slow
+def test_coupled_reaches_fully_developed_state_of_outlet_heavy_flux(record_property):
+    """theta = 31, L = 40000, 125 x 100: h and f(xi) at the outlet within 1e-3 of binary_state(Q, Q_H,out)."""
+    res = {nxi: _coupled_far_field(nxi) for nxi in (50, 100)}
+    record_property("far_field", res)
+    r = res[100]
+    assert r["sat_h"] < 1e-6 and r["sat_f"] < 1e-6, r  # saturated inside the domain
+    assert abs(r["h_defect"]) < 1e-3, r
+    assert r["f_defect"] < 1e-3, r
+    assert r["flux_error"] < 1e-10, r
+    # the defect is a discretisation error: second order in nxi
+    order = np.log2(abs(res[50]["h_defect"] / res[100]["h_defect"]))
+    record_property("h_defect_order", float(order))
+    assert 1.7 <= order <= 2.3, order
+    # the paper's model does not conserve the heavy flux (MODEL.md: -8 % .. +16 %):
+    # the far field is NOT the fully developed state of the inlet heavy flux
+    assert 0.05 < r["heavy_flux_drift"] < 0.2, r
+    assert abs(r["h_outlet"] - r["h_inf_inlet_flux"]) > 0.1, r
+
+
+# -- (c) mass flux at every column, bounds of f --------------------------------------
+
+CASE_FILES = sorted(CASES.glob("*.yaml"))
+
+
+@pytest.fixture(scope="module")
+def case_runs(tmp_path_factory):
+    """Every shipped case through run_fem (summary.json, fields.npz), at its own resolution."""
+    out = {}
+    root = tmp_path_factory.mktemp("fem_cases")
+    for path in CASE_FILES:
+        case = load_case(path)
+        target = run_fem(case, root / path.stem, force=False, log=_quiet, comm=MPI.COMM_WORLD)
+        out[path.stem] = (json.loads((target / "summary.json").read_text()), np.load(target / "fields.npz"))
+    return out
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", [p.stem for p in CASE_FILES])
+def test_f_in_unit_interval_every_case(case_runs, name, record_property):
+    summary, fields = case_runs[name]
+    assert summary["converged"]
+    record_property("wall_time_s", summary["wall_time_s"])
+    if summary["scene"] == "flow":
+        assert summary["f_min"] is None and "f" not in fields.files
+        return
+    f = fields["f"]
+    assert np.isfinite(f).all()
+    assert -1e-6 <= summary["f_min"] and summary["f_max"] <= 1.0 + 1e-6
+    assert -1e-6 <= f.min() and f.max() <= 1.0 + 1e-6
+    record_property("f_range", (float(f.min()), float(f.max())))
+
+
+@pytest.mark.slow
+def test_mass_flux_every_column_default_case(case_runs):
+    summary, _ = case_runs["default"]
+    assert summary["flux_error"] <= 1e-10, summary["flux_error"]
+    assert summary["h_outlet"] != summary["h_inlet"]  # h really is free
+
+
+def test_mass_flux_every_column_default_case_coarse():
+    """The constraint itself, column by column, on the default case (125 x 13)."""
+    case, pb, _ = solve(None, ["numerics.nx=125", "numerics.nxi=13"])
+    q = pb.column_integrals()["q"]
+    assert np.max(np.abs(q / pb.flux(pb.r) - 1.0)) <= 1e-10
+
+
+@pytest.mark.slow
+@pytest.mark.xfail(strict=True, reason=(
+    "package: in the segregation scene the column diagnostics (forms.column_rule: 4 Gauss points in xi) "
+    "do not use the quadrature of the transport term (dx, degree 4: 3 Gauss points), and f = expit(g) "
+    "is not polynomial in x, so the discrete heavy-flux invariant is not the diagnosed one: "
+    "flux_error = 8.5e-6 (250x25), 4.4e-6 (250x50), 2.5e-6 (250x100)"))
+def test_mass_flux_every_column_segregation_scene(case_runs):
+    for name in ("segregation", "segregation_slip"):
+        summary, _ = case_runs[name]
+        assert summary["flux_error"] <= 1e-10, (name, summary["flux_error"])
+
+
+def test_segregation_scene_flux_drift_is_a_discretisation_error(record_property):
+    """What the segregation scene does conserve: the mass-flux drift falls with nxi (not with nx)."""
+    errs = {}
+    for nxi in (25, 50, 100):
+        case, pb, _ = solve(CASES / "segregation.yaml", ["numerics.nx=50", f"numerics.nxi={nxi}"])
+        q = pb.column_integrals()["q"]
+        errs[nxi] = float(np.max(np.abs(q / q[0] - 1.0)))
+    record_property("flux_error_vs_nxi", errs)
+    assert errs[25] < 2e-5
+    assert errs[50] < 0.7 * errs[25] and errs[100] < 0.7 * errs[50], errs
+
+
+@pytest.mark.xfail(strict=True, reason=(
+    "package: with a tabulated inlet the Dirichlet inlet column (nodal interpolant of the PCHIP u0, f0, "
+    "h(0) = h0) carries a mass flux 2.8e-4 off the imposed Q (computed by 400-point quadrature of the "
+    "profiles); every column x > 0 satisfies the constraint to 1e-15"))
+def test_mass_flux_every_column_table_inlet():
+    case, pb, _ = solve(CASES / "coupled_table_inlet.yaml", [])
+    q = pb.column_integrals()["q"]
+    err = np.abs(q / pb.flux(pb.r) - 1.0)
+    assert np.max(err[1:]) <= 1e-10  # downstream of the inlet: exact (this part holds)
+    assert err[0] <= 1e-10, err[0]

@@ -1,0 +1,274 @@
+r"""Method of manufactured solutions for the FEM operators (chutefem/fem/forms.py).
+
+Weak MMS: the discrete problem solved is
+
+    F_mms(w; v) = F(w; v) - F(w_e; v) = 0,
+
+where F is the package's own weak form and w_e the manufactured state written
+as UFL expressions of the SpatialCoordinate (x, xi). No source term is pasted:
+w_e solves the discrete problem up to the discretisation error only, so the
+errors of the Galerkin solution w_h measure the convergence of the
+discretisation (operators, quadrature, Dirichlet data, the column reduction
+T = blockdiag(I, E) of h(x), the exact Jacobian and the reduced Newton).
+
+Scenes covered:
+* momentum with h(x) prescribed (u unknown),
+* segregation with u, h prescribed (g = logit f unknown),
+* flow with h FREE: forms.residual('flow') on (u, H), h from the flux constraint
+  int phi u h lam = int phi u_e h_e lam, h(0) = h_e(0),
+* coupled with h FREE: forms.residual('coupled') on (u, g, m, H).
+
+Manufactured fields (L = 20, xi in [0, 1]):
+  u_e = a(x) (2 xi - xi^2) + b(x) xi^2 (1 - xi)^2, a = 5 + sin s, b = cos(2 s)/2, s = pi x / L
+      du/dxi = 2 (1 - xi) [a + b xi (1 - 2 xi)] > 0 vanishes like (1 - xi): with P ~ (1 - xi)
+      the segregation coefficient S ~ |gd| / P stays bounded at the free surface;
+  f_e = 1/2 + sin(s + 1/2) cos(pi xi) / 4 in [0.25, 0.75];
+  h_e = 10 (1 + 0.15 cos s): a thinning layer (h' <= 0), as in the default case.
+      (With h' > 0 the mapped transport velocity (h u, -xi h' u) points INTO the
+      domain at xi = 1, where the diffusion degenerates: an inflow boundary with
+      only a natural condition. Then the observed orders are far below theory on
+      these meshes (f: 0.44 / 0.47 / 1.2 / 1.9 from 8x4 to 128x64); see the report.)
+  m_e = (1 - xi) (1.5 + 0.2 xi + 0.1 cos s) + m_top: m_top = 0 is the physical free
+      surface (P -> 0); m_top = 0.3 lifts the pressure off zero (see the coupled tests).
+
+Theory: Q1 L2 2, H1 1. Q2: L2 3 / H1 2 in the cross-stream direction xi; in x
+the equations are pure transport (no x-diffusion) and the continuous Galerkin
+method, like for u' = s in 1D, is only second order in L2 for even degree
+(P1: 2, P2: 2, P3: 4; checked in 1D). Both are asserted separately.
+"""
+
+from __future__ import annotations
+
+import dolfinx_solver  # noqa: F401  (before dolfinx / petsc4py)
+import numpy as np
+import pytest
+import ufl
+from dolfinx import fem
+from mpi4py import MPI
+
+from chutefem.config import load_case
+from chutefem.fem import forms
+from chutefem.fem.columns import Reduction
+from chutefem.fem.mesh import MeshSpec, create_mesh
+from chutefem.fem.newton import ReducedNewton
+from chutefem.physics import expit, logit
+
+L_MMS = 20.0
+TOL_ORDER = 0.15
+COMPONENTS = {"momentum": ("u",), "segregation": ("g",), "flow": ("u", "h"), "coupled": ("u", "g", "m", "h")}
+
+
+# -- manufactured state --------------------------------------------------------
+
+def manufactured(msh, m_top: float = 0.0) -> dict:
+    x, xi = ufl.SpatialCoordinate(msh)
+    s = ufl.pi * x / L_MMS
+    a = 5.0 + ufl.sin(s)
+    b = 0.5 * ufl.cos(2.0 * s)
+    u = a * (2.0 * xi - xi**2) + b * xi**2 * (1.0 - xi) ** 2
+    f = 0.5 + 0.25 * ufl.sin(s + 0.5) * ufl.cos(ufl.pi * xi)
+    h = 10.0 * (1.0 + 0.15 * ufl.cos(s))
+    m = (1.0 - xi) * (1.5 + 0.2 * xi + 0.1 * ufl.cos(s)) + m_top
+    return {"u": u, "f": f, "g": logit(f, ufl), "h": h, "m": m, "xi": xi}
+
+
+def exact_fields(ex: dict, scene: str, laws, msh) -> forms.Fields:
+    """The Fields of the manufactured state, built like forms.split builds them from w."""
+    xi, u, h = ex["xi"], ex["u"], ex["h"]
+    if scene == "flow":
+        m = 1.0 - xi
+        return forms.Fields(u=u, h=h, rho=1.0, P=laws.pressure(h * m), gd=u.dx(1) / h, xi=xi, m=m,
+                            rho_stress=1.0, mesh=msh)
+    rho = laws.rho(ex["f"])
+    return forms.Fields(u=u, h=h, rho=rho, P=laws.pressure(h * ex["m"]), gd=u.dx(1) / h, xi=xi,
+                        g=ex["g"], f=ex["f"], m=ex["m"], rho_stress=rho, mesh=msh)
+
+
+# -- one discrete MMS problem ----------------------------------------------------
+
+def mms_solve(scene: str, nx: int, nxi: int, degree: int = 1, m_top: float = 0.0, supg: bool = False) -> dict:
+    case = load_case(None, ["scene=flow"] if scene == "flow" else [])
+    laws = case.laws()
+    msh, _ = create_mesh(MeshSpec(L_MMS, nx, nxi), MPI.COMM_SELF)
+    ex = manufactured(msh, m_top)
+    comps = COMPONENTS[scene]
+    shape = (len(comps),) if len(comps) > 1 else ()
+    W = fem.functionspace(msh, ("Lagrange", degree, shape))
+    w = fem.Function(W)
+    dx, _ = forms.measures(msh, degree)
+    fe = exact_fields(ex, "flow" if scene == "flow" else "coupled", laws, msh)
+    if scene == "momentum":
+        v = ufl.TestFunction(W)
+        fw = forms.Fields(u=w, h=ex["h"], rho=fe.rho, P=fe.P, gd=w.dx(1) / ex["h"], xi=ex["xi"],
+                          rho_stress=fe.rho, mesh=msh)
+        F = forms.momentum(fw, v, laws, dx, supg, degree) - forms.momentum(fe, v, laws, dx, supg, degree)
+    elif scene == "segregation":
+        v = ufl.TestFunction(W)
+        fw = forms.Fields(u=ex["u"], h=ex["h"], rho=laws.rho(expit(w, ufl)), P=fe.P, gd=fe.gd, xi=ex["xi"],
+                          g=w, f=expit(w, ufl), rho_stress=fe.rho, mesh=msh)
+        F = forms.segregation(fw, v, laws, dx, supg, degree) - forms.segregation(fe, v, laws, dx, supg, degree)
+    else:
+        # the package's full residual of the scene, minus the same pieces at the exact state
+        Q = 1.0
+        F = forms.residual(W, w, scene, laws, Q, supg=supg, degree=degree)
+        t = ufl.TestFunction(W)
+        dx_, dxq = forms.measures(msh, degree)
+        Fe = forms.momentum(fe, t[0], laws, dx_, supg, degree)
+        if scene == "coupled":
+            Fe += forms.segregation(fe, t[1], laws, dx_, supg, degree) + forms.overburden(fe, t[2], dx_)
+        Fe += forms.flux_constraint(fe, t[len(comps) - 1], laws, Q, dxq)
+        F = F - Fe
+    has_h = "h" in comps
+    red = Reduction(W, has_h=has_h)
+
+    # initial guess and Dirichlet data from the nodal interpolant of the exact state
+    vec = ufl.as_vector([ex[c] for c in comps]) if shape else ex[comps[0]]
+    w.interpolate(fem.Expression(vec, W.element.interpolation_points))
+    bs = red.bs
+    nodal = w.x.array[: red.n_own * bs].reshape(-1, bs).copy()
+    xr = red.create_reduced_vector()
+    a = xr.getArray()
+    nonh = a[: red.nnon].reshape(-1, bs - red.nh)
+    nonh[:] = nodal[:, : bs - red.nh]
+    if has_h:
+        hcol = np.array([nodal[red.col_of_node == j, bs - 1].mean() for j in range(red.ncol)])
+        a[red.nnon:] = hcol[red.cstart:red.cend]
+    X = red.coords_own
+    inlet = np.flatnonzero(np.abs(X[:, 0]) < 1e-10)
+    base = np.flatnonzero(np.abs(X[:, 1]) < 1e-10)
+    surf = np.flatnonzero(np.abs(X[:, 1] - 1.0) < 1e-10)
+    idx = []
+    if "u" in comps:  # u = u_e at the inlet and on the base
+        idx += list(red.red_local(np.union1d(inlet, base), comps.index("u")))
+    if "g" in comps:  # f = f_e at the inlet
+        idx += list(red.red_local(inlet, comps.index("g")))
+    if "m" in comps:  # m = m_e(1) at the free surface
+        idx += list(red.red_local(surf, comps.index("m")))
+    if has_h:  # h(0) = h_e(0)
+        idx += list(red.h_local([0]))
+    idx = np.array(idx, dtype=np.int32)
+    val = a[idx].copy()
+    # start away from the solution (3 % interior perturbation, 1 % on h)
+    a[: red.nnon] *= 1.03
+    if has_h:
+        a[red.nnon:] *= 1.01
+    del a
+    newton = ReducedNewton(W, w, F, red, idx, val, prefix=f"mms_{scene}_{degree}_{nx}x{nxi}_{int(1000 * m_top)}_",
+                           snes_options={"snes_rtol": 1e-11, "snes_atol": 1e-12, "snes_max_it": 20})
+    its, reason = newton.solve(xr)
+    assert reason > 0, f"MMS Newton failed ({scene}, {nx}x{nxi}, degree {degree}): reason {reason}"
+
+    dxe = ufl.Measure("dx", domain=msh, metadata={"quadrature_degree": 2 * degree + 6})
+
+    def norm(e):
+        return float(np.sqrt(fem.assemble_scalar(fem.form(ufl.inner(e, e) * dxe))))
+
+    def part(c):
+        return w[comps.index(c)] if shape else w
+
+    out = {"iterations": int(its)}
+    if "u" in comps:
+        out["u_L2"] = norm(part("u") - ex["u"])
+        out["u_H1"] = norm(ufl.grad(part("u") - ex["u"]))
+    if "g" in comps:
+        fh = expit(part("g"), ufl)
+        out["f_L2"] = norm(fh - ex["f"])
+        out["f_H1"] = norm(ufl.grad(fh - ex["f"]))
+    if "m" in comps:
+        out["m_L2"] = norm(part("m") - ex["m"])
+    if has_h:
+        out["h_L2"] = norm(part("h") - ex["h"]) / np.sqrt(L_MMS)  # RMS over x (H is column-constant)
+        xr_h = red.gather_columns(newton.xr)
+        s = np.pi * red.xcol / L_MMS
+        out["h_max"] = float(np.max(np.abs(xr_h - 10.0 * (1.0 + 0.15 * np.cos(s)))))
+    return out
+
+
+def slope(errs, key):
+    """Least-squares order: minus the slope of log2(error) against the refinement level."""
+    e = np.log2([x[key] for x in errs])
+    return float(-np.polyfit(np.arange(e.size), e, 1)[0])
+
+
+def study(scene, meshes, degree=1, m_top=0.0, supg=False):
+    """Errors on each mesh and observed orders log2(e_k / e_{k+1}) (meshes halve the cell size)."""
+    errs = [mms_solve(scene, nx, nxi, degree, m_top, supg) for nx, nxi in meshes]
+    keys = [k for k in errs[0] if k != "iterations"]
+    orders = {k: np.log2(np.array([e[k] for e in errs[:-1]]) / np.array([e[k] for e in errs[1:]])) for k in keys}
+    return errs, orders
+
+
+def check_orders(orders, expected: dict, record, label):
+    record(label, {k: [round(float(o), 3) for o in v] for k, v in orders.items()})
+    for key, theory in expected.items():
+        obs = orders[key]
+        assert np.all(np.abs(obs - theory) <= TOL_ORDER), f"{label}: {key} orders {np.round(obs, 3)} vs {theory}"
+
+
+Q1_MESHES = [(8, 4), (16, 8), (32, 16), (64, 32)]
+
+
+# -- Q1 ------------------------------------------------------------------------
+
+def test_mms_momentum_h_prescribed_q1(record_property):
+    errs, orders = study("momentum", Q1_MESHES)
+    record_property("errors", errs)
+    check_orders(orders, {"u_L2": 2.0, "u_H1": 1.0}, record_property, "orders")
+    assert errs[-1]["u_L2"] < 5e-3
+
+
+def test_mms_segregation_h_prescribed_q1(record_property):
+    errs, orders = study("segregation", Q1_MESHES)
+    record_property("errors", errs)
+    check_orders(orders, {"f_L2": 2.0, "f_H1": 1.0}, record_property, "orders")
+    assert errs[-1]["f_L2"] < 1e-3
+
+
+def test_mms_flow_h_free_q1(record_property):
+    """forms.residual('flow'): u and h(x) through the flux constraint and the column reduction."""
+    errs, orders = study("flow", Q1_MESHES)
+    record_property("errors", errs)
+    check_orders(orders, {"u_L2": 2.0, "u_H1": 1.0, "h_L2": 2.0, "h_max": 2.0}, record_property, "orders")
+
+
+def test_mms_coupled_h_free_q1_lifted_surface(record_property):
+    """forms.residual('coupled') with m(1) = 0.3 (P > 0 at xi = 1): every law regular."""
+    errs, orders = study("coupled", Q1_MESHES, m_top=0.3)
+    record_property("errors", errs)
+    check_orders(orders, {"u_L2": 2.0, "u_H1": 1.0, "f_L2": 2.0, "f_H1": 1.0, "m_L2": 2.0, "h_L2": 2.0},
+                 record_property, "orders")
+
+
+@pytest.mark.xfail(strict=True, reason=(
+    "known discretisation defect: with m = 0 at the free surface the discrete S = |gd_h|/(mu P_h) is "
+    "unbounded in the top cell (Q1: u_h,xi is constant across the cell while P_h -> 0 linearly), "
+    "even though the manufactured S is bounded; f does not converge there (orders ~2, 0.3, 0)"))
+def test_mms_coupled_h_free_q1_free_surface():
+    _, orders = study("coupled", [(8, 4), (16, 8), (32, 16)], m_top=0.0)
+    assert np.all(np.abs(orders["f_L2"] - 2.0) <= TOL_ORDER)
+
+
+# -- Q2 ------------------------------------------------------------------------
+
+Q2_XI_MESHES = [(64, 4), (128, 8), (256, 16), (512, 32)]  # xi-error dominated
+Q2_X_MESHES = [(2, 8), (4, 16), (8, 32), (16, 64)]  # x-error dominated
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("scene,keys", [("momentum", ("u_L2", "u_H1")), ("segregation", ("f_L2", "f_H1"))])
+def test_mms_q2_cross_stream_order_three(scene, keys, record_property):
+    """Q2, meshes 64x4 .. 512x32 (xi error dominant): least-squares orders L2 3, H1 2."""
+    errs, orders = study(scene, Q2_XI_MESHES, degree=2)
+    record_property("errors", errs)
+    record_property("orders", {k: [round(float(o), 3) for o in v] for k, v in orders.items()})
+    for key in keys:
+        theory = 3.0 if key.endswith("L2") else 2.0
+        assert abs(slope(errs, key) - theory) <= TOL_ORDER, (key, slope(errs, key), orders[key])
+
+
+@pytest.mark.slow
+def test_mms_q2_along_stream_order_two_galerkin_transport(record_property):
+    """In x the equations are pure transport: even-degree Galerkin is second order in L2 (documented)."""
+    errs, orders = study("momentum", Q2_X_MESHES, degree=2)
+    record_property("errors", errs)
+    check_orders(orders, {"u_L2": 2.0}, record_property, "orders")

@@ -1,0 +1,64 @@
+"""Runs that cannot succeed fail cleanly: exit code, one message, nothing that looks finished."""
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+
+from conftest import CASES, ROOT, run_cli
+
+TINY = ["--set", "numerics.nx=20", "--set", "numerics.nxi=5", "--set", "chute.length=200"]
+
+
+def _no_partial(folder):
+    return not any(p.name.startswith(".") and "partial" in p.name for p in folder.iterdir())
+
+
+def test_run_writes_outputs_and_refuses_overwrite(tmp_path):
+    out = tmp_path / "run"
+    res = run_cli("run", CASES / "flow.yaml", *TINY, "--out", out)
+    assert res.returncode == 0, res.stderr
+    s = json.loads((out / "summary.json").read_text())
+    assert s["converged"] is True and s["method"] == "fem"
+    assert (out / "profiles.csv").read_text().splitlines()[0] == "x,h,v_avg,ycom_H,ycom_L,dycom"
+    res = run_cli("run", CASES / "flow.yaml", *TINY, "--out", out)
+    assert res.returncode == 2 and "--force" in res.stderr and "Traceback" not in res.stderr
+
+
+def test_unwritable_output_fails_before_solving(tmp_path):
+    res = run_cli("run", CASES / "flow.yaml", *TINY, "--out", "/proc/chutefem_cannot_write")
+    assert res.returncode == 2 and "cannot write" in res.stderr
+    assert "newton" not in res.stdout  # refused before any work
+
+
+def test_newton_failure_names_the_stage_and_keeps_state_aside(tmp_path):
+    out = tmp_path / "run"
+    res = run_cli("run", CASES / "default.yaml", *TINY, "--set", "numerics.newton_max_it=2", "--out", out)
+    assert res.returncode == 1
+    msg = " ".join(res.stderr.split())
+    for words in ("Newton did not converge", "stage 'continuation'", "largest residual", "FAILED"):
+        assert words in msg
+    assert "Traceback" not in res.stderr
+    assert not out.exists()
+    failed = tmp_path / "run.FAILED"
+    assert json.loads((failed / "summary.json").read_text())["converged"] is False
+    assert _no_partial(tmp_path)
+
+
+def test_ctrl_c_mid_solve_leaves_nothing_that_looks_finished(tmp_path):
+    out = tmp_path / "run"
+    env = dict(os.environ)
+    cmd = [sys.executable, "-m", "chutefem.cli", "run", str(CASES / "default.yaml"), "--set", "numerics.nx=500",
+           "--set", "numerics.nxi=50", "--out", str(out)]
+    proc = subprocess.Popen(cmd, cwd=ROOT, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    deadline = time.time() + 120
+    for line in proc.stdout:  # wait until Newton is running
+        if "newton" in line or time.time() > deadline:
+            break
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == 130
+    assert "interrupted" in err and "Traceback" not in err
+    assert not out.exists() and _no_partial(tmp_path)
