@@ -55,10 +55,11 @@ def main():
     def solve(self, xr0):
         nw = self.newton
         a0, p0 = nw.t_asm, nw.t_ptap
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         r = orig_solve(self, xr0)
         lab = self.spec.label
         T[f"{lab} newton total"] += time.perf_counter() - t0
+        T[f"{lab} newton total (cpu)"] += time.process_time() - c0
         T[f"{lab}   assembly (F+J)"] += nw.t_asm - a0
         T[f"{lab}   ptap"] += nw.t_ptap - p0
         T[f"{lab}   its"] += r[0]
@@ -66,9 +67,10 @@ def main():
     CP.__init__, CP.solve = init, solve
     timed(CP, "snapshot", "snapshot")
     timed(CP, "guess_from", "guess_from")
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     strategy.solve(case, comm, log=lambda *x: None)
     T["TOTAL strategy.solve"] = time.perf_counter() - t0
+    T["TOTAL strategy.solve (cpu)"] = time.process_time() - c0
     if comm.rank == 0:
         for k in sorted(T):
             print(f"{k:32s} {T[k]:8.3f}")

@@ -1,0 +1,82 @@
+"""The FEM solve gives the same result on 1 and 2 MPI ranks.
+
+``mpiexec -n N python -m chutefem.cli run CASE --out DIR`` as a user runs it;
+h(x), v_avg(x) and dycom(x) of profiles.csv must agree to 1e-8. With 2 ranks
+the mesh is partitioned by dolfinx, so columns are split across ranks: this
+exercises the distributed column reduction T (global column indices), the
+ghost updates and the gathered diagnostics.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+CASES = ROOT / "cases"
+TOL = 1e-8
+
+
+def _mpiexec():
+    here = Path(sys.executable).parent / "mpiexec"
+    return str(here) if here.exists() else shutil.which("mpiexec")
+
+
+MPIEXEC = _mpiexec()
+pytestmark = [
+    pytest.mark.mpi,
+    pytest.mark.skipif(MPIEXEC is None, reason="mpiexec not found (next to the Python executable or on PATH)"),
+]
+
+RUNS = {
+    "default": (None, ["numerics.nx=100", "numerics.nxi=10"]),
+    "flow": (CASES / "flow.yaml", ["numerics.nx=100", "numerics.nxi=10"]),
+    "segregation": (CASES / "segregation.yaml", ["numerics.nx=100", "numerics.nxi=10"]),
+}
+
+
+def run_mpi(n: int, case, overrides, out: Path) -> dict:
+    cmd = [MPIEXEC, "-n", str(n), sys.executable, "-m", "chutefem.cli", "run"]
+    cmd += [str(case)] if case is not None else []
+    cmd += ["--out", str(out)]
+    for o in overrides:
+        cmd += ["--set", o]
+    env = dict(os.environ)
+    env.pop("CHUTEFEM_DEBUG", None)
+    env["PYTHONPATH"] = os.pathsep.join(filter(None, [str(ROOT), env.get("PYTHONPATH")]))
+    proc = subprocess.run(cmd, capture_output=True, text=True, cwd=ROOT, env=env, timeout=300)
+    assert proc.returncode == 0, f"{' '.join(cmd)} failed:\n{proc.stdout[-2000:]}\n{proc.stderr[-2000:]}"
+    summary = json.loads((out / "summary.json").read_text())
+    prof = np.genfromtxt(out / "profiles.csv", delimiter=",", names=True)
+    return {"summary": summary, "profiles": prof}
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", list(RUNS))
+def test_one_and_two_ranks_agree(name, tmp_path, record_property):
+    case, overrides = RUNS[name]
+    one = run_mpi(1, case, overrides, tmp_path / "np1")
+    two = run_mpi(2, case, overrides, tmp_path / "np2")
+    assert one["summary"]["mpi_ranks"] == 1 and two["summary"]["mpi_ranks"] == 2
+    p1, p2 = one["profiles"], two["profiles"]
+    assert p1.shape == p2.shape and p1.size == 101
+    np.testing.assert_allclose(p2["x"], p1["x"], rtol=0, atol=1e-9)
+    diffs = {}
+    keys = ["h", "v_avg"] + (["dycom"] if one["summary"]["scene"] != "flow" else [])
+    for key in keys:
+        a, b = p1[key], p2[key]
+        assert np.isfinite(a).all() and np.isfinite(b).all()
+        diffs[key] = float(np.max(np.abs(a - b)))
+        assert diffs[key] <= TOL, (key, diffs[key])
+    record_property("max_abs_diff", diffs)
+    s1, s2 = one["summary"], two["summary"]
+    for key in ("h_outlet", "v_avg_outlet", "flux_error", "unknowns"):
+        assert s2[key] == pytest.approx(s1[key], rel=0, abs=TOL), key
+    assert s1["flux_error"] <= (1e-10 if name != "segregation" else 1e-4)
