@@ -178,6 +178,59 @@ def sweep(
         out.print(f"sweep results written to {target}/results.csv (one folder per point)")
 
 
+@app.command()
+@guarded
+def study(
+    case_file: CaseArg = None,
+    out_dir: Annotated[Optional[Path], typer.Option("--out", help="output folder (default runs/<name>/study/)")] = None,
+    levels: Annotated[Optional[int], typer.Option("--levels", min=2, help="levels per series (default: fem 3, marching 4)")] = None,
+    methods: Annotated[str, typer.Option("--methods", help="comma list of series: fem, fem-p2, fem-supg, fem-galerkin, marching, marching-dx")] = "fem,marching",
+    reference: Annotated[str, typer.Option("--reference", help="marching (a finer marching solve) | richardson | a run folder")] = "marching",
+    reference_nxi: Annotated[Optional[int], typer.Option("--reference-nxi", min=2, help="nxi of the marching reference (default 4 x the finest marching level)")] = None,
+    richardson_order: Annotated[float, typer.Option("--richardson-order", help="order assumed by --reference richardson")] = 2.0,
+    fem_coarse: Annotated[Optional[str], typer.Option("--fem-coarse", help="coarsest FEM mesh NXxNXI (default: the case's mesh / 2)")] = None,
+    marching_coarse: Annotated[Optional[int], typer.Option("--marching-coarse", min=2, help="coarsest marching nxi (default: the case's nxi)")] = None,
+    marching_grading: Annotated[Optional[float], typer.Option("--marching-grading", min=1.0, help="surface grading of marching runs (default: 30 for binary scenes on uniform case cells)")] = None,
+    marching_dx0: Annotated[Optional[float], typer.Option("--marching-dx0", min=0.0, help="coarsest fixed step of the marching-dx series (default h0/10)")] = None,
+    set_: SetOpt = None,
+    force: Annotated[bool, typer.Option("--force", help="rerun every level (default: reuse finished ones)")] = False,
+) -> None:
+    """Convergence study: the case on a ladder of resolutions per method, error against wall time (resumable)."""
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+
+    from .study import markdown_table, orders_table, run_study
+
+    class _bar:
+        def __init__(self, total: int, done: int):
+            self.bar = Progress(TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(),
+                                TimeElapsedColumn(), console=err)
+            self.total, self.done = total, done
+
+        def __enter__(self):
+            self.bar.__enter__()
+            task = self.bar.add_task("study", total=self.total, completed=self.done)
+
+            def report(name: str, status: str):
+                self.bar.update(task, advance=0 if status == "running" else 1, description=f"{name}: {status}")
+
+            return report
+
+        def __exit__(self, *exc):
+            return self.bar.__exit__(*exc)
+
+    result = run_study(case_file, set_ or [], out_dir, methods, levels, reference, reference_nxi, richardson_order,
+                       fem_coarse, marching_coarse, marching_grading, marching_dx0, force, progress=_bar,
+                       log=out.print)
+    out.print("observed orders between successive levels:")
+    for line in orders_table(result):
+        out.print("  " + line, markup=False)
+    out.print(markdown_table(result), markup=False)
+    out.print(f"study written to {result.out}/ (study.csv, study.json, work_precision.png, error_vs_resolution.png)")
+    if result.failed:
+        _fail(f"{len(result.failed)} level(s) failed: {', '.join(result.failed)} (their logs are beside their folders); "
+              "the table has the others. Rerun the same command to retry them.", 1)
+
+
 def _is_root() -> bool:
     try:
         from mpi4py import MPI
