@@ -111,9 +111,11 @@ def summarize(case: Case, cols: ColumnIntegrals, f_range: tuple[float, float] | 
         "h_inlet": float(cols.h[0]), "h_outlet": float(cols.h[-1]),
         "v_avg_inlet": float(cols.U[0]), "v_avg_outlet": float(cols.U[-1]),
         "h_inf": fd.h_inf, "v_inf": fd.v_inf, "Q": Q,
-        # a prescribed flow (segregation scene) is not solved for: its flux error is
-        # its conservation along x, measured against its own inlet column
-        "flux_error": float(np.max(np.abs(cols.q / (cols.q[0] if case.scene == "segregation" else Q) - 1.0))),
+        # conservation: every column against the inlet column, which is the flux the
+        # discretisation can represent (its interpolant of the inlet profiles)
+        "flux_error": float(np.max(np.abs(cols.q / cols.q[0] - 1.0))),
+        # how far that discrete inlet flux is from the profiles' exact integral
+        "inlet_flux_representation_error": float(cols.q[0] / Q - 1.0),
     }
     if case.scene == "flow":
         out["species_flux_drift"] = None

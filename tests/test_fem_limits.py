@@ -177,10 +177,9 @@ def test_mass_flux_every_column_default_case_coarse():
 
 @pytest.mark.slow
 @pytest.mark.xfail(strict=True, reason=(
-    "package: in the segregation scene the column diagnostics (forms.column_rule: 4 Gauss points in xi) "
-    "do not use the quadrature of the transport term (dx, degree 4: 3 Gauss points), and f = expit(g) "
-    "is not polynomial in x, so the discrete heavy-flux invariant is not the diagnosed one: "
-    "flux_error = 8.5e-6 (250x25), 4.4e-6 (250x50), 2.5e-6 (250x100)"))
+    "package: in the segregation scene the non-conservative transport term tested with column functions "
+    "conserves int u f only in a Galerkin-weighted sense along x (f = expit(g) is not polynomial in x), "
+    "not at each node column: flux_error ~1e-7 with the column rule matching the volume rule"))
 def test_mass_flux_every_column_segregation_scene(case_runs):
     for name in ("segregation", "segregation_slip"):
         summary, _ = case_runs[name]
@@ -188,21 +187,19 @@ def test_mass_flux_every_column_segregation_scene(case_runs):
 
 
 def test_segregation_scene_flux_drift_is_a_discretisation_error(record_property):
-    """The segregation scene's mass-flux drift (250 x nxi) falls with nxi: a discretisation error."""
+    """The segregation scene's mass-flux drift falls with nx at second order: it is the
+    Galerkin-in-x error of the non-conservative transport term, not a leak."""
     errs = {}
-    for nxi in (25, 50, 100):
-        case, pb, _ = solve(CASES / "segregation.yaml", [f"numerics.nxi={nxi}"])
+    for nx in (125, 250, 500):
+        case, pb, _ = solve(CASES / "segregation.yaml", [f"numerics.nx={nx}"])
         q = pb.column_integrals()["q"]
-        errs[nxi] = float(np.max(np.abs(q / q[0] - 1.0)))
-    record_property("flux_error_vs_nxi", errs)
-    assert errs[25] < 2e-5
-    assert errs[50] < 0.7 * errs[25] and errs[100] < 0.7 * errs[50], errs
+        errs[nx] = float(np.max(np.abs(q / q[0] - 1.0)))
+    record_property("flux_error_vs_nx", errs)
+    assert errs[125] < 1e-6
+    orders = [np.log2(errs[125] / errs[250]), np.log2(errs[250] / errs[500])]
+    assert min(orders) > 1.7, (errs, orders)
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "package: with a tabulated inlet the Dirichlet inlet column (nodal interpolant of the PCHIP u0, f0, "
-    "h(0) = h0) carries a mass flux 2.8e-4 off the imposed Q (computed by 400-point quadrature of the "
-    "profiles); every column x > 0 satisfies the constraint to 1e-15"))
 def test_mass_flux_every_column_table_inlet():
     case, pb, _ = solve(CASES / "coupled_table_inlet.yaml", [])
     q = pb.column_integrals()["q"]

@@ -27,7 +27,7 @@ Manufactured fields (L = 20, xi in [0, 1]):
       (With h' > 0 the mapped transport velocity (h u, -xi h' u) points INTO the
       domain at xi = 1, where the diffusion degenerates: an inflow boundary with
       only a natural condition. Then the observed orders are far below theory on
-      these meshes (f: 0.44 / 0.47 / 1.2 / 1.9 from 8x4 to 128x64); see the report.)
+      8x4 .. 64x32: f L2 0.36 / 0.12 / 0.38, u L2 1.45 / 1.60 / 1.71; pinned by an xfail.)
   m_e = (1 - xi) (1.5 + 0.2 xi + 0.1 cos s) + m_top: m_top = 0 is the physical free
       surface (P -> 0); m_top = 0.3 lifts the pressure off zero (see the coupled tests).
 
@@ -60,14 +60,14 @@ COMPONENTS = {"momentum": ("u",), "segregation": ("g",), "flow": ("u", "h"), "co
 
 # -- manufactured state --------------------------------------------------------
 
-def manufactured(msh, m_top: float = 0.0) -> dict:
+def manufactured(msh, m_top: float = 0.0, thickening: bool = False) -> dict:
     x, xi = ufl.SpatialCoordinate(msh)
     s = ufl.pi * x / L_MMS
     a = 5.0 + ufl.sin(s)
     b = 0.5 * ufl.cos(2.0 * s)
     u = a * (2.0 * xi - xi**2) + b * xi**2 * (1.0 - xi) ** 2
     f = 0.5 + 0.25 * ufl.sin(s + 0.5) * ufl.cos(ufl.pi * xi)
-    h = 10.0 * (1.0 + 0.15 * ufl.cos(s))
+    h = 10.0 * (1.0 + (-0.15 if thickening else 0.15) * ufl.cos(s))
     m = (1.0 - xi) * (1.5 + 0.2 * xi + 0.1 * ufl.cos(s)) + m_top
     return {"u": u, "f": f, "g": logit(f, ufl), "h": h, "m": m, "xi": xi}
 
@@ -86,11 +86,12 @@ def exact_fields(ex: dict, scene: str, laws, msh) -> forms.Fields:
 
 # -- one discrete MMS problem ----------------------------------------------------
 
-def mms_solve(scene: str, nx: int, nxi: int, degree: int = 1, m_top: float = 0.0, supg: bool = False) -> dict:
+def mms_solve(scene: str, nx: int, nxi: int, degree: int = 1, m_top: float = 0.0, supg: bool = False,
+              thickening: bool = False) -> dict:
     case = load_case(None, ["scene=flow"] if scene == "flow" else [])
     laws = case.laws()
     msh, _ = create_mesh(MeshSpec(L_MMS, nx, nxi), MPI.COMM_SELF)
-    ex = manufactured(msh, m_top)
+    ex = manufactured(msh, m_top, thickening)
     comps = COMPONENTS[scene]
     shape = (len(comps),) if len(comps) > 1 else ()
     W = fem.functionspace(msh, ("Lagrange", degree, shape))
@@ -180,7 +181,7 @@ def mms_solve(scene: str, nx: int, nxi: int, degree: int = 1, m_top: float = 0.0
         out["h_L2"] = norm(part("h") - ex["h"]) / np.sqrt(L_MMS)  # RMS over x (H is column-constant)
         xr_h = red.gather_columns(newton.xr)
         s = np.pi * red.xcol / L_MMS
-        out["h_max"] = float(np.max(np.abs(xr_h - 10.0 * (1.0 + 0.15 * np.cos(s)))))
+        out["h_max"] = float(np.max(np.abs(xr_h - 10.0 * (1.0 + (-0.15 if thickening else 0.15) * np.cos(s)))))
     return out
 
 
@@ -190,9 +191,9 @@ def slope(errs, key):
     return float(-np.polyfit(np.arange(e.size), e, 1)[0])
 
 
-def study(scene, meshes, degree=1, m_top=0.0, supg=False):
+def study(scene, meshes, degree=1, m_top=0.0, supg=False, thickening=False):
     """Errors on each mesh and observed orders log2(e_k / e_{k+1}) (meshes halve the cell size)."""
-    errs = [mms_solve(scene, nx, nxi, degree, m_top, supg) for nx, nxi in meshes]
+    errs = [mms_solve(scene, nx, nxi, degree, m_top, supg, thickening) for nx, nxi in meshes]
     keys = [k for k in errs[0] if k != "iterations"]
     orders = {k: np.log2(np.array([e[k] for e in errs[:-1]]) / np.array([e[k] for e in errs[1:]])) for k in keys}
     return errs, orders
@@ -248,6 +249,41 @@ def test_mms_coupled_h_free_q1_free_surface():
     assert np.all(np.abs(orders["f_L2"] - 2.0) <= TOL_ORDER)
 
 
+@pytest.mark.xfail(strict=True, reason=(
+    "model property, not a coding error: where the layer thickens (h' > 0) the mapped transport "
+    "velocity (h u, -xi h' u) enters the domain through xi = 1, where D = b|gd| -> 0; the free "
+    "surface is then an inflow boundary carrying only the natural zero-flux condition and the "
+    "Galerkin f converges far below order 2 on 8x4 .. 64x32 (L2 orders 0.36, 0.12, 0.38)"))
+def test_mms_segregation_thickening_layer_q1():
+    _, orders = study("segregation", Q1_MESHES, thickening=True)
+    assert np.all(np.abs(orders["f_L2"] - 2.0) <= TOL_ORDER)
+
+
+@pytest.mark.parametrize("scene,m_top,keys", [
+    ("flow", 0.0, {"u_L2": 2.0, "u_H1": 1.0, "h_L2": 2.0}),
+    ("coupled", 0.3, {"u_L2": 2.0, "u_H1": 1.0, "f_L2": 2.0, "f_H1": 1.0, "h_L2": 2.0}),
+])
+def test_mms_supg_q1(scene, m_top, keys, record_property):
+    """numerics.supg: the stabilised forms are consistent, so the orders are unchanged."""
+    errs, orders = study(scene, Q1_MESHES, m_top=m_top, supg=True)
+    record_property("errors", errs)
+    check_orders(orders, keys, record_property, "orders")
+
+
+def test_mesh_reference_axes_align_with_x_and_xi():
+    """forms.column_rule (Gauss-Lobatto in reference x) and the SUPG cell sizes (J[0,0], J[1,1])
+    assume that the reference axes of every cell are (x, xi). True for the gmsh mesh of
+    mesh.py; false e.g. for dolfinx.mesh.create_rectangle (J = [[0, dx], [dxi, 0]]), where the
+    column rule would be Lobatto in xi and the SUPG tau would vanish."""
+    msh, _ = create_mesh(MeshSpec(L_MMS, 8, 4), MPI.COMM_SELF)
+    Q = fem.functionspace(msh, ("DG", 0, (2, 2)))
+    J = fem.Function(Q)
+    J.interpolate(fem.Expression(ufl.Jacobian(msh), Q.element.interpolation_points))
+    J = J.x.array.reshape(-1, 2, 2)
+    assert np.allclose(J[:, 0, 1], 0.0) and np.allclose(J[:, 1, 0], 0.0)
+    assert np.allclose(J[:, 0, 0], L_MMS / 8) and np.allclose(J[:, 1, 1], 0.25)
+
+
 # -- Q2 ------------------------------------------------------------------------
 
 Q2_XI_MESHES = [(64, 4), (128, 8), (256, 16), (512, 32)]  # xi-error dominated
@@ -272,3 +308,74 @@ def test_mms_q2_along_stream_order_two_galerkin_transport(record_property):
     errs, orders = study("momentum", Q2_X_MESHES, degree=2)
     record_property("errors", errs)
     check_orders(orders, {"u_L2": 2.0}, record_property, "orders")
+
+
+# -- the mapped weak forms ARE the physical equations ------------------------------
+#
+# A weak MMS cannot see a wrong equation (F(w_e) is subtracted whatever F is).
+# Here the forms are checked against the strong equations of MODEL.md written
+# in PHYSICAL coordinates (x, y), differentiated by UFL with x and y as
+# independent variables (ufl.variable / ufl.diff), no mapping formula used:
+#   momentum     phi rho u du/dx|_y - phi rho sin(theta) - d tau/dy
+#   segregation  u df/dx|_y - d/dy [S f (1 - f) + D df/dy]
+# Integrating by parts in y (dy = h dxi), for every test function v
+#   F(w_e; v) = int h R v dxi dx + int_{xi = 0, 1} flux v n_xi ds.
+
+class _NoSlope(forms.Fields):
+    """A mutant: the forms without the -xi h'/h d/dxi part of d/dx|_y (must be detected)."""
+
+    @property
+    def hp(self):
+        return 0.0
+
+
+def _physical_state(X, Y, H):
+    s = ufl.pi * X / L_MMS
+    eta = Y / H
+    u = (5.0 + ufl.sin(s)) * (2.0 * eta - eta**2) + 0.3 * Y
+    f = 0.5 + 0.25 * ufl.sin(s + 0.5) * ufl.cos(ufl.pi * eta)
+    m = (H - Y) * (1.5 + 0.1 * ufl.cos(s)) + 3.0  # overburden in y; P > 0 keeps every law smooth
+    return u, f, m
+
+
+@pytest.mark.parametrize("operator", ["momentum", "segregation"])
+def test_weak_forms_are_the_mapped_physical_equations(operator, record_property):
+    laws = load_case(None, []).laws()
+    msh, _ = create_mesh(MeshSpec(L_MMS, 8, 4), MPI.COMM_SELF)
+    x, xi = ufl.SpatialCoordinate(msh)
+
+    def height(X):
+        return 10.0 * (1.0 + 0.15 * ufl.cos(ufl.pi * X / L_MMS))
+
+    # physical side: X, Y independent
+    X = ufl.variable(x)
+    Y = ufl.variable(xi * height(x))
+    u, f, m = _physical_state(X, Y, height(X))
+    P, rho = laws.K * laws.phi * m, laws.rho(f)
+    gd = ufl.diff(u, Y)
+    if operator == "momentum":
+        flux = laws.shear_stress(gd, P, rho, ufl)
+        R = laws.phi * rho * (u * ufl.diff(u, X) - laws.sin) - ufl.diff(flux, Y)
+    else:
+        flux = (laws.segregation_coefficient(gd, P, rho, ufl) * f * (1.0 - f)
+                + laws.diffusivity(gd, ufl) * ufl.diff(f, Y))
+        R = u * ufl.diff(f, X) - ufl.diff(flux, Y)
+    # mapped side: the same functions of (x, xi); the forms take the derivatives
+    h = height(x)
+    um, fm, mm = _physical_state(x, xi * h, h)
+    kw = dict(u=um, h=h, rho=laws.rho(fm), P=laws.K * laws.phi * mm, gd=um.dx(1) / h, xi=xi, f=fm,
+              rho_stress=laws.rho(fm), mesh=msh)
+    V = fem.functionspace(msh, ("Lagrange", 1))
+    v = ufl.TestFunction(V)
+    dx = ufl.Measure("dx", domain=msh, metadata={"quadrature_degree": 12})
+    ds = ufl.Measure("ds", domain=msh, metadata={"quadrature_degree": 12})
+    n = ufl.FacetNormal(msh)
+    op = forms.momentum if operator == "momentum" else forms.segregation
+    strong = fem.assemble_vector(fem.form(h * R * v * dx + flux * v * n[1] * ds)).array
+    weak = fem.assemble_vector(fem.form(op(forms.Fields(**kw), v, laws, dx))).array
+    mutant = fem.assemble_vector(fem.form(op(_NoSlope(**kw), v, laws, dx))).array
+    rel = np.linalg.norm(weak - strong) / np.linalg.norm(strong)
+    rel_mutant = np.linalg.norm(mutant - strong) / np.linalg.norm(strong)
+    record_property("relative_mismatch", (float(rel), float(rel_mutant)))
+    assert rel < 1e-9, rel
+    assert rel_mutant > 1e-3, rel_mutant  # the check is able to fail

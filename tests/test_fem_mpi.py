@@ -39,6 +39,8 @@ RUNS = {
     "default": (None, ["numerics.nx=100", "numerics.nxi=10"]),
     "flow": (CASES / "flow.yaml", ["numerics.nx=100", "numerics.nxi=10"]),
     "segregation": (CASES / "segregation.yaml", ["numerics.nx=100", "numerics.nxi=10"]),
+    # a tall mesh: the partitioner cuts across the layer, so EVERY column is split over both ranks
+    "default_split_columns": (None, ["numerics.nx=20", "numerics.nxi=40"]),
 }
 
 
@@ -66,7 +68,8 @@ def test_one_and_two_ranks_agree(name, tmp_path, record_property):
     two = run_mpi(2, case, overrides, tmp_path / "np2")
     assert one["summary"]["mpi_ranks"] == 1 and two["summary"]["mpi_ranks"] == 2
     p1, p2 = one["profiles"], two["profiles"]
-    assert p1.shape == p2.shape and p1.size == 101
+    nx = int(next(o for o in overrides if o.startswith("numerics.nx=")).split("=")[1])
+    assert p1.shape == p2.shape and p1.size == nx + 1
     np.testing.assert_allclose(p2["x"], p1["x"], rtol=0, atol=1e-9)
     diffs = {}
     keys = ["h", "v_avg"] + (["dycom"] if one["summary"]["scene"] != "flow" else [])

@@ -126,6 +126,18 @@ def flux_constraint(fl: Fields, lam, laws: Laws, Q, dxq):
     return (laws.phi * fl.rho * fl.u * fl.h - Q) * lam * dxq
 
 
+def volume_degree(degree: int) -> int:
+    """Quadrature degree of the volume terms: exact for the polynomial parts, 2k + 2."""
+    return 2 * degree + 2
+
+
+def column_points(degree: int) -> int:
+    """Gauss points in xi of the column rule: the same as the volume rule's (basix takes
+    (q + 2) // 2 Gauss-Jacobi points per direction for degree q), so that the column
+    integrals the constraint and the diagnostics use see what the transport terms see."""
+    return (volume_degree(degree) + 2) // 2
+
+
 def column_rule(degree: int, n_gauss: int | None = None):
     """Reference-cell rule: Gauss-Lobatto in x (at the Lagrange nodes), Gauss in xi.
 
@@ -138,7 +150,7 @@ def column_rule(degree: int, n_gauss: int | None = None):
         gx, wx = np.array([0.0, 0.5, 1.0]), np.array([1.0, 4.0, 1.0]) / 6.0
     else:  # pragma: no cover - the schema allows degree 1 and 2
         raise ValueError("column rule only for degree 1 and 2")
-    ng = n_gauss if n_gauss is not None else degree + 3
+    ng = n_gauss if n_gauss is not None else column_points(degree)
     gy, wy = np.polynomial.legendre.leggauss(ng)
     gy, wy = 0.5 * (gy + 1.0), 0.5 * wy
     X, Y = np.meshgrid(gx, gy, indexing="ij")
@@ -148,7 +160,7 @@ def column_rule(degree: int, n_gauss: int | None = None):
 def measures(mesh, degree: int):
     """(dx for the volume terms, dxq for the column terms)."""
     pts, wts = column_rule(degree)
-    dx = ufl.Measure("dx", domain=mesh, metadata={"quadrature_degree": 2 * degree + 2})
+    dx = ufl.Measure("dx", domain=mesh, metadata={"quadrature_degree": volume_degree(degree)})
     dxq = ufl.Measure("dx", domain=mesh, metadata={"quadrature_rule": "custom", "quadrature_points": pts,
                                                   "quadrature_weights": wts})
     return dx, dxq

@@ -25,7 +25,7 @@ from ..kinematics import prescribed_flow
 from ..physics import expit
 from . import forms
 from .columns import Reduction
-from .mesh import MeshSpec, create_mesh
+from .mesh import MeshSpec, create_mesh, xi_nodes
 from .newton import ReducedNewton
 
 F_CLIP = 1e-12  # inlet f is clipped to [F_CLIP, 1 - F_CLIP] for its logit
@@ -86,12 +86,28 @@ class ChuteProblem:
 
     # -- data -----------------------------------------------------------------
     def _fluxes_per_r(self):
-        """Q(r) = Q_vol + (r - 1) Q_f with Q_vol = phi int u0, Q_f = phi int f0 u0."""
-        y, wq = self.inlet.column_quadrature()
-        u0 = self.inlet.u(y)
+        """Q(r) = Q_vol + (r - 1) Q_f of the DISCRETE inlet column (the Dirichlet data as FE
+        functions, integrated with the column rule), so that the flux every column must
+        carry is the one the inlet column carries: Q_vol = phi h0 int u_I, Q_f = phi h0 int f_I u_I.
+        (A tabulated profile's interpolant differs from the profile by ~1e-4 in flux.)"""
+        h0 = self.inlet.h0
+        edges = xi_nodes(self.spec)
+        gy, wy = np.polynomial.legendre.leggauss(forms.column_points(self.degree))
+        gy, wy = 0.5 * (gy + 1.0), 0.5 * wy
+        ref = np.linspace(0.0, 1.0, self.degree + 1)  # equispaced Lagrange nodes per cell
+        basis = np.array([np.prod([(gy - ref[m]) / (ref[k] - ref[m]) for m in range(len(ref)) if m != k], axis=0)
+                          for k in range(len(ref))])  # (nodes, points)
+        qv = qf = 0.0
+        for a, b in zip(edges[:-1], edges[1:]):
+            xn = a + (b - a) * ref
+            u_i = self.inlet.u(xn * h0) @ basis
+            w = (b - a) * wy
+            qv += np.dot(w, u_i)
+            if self.inlet.f is not None:
+                f_i = expit(_logit(self.inlet.f(xn * h0)) @ basis)
+                qf += np.dot(w, f_i * u_i)
         phi = self.case.material.solids_fraction
-        self._Q_vol = phi * float(np.dot(wq, u0))
-        self._Q_f = phi * float(np.dot(wq, self.inlet.f(y) * u0)) if self.inlet.f is not None else 0.0
+        self._Q_vol, self._Q_f = phi * h0 * qv, phi * h0 * qf
 
     def flux(self, r: float) -> float:
         return self._Q_vol + (r - 1.0) * self._Q_f
@@ -192,6 +208,10 @@ class ChuteProblem:
 
     def solve(self, xr0):
         return self.newton.solve(xr0)
+
+    def release(self) -> None:
+        """Free the solver's PETSc memory (call once the level's snapshot is taken)."""
+        self.newton.release()
 
     # -- diagnostics ----------------------------------------------------------
     def _column_forms(self):
