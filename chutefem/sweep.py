@@ -104,6 +104,8 @@ def _run_point(base: dict, base_dir: str, name: str, overrides: list[str], metho
         return {"status": "ok", **json.loads((Path(target) / SUMMARY).read_text())}
     except ChutefemError as exc:
         return {"status": "failed", "error": str(exc)}
+    except Exception as exc:  # noqa: BLE001 - one broken point must not end the sweep
+        return {"status": "failed", "error": f"internal error ({type(exc).__name__}: {exc})"}
 
 
 def _scalar_items(summary: dict) -> dict:
