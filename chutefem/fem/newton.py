@@ -1,7 +1,22 @@
 """Newton (PETSc SNES) on the reduced system  T^T R(T x) = 0,  J_r = T^T J T (PtAP).
 
-Exact Jacobian (ufl.derivative), backtracking line search, MUMPS LU. Options
-are set under a unique prefix so that solvers never share PETSc options.
+Exact Jacobian (ufl.derivative), backtracking line search. Options are set
+under a unique prefix so that solvers never share PETSc options.
+
+Linear solves: a MUMPS LU (PORD ordering) of J_r. The factorisation is 70 %
+of the solve at 1000 x 100, so J_r (PtAP) and its LU are *lagged* where that
+is safe: only in the quadratic regime of Newton (the last step cut |F| by
+1/LAG_CONTRACTION, so J moved by O(|F|) only) and while GMRES converges in a
+few iterations; every stage starts with a fresh LU. A fresh LU is applied
+once (preonly); a lagged one preconditions right-preconditioned GMRES (which
+measures the true linear residual) on the exact reduced Jacobian, applied
+matrix-free as x -> T^T J T x from the freshly assembled full-space J. Far
+from the solution a lagged LU needs 10-30 GMRES iterations, which costs more
+than refactoring (measured), so there it is always refreshed. PETSc refactors
+only when J_r's state changes; the symbolic analysis (ordering) is done once
+per mesh level (same nonzero pattern). The Newton steps are exact Newton
+steps up to the GMRES tolerance, so Newton converges to the same solution at
+the same SNES tolerances.
 
 Dirichlet conditions are imposed in the reduced space: x0 carries the values,
 the residual rows are replaced by x - x_D and the Jacobian rows by identity
@@ -18,6 +33,10 @@ from petsc4py import PETSc
 
 from dolfinx import fem
 from dolfinx.fem import petsc as fpetsc
+
+LAG_CONTRACTION = 1e-2  # lag the LU only after a Newton step that cut |F| by 100x
+LAG_MAX_KSP_ITS = 8     # ... and while GMRES needs at most this many iterations
+KSP_RTOL = 1e-9         # relative (true) linear residual of every Newton step
 
 
 class ReducedNewton:
@@ -41,10 +60,17 @@ class ReducedNewton:
         self.t_ptap = 0.0
         self.n_F = 0
         self.n_J = 0
+        self.n_factor = 0
+        self._prebuilt = False
         opts = {"snes_type": "newtonls", "snes_linesearch_type": "bt",
                 "snes_rtol": 1e-10, "snes_atol": 1e-9, "snes_stol": 0.0, "snes_max_it": 50,
-                "ksp_type": "preonly", "pc_type": "lu", "pc_factor_mat_solver_type": "mumps",
-                "mat_mumps_icntl_14": 200}
+                # a failed (lagged) linear solve refreshes the LU instead of aborting Newton
+                "snes_max_linear_solve_fail": 1000,
+                # preonly with a fresh LU, GMRES with a lagged one (see _set_krylov)
+                "ksp_type": "preonly", "ksp_rtol": KSP_RTOL, "ksp_atol": 0.0,
+                "ksp_max_it": 4 * LAG_MAX_KSP_ITS, "pc_type": "lu", "pc_factor_mat_solver_type": "mumps",
+                # PORD ordering: 45 % fewer factorisation flops, 15 % less fill than METIS here
+                "mat_mumps_icntl_7": 4, "mat_mumps_icntl_14": 200}
         if snes_options:
             opts.update(snes_options)
         self.prefix = prefix
@@ -86,18 +112,78 @@ class ReducedNewton:
         self.t_asm += time.perf_counter() - t0
         self.n_F += 1
 
-    def _J(self, snes, x, Jr, P):
+    def _J(self, snes, x, Jop, P):
+        if self._prebuilt:        # J and J_r were just built at this x by solve()
+            self._prebuilt = False
+            return
         t0 = time.perf_counter()
         self._update(x)
-        self.A.zeroEntries()
-        fpetsc.assemble_matrix(self.A, self.Jf)
-        self.A.assemble()
+        self._assemble_full()     # the matrix-free operator Jop reads self.A
         t1 = time.perf_counter()
-        self.red.ptap(self.A)
-        Jr.zeroRows(self.bc_glob, diag=1.0)
+        ksp = snes.getKSP()
+        fresh = self._refresh_wanted(ksp)
+        if fresh:
+            self._reduce()        # P's state changes -> PETSc refactors (numeric phase only)
+        self._set_krylov(ksp, lagged=not fresh)
         self.t_asm += t1 - t0
         self.t_ptap += time.perf_counter() - t1
         self.n_J += 1
+
+    def _assemble_full(self):
+        self.A.zeroEntries()
+        fpetsc.assemble_matrix(self.A, self.Jf)
+        self.A.assemble()
+
+    def _reduce(self):
+        """J_r = T^T J T with identity Dirichlet rows (the preconditioning matrix)."""
+        self.red.ptap(self.A).zeroRows(self.bc_glob, diag=1.0)
+        self.n_factor += 1
+
+    def _refresh_wanted(self, ksp) -> bool:
+        """A new LU unless Newton converges quadratically and GMRES stays cheap.
+
+        Only global quantities (|F| history, KSP counts) decide: all ranks agree."""
+        h = self.history
+        return (self.n_factor == 0 or len(h) < 2 or h[-1] > LAG_CONTRACTION * h[-2]
+                or ksp.getConvergedReason() < 0 or ksp.getIterationNumber() > LAG_MAX_KSP_ITS)
+
+    @staticmethod
+    def _set_krylov(ksp, lagged: bool):
+        """preonly applies a fresh LU once; right-preconditioned GMRES would apply it
+        twice (the final x = M^-1 V y), 0.2 s per Newton step at 1000 x 100."""
+        if not lagged:
+            if ksp.getType() != PETSc.KSP.Type.PREONLY:
+                ksp.setType(PETSc.KSP.Type.PREONLY)
+            return
+        if ksp.getType() != PETSc.KSP.Type.GMRES:
+            ksp.setType(PETSc.KSP.Type.GMRES)
+            ksp.setGMRESRestart(4 * LAG_MAX_KSP_ITS)
+            ksp.setPCSide(PETSc.PC.Side.RIGHT)  # GMRES then measures the true residual
+            ksp.setNormType(PETSc.KSP.NormType.UNPRECONDITIONED)
+
+    # -- the matrix-free reduced Jacobian (context of a petsc4py Python Mat) --
+    def mult(self, mat, x, y):
+        """y = T^T J T x; Dirichlet rows y = x, as the rows of J_r."""
+        self.red.T.mult(x, self._wf)
+        self.A.mult(self._wf, self._yf)
+        self.red.T.multTranspose(self._yf, y)
+        ya = y.getArray()
+        ya[self.bc_idx] = x.getArray(readonly=True)[self.bc_idx]
+        del ya
+
+    def _operator(self):
+        self._wf, self._yf = self.A.createVecs()
+        op = PETSc.Mat().createPython(self.red.Jr.getSizes(), context=self, comm=self.red.comm)
+        op.setUp()
+        return op
+
+    def release(self):
+        """Free the PETSc objects (MUMPS factors, J, J_r) now, not at garbage collection:
+        an abandoned mesh level would otherwise stay resident during the next one."""
+        for obj in (self.snes, self.A, self.red.Jr, self.b):
+            if obj is not None:
+                obj.destroy()
+        self.red.Jr = None
 
     def solve(self, xr0):
         """xr0: reduced initial guess (Dirichlet values are enforced in it)."""
@@ -105,11 +191,10 @@ class ReducedNewton:
         xr0.copy(self.xr)
         if self.red.Jr is None:
             self._update(self.xr)
-            self.A.zeroEntries()
-            fpetsc.assemble_matrix(self.A, self.Jf)
-            self.A.assemble()
-            self.red.ptap(self.A)
-            self.snes.setJacobian(self._J, self.red.Jr, self.red.Jr)
+            self._assemble_full()
+            self._reduce()         # creates J_r: the symbolic PtAP, once per level
+            self.snes.setJacobian(self._J, self._operator(), self.red.Jr)
+            self._prebuilt = True  # SNES's first Jacobian is at this very x: reuse it
         self.history = []
         t0 = time.perf_counter()
         self.snes.solve(None, self.xr)

@@ -28,6 +28,7 @@ from .problem import ChuteProblem
 MAX_COARSE_CELLS = 8000
 MIN_COARSE_NXI = 10
 MIN_STEP_FRACTION = 1.0 / 256
+FIRST_STEP_FRACTION = 1.0 / 2  # first r step, as a fraction of r_target - 1 (halved on failure)
 
 
 @dataclass
@@ -68,7 +69,7 @@ def continuation(pb: ChuteProblem, report: SolveReport, log, start=None) -> bool
     if not _attempt(pb, start if start is not None else pb.naive_guess(), "continuation", report, log):
         return False
     r_done, state = 1.0, pb.newton.xr.copy()
-    step = (r_goal - 1.0) / 4.0
+    step = FIRST_STEP_FRACTION * (r_goal - 1.0)
     while r_done < r_goal:
         r_next = min(r_goal, r_done + step)
         pb.set_r(r_next)
@@ -91,6 +92,8 @@ def solve(case: Case, comm, log=print, monitor=None) -> tuple[ChuteProblem, Solv
     snap = None
     pb = None
     for level, spec in enumerate(sequencing_levels(target)):
+        if pb is not None:
+            pb.release()  # the coarser level's factors and matrices: ~15 % of the peak memory
         pb = ChuteProblem(case, spec, comm, prefix=f"chute{level}_", monitor=monitor)
         ok = False
         if snap is not None:
