@@ -13,5 +13,5 @@ inlet:
 base:     {slip_velocity: 0.0}
 model:    {transport: paper}
 numerics: {nx: 250, nxi: 25, degree: 1, supg: false, surface_grading: 1.0,
-           newton_rtol: 1.0e-10, newton_max_it: 30, shear_rate_floor: 1.0e-6,
+           newton_rtol: 1.0e-10, newton_max_it: 50, shear_rate_floor: 1.0e-6,
            rtol: 1.0e-6}

@@ -207,7 +207,7 @@ class Numerics(_Block):
     rtol: float = Field(1e-6, gt=0.0, lt=1.0, description="marching step-error tolerance (adaptive stepping)")
     dx: float | None = Field(None, gt=0.0, description="fixed marching step (unset: adaptive with rtol)")
     newton_rtol: float = Field(1e-10, gt=0.0, lt=1.0, description="Newton relative residual tolerance")
-    newton_max_it: int = Field(30, ge=1, le=1000, description="Newton iterations per continuation step")
+    newton_max_it: int = Field(50, ge=1, le=1000, description="Newton iterations per stage (continuation step, mesh level)")
     shear_rate_floor: float = Field(
         DEFAULT_SHEAR_RATE_FLOOR, gt=0.0, le=1e-2, description="regularisation delta of |gd| (physics.py)"
     )
