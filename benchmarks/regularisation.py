@@ -1,0 +1,61 @@
+"""Sensitivity of the published quantities to the regularisation (issue: stiff cases).
+
+The model's only regularisation is the shear-rate floor delta in
+|gd| -> sqrt(gd^2 + delta^2) (physics.py). The free surface P -> 0 needs none
+(mu is evaluated without dividing by P; the logit unknown keeps f in (0, 1);
+the inlet f is clipped to [1e-12, 1 - 1e-12] only for its logit). This script
+solves the default case with delta, delta/2, delta/4 by both methods and
+prints the largest change of each published quantity.
+
+    python benchmarks/regularisation.py [--case cases/default.yaml]
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import subprocess
+import sys
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+QUANTITIES = ("h", "v_avg", "ycom_H", "ycom_L", "dycom")
+
+
+def solve(case: Path, method: str, delta: float, out: Path, extra: list[str]) -> dict:
+    cmd = [sys.executable, "-m", "chutefem.cli", "run", str(case), "--method", method, "--out", str(out), "--force",
+           "--set", f"numerics.shear_rate_floor={delta}", *extra]
+    res = subprocess.run(cmd, capture_output=True, text=True, cwd=ROOT)
+    if res.returncode != 0:
+        raise SystemExit(res.stderr)
+    with open(out / "profiles.csv") as fh:
+        rows = list(csv.DictReader(fh))
+    prof = {k: np.array([float(r[k]) for r in rows]) for k in QUANTITIES}
+    s = json.loads((out / "summary.json").read_text())
+    return {"profiles": prof, "summary": s}
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--case", type=Path, default=ROOT / "cases" / "default.yaml")
+    a = ap.parse_args()
+    tmp = Path(tempfile.mkdtemp(prefix="chutefem_reg_"))
+    deltas = (1e-6, 5e-7, 2.5e-7)
+    print("| method | delta | " + " | ".join(f"max change {q}" for q in QUANTITIES) + " | f_min | f_max |")
+    print("|---|---|" + "---|" * (len(QUANTITIES) + 2))
+    for method, extra in (("fem", []), ("marching", ["--set", "numerics.nxi=50", "--set", "numerics.surface_grading=30"])):
+        runs = [solve(a.case, method, d, tmp / f"{method}_{i}", extra) for i, d in enumerate(deltas)]
+        for d, run in zip(deltas, runs):
+            base = runs[0]["profiles"]
+            ch = [np.max(np.abs(run["profiles"][q] - base[q])) / (np.max(np.abs(base[q])) if q in ("h", "v_avg") else 1.0)
+                  for q in QUANTITIES]
+            s = run["summary"]
+            print(f"| {method} | {d:g} | " + " | ".join(f"{c:.1e}" for c in ch) + f" | {s['f_min']:.2e} | {s['f_max']:.4f} |")
+
+
+if __name__ == "__main__":
+    main()
