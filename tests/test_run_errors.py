@@ -38,7 +38,7 @@ def test_newton_failure_names_the_stage_and_keeps_state_aside(tmp_path):
     res = run_cli("run", CASES / "default.yaml", *TINY, "--set", "numerics.newton_max_it=2", "--out", out)
     assert res.returncode == 1
     msg = " ".join(res.stderr.split())
-    for words in ("Newton did not converge", "stage 'continuation'", "largest residual", "FAILED"):
+    for words in ("Newton did not converge", "at stage '", "largest residual", "FAILED"):
         assert words in msg
     assert "Traceback" not in res.stderr
     assert not out.exists()

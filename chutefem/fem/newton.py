@@ -29,6 +29,7 @@ import time
 import dolfinx_solver  # noqa: F401
 import numpy as np
 import ufl
+from mpi4py import MPI
 from petsc4py import PETSc
 
 from dolfinx import fem
@@ -37,6 +38,9 @@ from dolfinx.fem import petsc as fpetsc
 LAG_CONTRACTION = 1e-2  # lag the LU only after a Newton step that cut |F| by 100x
 LAG_MAX_KSP_ITS = 8     # ... and while GMRES needs at most this many iterations
 KSP_RTOL = 1e-9         # relative (true) linear residual of every Newton step
+
+
+LINEAR_SOLVER_FAILURE = -100  # our reason code: PETSc raised inside SNESSolve
 
 
 class ReducedNewton:
@@ -171,6 +175,15 @@ class ReducedNewton:
         ya[self.bc_idx] = x.getArray(readonly=True)[self.bc_idx]
         del ya
 
+    def _restart_snes(self):
+        last = self.xr.duplicate()
+        self.xr.copy(last)  # reading a read-locked vector is allowed
+        self.snes.reset()
+        self.xr, self.Fr = last, self.Fr.duplicate()
+        self.snes.setFunction(self._F, self.Fr)
+        self.snes.setJacobian(self._J, self._operator(), self.red.Jr)
+        self._prebuilt = False
+
     def _operator(self):
         self._wf, self._yf = self.A.createVecs()
         op = PETSc.Mat().createPython(self.red.Jr.getSizes(), context=self, comm=self.red.comm)
@@ -197,9 +210,18 @@ class ReducedNewton:
             self._prebuilt = True  # SNES's first Jacobian is at this very x: reuse it
         self.history = []
         t0 = time.perf_counter()
-        self.snes.solve(None, self.xr)
+        try:
+            self.snes.solve(None, self.xr)
+            reason = self.snes.getConvergedReason()
+        except PETSc.Error as exc:
+            if exc.__cause__ is not None:  # a Python exception in a callback (Ctrl-C, a bug)
+                raise exc.__cause__ from None
+            # the linear solver broke down (e.g. MUMPS on the factors of a zero-pivot LU):
+            # report a failed stage. The aborted solve leaves its vectors read-locked and
+            # its factors broken, so the SNES starts afresh with new vectors.
+            reason = LINEAR_SOLVER_FAILURE
+            self._restart_snes()
         self.t_solve = time.perf_counter() - t0
         self._update(self.xr)
-        reason = self.snes.getConvergedReason()
         its = self.snes.getIterationNumber()
         return its, reason

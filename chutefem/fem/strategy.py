@@ -56,7 +56,8 @@ def _attempt(pb: ChuteProblem, xr0, kind: str, report: SolveReport, log) -> bool
     its, reason = pb.solve(xr0)
     ok = reason > 0
     report.stages.append({"kind": kind, "mesh": pb.spec.label, "r": pb.r, "iterations": int(its),
-                          "converged": ok, "residuals": [float(x) for x in pb.newton.history]})
+                          "converged": ok, "reason": int(reason),
+                          "residuals": [float(x) for x in pb.newton.history]})
     log(f"  {kind:12s} mesh {pb.spec.label:>9s}  r = {pb.r:.4g}: "
         f"{'converged' if ok else 'FAILED'} in {its} Newton iterations")
     return ok
@@ -103,16 +104,79 @@ def solve(case: Case, comm, log=print, monitor=None) -> tuple[ChuteProblem, Solv
         if not ok and pb.scene == "coupled" and pb.r_target > 1.0:
             ok = continuation(pb, report, log)
         if not ok:
+            # last resort: the marching solution (a different, robust discretisation) as the start
+            guess = marching_start(case, pb, log)
+            if guess is not None:
+                pb.set_r(pb.r_target)
+                ok = _attempt(pb, guess, "marching start", report, log)
+        if not ok:
             raise newton_failure(case, pb, report)
         snap = pb.snapshot()
     return pb, report
 
 
+def marching_start(case: Case, pb: ChuteProblem, log):
+    """The marching solution of the case, as a snapshot-shaped initial guess for ``pb``.
+
+    The marching method converged on every row of the stiff-case matrix (inlets far
+    from equilibrium, r = 10, both ends of the flowing window) where Newton from the
+    naive start did not; its fields are interpolated onto the FEM mesh.
+    """
+    import tempfile
+    from pathlib import Path
+
+    import numpy as np
+
+    from ..errors import ChutefemError
+    from ..marching.run import run_marching
+    from ..physics import expit  # noqa: F401  (the logit below mirrors it)
+
+    snap = None
+    if pb.comm.rank == 0:
+        try:
+            with tempfile.TemporaryDirectory() as tmp:
+                run_marching(case, Path(tmp) / "m", False, lambda *a, **k: None)
+                data = dict(np.load(Path(tmp) / "m" / "fields.npz"))
+        except ChutefemError as exc:
+            log(f"  marching start unavailable: {exc}")
+            data = None
+        if data is not None:
+            xi, comps = data["xi"], []
+            if "u" in data and pb.scene != "segregation":
+                comps.append(data["u"])
+            if "f" in data:
+                f = np.clip(data["f"], 1e-12, 1 - 1e-12)
+                comps.append(np.log(f / (1 - f)))
+                if pb.scene == "coupled":
+                    rho = 1.0 + (pb.r_target - 1.0) * f
+                    # overburden int_xi^1 rho: cell-centre values, midpoint sums from the top
+                    dxi = np.diff(np.concatenate([[0.0], 0.5 * (xi[1:] + xi[:-1]), [1.0]]))
+                    m = np.cumsum((rho * dxi)[:, ::-1], axis=1)[:, ::-1] - 0.5 * rho * dxi
+                    comps.append(m)
+            # close the cell-centre grids at xi = 0 and 1 (no extrapolation into P < 0):
+            # u = u_b at the base, m = 0 at the surface, the rest constant to the boundary
+            kinds = (["u"] if pb.scene != "segregation" else []) + (["g"] if "f" in data else []) + \
+                (["m"] if pb.scene == "coupled" else [])
+            closed = []
+            for kind, c in zip(kinds, comps):
+                lo = np.full(c.shape[0], case.base.slip_velocity) if kind == "u" else c[:, 0]
+                hi = np.zeros(c.shape[0]) if kind == "m" else c[:, -1]
+                closed.append(np.column_stack([lo, c, hi]))
+            snap = {"x": data["x"], "xi": np.concatenate([[0.0], xi, [1.0]]), "comps": closed, "h": data["h"]}
+    snap = pb.comm.bcast(snap, root=0)
+    if snap is None:
+        return None
+    log("  starting from the marching solution")
+    return pb.guess_from(snap)
+
+
 def newton_failure(case: Case, pb: ChuteProblem, report: SolveReport) -> SolverError:
     last = report.stages[-1] if report.stages else {}
     hist = ", ".join(f"{r:.2e}" for r in last.get("residuals", [])[-6:])
-    reason = pb.newton.snes.getConvergedReason()
-    why = "the residual became NaN/Inf" if reason == -4 else f"SNES reason {reason}"
+    reason = last.get("reason", pb.newton.snes.getConvergedReason())
+    why = {-4: "the residual became NaN/Inf", -100: "the linear solver failed (singular LU: zero pivot)",
+           -5: "SNES reason -5: maximum iterations", -6: "SNES reason -6: line search failed"}.get(
+        reason, f"SNES reason {reason}")
     err = SolverError(
         f"Newton did not converge for case '{case.name}' at stage '{last.get('kind')}' on mesh "
         f"{last.get('mesh')} (r = {last.get('r', float('nan')):.4g}; {why}; last residuals: {hist}; "

@@ -1,0 +1,277 @@
+"""Stiff / extreme case matrix: one axis at a time away from the base case.
+
+Runs every row through the CLI (one case at a time, coarse meshes, each run
+capped by a timeout), records converged / the named cause of failure, and
+writes benchmarks/stiff_matrix_results.{md,csv}. Resumable: a row whose
+``summary.json`` exists (or whose failure record ``failure.json`` exists) is
+not run again; pass ``--rerun-failed`` to retry failures, ``--only SUBSTR`` to
+restrict the rows.
+
+    PYTHONPATH=. python benchmarks/stiff_matrix.py [--timeout 120] [--root runs/stiff_matrix]
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import os
+import re
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+HERE = Path(__file__).resolve().parent
+REPO = HERE.parent
+BASE = REPO / "cases" / "default.yaml"
+FLOW = REPO / "cases" / "flow.yaml"
+
+FEM_MESH = ["numerics.nx=100", "numerics.nxi=20"]
+MARCH_MESH = ["numerics.nxi=40", "numerics.surface_grading=10"]
+
+
+def plug_table(path: Path, h0: float = 25.0, u_top: float = 5.0, layer: float = 1.0) -> Path:
+    """Nearly plug inlet: u = u_top except a thin linearly sheared base layer."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    ys = [0.0, 0.25 * layer, 0.5 * layer, 0.75 * layer, layer, 2 * layer, h0]
+    us = [0.0, 0.25 * u_top, 0.5 * u_top, 0.75 * u_top, u_top, u_top, u_top]
+    path.write_text("y,u\n" + "".join(f"{y:g},{u:g}\n" for y, u in zip(ys, us)))
+    return path
+
+
+def rows(root: Path):
+    """(id, axis, value, case file, extra --set, methods, fem mesh override)."""
+    both = ("fem", "marching")
+    out = []
+    out.append(("base", "base", "default", BASE, [], both, None))
+    for r in (1.01, 2.7, 5.0, 10.0):
+        out.append((f"r{r:g}", "density ratio r", f"{r:g}", BASE, [f"material.density_ratio={r}"], both, None))
+    for f in (0.01, 0.5, 0.99):
+        out.append((f"fT{f:g}", "f_T", f"{f:g}", BASE, [f"inlet.concentration.value={f}"], both, None))
+    for th in (20.36, 28.9, 37.45):
+        out.append((f"theta{th:g}", "theta (coupled)", f"{th:g}", BASE, [f"chute.theta_deg={th}"], both, None))
+    for th in (20.36, 28.9, 37.45):
+        out.append((f"flow_theta{th:g}", "theta (flow)", f"{th:g}", FLOW, [f"chute.theta_deg={th}"], both, None))
+    plug = plug_table(root / "_tables" / "plug_u5_h25.csv")
+    out.append(("plug", "inlet", "near-plug table (u=5, 1 d sheared base)", BASE,
+                ["inlet.velocity.profile=table", f"inlet.velocity.file={plug}", "inlet.velocity.mean=null"], both, None))
+    for h0 in (5.0, 25.0, 100.0):
+        out.append((f"bagnold_h{h0:g}", "inlet", f"bagnold h0={h0:g}", BASE,
+                    ["inlet.velocity.profile=bagnold", f"inlet.height={h0}"], both, None))
+    out.append(("L20000", "length", "20000", BASE, ["chute.length=20000"], both, ["numerics.nx=150", "numerics.nxi=20"]))
+    out.append(("L10", "length", "10", BASE, ["chute.length=10"], both, ["numerics.nx=10", "numerics.nxi=20"]))
+    for ub in (0.0, 1.0, 2.5, 4.9, 5.0):
+        out.append((f"slip{ub:g}", "slip u_b", f"{ub:g}", BASE, [f"base.slip_velocity={ub}"], both, None))
+    for s in (True, False):
+        out.append((f"supg_{str(s).lower()}", "numerics.supg", str(s).lower(), BASE,
+                    [f"numerics.supg={str(s).lower()}"], ("fem",), None))
+    # diagnostic probes: is a failure above a budget / resolution limit or a real stall?
+    fem = ("fem",)
+    it300 = ["numerics.newton_max_it=300"]
+    out += [
+        ("probe_flow_theta20.36_it300", "probe", "flow theta 20.36, newton_max_it 300", FLOW,
+         ["chute.theta_deg=20.36", *it300], fem, None),
+        ("probe_theta20.36_it300", "probe", "coupled theta 20.36, newton_max_it 300", BASE,
+         ["chute.theta_deg=20.36", *it300], fem, None),
+        ("probe_plug_it300", "probe", "near-plug, newton_max_it 300", BASE,
+         ["inlet.velocity.profile=table", f"inlet.velocity.file={plug}", "inlet.velocity.mean=null", *it300], fem, None),
+        ("probe_bagnold_h5_it300", "probe", "bagnold h0=5, newton_max_it 300", BASE,
+         ["inlet.velocity.profile=bagnold", "inlet.height=5.0", *it300], fem, None),
+        ("probe_r10_it100", "probe", "r 10, newton_max_it 100", BASE,
+         ["material.density_ratio=10", "numerics.newton_max_it=100"], fem, None),
+        ("probe_r10_grading10", "probe", "r 10, FEM surface_grading 10", BASE,
+         ["material.density_ratio=10", "numerics.surface_grading=10"], fem, None),
+        *[(f"probe_flow_theta{th:g}", "probe", f"flow theta {th:g} (default budget)", FLOW,
+           [f"chute.theta_deg={th}"], fem, None) for th in (20.66, 21.16)],
+        ("probe_base_grading10", "probe", "base, FEM surface_grading 10", BASE,
+         ["numerics.surface_grading=10"], fem, None),
+        ("probe_r5_grading10", "probe", "r 5, FEM surface_grading 10", BASE,
+         ["material.density_ratio=5", "numerics.surface_grading=10"], fem, None),
+    ]
+    return out
+
+
+SNES_REASONS = {-1: "function domain", -2: "function count", -3: "linear solve failed", -4: "NaN/Inf residual",
+                -5: "max iterations", -6: "line search failed", -8: "local minimum", -9: "divergence tolerance"}
+
+
+def first_line(text: str) -> str:
+    """The named cause: the message's first sentence, Newton failures condensed to stage / r / reason / worst."""
+    text = " ".join(text.split())
+    if text.startswith("error: "):
+        text = text[len("error: "):]
+    m = re.match(r"Newton did not converge for case '[^']*' at stage '([^']*)' on mesh (\S+) \(r = ([^;]+); "
+                 r"(?:SNES reason (-?\d+)|([^;]+)); last residuals: ([^;]+); largest residual: (.*?) \(\|R\| = ([^)]+)\)\)", text)
+    if m:
+        stage, mesh, r, code, why, hist, where, worst = m.groups()
+        why = f"SNES {code} ({SNES_REASONS.get(int(code), '?')})" if code else why
+        last = hist.split(",")[-1].strip()
+        return (f"Newton failed at stage '{stage}' (mesh {mesh}, r = {r}): {why}, |F| = {last}; "
+                f"largest residual: {where} ({worst})")
+    m = re.search(r"MUMPS error in (\w+): INFOG\(1\)=(-?\d+)", text)
+    if text.startswith("internal error") and m:
+        return (f"internal error: uncaught PETSc error in SNESSolve, MUMPS {m.group(1)} INFOG(1)={m.group(2)}")
+    for stop in (". ",):
+        i = text.find(stop)
+        if 0 < i < 300:
+            return text[: i + 1].strip()
+    return text[:300]
+
+
+def run_one(row, method, root, timeout, python, rerun_failed):
+    rid, axis, value, case, sets, _methods, mesh = row
+    out = root / rid / method
+    summary = out / "summary.json"
+    failure = root / rid / f"{method}.failure.json"
+    if summary.is_file():
+        return json.loads(summary.read_text()) | {"_status": "converged", "_exit": 0}
+    if failure.is_file() and not rerun_failed:
+        rec = json.loads(failure.read_text())
+        if rec.get("_stderr"):
+            rec["_status"] = first_line(rec["_stderr"])
+        return rec
+    mesh_sets = mesh if (mesh and method == "fem") else (FEM_MESH if method == "fem" else MARCH_MESH)
+    if mesh and method == "marching":
+        mesh_sets = MARCH_MESH
+    cmd = [python, "-m", "chutefem.cli", "run", str(case), "--method", method, "--out", str(out), "--force"]
+    for s in [*sets, *mesh_sets]:
+        cmd += ["--set", s]
+    env = dict(os.environ, PYTHONPATH=str(REPO) + os.pathsep + os.environ.get("PYTHONPATH", ""))
+    t0 = time.perf_counter()
+    try:
+        p = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout, env=env, cwd=REPO)
+        wall = time.perf_counter() - t0
+    except subprocess.TimeoutExpired:
+        rec = {"_status": f"timeout (> {timeout:g} s)", "_exit": None, "_wall": timeout, "_stderr": ""}
+        failure.parent.mkdir(parents=True, exist_ok=True)
+        failure.write_text(json.dumps(rec, indent=1))
+        return rec
+    if p.returncode == 0 and summary.is_file():
+        return json.loads(summary.read_text()) | {"_status": "converged", "_exit": 0}
+    stderr = p.stderr.strip()
+    rec = {
+        "_status": first_line(stderr) if stderr else f"exit {p.returncode} without a message",
+        "_exit": p.returncode,
+        "_wall": wall,
+        "_stderr": stderr,
+        "_traceback": "Traceback" in p.stderr,
+        "_looks_finished": summary.is_file(),
+        "_failed_dir": (root / rid / f"{method}.FAILED").is_dir(),
+    }
+    # iteration counts from the log, when the solver printed them
+    lines = [ln.strip() for ln in p.stdout.splitlines()]
+    stages = sum(1 for ln in lines if ln.split(" ")[0] in ("continuation", "direct", "sequencing"))
+    rec["_newton_log"] = sum(1 for ln in lines if ln.startswith("newton")) - stages
+    failure.parent.mkdir(parents=True, exist_ok=True)
+    failure.write_text(json.dumps(rec, indent=1))
+    return rec
+
+
+def fmt(v, spec=".3g"):
+    if v is None:
+        return "-"
+    if isinstance(v, float):
+        return format(v, spec)
+    return str(v)
+
+
+COLS = ["case", "axis", "value", "method", "result", "exit", "newton", "cont.", "wall [s]",
+        "f_min", "f_max", "flux_error", "species_drift", "h_outlet", "dycom_outlet",
+        "dh_rel (fem-march)", "ddycom_abs (fem-march)"]
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--root", type=Path, default=REPO / "runs" / "stiff_matrix")
+    ap.add_argument("--timeout", type=float, default=120.0)
+    ap.add_argument("--python", default=sys.executable)
+    ap.add_argument("--only", default=None, help="run only rows whose id contains this")
+    ap.add_argument("--rerun-failed", action="store_true")
+    ap.add_argument("--no-run", action="store_true", help="only tabulate what exists")
+    ap.add_argument("--stop-at", default=None, help="UTC HH:MM: run no new case after this")
+    args = ap.parse_args(argv)
+    root = args.root
+    root.mkdir(parents=True, exist_ok=True)
+
+    table = []
+    for row in rows(root):
+        rid, axis, value, _case, _sets, methods, _mesh = row
+        res = {}
+        for m in methods:
+            stop = args.stop_at and time.strftime("%H:%M", time.gmtime()) >= args.stop_at
+            have = (root / rid / m / "summary.json").is_file() or (root / rid / f"{m}.failure.json").is_file()
+            if args.no_run or (args.only and args.only not in rid) or (stop and not have):
+                if have:
+                    res[m] = run_one(row, m, root, args.timeout, args.python, False)
+                continue
+            res[m] = run_one(row, m, root, args.timeout, args.python, args.rerun_failed)
+            print(f"{rid:18s} {m:9s} {res[m]['_status'][:90]}", flush=True)
+        ref = {"probe_base_grading10": "base", "probe_r5_grading10": "r5", "probe_plug_it300": "plug",
+               "probe_flow_theta20.36_it300": "flow_theta20.36", "probe_theta20.36_it300": "theta20.36",
+               "probe_bagnold_h5_it300": "bagnold_h5", "probe_r10_it100": "r10", "probe_r10_grading10": "r10"}.get(rid)
+        if ref and "marching" not in res and (root / ref / "marching" / "summary.json").is_file():
+            res_m = json.loads((root / ref / "marching" / "summary.json").read_text()) | {"_status": "converged"}
+        else:
+            res_m = res.get("marching")
+        both_ok = res.get("fem", {}).get("_status") == "converged" and (res_m or {}).get("_status") == "converged"
+        if res_m is not None:
+            res_c = dict(res, marching=res_m)
+        else:
+            res_c = res
+        dh = ddy = None
+        if both_ok:
+            hf, hm = res_c["fem"].get("h_outlet"), res_c["marching"].get("h_outlet")
+            if hf is not None and hm is not None:
+                dh = abs(hf - hm) / abs(hm)
+            yf, ym = res_c["fem"].get("dycom_outlet"), res_c["marching"].get("dycom_outlet")
+            if yf is not None and ym is not None:
+                ddy = abs(yf - ym)
+        for m in methods:
+            if m not in res:
+                continue
+            s = res[m]
+            ok = s["_status"] == "converged"
+            table.append({
+                "case": rid, "axis": axis, "value": value, "method": m,
+                "result": "converged" if ok else s["_status"],
+                "exit": s.get("_exit"),
+                "newton": s.get("newton_iterations") if ok else (s.get("_newton_log") or None),
+                "cont.": s.get("continuation_steps") if ok else None,
+                "wall [s]": s.get("wall_time_s") if ok else s.get("_wall"),
+                "f_min": s.get("f_min"), "f_max": s.get("f_max"),
+                "flux_error": s.get("flux_error"), "species_drift": s.get("species_flux_drift"),
+                "h_outlet": s.get("h_outlet"), "dycom_outlet": s.get("dycom_outlet"),
+                "dh_rel (fem-march)": dh, "ddycom_abs (fem-march)": ddy,
+            })
+
+    with open(HERE / "stiff_matrix_results.csv", "w", newline="") as fh:
+        w = csv.DictWriter(fh, fieldnames=COLS)
+        w.writeheader()
+        w.writerows(table)
+    lines = ["| " + " | ".join(COLS) + " |", "|" + "---|" * len(COLS)]
+    for t in table:
+        cells = []
+        for c in COLS:
+            v = t[c]
+            if c == "flux_error" or c == "dh_rel (fem-march)" or c == "ddycom_abs (fem-march)":
+                cells.append(fmt(v, ".1e"))
+            elif c == "wall [s]":
+                cells.append(fmt(v, ".1f"))
+            elif c == "result":
+                cells.append(str(v).replace("|", "\\|"))
+            else:
+                cells.append(fmt(v))
+        lines.append("| " + " | ".join(cells) + " |")
+    (HERE / "stiff_matrix_results.md").write_text(
+        "# Stiff / extreme case matrix\n\n"
+        "One axis at a time from cases/default.yaml (coupled r = 2, theta = 25, L = 1000, h0 = 25, "
+        "linear inlet mean 5, f0 = 0.5; `theta (flow)` rows from cases/flow.yaml). FEM 100 x 20 "
+        "(L = 20000: 150 x 20, L = 10: 10 x 20), marching nxi = 40, surface_grading = 10. "
+        f"Timeout {args.timeout:g} s per run. Generated by benchmarks/stiff_matrix.py.\n\n"
+        + "\n".join(lines) + "\n")
+    print(f"wrote {HERE / 'stiff_matrix_results.md'} ({len(table)} rows)")
+
+
+if __name__ == "__main__":
+    main()
