@@ -1,0 +1,21 @@
+# CALIBRATION, NOT THE DEFAULT: material.c = 0.56 and material.a = 0 are the values that
+# best reproduce the paper's quantitative statements at its idealised inlet (h0 = 25, linear
+# velocity with mean 5, well mixed), found by postprocess/calibrate.py (table and misfit in
+# runs/calibration/calibration.md). The package defaults stay c = 3 (Stokes), a = 0 (MODEL.md).
+# Marching solver, cells graded 30x towards the surface, as in the calibration.
+# fig:FDF_segregation (b) with the calibrated drag: L_seg vs inclination at r = 2 for
+# f_T = 0.3, 0.5, 0.7 (statement S3: L_seg >> L_flow at low theta, comparable at 31 deg;
+# calibrated model, f_T = 0.5: L_seg / L_flow = 177 at 25 deg, 0.76 at 31 deg). L_flow does
+# not depend on c: the monodisperse stars of mono_theta_sweep.yaml hold (a = 0).
+name: fdf_theta_rho2_calibrated
+base: ../../default.yaml
+method: marching
+grid:
+  material.c: [0.56]
+  material.a: [0.0]
+  chute.length: [20000.0]
+  numerics.nxi: [50]
+  numerics.surface_grading: [30.0]
+  material.density_ratio: [2.0]
+  chute.theta_deg: [25.0, 27.0, 29.0, 31.0]
+  inlet.concentration.value: [0.3, 0.5, 0.7]
