@@ -173,7 +173,7 @@ def sweep(
     """Run a parameter sweep, resumably; under mpiexec the points spread over ranks."""
     from .sweep import run_sweep
 
-    target = run_sweep(sweep_file, out_dir, jobs, progress=_progress)
+    target = run_sweep(sweep_file, out_dir, jobs, progress=_progress if _is_root() else None)
     if target is not None and _is_root():
         out.print(f"sweep results written to {target}/results.csv (one folder per point)")
 

@@ -184,6 +184,11 @@ def _executor(jobs: int):
     if MPI.COMM_WORLD.size > 1:
         from mpi4py.futures import MPICommExecutor
 
+        # PetscInitialize (and dolfinx's start-up) are collective over COMM_WORLD:
+        # do them on every rank now, or the first worker to solve waits forever
+        import dolfinx  # noqa: F401
+        from petsc4py import PETSc  # noqa: F401
+
         return MPICommExecutor(MPI.COMM_WORLD, root=0)
     if jobs > 1:
         import multiprocessing as mp
