@@ -19,7 +19,7 @@ $(STAMP): pyproject.toml
 	@touch $(STAMP)
 
 run: $(STAMP)
-	$(VENV)/bin/chutefem run $(CASE)
+	$(VENV)/bin/chutefem run $(CASE) --force  # the front door is re-runnable: it replaces its own previous result
 
 test: $(STAMP)
 	$(VENV)/bin/python -m pytest
