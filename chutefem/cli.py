@@ -173,7 +173,7 @@ def sweep(
     """Run a parameter sweep, resumably; under mpiexec the points spread over ranks."""
     from .sweep import run_sweep
 
-    target = run_sweep(sweep_file, out_dir, jobs, progress=_progress if _is_root() else None)
+    target = run_sweep(sweep_file, out_dir, jobs, progress=_progress_bar("sweep") if _is_root() else None)
     if target is not None and _is_root():
         out.print(f"sweep results written to {target}/results.csv (one folder per point)")
 
@@ -196,30 +196,10 @@ def study(
     force: Annotated[bool, typer.Option("--force", help="rerun every level (default: reuse finished ones)")] = False,
 ) -> None:
     """Convergence study: the case on a ladder of resolutions per method, error against wall time (resumable)."""
-    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
-
     from .study import markdown_table, orders_table, run_study
 
-    class _bar:
-        def __init__(self, total: int, done: int):
-            self.bar = Progress(TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(),
-                                TimeElapsedColumn(), console=err)
-            self.total, self.done = total, done
-
-        def __enter__(self):
-            self.bar.__enter__()
-            task = self.bar.add_task("study", total=self.total, completed=self.done)
-
-            def report(name: str, status: str):
-                self.bar.update(task, advance=0 if status == "running" else 1, description=f"{name}: {status}")
-
-            return report
-
-        def __exit__(self, *exc):
-            return self.bar.__exit__(*exc)
-
     result = run_study(case_file, set_ or [], out_dir, methods, levels, reference, reference_nxi, richardson_order,
-                       fem_coarse, marching_coarse, marching_grading, marching_dx0, force, progress=_bar,
+                       fem_coarse, marching_coarse, marching_grading, marching_dx0, force, progress=_progress_bar("study"),
                        log=out.print)
     out.print("observed orders between successive levels:")
     for line in orders_table(result):
@@ -240,27 +220,30 @@ def _is_root() -> bool:
         return True
 
 
-class _progress:
-    """A rich progress bar over sweep points (already finished points count as done)."""
+def _progress_bar(label: str):
+    """A rich progress bar over runs (already finished ones count as done); the
+    callback it yields takes (name, status), a "running" status does not advance."""
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
-    def __init__(self, total: int, done: int):
-        from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+    class _Bar:
+        def __init__(self, total: int, done: int):
+            self.bar = Progress(TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(),
+                                TimeElapsedColumn(), console=err)
+            self.total, self.done = total, done
 
-        self.bar = Progress(TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(),
-                            TimeElapsedColumn(), console=err)
-        self.total, self.done = total, done
+        def __enter__(self):
+            self.bar.__enter__()
+            task = self.bar.add_task(label, total=self.total, completed=self.done)
 
-    def __enter__(self):
-        self.bar.__enter__()
-        task = self.bar.add_task("sweep", total=self.total, completed=self.done)
+            def report(name: str, status: str):
+                self.bar.update(task, advance=0 if status == "running" else 1, description=f"{name}: {status}")
 
-        def advance(name: str, status: str):
-            self.bar.update(task, advance=1, description=f"{name}: {status}")
+            return report
 
-        return advance
+        def __exit__(self, *exc):
+            return self.bar.__exit__(*exc)
 
-    def __exit__(self, *exc):
-        return self.bar.__exit__(*exc)
+    return _Bar
 
 
 def main() -> None:

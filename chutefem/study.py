@@ -81,6 +81,7 @@ from .compare import STATIONS, _field_at, read_profiles
 from .config import Case, load_case
 from .errors import InputError, SolverError
 from .output import SUMMARY, default_run_dir, write_json
+from .sweep import null_progress as _null_progress
 
 SERIES = ("fem", "fem-p2", "fem-supg", "fem-galerkin", "marching", "marching-dx")
 DEFAULT_SERIES = ("fem", "marching")
@@ -668,12 +669,3 @@ def markdown_table(result: StudyResult, keys=("h", "v_avg", "dycom", "L_flow", "
     return "\n".join(lines)
 
 
-class _null_progress:
-    def __init__(self, total, done):
-        pass
-
-    def __enter__(self):
-        return lambda name, status: None
-
-    def __exit__(self, *exc):
-        return False

@@ -125,7 +125,7 @@ def run_sweep(path: Path, out_root: Path | None = None, jobs: int = 1, progress=
         else:
             todo.append((name, assignment, overrides, target))
     executor = _executor(jobs)
-    with executor as pool, (progress or _null_progress)(len(points), len(points) - len(todo)) as advance:
+    with executor as pool, (progress or null_progress)(len(points), len(points) - len(todo)) as advance:
         if pool is None:  # an MPI worker rank: it served points and has nothing else to do
             return out
         futures: dict[Future, str] = {
@@ -197,7 +197,9 @@ def _executor(jobs: int):
     return _Serial()
 
 
-class _null_progress:
+class null_progress:
+    """A progress display that shows nothing (the default for library use)."""
+
     def __init__(self, total, done):
         pass
 
