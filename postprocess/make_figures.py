@@ -390,31 +390,26 @@ def fig_fdf(S, out, made, meas):
     marks = {0.3: "s-", 0.5: "o-", 0.7: "^-"}
     fig, (a, b) = plt.subplots(1, 2, figsize=(11, 4.2))
     tab_a, tab_b, reasons, est_a, est_b = {}, {}, {}, [], []
+    def series(values, summary_of, key, reason_key, table, est):
+        """L_seg along one axis: points reached, table entries, reasons, estimated-far-field marks."""
+        xs, ys = [], []
+        for v in values:
+            sm = summary_of(v)
+            val = sm.get("L_seg") if sm else None
+            table[key(v)] = val
+            if sm and val is None:
+                reasons[reason_key(v)] = sm.get("L_seg_reason")
+            if val is not None:
+                xs.append(v); ys.append(val)
+                if "estimate" in (sm.get("L_seg_basis") or ""):
+                    est.append((v, val))
+        return xs, ys
+
     for f in fts:
-        xs, ys = [], []
-        for r in rhos:
-            sm = a_sw.summary(density_ratio=r, value=f)
-            val = sm.get("L_seg") if sm else None
-            tab_a[f"r{r:g}_fT{f:g}"] = val
-            if sm and val is None:
-                reasons[f"theta29_r{r:g}_fT{f:g}"] = sm.get("L_seg_reason")
-            if val is not None:
-                xs.append(r); ys.append(val)
-                if "estimate" in (sm.get("L_seg_basis") or ""):
-                    est_a.append((r, val))
-        a.plot(xs, ys, marks[f], label=f"$f_T$ = {f:g}")
-        xs, ys = [], []
-        for t in thetas:
-            sm = b_sws[t].summary(theta_deg=t, value=f)
-            val = sm.get("L_seg") if sm else None
-            tab_b[f"theta{t:g}_fT{f:g}"] = val
-            if sm and val is None:
-                reasons[f"r2_theta{t:g}_fT{f:g}"] = sm.get("L_seg_reason")
-            if val is not None:
-                xs.append(t); ys.append(val)
-                if "estimate" in (sm.get("L_seg_basis") or ""):
-                    est_b.append((t, val))
-        b.plot(xs, ys, marks[f], label=f"$f_T$ = {f:g}")
+        a.plot(*series(rhos, lambda r: a_sw.summary(density_ratio=r, value=f), lambda r: f"r{r:g}_fT{f:g}",
+                       lambda r: f"theta29_r{r:g}_fT{f:g}", tab_a, est_a), marks[f], label=f"$f_T$ = {f:g}")
+        b.plot(*series(thetas, lambda t: b_sws[t].summary(theta_deg=t, value=f), lambda t: f"theta{t:g}_fT{f:g}",
+                       lambda t: f"r2_theta{t:g}_fT{f:g}", tab_b, est_b), marks[f], label=f"$f_T$ = {f:g}")
     for ax, est in ((a, est_a), (b, est_b)):
         if est:
             ax.plot(*zip(*est), "o", ms=11, mfc="none", mec="0.4", ls="none",

@@ -22,7 +22,7 @@ from scipy.interpolate import RegularGridInterpolator
 from ..config import Case
 from ..inlet import inlet_state
 from ..kinematics import prescribed_flow
-from ..physics import expit
+from ..physics import expit, logit
 from . import forms
 from .columns import Reduction
 from .mesh import MeshSpec, create_mesh, xi_nodes
@@ -34,8 +34,7 @@ COMPONENTS = {"flow": ("u", "h"), "coupled": ("u", "g", "m", "h"), "segregation"
 
 
 def _logit(f):
-    f = np.clip(f, F_CLIP, 1.0 - F_CLIP)
-    return np.log(f / (1.0 - f))
+    return logit(np.clip(f, F_CLIP, 1.0 - F_CLIP))
 
 
 def _centres(values, rtol: float = 1e-8) -> np.ndarray:

@@ -129,7 +129,7 @@ def marching_start(case: Case, pb: ChuteProblem, log):
 
     from ..errors import ChutefemError
     from ..marching.run import run_marching
-    from ..physics import expit  # noqa: F401  (the logit below mirrors it)
+    from .problem import _logit
 
     snap = None
     if pb.comm.rank == 0:
@@ -145,8 +145,8 @@ def marching_start(case: Case, pb: ChuteProblem, log):
             if "u" in data and pb.scene != "segregation":
                 comps.append(data["u"])
             if "f" in data:
-                f = np.clip(data["f"], 1e-12, 1 - 1e-12)
-                comps.append(np.log(f / (1 - f)))
+                f = data["f"]
+                comps.append(_logit(f))
                 if pb.scene == "coupled":
                     rho = 1.0 + (pb.r_target - 1.0) * f
                     # overburden int_xi^1 rho: cell-centre values, midpoint sums from the top
