@@ -191,8 +191,10 @@ class PrescribedFlow(_Block):
 
 
 class ModelOptions(_Block):
-    transport: Literal["paper"] = Field(
-        "paper", description="paper (v_y neglected, non-conservative species equation, as in MODEL.md)"
+    transport: Literal["paper", "conservative"] = Field(
+        "paper",
+        description="paper (v_y neglected, non-conservative species equation, as in MODEL.md) | "
+        "conservative (v_y from continuity, conservative species equation, h from the volume flux)",
     )
 
 

@@ -116,6 +116,9 @@ def summarize(case: Case, cols: ColumnIntegrals, f_range: tuple[float, float] | 
         "flux_error": float(np.max(np.abs(cols.q / cols.q[0] - 1.0))),
         # how far that discrete inlet flux is from the profiles' exact integral
         "inlet_flux_representation_error": float(cols.q[0] / Q - 1.0),
+        # the volume flux h v_avg: imposed by conservative transport, drifting in the paper's model
+        "volume_flux_error": float(np.max(np.abs(cols.h * cols.U / (cols.h[0] * cols.U[0]) - 1.0))),
+        "transport": case.model.transport,
     }
     if case.scene == "flow":
         out["species_flux_drift"] = None
@@ -138,6 +141,13 @@ def summarize(case: Case, cols: ColumnIntegrals, f_range: tuple[float, float] | 
         # frozen flow: the heavy flux is conserved, the far field is exact
         ref_dy, basis = fd.dycom_inf, "equilibrium of the prescribed flow (exact)"
         out["L_flow"], out["L_flow_reason"] = None, "prescribed flow: no flow development"
+    elif case.model.transport == "conservative":
+        # both fluxes are conserved: the far field is the fully developed state of the inlet fluxes
+        ref_dy, basis = fd.dycom_inf, "fully developed state of the inlet fluxes (exact: conservative transport)"
+        out["L_flow"], reason = development_length(cols.x, cols.U, fd.v_inf)
+        out["L_flow_basis"], out["v_inf_reference"] = basis, fd.v_inf
+        if reason:
+            out["L_flow_reason"] = reason
     else:
         far = binary_state(case.laws(), Q, float(cols.q_H[-1]), case.base.slip_velocity)
         out["dycom_inf_outlet_flux"] = far.dycom_inf

@@ -11,6 +11,8 @@ from .limits import FullyDevelopedState, fully_developed
 from .output import atomic_run_dir, default_run_dir, write_columns_csv, write_json
 
 METHODS = ("fem", "marching", "paper")
+# methods that implement model.transport = conservative (the paper baseline is the paper's model only)
+CONSERVATIVE_METHODS: tuple[str, ...] = ()
 
 
 def write_limit(case: Case, out_dir: Path | None = None, force: bool = False) -> tuple[Path, FullyDevelopedState]:
@@ -32,6 +34,11 @@ def run_case(case: Case, method: str, out_dir: Path | None, force: bool, log: Ca
     if method not in METHODS:
         raise InputError(f"--method {method!r} is not known; use one of {', '.join(METHODS)}")
     case.check_flowing_window()
+    if case.model.transport != "paper" and method not in CONSERVATIVE_METHODS:
+        raise InputError(
+            f"model.transport = '{case.model.transport}' is not available with --method {method}: "
+            f"use --method {' or '.join(CONSERVATIVE_METHODS) or '(none yet)'}, or transport 'paper'"
+        )
     solver = _solver(method)
     target = Path(out_dir) if out_dir is not None else default_run_dir(case.name, method)
     if method == "fem":
