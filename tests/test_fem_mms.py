@@ -49,7 +49,7 @@ from mpi4py import MPI
 from chutefem.config import load_case
 from chutefem.fem import forms
 from chutefem.fem.columns import Reduction
-from chutefem.fem.mesh import MeshSpec, create_mesh
+from chutefem.fem.mesh import TAGS, MeshSpec, create_mesh
 from chutefem.fem.newton import ReducedNewton
 from chutefem.physics import expit, logit
 
@@ -60,44 +60,50 @@ COMPONENTS = {"momentum": ("u",), "segregation": ("g",), "flow": ("u", "h"), "co
 
 # -- manufactured state --------------------------------------------------------
 
-def manufactured(msh, m_top: float = 0.0, thickening: bool = False) -> dict:
+def manufactured(msh, m_top: float = 0.0, thickening: bool = False, kinematic: bool = False) -> dict:
     x, xi = ufl.SpatialCoordinate(msh)
     s = ufl.pi * x / L_MMS
-    a = 5.0 + ufl.sin(s)
     b = 0.5 * ufl.cos(2.0 * s)
+    h = 10.0 * (1.0 + (-0.15 if thickening else 0.15) * ufl.cos(s))
+    # kinematic: a chosen so that the volume flux int h u dxi = 40 is constant, hence W(1) = 0 (the
+    # kinematic condition of the physical problem; otherwise the surface is an inflow boundary)
+    a = 1.5 * (40.0 / h - b / 30.0) if kinematic else 5.0 + ufl.sin(s)
     u = a * (2.0 * xi - xi**2) + b * xi**2 * (1.0 - xi) ** 2
     f = 0.5 + 0.25 * ufl.sin(s + 0.5) * ufl.cos(ufl.pi * xi)
-    h = 10.0 * (1.0 + (-0.15 if thickening else 0.15) * ufl.cos(s))
     m = (1.0 - xi) * (1.5 + 0.2 * xi + 0.1 * ufl.cos(s)) + m_top
-    return {"u": u, "f": f, "g": logit(f, ufl), "h": h, "m": m, "xi": xi}
+    # the mapped vertical velocity of continuity: W = -int_0^xi d(h u)/dx dxi'
+    om = -((h * a).dx(0) * (xi**2 - xi**3 / 3) + (h * b).dx(0) * (xi**3 / 3 - xi**4 / 2 + xi**5 / 5))
+    return {"u": u, "f": f, "g": logit(f, ufl), "h": h, "m": m, "xi": xi, "om": om}
 
 
-def exact_fields(ex: dict, scene: str, laws, msh) -> forms.Fields:
+def exact_fields(ex: dict, scene: str, laws, msh, transport: str = "paper") -> forms.Fields:
     """The Fields of the manufactured state, built like forms.split builds them from w."""
     xi, u, h = ex["xi"], ex["u"], ex["h"]
+    cons = dict(om=ex["om"], conservative=True) if transport == "conservative" else {}
     if scene == "flow":
         m = 1.0 - xi
         return forms.Fields(u=u, h=h, rho=1.0, P=laws.pressure(h * m), gd=u.dx(1) / h, xi=xi, m=m,
-                            rho_stress=1.0, mesh=msh)
+                            rho_stress=1.0, mesh=msh, **cons)
     rho = laws.rho(ex["f"])
     return forms.Fields(u=u, h=h, rho=rho, P=laws.pressure(h * ex["m"]), gd=u.dx(1) / h, xi=xi,
-                        g=ex["g"], f=ex["f"], m=ex["m"], rho_stress=rho, mesh=msh)
+                        g=ex["g"], f=ex["f"], m=ex["m"], rho_stress=rho, mesh=msh, **cons)
 
 
 # -- one discrete MMS problem ----------------------------------------------------
 
 def mms_solve(scene: str, nx: int, nxi: int, degree: int = 1, m_top: float = 0.0, supg: bool = False,
-              thickening: bool = False) -> dict:
+              thickening: bool = False, transport: str = "paper") -> dict:
     case = load_case(None, ["scene=flow"] if scene == "flow" else [])
     laws = case.laws()
-    msh, _ = create_mesh(MeshSpec(L_MMS, nx, nxi), MPI.COMM_SELF)
-    ex = manufactured(msh, m_top, thickening)
-    comps = COMPONENTS[scene]
+    msh, tags = create_mesh(MeshSpec(L_MMS, nx, nxi), MPI.COMM_SELF)
+    ds_out = forms.outlet_measure(msh, tags, TAGS["outlet"], degree)
+    ex = manufactured(msh, m_top, thickening, kinematic=transport == "conservative")
+    comps = COMPONENTS[scene] if scene in ("momentum", "segregation") else forms.components(scene, transport)
     shape = (len(comps),) if len(comps) > 1 else ()
     W = fem.functionspace(msh, ("Lagrange", degree, shape))
     w = fem.Function(W)
     dx, _ = forms.measures(msh, degree)
-    fe = exact_fields(ex, "flow" if scene == "flow" else "coupled", laws, msh)
+    fe = exact_fields(ex, "flow" if scene == "flow" else "coupled", laws, msh, transport)
     if scene == "momentum":
         v = ufl.TestFunction(W)
         fw = forms.Fields(u=w, h=ex["h"], rho=fe.rho, P=fe.P, gd=w.dx(1) / ex["h"], xi=ex["xi"],
@@ -111,12 +117,14 @@ def mms_solve(scene: str, nx: int, nxi: int, degree: int = 1, m_top: float = 0.0
     else:
         # the package's full residual of the scene, minus the same pieces at the exact state
         Q = 1.0
-        F = forms.residual(W, w, scene, laws, Q, supg=supg, degree=degree)
+        F = forms.residual(W, w, scene, laws, Q, supg=supg, degree=degree, transport=transport, ds_out=ds_out)
         t = ufl.TestFunction(W)
         dx_, dxq = forms.measures(msh, degree)
         Fe = forms.momentum(fe, t[0], laws, dx_, supg, degree)
         if scene == "coupled":
-            Fe += forms.segregation(fe, t[1], laws, dx_, supg, degree) + forms.overburden(fe, t[2], dx_)
+            Fe += forms.segregation(fe, t[1], laws, dx_, supg, degree, dxq, ds_out) + forms.overburden(fe, t[2], dx_)
+        if "om" in comps:
+            Fe += forms.continuity(fe, t[comps.index("om")], dxq)
         Fe += forms.flux_constraint(fe, t[len(comps) - 1], laws, Q, dxq)
         F = F - Fe
     has_h = "h" in comps
@@ -145,6 +153,8 @@ def mms_solve(scene: str, nx: int, nxi: int, degree: int = 1, m_top: float = 0.0
         idx += list(red.red_local(inlet, comps.index("g")))
     if "m" in comps:  # m = m_e(1) at the free surface
         idx += list(red.red_local(surf, comps.index("m")))
+    if "om" in comps:  # W = 0 at the base
+        idx += list(red.red_local(base, comps.index("om")))
     if has_h:  # h(0) = h_e(0)
         idx += list(red.h_local([0]))
     idx = np.array(idx, dtype=np.int32)
@@ -177,6 +187,8 @@ def mms_solve(scene: str, nx: int, nxi: int, degree: int = 1, m_top: float = 0.0
         out["f_H1"] = norm(ufl.grad(fh - ex["f"]))
     if "m" in comps:
         out["m_L2"] = norm(part("m") - ex["m"])
+    if "om" in comps:
+        out["om_L2"] = norm(part("om") - ex["om"])
     if has_h:
         out["h_L2"] = norm(part("h") - ex["h"]) / np.sqrt(L_MMS)  # RMS over x (H is column-constant)
         xr_h = red.gather_columns(newton.xr)
@@ -191,9 +203,9 @@ def slope(errs, key):
     return float(-np.polyfit(np.arange(e.size), e, 1)[0])
 
 
-def study(scene, meshes, degree=1, m_top=0.0, supg=False, thickening=False):
+def study(scene, meshes, degree=1, m_top=0.0, supg=False, thickening=False, transport="paper"):
     """Errors on each mesh and observed orders log2(e_k / e_{k+1}) (meshes halve the cell size)."""
-    errs = [mms_solve(scene, nx, nxi, degree, m_top, supg, thickening) for nx, nxi in meshes]
+    errs = [mms_solve(scene, nx, nxi, degree, m_top, supg, thickening, transport) for nx, nxi in meshes]
     keys = [k for k in errs[0] if k != "iterations"]
     orders = {k: np.log2(np.array([e[k] for e in errs[:-1]]) / np.array([e[k] for e in errs[1:]])) for k in keys}
     return errs, orders
@@ -238,6 +250,24 @@ def test_mms_coupled_h_free_q1_lifted_surface(record_property):
     record_property("errors", errs)
     check_orders(orders, {"u_L2": 2.0, "u_H1": 1.0, "f_L2": 2.0, "f_H1": 1.0, "m_L2": 2.0, "h_L2": 2.0},
                  record_property, "orders")
+
+
+@pytest.mark.parametrize("scene", ["flow", "coupled"])
+def test_mms_conservative_transport_q1(scene, record_property):
+    """model.transport = conservative: the W field of continuity, W u_xi in the momentum, the species
+    equation in divergence form (x-term by parts with the column rule), h from the volume flux.
+
+    The manufactured flow has a constant volume flux (W(1) = 0, the kinematic condition). u, h, m
+    keep orders 2 / 1. W = -int_0^xi (h u_h)_x carries the x-derivative of the Galerkin u_h, whose
+    error is not smooth in x (no x-diffusion): W converges at 1.5 in L2 (measured 1.49-1.53, the
+    same with Gauss or Gauss-Lobatto x-rules), and f, transported by W, inherits L2 order 1.5
+    (H1 0.5). These are asserted as the measured rates of this formulation, not as theory."""
+    errs, orders = study(scene, Q1_MESHES, m_top=0.3 if scene == "coupled" else 0.0, transport="conservative")
+    record_property("errors", errs)
+    keys = {"u_L2": 2.0, "u_H1": 1.0, "h_L2": 2.0, "om_L2": 1.5}
+    if scene == "coupled":
+        keys.update({"f_L2": 1.45, "m_L2": 2.0})
+    check_orders(orders, keys, record_property, "orders")
 
 
 @pytest.mark.xfail(strict=True, reason=(

@@ -18,7 +18,7 @@ import ufl
 from dolfinx import fem, io
 
 from . import forms
-from .problem import COMPONENTS, ChuteProblem
+from .problem import ChuteProblem
 
 P_OUTPUT_FLOOR = 1e-12
 UNITS = {
@@ -73,7 +73,7 @@ def write_fields(pb: ChuteProblem, folder: Path) -> list[str]:
         X[:, 1] = xi_saved
     snap = pb.snapshot()
     if msh.comm.rank == 0:
-        comps = COMPONENTS[pb.scene]
+        comps = pb.comps
         arrays = {"x": snap["x"], "xi": snap["xi"], "h": h}
         if "u" in comps:
             arrays["u"] = snap["comps"][comps.index("u")]

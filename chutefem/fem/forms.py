@@ -51,36 +51,57 @@ class Fields:
     m: object = None  # overburden int_xi^1 rho dxi'
     rho_stress: object = None  # density used in the stresses (rho_T when frozen)
     mesh: object = None
+    om: object = None  # mapped vertical velocity as an unknown (conservative transport)
+    conservative: bool = False
+
+    @property
+    def W(self):
+        """Mapped vertical velocity W = v - xi h' u (h times d xi/dt): the paper's model has v = 0."""
+        return self.om if self.om is not None else -self.xi * self.hp * self.u
 
     @property
     def hp(self):
         return self.h.dx(0) if not isinstance(self.h, (int, float)) else 0.0
 
 
-def split(w, scene: str, laws: Laws, kin=None) -> Fields:
-    """Components of the blocked unknown w: flow (u, H), coupled (u, g, m, H), segregation (g)."""
+def components(scene: str, transport: str = "paper") -> tuple[str, ...]:
+    """Names of the blocked unknown's components; conservative transport adds om = W as a field
+    (a segregation scene's prescribed flow is x-independent: W = 0, no field)."""
+    base = {"flow": ("u", "h"), "coupled": ("u", "g", "m", "h"), "segregation": ("g",)}[scene]
+    if transport == "conservative" and scene != "segregation":
+        return base[:-1] + ("om", "h")
+    return base
+
+
+def split(w, scene: str, laws: Laws, kin=None, transport: str = "paper") -> Fields:
+    """Components of the blocked unknown w, named by ``components(scene, transport)``."""
     mesh = w.ufl_function_space().mesh
     xi = ufl.SpatialCoordinate(mesh)[1]
+    names = components(scene, transport)
+    c = {n: (w[i] if w.ufl_shape else w) for i, n in enumerate(names)}
+    cons = transport == "conservative"
     if scene == "flow":
-        u, h = w[0], w[1]
+        u, h = c["u"], c["h"]
         m = 1.0 - xi
         P = laws.pressure(h * m)
-        return Fields(u=u, h=h, rho=1.0, P=P, gd=u.dx(1) / h, xi=xi, m=m, rho_stress=1.0, mesh=mesh)
+        return Fields(u=u, h=h, rho=1.0, P=P, gd=u.dx(1) / h, xi=xi, m=m, rho_stress=1.0, mesh=mesh,
+                      om=c.get("om"), conservative=cons)
     if scene == "coupled":
-        u, g, m, h = w[0], w[1], w[2], w[3]
+        u, g, m, h = c["u"], c["g"], c["m"], c["h"]
         f = expit(g, ufl)
         rho = laws.rho(f)
-        return Fields(u=u, h=h, rho=rho, P=laws.pressure(h * m), gd=u.dx(1) / h, xi=xi, g=g, f=f, m=m, rho_stress=rho, mesh=mesh)
-    # segregation: only g; the flow is prescribed on the fixed height kin.h
-    g = w[0] if w.ufl_shape else w
+        return Fields(u=u, h=h, rho=rho, P=laws.pressure(h * m), gd=u.dx(1) / h, xi=xi, g=g, f=f, m=m,
+                      rho_stress=rho, mesh=mesh, om=c.get("om"), conservative=cons)
+    # segregation: only g; the flow is prescribed on the fixed height kin.h (x-independent: W = 0)
+    g = c["g"]
     f = expit(g, ufl)
     y = kin.h * xi
     return Fields(u=kin.u(y, ufl), h=kin.h, rho=laws.rho(f), P=kin.P(y, ufl), gd=kin.gd(y, ufl), xi=xi,
-                  g=g, f=f, rho_stress=kin.rho_T, mesh=mesh)
+                  g=g, f=f, rho_stress=kin.rho_T, mesh=mesh, om=0.0 * xi if cons else None, conservative=cons)
 
 
 def _transport_velocity(fl: Fields):
-    return ufl.as_vector([fl.h * fl.u, -fl.xi * fl.hp * fl.u])
+    return ufl.as_vector([fl.h * fl.u, fl.W])
 
 
 def _supg_tau(b, kappa, mesh, degree):
@@ -91,7 +112,7 @@ def _supg_tau(b, kappa, mesh, degree):
 
 def momentum(fl: Fields, v, laws: Laws, dx, supg: bool = False, degree: int = 1):
     tau = laws.shear_stress(fl.gd, fl.P, fl.rho_stress, ufl)
-    adv = fl.u * (fl.h * fl.u.dx(0) - fl.xi * fl.hp * fl.u.dx(1))
+    adv = fl.h * fl.u * fl.u.dx(0) + fl.W * fl.u.dx(1)
     body = laws.phi * fl.rho * (adv - fl.h * laws.sin)
     F = (body * v + tau * v.dx(1)) * dx
     if supg:
@@ -108,14 +129,43 @@ def species_flux(fl: Fields, laws: Laws):
     return S * fl.f * (1 - fl.f) + (D / fl.h) * fl.f.dx(1), D
 
 
-def segregation(fl: Fields, w, laws: Laws, dx, supg: bool = False, degree: int = 1):
+def segregation(fl: Fields, w, laws: Laws, dx, supg: bool = False, degree: int = 1, dxq=None, ds_out=None):
+    """The species equation: the paper's non-conservative form, or (``fl.conservative``) the
+    conservative one, which needs the column rule ``dxq`` and the outlet measure ``ds_out``."""
     flux, D = species_flux(fl, laws)
-    adv = fl.u * (fl.h * fl.f.dx(0) - fl.xi * fl.hp * fl.f.dx(1))
-    F = (adv * w + flux * w.dx(1)) * dx
+    adv = fl.h * fl.u * fl.f.dx(0) + fl.W * fl.f.dx(1)
+    if fl.conservative:
+        F = conservative_transport(fl, w, dxq, ds_out) + (flux - fl.W * fl.f) * w.dx(1) * dx
+    else:
+        F = (adv * w + flux * w.dx(1)) * dx
     if supg:
         b = _transport_velocity(fl)
         F += _supg_tau(b, D / fl.h, fl.mesh, degree) * ufl.dot(b, ufl.grad(w)) * (adv - flux.dx(1)) * dx
     return F
+
+
+def conservative_transport(fl: Fields, w, dxq, ds_out):
+    r"""int d(h u f)/dx w, integrated by parts in x with the column rule (Gauss-Lobatto in x):
+
+        - int h u f w_x dxq + int_{x = L} h u f w dxi     (w = 0 at the inlet, Dirichlet f).
+
+    Tested with a column function w = phi_i(x) (which the Q1/Q2 space contains: the sum of a
+    column's test functions), the xi-flux terms vanish (w_xi = 0) and this term becomes a
+    difference of the column heavy fluxes q_H(x_k) = int h u f dxi at the Gauss-Lobatto nodes:
+    (q_{i+1} - q_{i-1})/2 = 0 inside, (q_N - q_{N-1})/2 = 0 at the outlet, hence q_H(x_k) = q_H(0)
+    at EVERY node column, exactly (to solver tolerance), in the constraint's own quadrature."""
+    F = fl.h * fl.u * fl.f
+    return -F * w.dx(0) * dxq + F * w * ds_out
+
+
+def continuity(fl: Fields, q, dxq):
+    """The mapped vertical velocity from continuity d(h u)/dx + dW/dxi = 0, W = 0 at the base
+    (Dirichlet): the same H1 projection of a first-order ODE in xi as the overburden, with the
+    column rule: Gauss-Lobatto in x averages the one-sided slopes of h u at each node column, a
+    central difference (second order; a Gauss rule projects the discontinuous (h u)_x onto
+    continuous fields and gives W at order 1.5 only, measured). Summed over a column, it makes
+    W(1) the central difference of the column volume fluxes, zero where the constraint holds."""
+    return (fl.om.dx(1) + (fl.h * fl.u).dx(0)) * q.dx(1) * dxq
 
 
 def overburden(fl: Fields, q, dx):
@@ -123,7 +173,10 @@ def overburden(fl: Fields, q, dx):
 
 
 def flux_constraint(fl: Fields, lam, laws: Laws, Q, dxq):
-    return (laws.phi * fl.rho * fl.u * fl.h - Q) * lam * dxq
+    """Mass flux Q at every column; conservative transport imposes the volume flux Q instead
+    (then mass and heavy fluxes are conserved as well)."""
+    rho = 1.0 if fl.conservative else fl.rho
+    return (laws.phi * rho * fl.u * fl.h - Q) * lam * dxq
 
 
 def volume_degree(degree: int) -> int:
@@ -166,17 +219,29 @@ def measures(mesh, degree: int):
     return dx, dxq
 
 
-def residual(W, w, scene: str, laws: Laws, Q, kin=None, supg: bool = False, degree: int = 1):
-    """The residual of a scene: only the pieces that scene needs."""
+def outlet_measure(mesh, facet_tags, outlet_tag: int, degree: int):
+    """ds on the outlet with the column rule's Gauss points in xi (so the outlet term of the
+    conservative transport sees the same column integral as the constraint)."""
+    return ufl.Measure("ds", domain=mesh, subdomain_data=facet_tags, subdomain_id=outlet_tag,
+                       metadata={"quadrature_degree": 2 * column_points(degree) - 1})
+
+
+def residual(W, w, scene: str, laws: Laws, Q, kin=None, supg: bool = False, degree: int = 1,
+             transport: str = "paper", ds_out=None):
+    """The residual of a scene: only the pieces that scene (and transport) needs."""
     dx, dxq = measures(W.mesh, degree)
     t = ufl.TestFunction(W)
-    fl = split(w, scene, laws, kin)
+    names = components(scene, transport)
+    test = {n: (t[i] if t.ufl_shape else t) for i, n in enumerate(names)}
+    fl = split(w, scene, laws, kin, transport)
     if scene == "segregation":
-        return segregation(fl, t[0] if t.ufl_shape else t, laws, dx, supg, degree)
-    F = momentum(fl, t[0], laws, dx, supg, degree)
+        return segregation(fl, test["g"], laws, dx, supg, degree, dxq, ds_out)
+    F = momentum(fl, test["u"], laws, dx, supg, degree)
     if scene == "coupled":
-        F += segregation(fl, t[1], laws, dx, supg, degree) + overburden(fl, t[2], dx)
-    return F + flux_constraint(fl, t[W.num_sub_spaces - 1], laws, Q, dxq)
+        F += segregation(fl, test["g"], laws, dx, supg, degree, dxq, ds_out) + overburden(fl, test["m"], dx)
+    if "om" in test:
+        F += continuity(fl, test["om"], dxq)
+    return F + flux_constraint(fl, test["h"], laws, Q, dxq)
 
 
 def column_integrands(fl: Fields, laws: Laws) -> dict:

@@ -25,12 +25,12 @@ from ..kinematics import prescribed_flow
 from ..physics import expit, logit
 from . import forms
 from .columns import Reduction
-from .mesh import MeshSpec, create_mesh, xi_nodes
+from .mesh import TAGS, MeshSpec, create_mesh, xi_nodes
 from .newton import ReducedNewton
 
 F_CLIP = 1e-12  # inlet f is clipped to [F_CLIP, 1 - F_CLIP] for its logit
 
-COMPONENTS = {"flow": ("u", "h"), "coupled": ("u", "g", "m", "h"), "segregation": ("g",)}
+COMPONENTS = {s: forms.components(s) for s in ("flow", "coupled", "segregation")}  # paper transport
 
 
 def _logit(f):
@@ -58,7 +58,9 @@ class ChuteProblem:
         self.scene = case.scene
         self.degree = case.numerics.degree
         self.mesh, self.facet_tags = create_mesh(spec, comm)
-        ncomp = len(COMPONENTS[self.scene])
+        self.transport = case.model.transport
+        self.comps = forms.components(self.scene, self.transport)
+        ncomp = len(self.comps)
         shape = (ncomp,) if ncomp > 1 else ()
         self.W = fem.functionspace(self.mesh, ("Lagrange", self.degree, shape))
         self.w = fem.Function(self.W, name="state")
@@ -74,7 +76,9 @@ class ChuteProblem:
         self.laws = forms.with_parameters(base_laws, r=self.r_c) if self.scene == "coupled" else base_laws
         self._fluxes_per_r()
         self.set_r(self.r_target)
-        F = forms.residual(self.W, self.w, self.scene, self.laws, self.Q_c, self.kin, case.numerics.supg, self.degree)
+        ds_out = forms.outlet_measure(self.mesh, self.facet_tags, TAGS["outlet"], self.degree)
+        F = forms.residual(self.W, self.w, self.scene, self.laws, self.Q_c, self.kin, case.numerics.supg,
+                           self.degree, self.transport, ds_out)
         self._dirichlet()
         n = case.numerics
         self.newton = ReducedNewton(
@@ -109,6 +113,12 @@ class ChuteProblem:
         self._Q_vol, self._Q_f = phi * h0 * qv, phi * h0 * qf
 
     def flux(self, r: float) -> float:
+        """The flux the constraint imposes: mass flux (paper), volume flux (conservative)."""
+        if self.transport == "conservative":
+            return self._Q_vol  # phi int u h (the constraint carries phi either way)
+        return self._Q_vol + (r - 1.0) * self._Q_f
+
+    def mass_flux(self, r: float) -> float:
         return self._Q_vol + (r - 1.0) * self._Q_f
 
     def set_r(self, r: float) -> None:
@@ -124,7 +134,7 @@ class ChuteProblem:
         surf = np.flatnonzero(np.abs(X[:, 1] - 1.0) < tol)
         idx, val = [], []
         h0 = self.inlet.h0
-        comps = COMPONENTS[self.scene]
+        comps = self.comps
         if "u" in comps:
             idx += list(red.red_local(inlet, 0))
             val += list(self.inlet.u(X[inlet, 1] * h0))
@@ -139,6 +149,9 @@ class ChuteProblem:
         if "m" in comps:
             idx += list(red.red_local(surf, comps.index("m")))
             val += [0.0] * surf.size
+        if "om" in comps:  # W = 0 at the base (the kinematic condition at xi = 1 follows from the flux)
+            idx += list(red.red_local(base, comps.index("om")))
+            val += [0.0] * base.size
         if self.has_h:
             hi = red.h_local([0])
             idx += list(hi)
@@ -153,7 +166,7 @@ class ChuteProblem:
         xr = red.create_reduced_vector()
         a = xr.getArray()
         X = red.coords_own
-        comps = COMPONENTS[self.scene]
+        comps = self.comps
         nonh = a[: red.nnon].reshape(-1, red.bs - red.nh)
         y, wq = self.inlet.column_quadrature()
         h0 = self.inlet.h0
@@ -221,7 +234,7 @@ class ChuteProblem:
         self._colsum = Reduction(V1, has_h=True)
         lam = ufl.TestFunction(V1)
         _, dxq = forms.measures(self.mesh, self.degree)
-        fl = forms.split(self.w, self.scene, self.laws, self.kin)
+        fl = forms.split(self.w, self.scene, self.laws, self.kin, self.transport)
         integrands = forms.column_integrands(fl, self.laws)
         integrands["weight"] = 1.0 + 0.0 * fl.xi
         self._col_forms = {k: fem.form(e * lam * dxq) for k, e in integrands.items()}
@@ -248,9 +261,9 @@ class ChuteProblem:
         return np.full(self.red.xcol.size, self.kin.h)
 
     def f_range(self):
-        if "g" not in COMPONENTS[self.scene]:
+        if "g" not in self.comps:
             return None
-        g = self.red.gather_component(self.newton.xr, COMPONENTS[self.scene].index("g"))[:, 2]
+        g = self.red.gather_component(self.newton.xr, self.comps.index("g"))[:, 2]
         f = expit(g)
         return float(f.min()), float(f.max())
 
@@ -258,7 +271,7 @@ class ChuteProblem:
         """Where the last Newton residual is largest: field, (x, xi), value (rank 0 reads)."""
         red = self.red
         F = self.newton.Fr.getArray(readonly=True)
-        comps = COMPONENTS[self.scene]
+        comps = self.comps
         best = (-1.0, "")
         if F.size:
             i = int(np.argmax(np.abs(F)))

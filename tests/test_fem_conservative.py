@@ -1,0 +1,78 @@
+"""model.transport = conservative in the FEM (MODEL.md, "Variant: mass-consistent transport").
+
+The mapped vertical velocity W comes from continuity, the species equation is in divergence
+form with its x-term integrated by parts in the column rule (forms.conservative_transport), and
+h follows from the volume flux. Then the volume, heavy and mass fluxes are the same at EVERY
+node column to solver tolerance, and the far field is the fully developed state of the inlet
+fluxes. The paper's model run alongside shows that these checks can fail: it drifts by percents.
+"""
+
+from __future__ import annotations
+
+import dolfinx_solver  # noqa: F401  (before dolfinx / petsc4py)
+import numpy as np
+import pytest
+from mpi4py import MPI
+
+from chutefem.config import load_case
+from chutefem.fem import strategy
+from chutefem.limits import fully_developed
+from chutefem.physics import expit
+
+COARSE = ["numerics.nx=125", "numerics.nxi=13"]
+
+
+def _solve(overrides):
+    case = load_case(None, overrides)
+    pb, report = strategy.solve(case, MPI.COMM_SELF, log=lambda *a, **k: None)
+    return case, pb, report
+
+
+def _drifts(pb) -> dict:
+    c = pb.column_integrals()
+    h = pb.heights()
+    vol = h * c["U"]
+    return {"mass": float(np.max(np.abs(c["q"] / c["q"][0] - 1.0))),
+            "heavy": float(np.max(np.abs(c["q_H"] / c["q_H"][0] - 1.0))),
+            "volume": float(np.max(np.abs(vol / vol[0] - 1.0)))}
+
+
+@pytest.mark.parametrize("scene", ["coupled", "segregation"])
+def test_every_flux_conserved_at_every_column(scene, record_property):
+    extra = ["scene=segregation"] if scene == "segregation" else []
+    _, pb, _ = _solve(COARSE + extra + ["model.transport=conservative"])
+    d = _drifts(pb)
+    record_property("drifts", d)
+    assert d["mass"] <= 1e-8 and d["heavy"] <= 1e-8 and d["volume"] <= 1e-8, d
+    f = expit(pb.red.gather_component(pb.newton.xr, pb.comps.index("g"))[:, 2])
+    assert f.min() >= 0.0 and f.max() <= 1.0
+
+
+def test_paper_model_drifts_where_conservative_does_not(record_property):
+    """The same mesh with the paper's transport: only the imposed mass flux is conserved."""
+    _, pb, _ = _solve(COARSE)
+    d = _drifts(pb)
+    record_property("paper_drifts", d)
+    assert d["mass"] <= 1e-8
+    assert d["heavy"] > 1e-3 and d["volume"] > 1e-3, d
+
+
+@pytest.mark.slow
+def test_far_field_is_fully_developed_state_of_inlet_fluxes(record_property):
+    """theta = 31, L = 40000: h and f(xi) at the outlet against limits.fully_developed(case),
+    the binary state of the INLET Q and Q_H (exact for conservative transport)."""
+    res = {}
+    for nxi in (25, 50):
+        case, pb, _ = _solve(["chute.theta_deg=31", "chute.length=40000", "numerics.nx=500",
+                              "numerics.newton_max_it=150", "model.transport=conservative", f"numerics.nxi={nxi}"])
+        fd = fully_developed(case)
+        h = pb.heights()
+        snap = pb.snapshot()
+        f = expit(snap["comps"][pb.comps.index("g")][-1])
+        f_fd = np.interp(snap["xi"] * fd.h_inf, fd.profiles["y"], fd.profiles["f"])
+        res[nxi] = {"h_defect": float(h[-1] - fd.h_inf), "f_defect": float(np.max(np.abs(f - f_fd))),
+                    "heavy_drift": _drifts(pb)["heavy"]}
+    record_property("far_field", res)
+    assert res[50]["heavy_drift"] <= 1e-8
+    assert abs(res[50]["h_defect"]) < 1e-3 and res[50]["f_defect"] < 1e-2, res
+    assert abs(res[50]["h_defect"]) < abs(res[25]["h_defect"]), res  # a discretisation error: falls with nxi
