@@ -12,7 +12,7 @@ from .output import atomic_run_dir, default_run_dir, write_columns_csv, write_js
 
 METHODS = ("fem", "marching", "paper")
 # methods that implement model.transport = conservative (the paper baseline is the paper's model only)
-CONSERVATIVE_METHODS: tuple[str, ...] = ()
+CONSERVATIVE_METHODS: tuple[str, ...] = ("marching",)
 
 
 def write_limit(case: Case, out_dir: Path | None = None, force: bool = False) -> tuple[Path, FullyDevelopedState]:

@@ -28,6 +28,25 @@ conservative (geometric-conservation) form above, because f has an unresolved
 boundary layer under a receding surface; the face fluxes are in fluxes.py. Every function here
 accepts a leading batch axis (z of shape (..., n)) and complex values, so the
 Jacobian can be assembled from a handful of batched complex-step residuals.
+
+Conservative transport (``transport = "conservative"``, MODEL.md variant): the
+mapped vertical velocity W = v - xi h' u is kept, from discrete continuity
+(W at the upper face of each cell, ``w_j`` = W_{j+1/2}, an auxiliary unknown
+like m so the Jacobian stays banded)::
+
+continuity (w_j - w_{j-1}) / dxi_j + d(h u)_j = 0,  w_0 = W(0) = 0;
+momentum   phi rho_j [u_j du_j + (W_j/h) (u_xi)_j] = ... (the paper's form is W = -xi h' u);
+species    [d(h u f)_j + (F_{j+1/2} - F_{j-1/2})/dxi_j] / h = -(Phi_{j+1/2} - Phi_{j-1/2})/(h dxi_j),
+           F = W f_face, F = 0 at the base and at the surface (kinematic condition);
+constraint h sum_j u_j dxi_j = Q_V (the volume flux of the inlet column).
+
+d(.) is the same BDF formula for every transported quantity (h u in the
+continuity, h u f in the species equation), so the cell equations telescope:
+d(sum h u f dxi) = -W_{N+1/2} f = 0, and W_{N+1/2} = -d(Q_V) = 0 because the
+constraint holds at every station. Volume, heavy and mass fluxes are then
+conserved to the Newton tolerance at every station. The surface value w_N is
+still solved (its row is the continuity of the top cell) but enters no flux: it
+is -d(Q_V), zero to that tolerance.
 """
 
 from __future__ import annotations
@@ -43,6 +62,51 @@ from .grid import XiGrid
 SURFACE_BLOCKING_EXPONENT = 20  # see Column._surface_trace
 
 FIELDS = {"flow": ("u",), "coupled": ("u", "f", "m"), "segregation": ("f",)}
+TRANSPORTS = ("paper", "conservative")
+
+
+# -- conservative transport: the mapped vertical velocity W and its fluxes ----------
+
+def continuity_residual(w, hu_dot, dxi):
+    """(W_{j+1/2} - W_{j-1/2})/dxi_j + d(h u)_j: discrete continuity, W_{1/2} = 0 at the base.
+
+    d(h u) is the BDF formula the species equation applies to h u f, which is what
+    makes the summed species equations telescope (no discrete source of heavy grains).
+    """
+    below = np.concatenate([np.zeros_like(w[..., :1]), w[..., :-1]], axis=-1)
+    return (w - below) / dxi + hu_dot
+
+
+def w_flux_faces(w):
+    """W at the N + 1 faces as the fluxes see it: 0 at the base and at the surface.
+
+    The surface value is the kinematic condition W(1) = 0; the solved w_N equals
+    -d(Q_V), zero to the Newton tolerance, and is not used, so no heavy grains
+    can cross the surface through a residual.
+    """
+    zero = np.zeros_like(w[..., :1])
+    return np.concatenate([zero, w[..., :-1], zero], axis=-1)
+
+
+def vertical_advection_of_u(W_faces, uxi, h):
+    """(W/h) u_xi at the centres, W_c the mean of the two faces (exact at the midpoint).
+
+    Replaces the paper's mesh-motion term -xi (h'/h) u u_xi (its W = -xi h' u, v = 0).
+    """
+    Wc = 0.5 * (W_faces[..., :-1] + W_faces[..., 1:])
+    return Wc / h[..., None] * uxi
+
+
+def vertical_species_flux(W_faces, f):
+    """F = W f_face at the interior faces (0 at base and surface), f_face central.
+
+    Central: second order in N; it does not by itself guarantee f in [0, 1] (the
+    segregation-diffusion flux does, where its cell Peclet number dominates W;
+    the run reports f_min and f_max).
+    """
+    zero = np.zeros_like(f[..., :1])
+    fc = np.concatenate([zero, 0.5 * (f[..., :-1] + f[..., 1:]), zero], axis=-1)
+    return W_faces * fc
 
 
 @dataclass
@@ -68,10 +132,21 @@ class Column:
     u_scale: float
     frozen: Frozen | None = None
     stencil_radius: int = 2
+    transport: str = "paper"
+    QV: float | None = None  # volume flux of the inlet column (conservative transport)
     names: tuple = field(init=False)
 
     def __post_init__(self):
-        self.names = FIELDS[self.scene]
+        if self.transport not in TRANSPORTS:
+            raise ValueError(f"transport {self.transport!r}: use one of {TRANSPORTS}")
+        # W is an unknown only where the flow is solved: a segregation scene's prescribed
+        # flow is x-independent, so continuity gives W = 0 there exactly
+        w = ("w",) if self.conservative and self.scene != "segregation" else ()
+        self.names = FIELDS[self.scene] + w
+
+    @property
+    def conservative(self) -> bool:
+        return self.transport == "conservative"
 
     # -- layout ----------------------------------------------------------------
     @property
@@ -141,7 +216,9 @@ class Column:
         g, laws = self.grid, self.laws
         u, f, rho, m, h = self._fields(z)
         hist_f, hist_h = self.split(hist[..., : self.size])
-        hist_hf = hist[..., self.size:]  # BDF history of h f (coupled: the GCL form below)
+        hist_x = self._split_transported(hist[..., self.size:])  # BDF history of h f, or h u f and h u
+        if self.conservative:
+            W = w_flux_faces(self.split(z)[0]["w"]) if "w" in self.names else np.zeros(u.shape[:-1] + (g.n + 1,))
         if self.has_h:
             dh = a0 * h + hist_h
             hdot = (dh / h)[..., None] * g.xi  # xi h'/h at the centres
@@ -153,7 +230,11 @@ class Column:
             du = a0 * u + hist_f["u"]
             uxi = g.ddxi_u_batched(u, self.slip)
             div = (tau_up - tau) / (laws.phi * h[..., None] * g.dxi)
-            out["u"] = (rho * (u * (du - hdot * uxi) - laws.sin) - div) / self.u_scale
+            if self.conservative:
+                transport_u = u * du + vertical_advection_of_u(W, uxi, h)
+            else:
+                transport_u = u * (du - hdot * uxi)
+            out["u"] = (rho * (transport_u - laws.sin) - div) / self.u_scale
         if f is not None:
             if self.scene == "coupled":
                 gd_i, P_i, rho_i = gd[..., 1:], P[..., 1:], rho_f[..., 1:]
@@ -168,7 +249,12 @@ class Column:
             phi_i = species_flux(f[..., :-1], f[..., 1:], k, Pe)
             zero = np.zeros_like(phi_i[..., :1])
             dPhi = np.concatenate([phi_i, zero], axis=-1) - np.concatenate([zero, phi_i], axis=-1)
-            if self.has_h:
+            if self.conservative:
+                # d(h u f)/dx|_xi + d(W f)/dxi, divided by h like the other forms
+                huf_dot = a0 * h[..., None] * u * f + hist_x["huf"]
+                F = vertical_species_flux(W, f)
+                transport_f = (huf_dot + np.diff(F, axis=-1) / g.dxi) / hscale
+            elif self.has_h:
                 # Mesh motion in conservative (geometric-conservation) form:
                 #   h f_x|_y = (h f)_x|_xi + d/dxi (c f),  c = -xi h',
                 # so moving the grid alone never changes int f dy, and a uniform f stays
@@ -191,19 +277,33 @@ class Column:
                 G = c * donor
                 zG = np.zeros_like(G[..., :1])
                 dG = G - np.concatenate([zG, G[..., :-1]], axis=-1)
-                hf_dot = a0 * h[..., None] * f + hist_hf
-                adv = (hf_dot + dG / g.dxi) / h[..., None]
+                hf_dot = a0 * h[..., None] * f + hist_x["hf"]
+                transport_f = u * ((hf_dot + dG / g.dxi) / h[..., None])
             else:
-                adv = a0 * f + hist_f["f"]
-            out["f"] = (u * adv + dPhi / (hscale * g.dxi)) / self.u_scale
+                transport_f = u * (a0 * f + hist_f["f"])
+            out["f"] = (transport_f + dPhi / (hscale * g.dxi)) / self.u_scale
         if self.scene == "coupled":
             m_up = np.concatenate([m[..., 1:], np.zeros_like(m[..., :1])], axis=-1)
             out["m"] = (m - m_up) / g.dxi - rho
+        if "w" in self.names:
+            hu_dot = a0 * h[..., None] * u + hist_x["hu"]
+            out["w"] = continuity_residual(self.split(z)[0]["w"], hu_dot, g.dxi) / (h[..., None] * self.u_scale)
         block = np.stack([out[n] for n in self.names], axis=-1).reshape(z.shape[:-1] + (-1,))
         if not self.has_h:
             return block
-        q = laws.phi * h * np.sum(rho * u * g.dxi, axis=-1)
-        return np.concatenate([block, (q / self.Q - 1.0)[..., None]], axis=-1)
+        return np.concatenate([block, self._flux_constraint(u, rho, h)[..., None]], axis=-1)
+
+    def _flux_constraint(self, u, rho, h):
+        """The row that determines h: mass flux / Q - 1 (paper), volume flux / Q_V - 1 (conservative).
+
+        With conservative transport the heavy flux is conserved by the species
+        equations, so imposing the volume flux conserves the mass flux too; the
+        paper's model conserves neither, so it imposes the mass flux (MODEL.md).
+        """
+        if self.conservative:
+            return h * np.sum(u * self.grid.dxi, axis=-1) / self.QV - 1.0
+        q = self.laws.phi * h * np.sum(rho * u * self.grid.dxi, axis=-1)
+        return q / self.Q - 1.0
 
     def _surface_trace(self, f):
         """f at the free surface, as seen by the mesh-motion flux: f_N ** p.
@@ -219,19 +319,37 @@ class Column:
         """
         return f[..., -1] ** SURFACE_BLOCKING_EXPONENT
 
+    def _transported_names(self) -> tuple:
+        """The N-blocks after z in ``transported``, in order."""
+        if self.conservative:
+            return {"coupled": ("huf", "hu"), "flow": ("hu",), "segregation": ("huf",)}[self.scene]
+        return ("hf",) if self.scene == "coupled" else ()
+
+    def _split_transported(self, ext) -> dict:
+        N = self.grid.n
+        return {name: ext[..., i * N:(i + 1) * N] for i, name in enumerate(self._transported_names())}
+
     def transported(self, z) -> np.ndarray:
-        """The station quantities whose x-derivative the equations take: z, and h f (coupled)."""
-        if self.scene != "coupled":
+        """The station quantities whose x-derivative the equations take: z, and h f (coupled),
+        or h u f and h u (conservative transport; h, u frozen in a segregation scene)."""
+        names = self._transported_names()
+        if not names:
             return z
-        flds, h = self.split(z)
-        return np.concatenate([z, h * flds["f"]], axis=-1)
+        u, f, rho, m, h = self._fields(z)
+        h = h[..., None]
+        blocks = {"hf": lambda: h * f, "huf": lambda: h * u * f, "hu": lambda: h * u}
+        return np.concatenate([z] + [blocks[n]() for n in names], axis=-1)
 
     def constraint_gradient(self, z) -> np.ndarray:
         """Exact row d(q/Q - 1)/dz over the cell unknowns (the h entry comes from the h column)."""
         g, laws = self.grid, self.laws
         u, f, rho, m, h = self._fields(z)
-        grads = {"u": laws.phi * h * rho * g.dxi / self.Q}
-        if self.scene == "coupled":
-            grads["f"] = laws.phi * h * (laws.r - 1.0) * u * g.dxi / self.Q
-            grads["m"] = np.zeros_like(u)
+        zero = np.zeros_like(u)
+        if self.conservative:
+            grads = {"u": h * g.dxi / self.QV, "f": zero, "m": zero, "w": zero}
+        else:
+            grads = {"u": laws.phi * h * rho * g.dxi / self.Q}
+            if self.scene == "coupled":
+                grads["f"] = laws.phi * h * (laws.r - 1.0) * u * g.dxi / self.Q
+                grads["m"] = zero
         return np.stack([grads[n] for n in self.names], axis=-1).reshape(-1)

@@ -70,11 +70,15 @@ def build_problem(case: Case, n: int | None = None, grading: float | None = None
     s = (Q - qb) / qw
     u = ub + s * (u - ub)
     u_scale = case.inlet.velocity.mean or Q / (laws.phi * h0 * float(grid.integrate(rho)))
-    col = Column(scene, grid, laws, Q, ub, u_scale)
+    # Q_V: the inlet column's volume flux in the cells' midpoint rule, so that station 0
+    # satisfies the conservative constraint exactly (as it does the mass flux Q)
+    col = Column(scene, grid, laws, Q, ub, u_scale, transport=case.model.transport, QV=float(h0 * grid.integrate(u)))
     fields = {"u": u}
     if scene == "coupled":
         fields["f"] = f
         fields["m"] = col.overburden(f)
+    if "w" in col.names:
+        fields["w"] = np.zeros_like(u)  # W at the inlet is not used: only stations x > 0 are solved
     return Problem(col, col.join(fields, h0), float(s))
 
 
@@ -96,5 +100,6 @@ def _segregation_problem(case: Case, grid: XiGrid) -> Problem:
     L = overburden_log_integral(kin.rho_T * (1.0 - xf), kin.rho_T, kin.rho_T, grid.dxi[:-1], grid.dxi[1:])
     frozen = Frozen(h=h, u=u, k=laws.diffusivity(gd) / (h * grid.dface), Pe=peclet(laws, mu, L), rho_T=kin.rho_T)
     u_scale = float(grid.integrate(u))
-    col = Column("segregation", grid, laws, kin.Q, float(kin.u(np.array([0.0]))[0]), u_scale, frozen=frozen)
+    col = Column("segregation", grid, laws, kin.Q, float(kin.u(np.array([0.0]))[0]), u_scale, frozen=frozen,
+                 transport=case.model.transport)
     return Problem(col, col.join({"f": f}), float(s), kinematics=kin)

@@ -103,6 +103,8 @@ class Newton:
         _, h = col.split(z)
         parts = [np.max(np.abs(d["u"])) / col.u_scale] if "u" in d else []
         parts += [np.max(np.abs(d[k])) for k in ("f", "m") if k in d]
+        if "w" in d:  # mapped vertical velocity (conservative transport), like u
+            parts.append(np.max(np.abs(d["w"])) / col.u_scale)
         if hd is not None:
             parts.append(abs(hd) / h)
         return max(parts)
@@ -157,9 +159,9 @@ class Newton:
         bad = np.where(np.isfinite(R), np.abs(R), np.inf)
         i = int(np.argmax(bad))
         if i >= nb:
-            return "h (mass-flux constraint)"
+            return "h (volume-flux constraint)" if col.conservative else "h (mass-flux constraint)"
         cell, v = divmod(i, col.nv)
-        what = {"u": "u (momentum)", "f": "f (species)", "m": "overburden m"}[col.names[v]]
+        what = {"u": "u (momentum)", "f": "f (species)", "m": "overburden m", "w": "W (continuity)"}[col.names[v]]
         kind = "non-finite" if not np.isfinite(R[i]) else f"residual {R[i]:.2e}"
         return f"{what} in cell {cell + 1}/{col.grid.n} (xi = {col.grid.xi[cell]:.4f}, {kind})"
 
