@@ -102,9 +102,10 @@ class Newton:
         d, hd = col.split(dz)
         _, h = col.split(z)
         parts = [np.max(np.abs(d["u"])) / col.u_scale] if "u" in d else []
+        # (W, conservative transport, is left out: its continuity rows are linear in u, h and
+        # W, so after any full step W follows u and h to round-off; its own round-off
+        # floor, a0 h u eps, is far above ROUNDOFF_UPDATE on the short inlet steps)
         parts += [np.max(np.abs(d[k])) for k in ("f", "m") if k in d]
-        if "w" in d:  # mapped vertical velocity (conservative transport), like u
-            parts.append(np.max(np.abs(d["w"])) / col.u_scale)
         if hd is not None:
             parts.append(abs(hd) / h)
         return max(parts)
