@@ -20,6 +20,7 @@ from chutefem.limits import fully_developed
 from chutefem.marching.jacobian import ColouredJacobian
 from chutefem.marching.run import column_integrals, march, run_marching
 from chutefem.marching.setup import build_problem
+from chutefem.marching.stepper import Marcher
 from chutefem.workflows import run_case
 
 QUIET = lambda *a: None  # noqa: E731
@@ -120,16 +121,43 @@ def test_far_field_is_fully_developed_state_of_inlet_fluxes():
         errs.append([abs(c.h[-1] / fd.h_inf - 1), abs(c.dycom[-1] / fd.dycom_inf - 1), np.abs(f - f_exact).max()])
     errs = np.array(errs)
     assert np.all(errs[1] < [2e-4, 8e-4, 1.2e-3]), errs
-    assert np.all(errs[0] / errs[1] > 3.0), errs  # decreasing at about order 2
+    assert np.all(errs[0] / errs[1] > 3.0), errs
 
 
 def test_order_in_nxi_coupled_conservative_graded():
-    """L = 500, cells graded 10:1, N = 25, 50, 100: successive differences of h(L) and Delta y_com(L)."""
+    """L = 500, cells graded 10:1, N = 25, 50, 100: successive differences of h(L) and
+    Delta y_com(L). Measured 2.03 / 2.08 (and 2.03-2.08 against N = 800 up to N = 200)."""
     case = load_case(None, ["chute.length=500", "numerics.surface_grading=10", CONS])
-    vals = np.array([[c.h[-1], c.dycom[-1]] for c in (_outlet(case, n=n, rtol=1e-9)[2] for n in (25, 50, 100))])
+    vals = np.array([[c.h[-1], c.dycom[-1]] for c in (_outlet(case, n=n, rtol=1e-8)[2] for n in (25, 50, 100))])
     d = np.abs(np.diff(vals, axis=0))
     orders = np.log2(d[0] / d[1])
     assert np.all(orders > 1.8), orders
+
+
+def test_order_in_dx_from_a_developed_station():
+    """BDF2 in x, fixed steps 4, 2, 1 against 1/8, coupled, Bagnold-shaped inlet, started at
+    x0 = 20 from an accurate adaptive solution to x = 120. Measured 2.01-2.02 in h, v_avg and
+    Delta y_com (2.00 with nxi = 50 and steps down to 1/2 against 1/32).
+
+    (Started at x = 0, fixed steps >= 1/64 do not resolve the inlet layer, x-scale
+    ~1e-3 d, where |W| reaches ~10: that leaves an error ~1e-8 h that fixed steps
+    do not reduce, so the observed order from x = 0 drops below 2 at small dx.
+    Adaptive steps start at 1e-4 and resolve it.)
+    """
+    case = load_case(None, ["chute.length=20", "inlet.velocity.profile=bagnold", "numerics.nxi=20",
+                            "numerics.surface_grading=10", CONS])
+    pb, res = march(case, log=QUIET, rtol=1e-10)
+    col = pb.column
+
+    def outlet(dx):
+        r = Marcher(col, res.z[-1], 100.0, dx=dx, rtol=1e-6, newton_tol=1e-13, newton_max_it=50).run()
+        c = column_integrals(col, r.x, r.z)
+        return np.array([c.h[-1], c.U[-1], c.dycom[-1]])
+
+    ref = outlet(0.125)
+    errs = np.array([np.abs(outlet(dx) - ref) for dx in (4.0, 2.0, 1.0)])
+    orders = np.log2(errs[:-1] / errs[1:])
+    assert np.all(np.abs(orders - 2.0) < 0.15), orders
 
 
 def test_paper_baseline_refuses_conservative_transport(tmp_path):
