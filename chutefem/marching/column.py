@@ -6,7 +6,8 @@ Finite volumes in xi (grid.py), cell-centred unknowns, per cell in this order:
                                     lower face; an auxiliary unknown so that the
                                     Jacobian stays banded) + h (bordered);
 * ``flow``:        u_j             (rho = 1, m = 1 - xi is known) + h;
-* ``segregation``: f_j             (u, P, eta, gd frozen, h fixed).
+* ``segregation``: f_j             (u, P, eta, gd frozen, h fixed);
+* conservative transport adds w_j = W_{j+1/2} to ``flow`` and ``coupled`` (below).
 
 With the x-derivative of a station quantity written d(.) = a0 (.) + hist
 (the BDF formula: hist holds the known past stations), the cell equations,
@@ -102,7 +103,10 @@ def vertical_species_flux(W_faces, f):
 
     Central: second order in N; it does not by itself guarantee f in [0, 1] (the
     segregation-diffusion flux does, where its cell Peclet number dominates W;
-    the run reports f_min and f_max).
+    the run reports f_min and f_max). Measured against the donor cell on the
+    default case and on r = 2.7 / 29 deg, 32 deg, f_T = 0.1 and 0.9: both stay in
+    [0, 1] (f_min down to 3e-13), both converge at order ~2.0 in N because W f is
+    small against the segregation flux, the central errors are ~5 % smaller.
     """
     zero = np.zeros_like(f[..., :1])
     fc = np.concatenate([zero, 0.5 * (f[..., :-1] + f[..., 1:]), zero], axis=-1)

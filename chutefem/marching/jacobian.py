@@ -5,7 +5,9 @@ for any eps (no subtraction, hence no truncation or cancellation error; eps =
 1e-30). The cell equations couple cells at most ``stencil_radius`` = 2 apart,
 so columns whose cells differ by 5 or more share no row: one perturbation
 direction per colour (cell mod 5, field) recovers all their entries at once.
-That is 5 nv + 1 residual evaluations (the +1 perturbs the bordered unknown h,
+(Conservative transport's W, which continuity ties to every cell below, is
+an auxiliary unknown per cell for exactly this reason: the pattern stays
+within the radius.) That is 5 nv + 1 residual evaluations (the +1 perturbs the bordered unknown h,
 whose column is dense), done as ONE batched complex residual call.
 
 The constraint row (phi h sum rho u dxi / Q - 1) depends on every cell, so it
