@@ -10,7 +10,8 @@ an auxiliary unknown per cell for exactly this reason: the pattern stays
 within the radius.) That is 5 nv + 1 residual evaluations (the +1 perturbs the bordered unknown h,
 whose column is dense), done as ONE batched complex residual call.
 
-The constraint row (phi h sum rho u dxi / Q - 1) depends on every cell, so it
+The constraint row (phi h sum rho u dxi / Q - 1; conservative: h sum u dxi / Q_V - 1)
+depends on every cell, so it
 is not recovered by the colouring: its cell entries are exact closed forms
 (Column.constraint_gradient) and its h entry comes from the h column.
 """
