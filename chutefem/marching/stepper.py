@@ -102,6 +102,9 @@ class Newton:
         d, hd = col.split(dz)
         _, h = col.split(z)
         parts = [np.max(np.abs(d["u"])) / col.u_scale] if "u" in d else []
+        # (W, conservative transport, is left out: its continuity rows are linear in u, h and
+        # W, so after any full step W follows u and h to round-off; its own round-off
+        # floor, a0 h u eps, is far above ROUNDOFF_UPDATE on the short inlet steps)
         parts += [np.max(np.abs(d[k])) for k in ("f", "m") if k in d]
         if hd is not None:
             parts.append(abs(hd) / h)
@@ -157,9 +160,9 @@ class Newton:
         bad = np.where(np.isfinite(R), np.abs(R), np.inf)
         i = int(np.argmax(bad))
         if i >= nb:
-            return "h (mass-flux constraint)"
+            return "h (volume-flux constraint)" if col.conservative else "h (mass-flux constraint)"
         cell, v = divmod(i, col.nv)
-        what = {"u": "u (momentum)", "f": "f (species)", "m": "overburden m"}[col.names[v]]
+        what = {"u": "u (momentum)", "f": "f (species)", "m": "overburden m", "w": "W (continuity)"}[col.names[v]]
         kind = "non-finite" if not np.isfinite(R[i]) else f"residual {R[i]:.2e}"
         return f"{what} in cell {cell + 1}/{col.grid.n} (xi = {col.grid.xi[cell]:.4f}, {kind})"
 
