@@ -124,7 +124,7 @@ def mms_solve(scene: str, nx: int, nxi: int, degree: int = 1, m_top: float = 0.0
         if scene == "coupled":
             Fe += forms.segregation(fe, t[1], laws, dx_, supg, degree, dxq, ds_out) + forms.overburden(fe, t[2], dx_)
         if "om" in comps:
-            Fe += forms.continuity(fe, t[comps.index("om")], dxq)
+            Fe += forms.continuity(fe, t[comps.index("om")], dx_)
         Fe += forms.flux_constraint(fe, t[len(comps) - 1], laws, Q, dxq)
         F = F - Fe
     has_h = "h" in comps

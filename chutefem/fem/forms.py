@@ -158,14 +158,13 @@ def conservative_transport(fl: Fields, w, dxq, ds_out):
     return -F * w.dx(0) * dxq + F * w * ds_out
 
 
-def continuity(fl: Fields, q, dxq):
+def continuity(fl: Fields, q, dx):
     """The mapped vertical velocity from continuity d(h u)/dx + dW/dxi = 0, W = 0 at the base
-    (Dirichlet): the same H1 projection of a first-order ODE in xi as the overburden, with the
-    column rule: Gauss-Lobatto in x averages the one-sided slopes of h u at each node column, a
-    central difference (second order; a Gauss rule projects the discontinuous (h u)_x onto
-    continuous fields and gives W at order 1.5 only, measured). Summed over a column, it makes
-    W(1) the central difference of the column volume fluxes, zero where the constraint holds."""
-    return (fl.om.dx(1) + (fl.h * fl.u).dx(0)) * q.dx(1) * dxq
+    (Dirichlet): the same H1 projection of a first-order ODE in xi as the overburden. (The
+    Gauss-Lobatto column rule here, a central difference of h u at each node column, gave the
+    same MMS orders but lost Newton convergence on long chutes with dx >> h: an undamped
+    odd-even mode in x. Measured: L = 40000, 250 x 25.)"""
+    return (fl.om.dx(1) + (fl.h * fl.u).dx(0)) * q.dx(1) * dx
 
 
 def overburden(fl: Fields, q, dx):
@@ -240,7 +239,7 @@ def residual(W, w, scene: str, laws: Laws, Q, kin=None, supg: bool = False, degr
     if scene == "coupled":
         F += segregation(fl, test["g"], laws, dx, supg, degree, dxq, ds_out) + overburden(fl, test["m"], dx)
     if "om" in test:
-        F += continuity(fl, test["om"], dxq)
+        F += continuity(fl, test["om"], dx)
     return F + flux_constraint(fl, test["h"], laws, Q, dxq)
 
 
