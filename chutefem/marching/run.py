@@ -56,6 +56,19 @@ def march(case: Case, log: Callable = print, n: int | None = None, grading: floa
     return pb, m.run()
 
 
+def station_arrays(case: Case, log: Callable = lambda *a, **k: None, n: int | None = None) -> dict:
+    """The marching solution in memory, as the structured arrays of fields.npz (x, xi at the
+    cell centres, h, u and f where the scene has them); ``n`` overrides numerics.nxi."""
+    pb, res = march(case, log, n=n)
+    col = pb.column
+    u, f, _, _, h = col._fields(res.z)
+    out = {"x": np.asarray(res.x, float), "xi": col.grid.xi,
+           "h": np.broadcast_to(np.asarray(h, float), (len(res.x),)).copy(), "u": np.asarray(u, float)}
+    if f is not None:
+        out["f"] = np.asarray(f, float)
+    return out
+
+
 def summary_of(case: Case, pb, res: MarchResult, method: str = "marching") -> tuple[dict, ColumnIntegrals]:
     col = pb.column
     cols = column_integrals(col, res.x, res.z)
