@@ -119,6 +119,12 @@ class Reduction:
 
     def ptap(self, J):
         if self.Jr is None:
+            if self.comm.size == 1:
+                # serial: the "rap" algorithm (T^T (J T)) is 3x faster than the default
+                # "scalable" here, symbolic and numeric (T has one entry per row)
+                prefix = f"chute_red{id(self)}_"
+                J.setOptionsPrefix(prefix)
+                PETSc.Options()[prefix + "matptap_via"] = "rap"
             self.Jr = J.PtAP(self.T)
             self.Jr.setOption(PETSc.Mat.Option.KEEP_NONZERO_PATTERN, True)
         else:
