@@ -52,11 +52,11 @@ def main():
         orig_init(self, case, spec, *args, **kw)
         T[f"{spec.label} setup(incl. mesh)"] += time.perf_counter() - t0
 
-    def solve(self, xr0):
+    def solve(self, xr0, **kw):
         nw = self.newton
         a0, p0 = nw.t_asm, nw.t_ptap
         t0, c0 = time.perf_counter(), time.process_time()
-        r = orig_solve(self, xr0)
+        r = orig_solve(self, xr0, **kw)
         lab = self.spec.label
         T[f"{lab} newton total"] += time.perf_counter() - t0
         T[f"{lab} newton total (cpu)"] += time.process_time() - c0

@@ -38,6 +38,7 @@ from dolfinx.fem import petsc as fpetsc
 LAG_CONTRACTION = 1e-2  # lag the LU only after a Newton step that cut |F| by 100x
 LAG_MAX_KSP_ITS = 8     # ... and while GMRES needs at most this many iterations
 KSP_RTOL = 1e-9         # relative (true) linear residual of every Newton step
+LAG_MODE = "gmres"      # "gmres": lagged LU preconditions GMRES on the exact J; "chord": lagged LU alone
 
 
 LINEAR_SOLVER_FAILURE = -100  # our reason code: PETSc raised inside SNESSolve
@@ -65,6 +66,8 @@ class ReducedNewton:
         self.n_F = 0
         self.n_J = 0
         self.n_factor = 0
+        self.n_chord = 0
+        self._chord_last = False
         self._prebuilt = False
         opts = {"snes_type": "newtonls", "snes_linesearch_type": "bt",
                 "snes_rtol": 1e-10, "snes_atol": 1e-9, "snes_stol": 0.0, "snes_max_it": 50,
@@ -120,11 +123,18 @@ class ReducedNewton:
         if self._prebuilt:        # J and J_r were just built at this x by solve()
             self._prebuilt = False
             return
+        ksp = snes.getKSP()
+        if LAG_MODE == "chord" and not self._refresh_wanted(ksp):
+            # chord step: the last LU (and the J it came from, for the line search's slope)
+            self._set_krylov(ksp, lagged=False)
+            self.n_chord += 1
+            self._chord_last = True
+            return
+        self._chord_last = False
         t0 = time.perf_counter()
         self._update(x)
         self._assemble_full()     # the matrix-free operator Jop reads self.A
         t1 = time.perf_counter()
-        ksp = snes.getKSP()
         fresh = self._refresh_wanted(ksp)
         if fresh:
             self._reduce()        # P's state changes -> PETSc refactors (numeric phase only)
@@ -198,8 +208,9 @@ class ReducedNewton:
                 obj.destroy()
         self.red.Jr = None
 
-    def solve(self, xr0):
-        """xr0: reduced initial guess (Dirichlet values are enforced in it)."""
+    def solve(self, xr0, max_it: int | None = None):
+        """xr0: reduced initial guess (Dirichlet values are enforced in it); ``max_it``
+        caps the Newton iterations of this solve only (default: snes_max_it)."""
         xr0.getArray()[self.bc_idx] = self.bc_val
         xr0.copy(self.xr)
         if self.red.Jr is None:
@@ -210,6 +221,9 @@ class ReducedNewton:
             self._prebuilt = True  # SNES's first Jacobian is at this very x: reuse it
         self.history = []
         t0 = time.perf_counter()
+        default_max_it = self.snes.getTolerances()[3]
+        if max_it is not None:
+            self.snes.setTolerances(max_it=min(max_it, default_max_it))
         try:
             self.snes.solve(None, self.xr)
             reason = self.snes.getConvergedReason()
@@ -221,6 +235,8 @@ class ReducedNewton:
             # its factors broken, so the SNES starts afresh with new vectors.
             reason = LINEAR_SOLVER_FAILURE
             self._restart_snes()
+        finally:
+            self.snes.setTolerances(max_it=default_max_it)
         self.t_solve = time.perf_counter() - t0
         self._update(self.xr)
         its = self.snes.getIterationNumber()

@@ -205,8 +205,8 @@ class ChuteProblem:
         del a
         return xr
 
-    def solve(self, xr0):
-        return self.newton.solve(xr0)
+    def solve(self, xr0, max_it: int | None = None):
+        return self.newton.solve(xr0, max_it=max_it)
 
     def release(self) -> None:
         """Free the solver's PETSc memory (call once the level's snapshot is taken)."""

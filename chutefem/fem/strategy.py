@@ -8,7 +8,9 @@ start. So:
    per direction (k chosen so that the coarsest mesh has <= ~8000 cells), each
    solution interpolated as the start on the next finer mesh. On the finer
    levels Newton typically needs ~5 iterations.
-2. Continuation in r (coupled scene) on the coarsest level: r = 1 (which is
+2. Coupled scene, coarsest level: Newton from the marching solution (computed
+   in memory at the level's nxi); if that fails within MARCHING_START_MAX_IT
+   iterations, continuation in r: r = 1 (which is
    a monodisperse flow with a passive tracer) to the target, the step grown
    after easy steps and halved after failures, from the last converged state.
    If a fine level still fails, the same continuation runs on that level.
@@ -29,6 +31,7 @@ MAX_COARSE_CELLS = 8000
 MIN_COARSE_NXI = 10
 MIN_STEP_FRACTION = 1.0 / 256
 FIRST_STEP_FRACTION = 1.0 / 2  # first r step, as a fraction of r_target - 1 (halved on failure)
+MARCHING_START_MAX_IT = 15  # Newton from the marching start on the coarsest level: else continuation
 
 
 @dataclass
@@ -52,8 +55,8 @@ def sequencing_levels(target: MeshSpec) -> list[MeshSpec]:
     return [target.coarsened(j) for j in range(k, -1, -1)]
 
 
-def _attempt(pb: ChuteProblem, xr0, kind: str, report: SolveReport, log) -> bool:
-    its, reason = pb.solve(xr0)
+def _attempt(pb: ChuteProblem, xr0, kind: str, report: SolveReport, log, max_it: int | None = None) -> bool:
+    its, reason = pb.solve(xr0, max_it=max_it)
     ok = reason > 0
     report.stages.append({"kind": kind, "mesh": pb.spec.label, "r": pb.r, "iterations": int(its),
                           "converged": ok, "reason": int(reason),
@@ -97,11 +100,19 @@ def solve(case: Case, comm, log=print, monitor=None) -> tuple[ChuteProblem, Solv
             pb.release()  # the coarser level's factors and matrices: ~15 % of the peak memory
         pb = ChuteProblem(case, spec, comm, prefix=f"chute{level}_", monitor=monitor)
         ok = False
+        coupled = pb.scene == "coupled" and pb.r_target > 1.0
         if snap is not None:
             ok = _attempt(pb, pb.guess_from(snap), "sequencing", report, log)
-        elif pb.scene != "coupled" or pb.r_target == 1.0:
+        elif not coupled:
             ok = _attempt(pb, pb.naive_guess(), "direct", report, log)
-        if not ok and pb.scene == "coupled" and pb.r_target > 1.0:
+        else:
+            # the marching solution on this level's column resolution (~0.5 s) is a start
+            # from which the coarse level converges in ~7 Newton iterations, where the
+            # continuation in r needs ~20; capped, so that a bad start costs little
+            guess = marching_start(case, pb, log, nxi=spec.nxi)
+            if guess is not None:
+                ok = _attempt(pb, guess, "marching", report, log, max_it=MARCHING_START_MAX_IT)
+        if not ok and coupled:
             ok = continuation(pb, report, log)
         if not ok:
             # last resort: the marching solution (a different, robust discretisation) as the start
@@ -115,28 +126,24 @@ def solve(case: Case, comm, log=print, monitor=None) -> tuple[ChuteProblem, Solv
     return pb, report
 
 
-def marching_start(case: Case, pb: ChuteProblem, log):
+def marching_start(case: Case, pb: ChuteProblem, log, nxi: int | None = None):
     """The marching solution of the case, as a snapshot-shaped initial guess for ``pb``.
 
     The marching method converged on every row of the stiff-case matrix (inlets far
     from equilibrium, r = 10, both ends of the flowing window) where Newton from the
-    naive start did not; its fields are interpolated onto the FEM mesh.
+    naive start did not; its fields are interpolated onto the FEM mesh. It is computed
+    in memory on rank 0 (``nxi`` cells per column, default numerics.nxi) and broadcast.
     """
-    import tempfile
-    from pathlib import Path
-
     import numpy as np
 
     from ..errors import ChutefemError
-    from ..marching.run import run_marching
+    from ..marching.run import station_arrays
     from .problem import _logit
 
     snap = None
     if pb.comm.rank == 0:
         try:
-            with tempfile.TemporaryDirectory() as tmp:
-                run_marching(case, Path(tmp) / "m", False, lambda *a, **k: None)
-                data = dict(np.load(Path(tmp) / "m" / "fields.npz"))
+            data = station_arrays(case, n=nxi)
         except ChutefemError as exc:
             log(f"  marching start unavailable: {exc}")
             data = None
