@@ -38,7 +38,6 @@ from dolfinx.fem import petsc as fpetsc
 LAG_CONTRACTION = 1e-2  # lag the LU only after a Newton step that cut |F| by 100x
 LAG_MAX_KSP_ITS = 8     # ... and while GMRES needs at most this many iterations
 KSP_RTOL = 1e-9         # relative (true) linear residual of every Newton step
-LAG_MODE = "gmres"      # "gmres": lagged LU preconditions GMRES on the exact J; "chord": lagged LU alone
 
 
 LINEAR_SOLVER_FAILURE = -100  # our reason code: PETSc raised inside SNESSolve
@@ -66,8 +65,6 @@ class ReducedNewton:
         self.n_F = 0
         self.n_J = 0
         self.n_factor = 0
-        self.n_chord = 0
-        self._chord_last = False
         self._prebuilt = False
         opts = {"snes_type": "newtonls", "snes_linesearch_type": "bt",
                 "snes_rtol": 1e-10, "snes_atol": 1e-9, "snes_stol": 0.0, "snes_max_it": 50,
@@ -123,18 +120,11 @@ class ReducedNewton:
         if self._prebuilt:        # J and J_r were just built at this x by solve()
             self._prebuilt = False
             return
-        ksp = snes.getKSP()
-        if LAG_MODE == "chord" and not self._refresh_wanted(ksp):
-            # chord step: the last LU (and the J it came from, for the line search's slope)
-            self._set_krylov(ksp, lagged=False)
-            self.n_chord += 1
-            self._chord_last = True
-            return
-        self._chord_last = False
         t0 = time.perf_counter()
         self._update(x)
         self._assemble_full()     # the matrix-free operator Jop reads self.A
         t1 = time.perf_counter()
+        ksp = snes.getKSP()
         fresh = self._refresh_wanted(ksp)
         if fresh:
             self._reduce()        # P's state changes -> PETSc refactors (numeric phase only)
