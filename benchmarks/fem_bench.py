@@ -7,6 +7,12 @@ Newton iterations and peak memory come from summary.json. Prints medians of
 --repeat runs and the 2-rank speed-up measured in the same session.
 
     python benchmarks/fem_bench.py [--repeat 3] [--levels 250x25,500x50,1000x100] [--ranks 1,2]
+                                   [--src DIR[,DIR...]]
+
+--src runs the command from other source trees as well (e.g. an exported older
+commit: git archive <commit> | tar -x -C DIR), interleaved run by run with
+this one, so that before/after medians come from the same session on a shared
+machine.
 """
 
 from __future__ import annotations
@@ -25,20 +31,22 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 
 
-def run_once(nx: int, nxi: int, ranks: int, out: Path) -> dict:
-    cmd = [sys.executable, "-m", "chutefem.cli", "run", str(ROOT / "cases" / "default.yaml"),
+def run_once(nx: int, nxi: int, ranks: int, out: Path, src: Path = ROOT) -> dict:
+    cmd = [sys.executable, "-m", "chutefem.cli", "run", str(src / "cases" / "default.yaml"),
            "--set", f"numerics.nx={nx}", "--set", f"numerics.nxi={nxi}", "--out", str(out), "--force"]
     if ranks > 1:
         mpiexec = shutil.which("mpiexec", path=str(Path(sys.executable).parent)) or "mpiexec"
         cmd = [mpiexec, "-n", str(ranks)] + cmd
     t0 = time.perf_counter()
-    res = subprocess.run(cmd, capture_output=True, text=True, cwd=ROOT, env=dict(os.environ))
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(src)] + [p for p in os.environ.get("PYTHONPATH", "").split(os.pathsep) if p and Path(p).resolve() != ROOT]))
+    res = subprocess.run(cmd, capture_output=True, text=True, cwd=src, env=env)
     wall = time.perf_counter() - t0
     if res.returncode != 0:
         raise SystemExit(f"run failed ({' '.join(cmd)}):\n{res.stderr}")
     s = json.loads((out / "summary.json").read_text())
     return {"wall": wall, "unknowns": s["unknowns"], "its": s["newton_iterations"],
-            "mem": s["peak_memory_mb"], "h_out": s["h_outlet"], "dycom_out": s["dycom_outlet"]}
+            "mem": s["peak_memory_mb"], "h_out": s["h_outlet"], "dycom_out": s["dycom_outlet"],
+            "flux_error": s["flux_error"]}
 
 
 def main() -> None:
@@ -46,23 +54,34 @@ def main() -> None:
     ap.add_argument("--repeat", type=int, default=3)
     ap.add_argument("--levels", default="250x25,500x50,1000x100")
     ap.add_argument("--ranks", default="1,2")
+    ap.add_argument("--src", default="", help="other source trees to time alongside this one (comma-separated)")
     a = ap.parse_args()
+    srcs = [ROOT] + [Path(p).resolve() for p in a.src.split(",") if p]
     tmp = Path(tempfile.mkdtemp(prefix="chutefem_bench_"))
-    print(f"{'mesh':>9s} {'ranks':>5s} {'unknowns':>9s} {'newton':>6s} {'wall s (median)':>16s} "
-          f"{'peak MB':>8s} {'h(L)':>10s} {'dycom(L)':>9s}")
+    print(f"{'source':>24s} {'mesh':>9s} {'ranks':>5s} {'unknowns':>9s} {'newton':>6s} {'wall s (median)':>16s} "
+          f"{'peak MB':>8s} {'h(L)':>18s} {'dycom(L)':>18s} {'flux_error':>10s}")
     medians = {}
     for level in a.levels.split(","):
         nx, nxi = map(int, level.split("x"))
         for ranks in map(int, a.ranks.split(",")):
-            runs = [run_once(nx, nxi, ranks, tmp / f"{level}_{ranks}") for _ in range(a.repeat)]
-            med = statistics.median(r["wall"] for r in runs)
-            medians[(level, ranks)] = med
-            r = runs[-1]
-            print(f"{level:>9s} {ranks:5d} {r['unknowns']:9d} {r['its']:6d} {med:16.2f} {r['mem']:8.0f} "
-                  f"{r['h_out']:10.6f} {r['dycom_out']:9.5f}", flush=True)
-    for level in a.levels.split(","):
-        if (level, 1) in medians and (level, 2) in medians:
-            print(f"speed-up 2 ranks vs 1 on {level}: {medians[(level, 1)] / medians[(level, 2)]:.2f}x")
+            runs = {src: [] for src in srcs}
+            for _ in range(a.repeat):  # interleaved: load changes hit every source alike
+                for k, src in enumerate(srcs):
+                    runs[src].append(run_once(nx, nxi, ranks, tmp / f"{level}_{ranks}_{k}", src))
+            for src in srcs:
+                med = statistics.median(r["wall"] for r in runs[src])
+                medians[(src, level, ranks)] = med
+                r = runs[src][-1]
+                name = "this tree" if src == ROOT else src.name
+                print(f"{name:>24s} {level:>9s} {ranks:5d} {r['unknowns']:9d} {r['its']:6d} {med:16.2f} "
+                      f"{max(x['mem'] for x in runs[src]):8.0f} {r['h_out']:18.12f} {r['dycom_out']:18.12f} "
+                      f"{r['flux_error']:10.1e}", flush=True)
+    for src in srcs:
+        for level in a.levels.split(","):
+            if (src, level, 1) in medians and (src, level, 2) in medians:
+                name = "this tree" if src == ROOT else src.name
+                print(f"{name}: speed-up 2 ranks vs 1 on {level}: "
+                      f"{medians[(src, level, 1)] / medians[(src, level, 2)]:.2f}x")
     shutil.rmtree(tmp, ignore_errors=True)
 
 
