@@ -198,8 +198,9 @@ class ReducedNewton:
                 obj.destroy()
         self.red.Jr = None
 
-    def solve(self, xr0):
-        """xr0: reduced initial guess (Dirichlet values are enforced in it)."""
+    def solve(self, xr0, max_it: int | None = None):
+        """xr0: reduced initial guess (Dirichlet values are enforced in it); ``max_it``
+        caps the Newton iterations of this solve only (default: snes_max_it)."""
         xr0.getArray()[self.bc_idx] = self.bc_val
         xr0.copy(self.xr)
         if self.red.Jr is None:
@@ -210,6 +211,9 @@ class ReducedNewton:
             self._prebuilt = True  # SNES's first Jacobian is at this very x: reuse it
         self.history = []
         t0 = time.perf_counter()
+        default_max_it = self.snes.getTolerances()[3]
+        if max_it is not None:
+            self.snes.setTolerances(max_it=min(max_it, default_max_it))
         try:
             self.snes.solve(None, self.xr)
             reason = self.snes.getConvergedReason()
@@ -221,6 +225,8 @@ class ReducedNewton:
             # its factors broken, so the SNES starts afresh with new vectors.
             reason = LINEAR_SOLVER_FAILURE
             self._restart_snes()
+        finally:
+            self.snes.setTolerances(max_it=default_max_it)
         self.t_solve = time.perf_counter() - t0
         self._update(self.xr)
         its = self.snes.getIterationNumber()
