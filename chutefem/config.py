@@ -206,6 +206,10 @@ class Numerics(_Block):
     surface_grading: float = Field(
         1.0, ge=1.0, le=100.0, description="ratio of the base-most to the surface-most cell height in xi, >= 1"
     )
+    inlet_grading: float = Field(
+        1.0, ge=1.0, le=10_000.0,
+        description="FEM: ratio of the outlet-most to the inlet-most cell length along x, >= 1",
+    )
     rtol: float = Field(1e-6, gt=0.0, lt=1.0, description="marching step-error tolerance (adaptive stepping)")
     dx: float | None = Field(None, gt=0.0, description="fixed marching step (unset: adaptive with rtol)")
     newton_rtol: float = Field(1e-10, gt=0.0, lt=1.0, description="Newton relative residual tolerance")

@@ -30,3 +30,19 @@ def test_write_and_read_back(tmp_path):
     msh, tags = read_mesh(path)
     assert msh.topology.index_map(2).size_global == 24
     assert np.isclose(msh.geometry.x[:, 0].max(), 50.0)
+
+
+def test_inlet_grading_keeps_columns_aligned():
+    """numerics.inlet_grading: cells grow geometrically from the inlet, the base and the surface
+    rows share their x nodes (h(x) lives on the columns)."""
+    spec = MeshSpec(100.0, 12, 4, 2.0, inlet_grading=20.0)
+    msh, _ = create_mesh(spec)
+    X = msh.geometry.x[:, :2]
+    base = np.sort(X[np.abs(X[:, 1]) < 1e-9, 0])
+    top = np.sort(X[np.abs(X[:, 1] - 1.0) < 1e-9, 0])
+    assert np.allclose(base, top, atol=1e-8)
+    assert np.unique(np.round(X[:, 0], 6)).size == spec.nx + 1
+    dx = np.diff(base)
+    assert dx[-1] / dx[0] == pytest.approx(20.0, rel=1e-6)
+    assert np.allclose(dx[1:] / dx[:-1], dx[1] / dx[0], rtol=1e-6)  # geometric
+    assert spec.coarsened(1).inlet_grading == 20.0

@@ -5,7 +5,10 @@ function of x alone is exact on the mesh (h(x) lives on the columns). The xi
 direction may be graded geometrically towards the free surface, where the
 segregation coefficient S ~ 1/P is singular and f develops its power-law
 boundary layer: ``surface_grading`` is the ratio of the base-most to the
-surface-most cell height.
+surface-most cell height. The x direction may be graded geometrically towards
+the inlet, where the inlet profiles adjust in a layer much shorter than a
+uniform cell (the marching solver resolves it with steps of ~1e-4 d):
+``inlet_grading`` is the ratio of the outlet-most to the inlet-most cell length.
 
 dolfinx 0.11: ``dolfinx.io.gmsh.model_to_mesh(model, comm, rank, gdim=2)``
 returns a MeshData tuple; gdim must be 2 (the default 3 gives 3-component
@@ -32,10 +35,12 @@ class MeshSpec:
     nx: int
     nxi: int
     surface_grading: float = 1.0
+    inlet_grading: float = 1.0
 
     def coarsened(self, k: int) -> "MeshSpec":
-        """The mesh with 2^k times fewer cells per direction (mesh sequencing)."""
-        return MeshSpec(self.length, max(2, -(-self.nx // 2**k)), max(2, -(-self.nxi // 2**k)), self.surface_grading)
+        """The mesh with 2^k times fewer cells per direction (mesh sequencing), same gradings."""
+        return MeshSpec(self.length, max(2, -(-self.nx // 2**k)), max(2, -(-self.nxi // 2**k)),
+                        self.surface_grading, self.inlet_grading)
 
     @property
     def label(self) -> str:
@@ -53,8 +58,15 @@ def _build_model(spec: MeshSpec, name: str = "chute"):
     surf = geo.addPlaneSurface([geo.addCurveLoop([base, outlet, surface, inlet])])
     geo.synchronize()
     m = gmsh.model.mesh
-    m.setTransfiniteCurve(base, spec.nx + 1)
-    m.setTransfiniteCurve(surface, spec.nx + 1)
+    if spec.inlet_grading == 1.0:
+        m.setTransfiniteCurve(base, spec.nx + 1)
+        m.setTransfiniteCurve(surface, spec.nx + 1)
+    else:
+        # cells grow by p per cell from the inlet, p^(nx-1) = inlet_grading; the base runs
+        # downstream, the surface curve upstream: opposite ratios (columns stay aligned)
+        p = spec.inlet_grading ** (1.0 / max(spec.nx - 1, 1))
+        m.setTransfiniteCurve(base, spec.nx + 1, "Progression", p)
+        m.setTransfiniteCurve(surface, spec.nx + 1, "Progression", 1.0 / p)
     g = spec.surface_grading
     if g == 1.0:
         m.setTransfiniteCurve(outlet, spec.nxi + 1)

@@ -227,6 +227,11 @@ class ReducedNewton:
             self._restart_snes()
         finally:
             self.snes.setTolerances(max_it=default_max_it)
+        if reason < 0 and reason != LINEAR_SOLVER_FAILURE:
+            # a failed stage can leave NaNs in J_r and in the MUMPS factors (measured after a
+            # NaN residual: the next stage's first factorisation failed): the next stage
+            # starts from a clean SNES
+            self._restart_snes()
         self.t_solve = time.perf_counter() - t0
         self._update(self.xr)
         its = self.snes.getIterationNumber()

@@ -91,7 +91,7 @@ def continuation(pb: ChuteProblem, report: SolveReport, log, start=None) -> bool
 
 def solve(case: Case, comm, log=print, monitor=None) -> tuple[ChuteProblem, SolveReport]:
     n = case.numerics
-    target = MeshSpec(case.chute.length, n.nx, n.nxi, n.surface_grading)
+    target = MeshSpec(case.chute.length, n.nx, n.nxi, n.surface_grading, n.inlet_grading)
     report = SolveReport()
     snap = None
     pb = None
