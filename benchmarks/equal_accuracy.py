@@ -1,0 +1,97 @@
+"""Cost at equal accuracy on the default coupled case (r = 2, theta = 25 deg, h0 = 25, linear
+inlet mean 5, f0 = 0.5, L = 1000): FEM meshes (the paper resolution 1000 x 100 and graded
+meshes that are at least as accurate), the marching solver and `--method paper`.
+
+Each configuration is a cold start of `chutefem run` (forms cached by the JIT cache after the
+first run), timed from outside, --repeat times (median); peak memory is the process's maximum RSS (/usr/bin/time).
+Errors are against a reference computed once (marching, nxi 800 graded 30, rtol 1e-8; reused
+from --ref when it exists): max over x in {100, 250, 500, 1000} of |h/h_ref - 1|,
+|v_avg/v_ref - 1| and |Delta y_com - ref|.
+
+    python benchmarks/equal_accuracy.py [--repeat 3] [--only fem-1000x100,marching-50]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+STATIONS = np.array([100.0, 250.0, 500.0, 1000.0])
+
+CONFIGS = {
+    "fem-1000x100": ("fem", {"nx": 1000, "nxi": 100}),
+    "fem-250x100-g10-ig10": ("fem", {"nx": 250, "nxi": 100, "surface_grading": 10, "inlet_grading": 10}),
+    "fem-250x50-g10-ig10": ("fem", {"nx": 250, "nxi": 50, "surface_grading": 10, "inlet_grading": 10}),
+    "fem-125x25-g10-ig10": ("fem", {"nx": 125, "nxi": 25, "surface_grading": 10, "inlet_grading": 10}),
+    "marching-100-g10": ("marching", {"nxi": 100, "surface_grading": 10}),
+    "marching-50-g10": ("marching", {"nxi": 50, "surface_grading": 10}),
+    "marching-25-g10": ("marching", {"nxi": 25, "surface_grading": 10}),
+    "paper": ("paper", {}),
+}
+
+
+def run(method: str, numerics: dict, out: Path) -> tuple[float, dict]:
+    cmd = [sys.executable, "-m", "chutefem.cli", "run", str(ROOT / "cases" / "default.yaml"), "--method", method,
+           "--out", str(out), "--force"]
+    for k, v in numerics.items():
+        cmd += ["--set", f"numerics.{k}={v}"]
+    timer = ["/usr/bin/time", "-f", "MAXRSS_KB %M"] if Path("/usr/bin/time").exists() else []
+    t0 = time.perf_counter()
+    res = subprocess.run(timer + cmd, capture_output=True, text=True, cwd=ROOT)
+    wall = time.perf_counter() - t0
+    if res.returncode != 0:
+        raise SystemExit(f"failed: {' '.join(cmd)}\n{res.stderr[-2000:]}")
+    s = json.loads((out / "summary.json").read_text())
+    rss = [line.split()[1] for line in res.stderr.splitlines() if line.startswith("MAXRSS_KB")]
+    s["peak_rss_mb"] = float(rss[-1]) / 1024 if rss else float("nan")  # the whole process, every method
+    return wall, s
+
+
+def errors(run_dir: Path, ref: Path) -> dict:
+    z = np.genfromtxt(run_dir / "profiles.csv", delimiter=",", names=True)
+    r = np.genfromtxt(ref / "profiles.csv", delimiter=",", names=True)
+
+    def at(p, key):
+        return np.interp(STATIONS, p["x"], p[key])
+
+    return {"h": float(np.max(np.abs(at(z, "h") / at(r, "h") - 1))),
+            "v_avg": float(np.max(np.abs(at(z, "v_avg") / at(r, "v_avg") - 1))),
+            "dycom": float(np.max(np.abs(at(z, "dycom") - at(r, "dycom"))))}
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--repeat", type=int, default=3)
+    ap.add_argument("--only", default=",".join(CONFIGS))
+    ap.add_argument("--ref", type=Path, default=ROOT / "runs" / "bench_reference")
+    a = ap.parse_args()
+    if not (a.ref / "summary.json").exists():
+        print("computing the reference (marching nxi 800, graded 30, rtol 1e-8) ...", flush=True)
+        run("marching", {"nxi": 800, "surface_grading": 30, "rtol": 1e-8}, a.ref)
+    tmp = Path(tempfile.mkdtemp(prefix="chutefem_eqacc_"))
+    print(f"{'configuration':22s} {'unknowns':>9s} {'wall s (median)':>15s} {'peak MB':>8s} "
+          f"{'err h':>9s} {'err v_avg':>9s} {'err dycom':>9s}", flush=True)
+    for name in a.only.split(","):
+        method, numerics = CONFIGS[name]
+        walls = []
+        for _ in range(a.repeat if method != "paper" else 1):
+            wall, s = run(method, numerics, tmp / name)
+            walls.append(wall)
+        e = errors(tmp / name, a.ref)
+        mem = s["peak_rss_mb"]
+        print(f"{name:22s} {s.get('unknowns') or 0:9d} {statistics.median(walls):15.2f} "
+              f"{mem:8.0f} {e['h']:9.2e} {e['v_avg']:9.2e} {e['dycom']:9.2e}",
+              flush=True)
+
+
+if __name__ == "__main__":
+    main()
