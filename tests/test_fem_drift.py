@@ -1,0 +1,33 @@
+"""The paper's model does not conserve the heavy flux (MODEL.md): the FEM must reproduce the
+drift the model predicts, i.e. the drift of a converged solution of the same model. The model's
+drift is taken from a fine marching solve (an independent discretisation: nxi 400 graded 10,
+rtol 1e-8; it converges at order ~1.9 in nxi, 2.2e-2 on the default case)."""
+
+from __future__ import annotations
+
+import dolfinx_solver  # noqa: F401  (before dolfinx / petsc4py)
+import numpy as np
+import pytest
+from mpi4py import MPI
+
+from chutefem.config import load_case
+from chutefem.fem import strategy
+from chutefem.marching.run import column_integrals, march
+
+
+def _drift(q_H) -> float:
+    return float(np.max(np.abs(np.asarray(q_H) / q_H[0] - 1.0)))
+
+
+@pytest.mark.slow
+def test_species_flux_drift_equals_model_prediction(record_property):
+    fine = load_case(None, ["numerics.nxi=400", "numerics.surface_grading=10", "numerics.rtol=1e-8"])
+    mpb, res = march(fine, log=lambda *a, **k: None)
+    model = _drift(column_integrals(mpb.column, res.x, res.z).q_H)
+    case = load_case(None, ["numerics.nx=250", "numerics.nxi=200", "numerics.surface_grading=10",
+                            "numerics.inlet_grading=10"])
+    pb, _ = strategy.solve(case, MPI.COMM_SELF, log=lambda *a, **k: None)
+    fem = _drift(pb.column_integrals()["q_H"])
+    record_property("drift", {"model (marching 400)": model, "fem 250x200": fem})
+    assert 0.01 < model < 0.05  # the paper's model drifts by percents here
+    assert abs(fem - model) <= 1e-3, (fem, model)
