@@ -77,3 +77,28 @@ def test_far_field_is_fully_developed_state_of_inlet_fluxes(record_property):
     # measured: h 1.4e-3, f 3.9e-4 at nxi 50 (h/h_inf ~ 1e-4); a discretisation error: order >= 1.6 in nxi
     assert abs(res[50]["h_defect"]) < 2e-3 and res[50]["f_defect"] < 1e-3, res
     assert abs(res[25]["h_defect"]) > 3.0 * abs(res[50]["h_defect"]), res
+
+
+def test_output_fields_read_the_conservative_components():
+    """fields.py must split the unknown with its transport (the W field sits before h): the
+    pressure it writes at the base is K phi h m(0) of the solution, and v_y = 0 on the base."""
+    import ufl  # noqa: F401
+    from dolfinx import fem
+
+    from chutefem.fem import fields
+
+    case, pb, _ = _solve(COARSE + ["model.transport=conservative"])
+    ex = fields._expressions(pb)
+    V = fem.functionspace(pb.mesh, ("Lagrange", 1))
+    vals = {}
+    for key in ("P", "v"):
+        fn = fem.Function(V)
+        fn.interpolate(fem.Expression(ex[key], V.element.interpolation_points))
+        vals[key] = fn.x.array
+    X = V.tabulate_dof_coordinates()
+    base = np.flatnonzero(np.abs(X[:, 1]) < 1e-9)
+    snap = pb.snapshot()
+    m0 = np.interp(X[base, 0], snap["x"], snap["comps"][pb.comps.index("m")][:, 0])
+    h = np.interp(X[base, 0], snap["x"], snap["h"])
+    assert np.allclose(vals["P"][base], case.laws().pressure(h * m0), rtol=1e-10)
+    assert np.max(np.abs(vals["v"][base])) < 1e-12

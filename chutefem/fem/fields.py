@@ -24,16 +24,19 @@ P_OUTPUT_FLOOR = 1e-12
 UNITS = {
     "u": "u [sqrt(g d)]", "f": "f [heavy volume fraction]", "P": "P [rho_L g d]", "gd": "shear_rate [sqrt(g/d)]",
     "I": "I [-]", "eta": "eta [rho_L d sqrt(g d)]", "v_seg": "v_seg_heavy [sqrt(g d)]",
+    "v": "v_y [sqrt(g d)]",
 }
 
 
 def _expressions(pb: ChuteProblem) -> dict:
     laws = pb.laws
-    fl = forms.split(pb.w, pb.scene, laws, pb.kin)
+    fl = forms.split(pb.w, pb.scene, laws, pb.kin, pb.transport)
     Pf = fl.P + P_OUTPUT_FLOOR
     out = {"u": fl.u, "P": fl.P, "gd": fl.gd,
            "I": laws.inertial_number(fl.gd, Pf, fl.rho_stress, ufl),
            "eta": laws.viscosity(fl.gd, fl.P, fl.rho_stress, ufl)}
+    if fl.om is not None and pb.scene != "segregation":
+        out["v"] = fl.om + fl.xi * fl.hp * fl.u  # v = W + xi h' u (conservative transport keeps v_y)
     if fl.f is not None:
         out["f"] = fl.f
         out["v_seg"] = laws.segregation_velocity(fl.f, fl.gd, Pf, fl.rho_stress, ufl)
