@@ -16,7 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .column import Column
+from .column import Column, w_flux_faces
 from .setup import frozen_viscosity
 
 
@@ -36,6 +36,10 @@ def station_fields(col: Column, z: np.ndarray, kinematics=None) -> dict[str, np.
     P = laws.K * laws.phi * h * (m_up + 0.5 * rho * g.dxi)
     gd = g.ddxi_u_batched(u, col.slip) / h
     out = {"u": u, "P": P, "gd": gd, "I": laws.inertial_number(gd, P, rho), "eta": laws.viscosity(gd, P, rho)}
+    if "w" in col.names:
+        # mapped vertical velocity W at the faces (conservative transport); at the centres the face mean
+        W = w_flux_faces(np.asarray(col.split(z)[0]["w"], float))
+        out["W"] = 0.5 * (W[:-1] + W[1:])
     if f is not None:
         out["f"] = f
         out["v_seg"] = laws.segregation_velocity(f, gd, P, rho)

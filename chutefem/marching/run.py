@@ -96,7 +96,7 @@ def run_marching(case: Case, target: Path, force: bool, log: Callable = print) -
     with atomic_run_dir(target, force) as tmp:
         t0 = time.perf_counter()
         log(f"marching {case.name}: scene {case.scene}, L = {case.chute.length:g}, nxi = {case.numerics.nxi}")
-        if case.scene != "flow" and case.numerics.surface_grading == 1.0:
+        if case.scene != "flow" and case.numerics.surface_grading == 1.0 and case.model.transport == "paper":
             log("  note: binary scenes converge in nxi at order ~2 only on cells graded toward the surface "
                 "(e.g. --set numerics.surface_grading=30); uniform cells give order ~1")
         pb, res = march(case, log)
