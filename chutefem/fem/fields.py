@@ -17,6 +17,7 @@ import numpy as np
 import ufl
 from dolfinx import fem, io
 
+from ..physics import expit
 from . import forms
 from .problem import ChuteProblem
 
@@ -83,7 +84,7 @@ def write_fields(pb: ChuteProblem, folder: Path) -> list[str]:
         else:
             arrays["u"] = pb.kin.u(np.outer(np.ones_like(snap["x"]), snap["xi"]) * pb.kin.h)
         if "g" in comps:
-            arrays["f"] = 1.0 / (1.0 + np.exp(-snap["comps"][comps.index("g")]))
+            arrays["f"] = expit(snap["comps"][comps.index("g")])
         np.savez_compressed(Path(folder) / "fields.npz", **arrays)
     written.append("fields.npz")
     return written

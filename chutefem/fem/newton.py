@@ -178,8 +178,10 @@ class ReducedNewton:
     def _restart_snes(self):
         last = self.xr.duplicate()
         self.xr.copy(last)  # reading a read-locked vector is allowed
+        last_F = self.Fr.duplicate()
+        self.Fr.copy(last_F)  # the failed stage's residual: largest_residual() reports from it
         self.snes.reset()
-        self.xr, self.Fr = last, self.Fr.duplicate()
+        self.xr, self.Fr = last, last_F
         self.snes.setFunction(self._F, self.Fr)
         self.snes.setJacobian(self._J, self._operator(), self.red.Jr)
         self._prebuilt = False
