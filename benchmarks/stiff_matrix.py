@@ -1,13 +1,16 @@
 """Stiff / extreme case matrix: one axis at a time away from the base case.
 
-Runs every row through the CLI (one case at a time, coarse meshes, each run
-capped by a timeout), records converged / the named cause of failure, and
-writes benchmarks/stiff_matrix_results.{md,csv}. Resumable: a row whose
+Runs every row through the CLI (one case at a time, each run capped by a
+timeout), records converged / the named cause of failure, and writes
+benchmarks/stiff_matrix_results.{md,csv} (``--resolution paper``, the default:
+meshes as accurate as the paper's 1000 x 100, see README "Accuracy and cost")
+or stiff_matrix_results_coarse.{md,csv} (``--resolution coarse``: the CI-sized
+meshes of tests/test_stiff.py). Resumable: a row whose
 ``summary.json`` exists (or whose failure record ``failure.json`` exists) is
 not run again; pass ``--rerun-failed`` to retry failures, ``--only SUBSTR`` to
 restrict the rows.
 
-    PYTHONPATH=. python benchmarks/stiff_matrix.py [--timeout 120] [--root runs/stiff_matrix]
+    PYTHONPATH=. python benchmarks/stiff_matrix.py [--resolution paper|coarse] [--timeout 300]
 """
 
 from __future__ import annotations
@@ -27,8 +30,22 @@ REPO = HERE.parent
 BASE = REPO / "cases" / "default.yaml"
 FLOW = REPO / "cases" / "flow.yaml"
 
-FEM_MESH = ["numerics.nx=100", "numerics.nxi=20"]
-MARCH_MESH = ["numerics.nxi=40", "numerics.surface_grading=10"]
+# FEM mesh of most rows, of the L = 20000 and L = 10 rows, and the marching cells, per resolution.
+# "paper": at least as accurate as the paper's 1000 x 100 on the default case (README, Accuracy and cost).
+RESOLUTIONS = {
+    "paper": {"fem": ["numerics.nx=250", "numerics.nxi=50", "numerics.surface_grading=10", "numerics.inlet_grading=10"],
+              "L20000": ["numerics.nx=500", "numerics.nxi=50", "numerics.surface_grading=10",
+                         "numerics.inlet_grading=100"],
+              "L10": ["numerics.nx=20", "numerics.nxi=50", "numerics.surface_grading=10"],
+              "marching": ["numerics.nxi=100", "numerics.surface_grading=10"],
+              "text": "FEM 250 x 50, surface_grading 10, inlet_grading 10 (L = 20000: 500 x 50, inlet_grading 100; "
+                      "L = 10: 20 x 50), marching nxi = 100, surface_grading = 10"},
+    "coarse": {"fem": ["numerics.nx=100", "numerics.nxi=20"],
+               "L20000": ["numerics.nx=150", "numerics.nxi=20"],
+               "L10": ["numerics.nx=10", "numerics.nxi=20"],
+               "marching": ["numerics.nxi=40", "numerics.surface_grading=10"],
+               "text": "FEM 100 x 20 (L = 20000: 150 x 20, L = 10: 10 x 20), marching nxi = 40, surface_grading = 10"},
+}
 
 
 def plug_table(path: Path, h0: float = 25.0, u_top: float = 5.0, layer: float = 1.0) -> Path:
@@ -40,7 +57,7 @@ def plug_table(path: Path, h0: float = 25.0, u_top: float = 5.0, layer: float = 
     return path
 
 
-def rows(root: Path):
+def rows(root: Path, res: dict):
     """(id, axis, value, case file, extra --set, methods, fem mesh override)."""
     both = ("fem", "marching")
     out = []
@@ -59,8 +76,8 @@ def rows(root: Path):
     for h0 in (5.0, 25.0, 100.0):
         out.append((f"bagnold_h{h0:g}", "inlet", f"bagnold h0={h0:g}", BASE,
                     ["inlet.velocity.profile=bagnold", f"inlet.height={h0}"], both, None))
-    out.append(("L20000", "length", "20000", BASE, ["chute.length=20000"], both, ["numerics.nx=150", "numerics.nxi=20"]))
-    out.append(("L10", "length", "10", BASE, ["chute.length=10"], both, ["numerics.nx=10", "numerics.nxi=20"]))
+    out.append(("L20000", "length", "20000", BASE, ["chute.length=20000"], both, res["L20000"]))
+    out.append(("L10", "length", "10", BASE, ["chute.length=10"], both, res["L10"]))
     for ub in (0.0, 1.0, 2.5, 4.9, 5.0):
         out.append((f"slip{ub:g}", "slip u_b", f"{ub:g}", BASE, [f"base.slip_velocity={ub}"], both, None))
     for s in (True, False):
@@ -119,7 +136,7 @@ def first_line(text: str) -> str:
     return text[:300]
 
 
-def run_one(row, method, root, timeout, python, rerun_failed):
+def run_one(row, method, root, timeout, python, rerun_failed, res):
     rid, axis, value, case, sets, _methods, mesh = row
     out = root / rid / method
     summary = out / "summary.json"
@@ -131,9 +148,7 @@ def run_one(row, method, root, timeout, python, rerun_failed):
         if rec.get("_stderr"):
             rec["_status"] = first_line(rec["_stderr"])
         return rec
-    mesh_sets = mesh if (mesh and method == "fem") else (FEM_MESH if method == "fem" else MARCH_MESH)
-    if mesh and method == "marching":
-        mesh_sets = MARCH_MESH
+    mesh_sets = mesh if (mesh and method == "fem") else res[method]
     cmd = [python, "-m", "chutefem.cli", "run", str(case), "--method", method, "--out", str(out), "--force"]
     for s in [*sets, *mesh_sets]:
         cmd += ["--set", s]
@@ -183,19 +198,22 @@ COLS = ["case", "axis", "value", "method", "result", "exit", "newton", "cont.", 
 
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--root", type=Path, default=REPO / "runs" / "stiff_matrix")
-    ap.add_argument("--timeout", type=float, default=120.0)
+    ap.add_argument("--resolution", choices=sorted(RESOLUTIONS), default="paper")
+    ap.add_argument("--root", type=Path, default=None, help="default runs/stiff_matrix_<resolution>")
+    ap.add_argument("--timeout", type=float, default=300.0)
     ap.add_argument("--python", default=sys.executable)
     ap.add_argument("--only", default=None, help="run only rows whose id contains this")
     ap.add_argument("--rerun-failed", action="store_true")
     ap.add_argument("--no-run", action="store_true", help="only tabulate what exists")
     ap.add_argument("--stop-at", default=None, help="UTC HH:MM: run no new case after this")
     args = ap.parse_args(argv)
-    root = args.root
+    res_spec = RESOLUTIONS[args.resolution]
+    root = args.root or REPO / "runs" / f"stiff_matrix_{args.resolution}"
+    suffix = "" if args.resolution == "paper" else f"_{args.resolution}"
     root.mkdir(parents=True, exist_ok=True)
 
     table = []
-    for row in rows(root):
+    for row in rows(root, res_spec):
         rid, axis, value, _case, _sets, methods, _mesh = row
         res = {}
         for m in methods:
@@ -203,9 +221,9 @@ def main(argv=None):
             have = (root / rid / m / "summary.json").is_file() or (root / rid / f"{m}.failure.json").is_file()
             if args.no_run or (args.only and args.only not in rid) or (stop and not have):
                 if have:
-                    res[m] = run_one(row, m, root, args.timeout, args.python, False)
+                    res[m] = run_one(row, m, root, args.timeout, args.python, False, res_spec)
                 continue
-            res[m] = run_one(row, m, root, args.timeout, args.python, args.rerun_failed)
+            res[m] = run_one(row, m, root, args.timeout, args.python, args.rerun_failed, res_spec)
             print(f"{rid:18s} {m:9s} {res[m]['_status'][:90]}", flush=True)
         ref = {"probe_base_grading10": "base", "probe_r5_grading10": "r5", "probe_plug_it300": "plug",
                "probe_flow_theta20.36_it300": "flow_theta20.36", "probe_theta20.36_it300": "theta20.36",
@@ -245,7 +263,7 @@ def main(argv=None):
                 "dh_rel (fem-march)": dh, "ddycom_abs (fem-march)": ddy,
             })
 
-    with open(HERE / "stiff_matrix_results.csv", "w", newline="") as fh:
+    with open(HERE / f"stiff_matrix_results{suffix}.csv", "w", newline="") as fh:
         w = csv.DictWriter(fh, fieldnames=COLS)
         w.writeheader()
         w.writerows(table)
@@ -263,14 +281,14 @@ def main(argv=None):
             else:
                 cells.append(fmt(v))
         lines.append("| " + " | ".join(cells) + " |")
-    (HERE / "stiff_matrix_results.md").write_text(
+    (HERE / f"stiff_matrix_results{suffix}.md").write_text(
         "# Stiff / extreme case matrix\n\n"
         "One axis at a time from cases/default.yaml (coupled r = 2, theta = 25, L = 1000, h0 = 25, "
-        "linear inlet mean 5, f0 = 0.5; `theta (flow)` rows from cases/flow.yaml). FEM 100 x 20 "
-        "(L = 20000: 150 x 20, L = 10: 10 x 20), marching nxi = 40, surface_grading = 10. "
+        "linear inlet mean 5, f0 = 0.5; `theta (flow)` rows from cases/flow.yaml). "
+        f"Resolution '{args.resolution}': {res_spec['text']}. "
         f"Timeout {args.timeout:g} s per run. Generated by benchmarks/stiff_matrix.py.\n\n"
         + "\n".join(lines) + "\n")
-    print(f"wrote {HERE / 'stiff_matrix_results.md'} ({len(table)} rows)")
+    print(f"wrote {HERE / f'stiff_matrix_results{suffix}.md'} ({len(table)} rows)")
 
 
 if __name__ == "__main__":

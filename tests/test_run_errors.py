@@ -40,6 +40,8 @@ def test_newton_failure_names_the_stage_and_keeps_state_aside(tmp_path):
     msg = " ".join(res.stderr.split())
     for words in ("Newton did not converge", "at stage '", "largest residual", "FAILED"):
         assert words in msg
+    # two iterations per stage from a good start: still converging, so the advice is the budget
+    assert "still converging" in msg and "numerics.newton_max_it = 2" in msg
     assert "Traceback" not in res.stderr
     assert not out.exists()
     failed = tmp_path / "run.FAILED"
@@ -62,3 +64,19 @@ def test_ctrl_c_mid_solve_leaves_nothing_that_looks_finished(tmp_path):
     assert proc.returncode == 130
     assert "interrupted" in err and "Traceback" not in err
     assert not out.exists() and _no_partial(tmp_path)
+
+
+def test_failure_advice_follows_what_the_failure_looked_like():
+    import dolfinx_solver  # noqa: F401  (before dolfinx / petsc4py)
+
+    from chutefem.config import load_case
+    from chutefem.fem.strategy import _advice
+
+    case = load_case(None, ["numerics.newton_max_it=7"])
+    still = {"residuals": [1e2, 1.0, 1e-3]}    # quadratic to the end: out of budget
+    stall = {"residuals": [1e2, 90.0, 89.0]}   # a stall
+    assert "numerics.newton_max_it = 7" in _advice(case, still, -5, steady_found=True)
+    assert "--method marching" in _advice(case, stall, -5, steady_found=True)
+    assert "--method marching" in _advice(case, still, -4, steady_found=True)  # NaN is no budget problem
+    no_state = _advice(case, stall, -6, steady_found=False)
+    assert "steady flowing state" in no_state and "--method marching" not in no_state

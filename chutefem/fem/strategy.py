@@ -95,6 +95,7 @@ def solve(case: Case, comm, log=print, monitor=None) -> tuple[ChuteProblem, Solv
     report = SolveReport()
     snap = None
     pb = None
+    steady_found = False  # the marching solver converged on this case (a start was available)
     for level, spec in enumerate(sequencing_levels(target)):
         if pb is not None:
             pb.release()  # the coarser level's factors and matrices: ~15 % of the peak memory
@@ -110,6 +111,7 @@ def solve(case: Case, comm, log=print, monitor=None) -> tuple[ChuteProblem, Solv
             # from which the coarse level converges in ~7 Newton iterations, where the
             # continuation in r needs ~20; capped, so that a bad start costs little
             guess = marching_start(case, pb, log, nxi=spec.nxi)
+            steady_found |= guess is not None
             if guess is not None:
                 ok = _attempt(pb, guess, "marching", report, log, max_it=MARCHING_START_MAX_IT)
         if not ok and coupled:
@@ -117,11 +119,12 @@ def solve(case: Case, comm, log=print, monitor=None) -> tuple[ChuteProblem, Solv
         if not ok:
             # last resort: the marching solution (a different, robust discretisation) as the start
             guess = marching_start(case, pb, log)
+            steady_found |= guess is not None
             if guess is not None:
                 pb.set_r(pb.r_target)
                 ok = _attempt(pb, guess, "marching start", report, log)
         if not ok:
-            raise newton_failure(case, pb, report)
+            raise newton_failure(case, pb, report, steady_found)
         snap = pb.snapshot()
     return pb, report
 
@@ -177,7 +180,9 @@ def marching_start(case: Case, pb: ChuteProblem, log, nxi: int | None = None):
     return pb.guess_from(snap)
 
 
-def newton_failure(case: Case, pb: ChuteProblem, report: SolveReport) -> SolverError:
+def newton_failure(case: Case, pb: ChuteProblem, report: SolveReport, steady_found: bool = False) -> SolverError:
+    """The one-paragraph failure. ``steady_found``: the marching solver converged on the case
+    (its solution was a start), so a steady flowing state exists and the advice is about the FEM."""
     last = report.stages[-1] if report.stages else {}
     hist = ", ".join(f"{r:.2e}" for r in last.get("residuals", [])[-6:])
     reason = last.get("reason", pb.newton.snes.getConvergedReason())
@@ -188,10 +193,24 @@ def newton_failure(case: Case, pb: ChuteProblem, report: SolveReport) -> SolverE
         f"Newton did not converge for case '{case.name}' at stage '{last.get('kind')}' on mesh "
         f"{last.get('mesh')} (r = {last.get('r', float('nan')):.4g}; {why}; last residuals: {hist}; "
         f"largest residual: {pb.largest_residual()}). "
-        "Continuation and mesh sequencing were tried automatically. Check that the case has a steady flowing "
-        "state (inclination well inside the flowing window, inlet not too far from equilibrium), or refine "
-        "numerics.nxi / raise numerics.newton_max_it."
+        "Continuation and mesh sequencing were tried automatically. " + _advice(case, last, reason, steady_found)
     )
     err.problem = pb  # the last state, for inspection
     err.report = report
     return err
+
+
+def _advice(case: Case, last: dict, reason: int, steady_found: bool) -> str:
+    """What to change, from what the failure looked like."""
+    hist = last.get("residuals", [])
+    if reason == -5 and len(hist) >= 3 and hist[-1] < 0.5 * hist[-2] and hist[-1] < 1e-2 * hist[0]:
+        return (f"Newton was still converging (|F| {hist[0]:.1e} -> {hist[-1]:.1e}) when it reached "
+                f"numerics.newton_max_it = {case.numerics.newton_max_it} iterations per stage: raise it.")
+    if steady_found:
+        return ("The marching solver did find a steady state for this case (it was the start of the last stage), "
+                "so the case is physical and the FEM did not converge on it (strong segregation and inlets far "
+                "from equilibrium are its known limits, README 'Stiff and extreme cases'): run the case with "
+                "--method marching, or try another FEM mesh (numerics.nx, numerics.nxi, "
+                "numerics.surface_grading) or a larger numerics.newton_max_it.")
+    return ("Check that the case has a steady flowing state (inclination well inside the flowing window, inlet "
+            "not too far from equilibrium), or refine numerics.nxi / raise numerics.newton_max_it.")
