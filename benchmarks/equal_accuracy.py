@@ -9,6 +9,10 @@ from --ref when it exists): max over x in {100, 250, 500, 1000} of |h/h_ref - 1|
 |v_avg/v_ref - 1| and |Delta y_com - ref|.
 
     python benchmarks/equal_accuracy.py [--repeat 3] [--only fem-1000x100,marching-50]
+    python benchmarks/equal_accuracy.py --set chute.theta_deg=29 --only marching-25-g10,paper
+
+``--set KEY=VALUE`` (repeatable) changes the case for every run, the reference included
+(which is then kept under runs/bench_reference_<key>-<value>...).
 """
 
 from __future__ import annotations
@@ -39,9 +43,11 @@ CONFIGS = {
 }
 
 
-def run(method: str, numerics: dict, out: Path) -> tuple[float, dict]:
+def run(method: str, numerics: dict, out: Path, case_sets: tuple = ()) -> tuple[float, dict]:
     cmd = [sys.executable, "-m", "chutefem.cli", "run", str(ROOT / "cases" / "default.yaml"), "--method", method,
            "--out", str(out), "--force"]
+    for kv in case_sets:
+        cmd += ["--set", kv]
     for k, v in numerics.items():
         cmd += ["--set", f"numerics.{k}={v}"]
     timer = ["/usr/bin/time", "-f", "MAXRSS_KB %M"] if Path("/usr/bin/time").exists() else []
@@ -72,11 +78,14 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--repeat", type=int, default=3)
     ap.add_argument("--only", default=",".join(CONFIGS))
-    ap.add_argument("--ref", type=Path, default=ROOT / "runs" / "bench_reference")
+    ap.add_argument("--ref", type=Path, default=None, help="default runs/bench_reference[_<sets>]")
+    ap.add_argument("--set", dest="sets", action="append", default=[], metavar="KEY=VALUE")
     a = ap.parse_args()
+    tag = "".join("_" + kv.replace("=", "-").replace("/", "-") for kv in a.sets)
+    a.ref = a.ref or ROOT / "runs" / f"bench_reference{tag}"
     if not (a.ref / "summary.json").exists():
         print("computing the reference (marching nxi 800, graded 30, rtol 1e-8) ...", flush=True)
-        run("marching", {"nxi": 800, "surface_grading": 30, "rtol": 1e-8}, a.ref)
+        run("marching", {"nxi": 800, "surface_grading": 30, "rtol": 1e-8}, a.ref, tuple(a.sets))
     tmp = Path(tempfile.mkdtemp(prefix="chutefem_eqacc_"))
     print(f"{'configuration':22s} {'unknowns':>9s} {'wall s (median)':>15s} {'peak MB':>8s} "
           f"{'err h':>9s} {'err v_avg':>9s} {'err dycom':>9s}", flush=True)
@@ -84,7 +93,7 @@ def main() -> None:
         method, numerics = CONFIGS[name]
         walls = []
         for _ in range(a.repeat if method != "paper" else 1):
-            wall, s = run(method, numerics, tmp / name)
+            wall, s = run(method, numerics, tmp / name, tuple(a.sets))
             walls.append(wall)
         e = errors(tmp / name, a.ref)
         mem = s["peak_rss_mb"]
