@@ -40,13 +40,18 @@ LAG_MAX_KSP_ITS = 8     # ... and while GMRES needs at most this many iterations
 KSP_RTOL = 1e-9         # relative (true) linear residual of every Newton step
 
 
+FRACTION_TO_BOUNDARY = 0.9  # a Newton step may take at most 90 % of a positive unknown
+
 LINEAR_SOLVER_FAILURE = -100  # our reason code: PETSc raised inside SNESSolve
 
 
 class ReducedNewton:
     def __init__(self, W, w, F_ufl, red, bc_idx, bc_val, jit_options=None,
-                 prefix="chute_", snes_options=None, monitor=None):
+                 prefix="chute_", snes_options=None, monitor=None, positive=None):
         self.W, self.w, self.red = W, w, red
+        # local reduced indices of unknowns whose residual needs them > 0 (h, the overburden m:
+        # P = K phi h m under a square root); see _keep_positive
+        self.positive = np.asarray(positive if positive is not None else [], dtype=np.int64)
         dw = ufl.TrialFunction(W)
         t0 = time.perf_counter()
         self.F = fem.form(F_ufl, jit_options=jit_options)
@@ -91,6 +96,24 @@ class ReducedNewton:
         self.snes.setFunction(self._F, self.Fr)
         self.history = []
         self.snes.setMonitor(self._monitor)
+        self.snes.setLineSearchPreCheck(self._keep_positive)
+
+    def _keep_positive(self, x, y):
+        """Fraction-to-the-boundary rule: shorten the Newton step x - y so that no unknown of
+        ``positive`` loses more than FRACTION_TO_BOUNDARY of its value. Without it a full step
+        can make m < 0 below the surface (or h < 0), the residual is NaN at the first trial
+        point and the line search gives up at once (measured: the r continuation of r = 5 on a
+        graded 125 x 25 mesh failed in 0 iterations at every step size after r = 4)."""
+        s = 1.0
+        if self.positive.size:
+            xa = x.getArray(readonly=True)[self.positive]
+            ya = y.getArray(readonly=True)[self.positive]
+            shrink = (ya > 0) & (xa > 0)
+            if shrink.any():
+                s = min(1.0, FRACTION_TO_BOUNDARY * float(np.min(xa[shrink] / ya[shrink])))
+        s = self.red.comm.allreduce(s, op=MPI.MIN)
+        if s < 1.0:
+            y.scale(s)
 
     def _monitor(self, snes, it, rnorm):
         self.history.append(rnorm)
@@ -184,6 +207,7 @@ class ReducedNewton:
         self.xr, self.Fr = last, last_F
         self.snes.setFunction(self._F, self.Fr)
         self.snes.setJacobian(self._J, self._operator(), self.red.Jr)
+        self.snes.setLineSearchPreCheck(self._keep_positive)
         self._prebuilt = False
 
     def _operator(self):

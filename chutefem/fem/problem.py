@@ -84,6 +84,7 @@ class ChuteProblem:
         self.newton = ReducedNewton(
             self.W, self.w, F, self.red, self.bc_idx, self.bc_val, prefix=prefix, monitor=monitor,
             snes_options={"snes_rtol": n.newton_rtol, "snes_max_it": n.newton_max_it},
+            positive=self._positive_unknowns(),
         )
         self._column_forms()
 
@@ -158,6 +159,17 @@ class ChuteProblem:
             val += [h0] * hi.size
         self.bc_idx = np.array(idx, dtype=np.int32)
         self.bc_val = np.array(val, dtype=float)
+
+    def _positive_unknowns(self) -> np.ndarray:
+        """Local reduced indices of h and of the overburden m below the surface: the residual
+        takes sqrt(P), P = K phi h m, so Newton steps must keep them positive."""
+        red, idx = self.red, []
+        if "m" in self.comps:
+            below = np.flatnonzero(red.coords_own[:, 1] < 1.0 - 1e-10)
+            idx.append(red.red_local(below, self.comps.index("m")))
+        if self.has_h:
+            idx.append(red.h_local(np.arange(red.cstart, red.cend)))
+        return np.concatenate(idx) if idx else np.zeros(0, dtype=np.int64)
 
     # -- initial guesses ------------------------------------------------------
     def naive_guess(self):
