@@ -208,7 +208,8 @@ def main(argv=None):
     ap.add_argument("--stop-at", default=None, help="UTC HH:MM: run no new case after this")
     args = ap.parse_args(argv)
     res_spec = RESOLUTIONS[args.resolution]
-    root = args.root or REPO / "runs" / f"stiff_matrix_{args.resolution}"
+    # absolute: the plug inlet's table path is written into the case, read relative to cases/
+    root = (args.root or REPO / "runs" / f"stiff_matrix_{args.resolution}").resolve()
     suffix = "" if args.resolution == "paper" else f"_{args.resolution}"
     root.mkdir(parents=True, exist_ok=True)
 
