@@ -80,3 +80,22 @@ def test_failure_advice_follows_what_the_failure_looked_like():
     assert "--method marching" in _advice(case, still, -4, steady_found=True)  # NaN is no budget problem
     no_state = _advice(case, stall, -6, steady_found=False)
     assert "steady flowing state" in no_state and "--method marching" not in no_state
+
+
+def test_an_inlet_profile_the_mesh_does_not_resolve_is_named(tmp_path):
+    """A near-plug inlet (1 d sheared base layer) on 5 cells across 25 d: the FEM's discrete inlet
+    column carries ~8 % less flux than the profile. The run is consistent, but it is a different
+    inlet, and the user must be told (stdout and summary.json)."""
+    table = tmp_path / "plug.csv"
+    table.write_text("y,u\n0,0\n0.25,1.25\n0.5,2.5\n0.75,3.75\n1,5\n2,5\n25,5\n")
+    out = tmp_path / "run"
+    res = run_cli("run", CASES / "flow.yaml", *TINY, "--set", "inlet.velocity.profile=table",
+                  "--set", f"inlet.velocity.file={table}", "--set", "inlet.velocity.mean=null", "--out", out)
+    assert res.returncode == 0, res.stderr
+    s = json.loads((out / "summary.json").read_text())
+    assert s["inlet_flux_representation_error"] < -0.05
+    assert len(s["warnings"]) == 1 and "below the inlet profile" in s["warnings"][0]
+    assert "warning: the mesh's inlet column" in res.stdout
+    # a resolved (linear) inlet: no warning
+    res = run_cli("run", CASES / "flow.yaml", *TINY, "--out", tmp_path / "linear")
+    assert res.returncode == 0 and json.loads((tmp_path / "linear" / "summary.json").read_text())["warnings"] == []

@@ -86,6 +86,7 @@ def summary_of(case: Case, pb, res: MarchResult, method: str = "marching") -> tu
         "rejected_steps": int(res.rejected_steps), "continuation_steps": 0,
         "wall_time_s": float(res.wall_time_s), "converged": True,
         "inlet_flux_rescale": pb.inlet_flux_rescale,
+        "warnings": [],  # the FEM's key; the marching inlet column is rescaled to the profile's flux
     }
     out.update(summarize(case, cols, f_range))
     return out, cols
