@@ -101,6 +101,24 @@ def _saturated(x, y) -> bool:
     return change > 0 and np.ptp(y[tail]) <= SATURATION_TOL * change
 
 
+INLET_FLUX_TOLERANCE = 1e-3  # tabulated profiles' interpolants are off by ~1e-4 (problem._fluxes_per_r)
+
+
+def inlet_warnings(err: float) -> list[str]:
+    """A method conserves the mass flux of its DISCRETE inlet column (the FEM's interpolant of
+    the inlet profile; the marching column is rescaled to the profile's flux, err ~ 1e-16); when
+    that column misses the profile's flux by ``err``, the run is a faithful solve of a different
+    inlet. Say so instead of leaving it to a summary key."""
+    if abs(err) <= INLET_FLUX_TOLERANCE:
+        return []
+    side = "below" if err < 0 else "above"
+    return [f"the mesh's inlet column carries a mass flux {100 * abs(err):.2f} % {side} the inlet profile's "
+            f"(tolerance {100 * INLET_FLUX_TOLERANCE:g} %): the cells across the layer do not resolve the inlet velocity "
+            "profile, so this run solves a different inlet. Refine numerics.nxi (or move the grading to where "
+            "the inlet shears), or compare with --method marching, which rescales its inlet column to the "
+            "profile's flux."]
+
+
 def summarize(case: Case, cols: ColumnIntegrals, f_range: tuple[float, float] | None = None) -> dict:
     """The result keys shared by every method (summary.json)."""
     check_finite("h", cols.h, cols.x)
@@ -120,6 +138,7 @@ def summarize(case: Case, cols: ColumnIntegrals, f_range: tuple[float, float] | 
         "volume_flux_error": float(np.max(np.abs(cols.h * cols.U / (cols.h[0] * cols.U[0]) - 1.0))),
         "transport": case.model.transport,
     }
+    out["warnings"] = inlet_warnings(out["inlet_flux_representation_error"])
     if case.scene == "flow":
         out["species_flux_drift"] = None
         out["f_min"] = out["f_max"] = None

@@ -30,24 +30,6 @@ def _keep_failed_state(exc: SolverError, target: Path, comm) -> None:
     exc.failed_dir = failed
 
 
-INLET_FLUX_TOLERANCE = 1e-3  # tabulated profiles' interpolants are off by ~1e-4 (problem._fluxes_per_r)
-
-
-def inlet_warnings(results: dict) -> list[str]:
-    """The FEM imposes the mass flux of its DISCRETE inlet column (so that flux is conserved
-    exactly); when that column misses the inlet profile's flux, the run is a faithful solve of
-    a different inlet. Say so instead of leaving it to a summary key."""
-    err = results.get("inlet_flux_representation_error")
-    if err is None or abs(err) <= INLET_FLUX_TOLERANCE:
-        return []
-    side = "below" if err < 0 else "above"
-    return [f"the mesh's inlet column carries a mass flux {100 * abs(err):.2f} % {side} the inlet profile's "
-            f"(tolerance {100 * INLET_FLUX_TOLERANCE:g} %): the cells across the layer do not resolve the inlet velocity "
-            "profile, so this run solves a different inlet. Refine numerics.nxi (or move the grading to where "
-            "the inlet shears), or compare with --method marching, which rescales its inlet column to the "
-            "profile's flux."]
-
-
 def run_fem(case: Case, target: Path, force: bool, log=print, comm=None) -> Path:
     comm = comm if comm is not None else MPI.COMM_WORLD
     t0 = time.perf_counter()
@@ -64,8 +46,7 @@ def run_fem(case: Case, target: Path, force: bool, log=print, comm=None) -> Path
     ci = ColumnIntegrals(x=pb.red.xcol, h=pb.heights(), U=cols["U"], q=cols["q"], q_H=cols.get("q_H"),
                          F=cols.get("F"), X=cols.get("X"))
     results = summarize(case, ci, pb.f_range())
-    warnings = inlet_warnings(results)
-    for w in warnings:
+    for w in results["warnings"]:
         say(f"  warning: {w}")
     wall = time.perf_counter() - t0
     summary = {
@@ -77,7 +58,7 @@ def run_fem(case: Case, target: Path, force: bool, log=print, comm=None) -> Path
         "continuation_steps": report.continuation_steps,
         "stages": [{k: v for k, v in s.items() if k != "residuals"} for s in report.stages],
         "wall_time_s": wall, "peak_memory_mb": pb.peak_memory_mb(), "mpi_ranks": comm.size,
-        "converged": True, **results, "warnings": warnings,
+        "converged": True, **results,
     }
     with collective_run_dir(target, force, comm) as tmp:
         files = write_fields(pb, tmp)

@@ -86,7 +86,6 @@ def summary_of(case: Case, pb, res: MarchResult, method: str = "marching") -> tu
         "rejected_steps": int(res.rejected_steps), "continuation_steps": 0,
         "wall_time_s": float(res.wall_time_s), "converged": True,
         "inlet_flux_rescale": pb.inlet_flux_rescale,
-        "warnings": [],  # the FEM's key; the marching inlet column is rescaled to the profile's flux
     }
     out.update(summarize(case, cols, f_range))
     return out, cols
@@ -102,6 +101,8 @@ def run_marching(case: Case, target: Path, force: bool, log: Callable = print) -
                 "(e.g. --set numerics.surface_grading=30); uniform cells give order ~1")
         pb, res = march(case, log)
         summary, cols = summary_of(case, pb, res)
+        for w in summary["warnings"]:
+            log(f"  warning: {w}")
         cols.write_csv(tmp / "profiles.csv")
         write_vts(tmp / "fields.vts", pb.column, res.x, res.z, pb.kinematics)
         summary["wall_time_total_s"] = time.perf_counter() - t0
