@@ -3,7 +3,7 @@
 Wraps the strategy's building blocks with time.perf_counter and reports, per
 mesh level: mesh generation, problem set-up (space, Reduction, forms),
 Newton (split into residual assembly, Jacobian assembly + PtAP, and the rest
-= MUMPS analysis/factorisation/solve), snapshot/interpolation. Extra PETSc
+= MUMPS analysis/factorisation/solve; with the number of LU factorisations), snapshot/interpolation. Extra PETSc
 options may be passed with PETSC_OPTIONS.
 
     python benchmarks/fem_phases.py [--nx 1000 --nxi 100]
@@ -54,7 +54,7 @@ def main():
 
     def solve(self, xr0, **kw):
         nw = self.newton
-        a0, p0 = nw.t_asm, nw.t_ptap
+        a0, p0, f0 = nw.t_asm, nw.t_ptap, nw.n_factor
         t0, c0 = time.perf_counter(), time.process_time()
         r = orig_solve(self, xr0, **kw)
         lab = self.spec.label
@@ -63,6 +63,7 @@ def main():
         T[f"{lab}   assembly (F+J)"] += nw.t_asm - a0
         T[f"{lab}   ptap"] += nw.t_ptap - p0
         T[f"{lab}   its"] += r[0]
+        T[f"{lab}   LU factorisations"] += nw.n_factor - f0
         return r
     CP.__init__, CP.solve = init, solve
     timed(CP, "snapshot", "snapshot")
