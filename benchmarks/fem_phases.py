@@ -3,8 +3,8 @@
 Wraps the strategy's building blocks with time.perf_counter and reports, per
 mesh level: mesh generation, problem set-up (space, Reduction, forms),
 Newton (split into residual assembly, Jacobian assembly + PtAP, and the rest
-= MUMPS analysis/factorisation/solve; with the number of LU factorisations), snapshot/interpolation. Extra PETSc
-options may be passed with PETSC_OPTIONS.
+= MUMPS analysis/factorisation/solve; with the number of LU factorisations),
+snapshot/interpolation. Extra PETSc options may be passed with PETSC_OPTIONS.
 
     python benchmarks/fem_phases.py [--nx 1000 --nxi 100]
 """

@@ -93,10 +93,16 @@ class ReducedNewton:
         self.snes.setFromOptions()
         self.snes.getKSP().setFromOptions()
         self.snes.getKSP().getPC().setFromOptions()
-        self.snes.setFunction(self._F, self.Fr)
         self.history = []
         self.snes.setMonitor(self._monitor)
+        self._set_callbacks()
+
+    def _set_callbacks(self):
+        """Residual, step limiter and (once J_r exists) Jacobian: set again after an SNES reset."""
+        self.snes.setFunction(self._F, self.Fr)
         self.snes.setLineSearchPreCheck(self._keep_positive)
+        if self.red.Jr is not None:
+            self.snes.setJacobian(self._J, self._operator(), self.red.Jr)
 
     def _keep_positive(self, x, y):
         """Fraction-to-the-boundary rule: shorten the Newton step x - y so that no unknown of
@@ -205,9 +211,7 @@ class ReducedNewton:
         self.Fr.copy(last_F)  # the failed stage's residual: largest_residual() reports from it
         self.snes.reset()
         self.xr, self.Fr = last, last_F
-        self.snes.setFunction(self._F, self.Fr)
-        self.snes.setJacobian(self._J, self._operator(), self.red.Jr)
-        self.snes.setLineSearchPreCheck(self._keep_positive)
+        self._set_callbacks()
         self._prebuilt = False
 
     def _operator(self):

@@ -95,7 +95,7 @@ def solve(case: Case, comm, log=print, monitor=None) -> tuple[ChuteProblem, Solv
     report = SolveReport()
     snap = None
     pb = None
-    steady_found = False  # the marching solver converged on this case (a start was available)
+    marching = {}  # nxi -> the marching solution as a snapshot (None: none exists), solved once
     for level, spec in enumerate(sequencing_levels(target)):
         if pb is not None:
             pb.release()  # the coarser level's factors and matrices: ~15 % of the peak memory
@@ -110,33 +110,48 @@ def solve(case: Case, comm, log=print, monitor=None) -> tuple[ChuteProblem, Solv
             # the marching solution on this level's column resolution (~0.5 s) is a start
             # from which the coarse level converges in ~7 Newton iterations, where the
             # continuation in r needs ~20; capped, so that a bad start costs little
-            guess = marching_start(case, pb, log, nxi=spec.nxi)
-            steady_found |= guess is not None
+            guess = marching_start(case, pb, log, nxi=spec.nxi, cache=marching)
             if guess is not None:
                 ok = _attempt(pb, guess, "marching", report, log, max_it=MARCHING_START_MAX_IT)
         if not ok and coupled:
             ok = continuation(pb, report, log)
         if not ok:
             # last resort: the marching solution (a different, robust discretisation) as the start
-            guess = marching_start(case, pb, log)
-            steady_found |= guess is not None
+            guess = marching_start(case, pb, log, cache=marching)
             if guess is not None:
                 pb.set_r(pb.r_target)
                 ok = _attempt(pb, guess, "marching start", report, log)
         if not ok:
-            raise newton_failure(case, pb, report, steady_found)
+            # a marching solution existed: the case has a steady state, the FEM missed it
+            raise newton_failure(case, pb, report, any(v is not None for v in marching.values()))
         snap = pb.snapshot()
     return pb, report
 
 
-def marching_start(case: Case, pb: ChuteProblem, log, nxi: int | None = None):
+def marching_start(case: Case, pb: ChuteProblem, log, nxi: int | None = None, cache: dict | None = None):
     """The marching solution of the case, as a snapshot-shaped initial guess for ``pb``.
 
     The marching method converged on every row of the stiff-case matrix (inlets far
     from equilibrium, r = 10, both ends of the flowing window) where Newton from the
     naive start did not; its fields are interpolated onto the FEM mesh. It is computed
-    in memory on rank 0 (``nxi`` cells per column, default numerics.nxi) and broadcast.
+    in memory on rank 0 (``nxi`` cells per column, default numerics.nxi) and broadcast;
+    ``cache`` (nxi -> snapshot or None) keeps it for the other stages and levels.
     """
+    nxi = nxi or case.numerics.nxi
+    if cache is not None and nxi in cache:
+        snap = cache[nxi]
+    else:
+        snap = _marching_snapshot(case, pb, log, nxi)
+        if cache is not None:
+            cache[nxi] = snap
+    if snap is None:
+        return None
+    log("  starting from the marching solution")
+    return pb.guess_from(snap)
+
+
+def _marching_snapshot(case: Case, pb: ChuteProblem, log, nxi: int):
+    """The marching solution on rank 0, closed at xi = 0 and 1, broadcast (None if it failed)."""
     import numpy as np
 
     from ..errors import ChutefemError
@@ -173,11 +188,7 @@ def marching_start(case: Case, pb: ChuteProblem, log, nxi: int | None = None):
                 hi = np.zeros(c.shape[0]) if kind == "m" else c[:, -1]
                 closed.append(np.column_stack([lo, c, hi]))
             snap = {"x": data["x"], "xi": np.concatenate([[0.0], xi, [1.0]]), "comps": closed, "h": data["h"]}
-    snap = pb.comm.bcast(snap, root=0)
-    if snap is None:
-        return None
-    log("  starting from the marching solution")
-    return pb.guess_from(snap)
+    return pb.comm.bcast(snap, root=0)
 
 
 def newton_failure(case: Case, pb: ChuteProblem, report: SolveReport, steady_found: bool = False) -> SolverError:
