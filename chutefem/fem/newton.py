@@ -29,6 +29,7 @@ import time
 import dolfinx_solver  # noqa: F401
 import numpy as np
 import ufl
+import ufl.algorithms
 from mpi4py import MPI
 from petsc4py import PETSc
 
@@ -45,6 +46,33 @@ FRACTION_TO_BOUNDARY = 0.9  # a Newton step may take at most 90 % of a positive 
 LINEAR_SOLVER_FAILURE = -100  # our reason code: PETSc raised inside SNESSolve
 
 
+def _rule_key(itg):
+    md = itg.metadata()
+    return (itg.integral_type() != "cell", itg.integral_type(), str(itg.subdomain_id()),
+            repr(sorted((k, np.asarray(v).tolist() if isinstance(v, np.ndarray) else v) for k, v in md.items())))
+
+
+def by_rule(F_ufl) -> list:
+    """F as one form, or, when it mixes several custom quadrature rules, as one form per
+    measure and rule (cell integrals first), compiled and assembled separately.
+
+    Why: FFCx (dolfinx 0.11) puts all cell integrals of a form into one kernel, and with
+    three custom rules plus a Gauss rule in it (the box scheme) that kernel evaluates the
+    Gauss-rule momentum terms wrongly, state-dependently (measured: the momentum rows of
+    the combined residual differ from the momentum form assembled alone by 1e-3 relative
+    at a converged state, 0 at an x-independent one; residual and Jacobian then disagree
+    and Newton converges linearly). Each part alone is exact (finite differences to 1e-8);
+    the Galerkin forms (one custom rule and one Gauss rule) assemble bitwise identically
+    either way and stay one form (one assembly pass)."""
+    customs = {_rule_key(i) for i in F_ufl.integrals() if i.metadata().get("quadrature_rule") == "custom"}
+    if len(customs) <= 1:
+        return [F_ufl]
+    groups: dict = {}
+    for itg in F_ufl.integrals():
+        groups.setdefault(_rule_key(itg), []).append(itg)
+    return [ufl.Form(groups[k]) for k in sorted(groups)]
+
+
 class ReducedNewton:
     def __init__(self, W, w, F_ufl, red, bc_idx, bc_val, jit_options=None,
                  prefix="chute_", snes_options=None, monitor=None, positive=None):
@@ -54,11 +82,13 @@ class ReducedNewton:
         self.positive = np.asarray(positive if positive is not None else [], dtype=np.int64)
         dw = ufl.TrialFunction(W)
         t0 = time.perf_counter()
-        self.F = fem.form(F_ufl, jit_options=jit_options)
-        self.Jf = fem.form(ufl.derivative(F_ufl, w, dw), jit_options=jit_options)
+        parts = by_rule(F_ufl)
+        self.F = [fem.form(part, jit_options=jit_options) for part in parts]
+        jac = [ufl.algorithms.expand_derivatives(ufl.derivative(part, w, dw)) for part in parts]
+        self.Jf = [fem.form(J, jit_options=jit_options) for J in jac if not J.empty()]  # cell parts first
         self.t_compile = time.perf_counter() - t0
         self.b = fpetsc.create_vector(W)                 # 0.11: takes a FunctionSpace
-        self.A = fpetsc.create_matrix(self.Jf)
+        self.A = fpetsc.create_matrix(self.Jf[0])  # the first part is a cell integral: the full pattern
         self.Fr = red.create_reduced_vector()
         self.xr = red.create_reduced_vector()
         self.bc_idx = np.asarray(bc_idx, dtype=PETSc.IntType)
@@ -135,7 +165,8 @@ class ReducedNewton:
         self._update(x)
         with self.b.localForm() as bl:
             bl.set(0.0)
-        fpetsc.assemble_vector(self.b, self.F)
+        for F in self.F:
+            fpetsc.assemble_vector(self.b, F)
         self.b.ghostUpdate(addv=PETSc.InsertMode.ADD, mode=PETSc.ScatterMode.REVERSE)
         self.red.restrict(self.b, Fr)
         xa = x.getArray(readonly=True)
@@ -164,7 +195,8 @@ class ReducedNewton:
 
     def _assemble_full(self):
         self.A.zeroEntries()
-        fpetsc.assemble_matrix(self.A, self.Jf)
+        for J in self.Jf:
+            fpetsc.assemble_matrix(self.A, J)
         self.A.assemble()
 
     def _reduce(self):
