@@ -203,6 +203,11 @@ class Numerics(_Block):
     nxi: int = Field(25, ge=2, le=10_000, description="cells across the layer (FEM and marching), >= 2")
     degree: int = Field(1, ge=1, le=2, description="Lagrange degree of the FEM fields, 1 or 2")
     supg: bool = Field(False, description="SUPG stabilisation of the x-transport (FEM; off: see fem/forms.py)")
+    species_scheme: Literal["auto", "box", "galerkin"] = Field(
+        "auto",
+        description="FEM species equation across the layer: box (vertex-centred finite volumes in xi, "
+        "fem/box.py; paper transport, degree 1) | galerkin (logit Galerkin) | auto (box where it applies)",
+    )
     surface_grading: float = Field(
         1.0, ge=1.0, le=100.0, description="ratio of the base-most to the surface-most cell height in xi, >= 1"
     )
@@ -276,12 +281,30 @@ class Case(_Block):
                 "both flow.slip_fraction and base.slip_velocity are set: a uniform-shear flow takes its slip "
                 "from slip_fraction only; remove base.slip_velocity"
             )
+        if self.numerics.species_scheme == "box" and not self._box_applies():
+            raise ValueError(
+                "numerics.species_scheme = box needs a species field, the paper transport and degree 1 (it is a "
+                f"finite-volume scheme on the Q1 nodes); this case has scene {self.scene}, model.transport = "
+                f"{self.model.transport}, numerics.degree = {self.numerics.degree}: use species_scheme auto"
+            )
         if self.material.a * math.tan(math.radians(self.chute.theta_deg)) >= 1.0:
             raise ValueError(
                 f"material.a = {self.material.a:g} with theta = {self.chute.theta_deg:g} deg gives "
                 "1 - a tan(theta) <= 0: a non-positive pressure. Use a < 1/tan(theta)"
             )
         return self
+
+    def _box_applies(self) -> bool:
+        return self.model.transport == "paper" and self.numerics.degree == 1 and self.scene != "flow"
+
+    @property
+    def species_scheme(self) -> str:
+        """The FEM species scheme in effect: ``numerics.species_scheme`` with auto resolved
+        (box for the paper transport at degree 1, else galerkin)."""
+        chosen = self.numerics.species_scheme
+        if chosen == "auto":
+            return "box" if self._box_applies() else "galerkin"
+        return chosen
 
     def inlet_mean_velocity_or_inf(self) -> float:
         m = self.inlet.velocity.mean

@@ -19,6 +19,11 @@ first-order ODE m' = -rho, free of the odd-even mode of a Galerkin m' form).
 The flux constraint uses Gauss-Lobatto (trapezoidal) quadrature in x, so it
 holds at every node column exactly, not in an L2 sense.
 
+The species equation has two discretisations across the layer (``numerics.species_scheme``):
+the logit Galerkin form above, and the box scheme (box.py: vertex-centred finite volumes
+in xi on the same nodes, the default for the paper's transport). Both share every other
+form and the column rule.
+
 Optional SUPG (``numerics.supg``) adds tau_s (b . grad test) R to the u and f
 equations, b = (h u, -xi h' u) the mapped transport velocity, R the strong
 residual, tau_s = [(2|b_x|/dx)^2 + (2|b_xi|/dxi)^2 + 9 (4 kappa/dxi^2)^2]^(-1/2)
@@ -34,6 +39,7 @@ import numpy as np
 import ufl
 
 from ..physics import Laws, expit
+from . import box
 
 
 @dataclass
@@ -171,11 +177,15 @@ def overburden(fl: Fields, q, dx):
     return (fl.m.dx(1) + fl.rho) * q.dx(1) * dx
 
 
-def flux_constraint(fl: Fields, lam, laws: Laws, Q, dxq):
+def flux_constraint(fl: Fields, lam, laws: Laws, Q, dxq, dxq_f=None):
     """Mass flux Q at every column; conservative transport imposes the volume flux Q instead
-    (then mass and heavy fluxes are conserved as well)."""
-    rho = 1.0 if fl.conservative else fl.rho
-    return (laws.phi * rho * fl.u * fl.h - Q) * lam * dxq
+    (then mass and heavy fluxes are conserved as well). ``dxq_f``: the column rule of the
+    heavy part (r - 1) f u h (the box scheme's own, nodal in xi; default ``dxq``)."""
+    if fl.conservative or fl.f is None:
+        rho = 1.0 if fl.conservative else fl.rho
+        return (laws.phi * rho * fl.u * fl.h - Q) * lam * dxq
+    return ((laws.phi * fl.u * fl.h - Q) * lam * dxq
+            + laws.phi * (laws.r - 1.0) * fl.f * fl.u * fl.h * lam * (dxq_f or dxq))
 
 
 def volume_degree(degree: int) -> int:
@@ -218,6 +228,12 @@ def measures(mesh, degree: int):
     return dx, dxq
 
 
+def surface_measure(mesh, facet_tags, surface_tag: int):
+    """ds on the free surface (the box scheme's outflow term; Gauss in x, exact for its cubics)."""
+    return ufl.Measure("ds", domain=mesh, subdomain_data=facet_tags, subdomain_id=surface_tag,
+                       metadata={"quadrature_degree": 2 * box.NX_GAUSS - 1})
+
+
 def outlet_measure(mesh, facet_tags, outlet_tag: int, degree: int):
     """ds on the outlet with the column rule's Gauss points in xi (so the outlet term of the
     conservative transport sees the same column integral as the constraint)."""
@@ -226,28 +242,57 @@ def outlet_measure(mesh, facet_tags, outlet_tag: int, degree: int):
 
 
 def residual(W, w, scene: str, laws: Laws, Q, kin=None, supg: bool = False, degree: int = 1,
-             transport: str = "paper", ds_out=None):
-    """The residual of a scene: only the pieces that scene (and transport) needs."""
+             transport: str = "paper", ds_out=None, scheme: str = "galerkin", ds_top=None):
+    """The residual of a scene: only the pieces that scene (and transport) needs.
+
+    ``scheme`` = "box" (paper transport, degree 1) takes the species equation from box.py
+    (``ds_top``: the free surface); SUPG then applies to u only."""
     dx, dxq = measures(W.mesh, degree)
     t = ufl.TestFunction(W)
     names = components(scene, transport)
     test = {n: (t[i] if t.ufl_shape else t) for i, n in enumerate(names)}
     fl = split(w, scene, laws, kin, transport)
+    if scheme == "box":
+        if scene == "segregation":  # the frozen flow's overburden, for the Peclet integral
+            fl = dataclasses.replace(fl, m=fl.P / (laws.K * laws.phi * fl.h))
+
+        def species():
+            return box.species(fl, test["g"], laws, W.mesh, ds_top)
+
+    else:
+        def species():
+            return segregation(fl, test["g"], laws, dx, supg, degree, dxq, ds_out)
     if scene == "segregation":
-        return segregation(fl, test["g"], laws, dx, supg, degree, dxq, ds_out)
+        return species()
     F = momentum(fl, test["u"], laws, dx, supg, degree)
     if scene == "coupled":
-        F += segregation(fl, test["g"], laws, dx, supg, degree, dxq, ds_out) + overburden(fl, test["m"], dx)
+        F += species() + overburden(fl, test["m"], dx)
     if "om" in test:
         F += continuity(fl, test["om"], dx)
-    return F + flux_constraint(fl, test["h"], laws, Q, dxq)
+    return F + flux_constraint(fl, test["h"], laws, Q, dxq, species_column_measure(W.mesh, degree, scheme))
 
 
-def column_integrands(fl: Fields, laws: Laws) -> dict:
-    """Integrands whose column integrals (int_0^1 . dxi) feed diagnostics.ColumnIntegrals."""
-    out = {"U": fl.u, "q": laws.phi * fl.rho * fl.u * fl.h}
-    if fl.f is not None:
-        out.update({"q_H": laws.phi * laws.r * fl.f * fl.u * fl.h, "F": fl.f, "X": fl.xi * fl.f})
+def species_column_measure(mesh, degree: int, scheme: str):
+    """The column rule of integrals of f: the box scheme's own (Gauss-Lobatto in x and xi: its
+    control-volume contents, which it transports and, in a segregation scene, conserves
+    exactly), else the column rule."""
+    if scheme != "box":
+        return measures(mesh, degree)[1]
+    return ufl.Measure("dx", domain=mesh, metadata={"quadrature_rule": "custom",
+                                                   "quadrature_points": box.COLUMN_RULE[0],
+                                                   "quadrature_weights": box.COLUMN_RULE[1]})
+
+
+def column_forms(fl: Fields, laws: Laws, lam, dxq, dxq_f) -> dict:
+    """Column integrals (int_0^1 . dxi, tested by column functions lam) that feed
+    diagnostics.ColumnIntegrals, each in the rule the equations use: f-parts in ``dxq_f``."""
+    out = {"U": fl.u * lam * dxq, "weight": lam * dxq}
+    if fl.f is None:
+        out["q"] = laws.phi * fl.rho * fl.u * fl.h * lam * dxq
+        return out
+    heavy = laws.phi * fl.f * fl.u * fl.h * lam * dxq_f
+    out.update({"q": laws.phi * fl.u * fl.h * lam * dxq + (laws.r - 1.0) * heavy, "q_H": laws.r * heavy,
+                "F": fl.f * lam * dxq_f, "X": fl.xi * fl.f * lam * dxq_f})
     return out
 
 

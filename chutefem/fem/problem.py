@@ -26,7 +26,7 @@ from ..physics import expit, logit
 from . import forms
 from .columns import Reduction
 from .mesh import TAGS, MeshSpec, create_mesh, xi_nodes
-from .newton import ReducedNewton
+from .newton import ReducedNewton, by_rule
 
 F_CLIP = 1e-12  # inlet f is clipped to [F_CLIP, 1 - F_CLIP] for its logit
 
@@ -57,6 +57,7 @@ class ChuteProblem:
         self.case, self.spec, self.comm = case, spec, comm
         self.scene = case.scene
         self.degree = case.numerics.degree
+        self.scheme = case.species_scheme  # "box" | "galerkin" (auto resolved by the case)
         self.mesh, self.facet_tags = create_mesh(spec, comm)
         self.transport = case.model.transport
         self.comps = forms.components(self.scene, self.transport)
@@ -77,8 +78,9 @@ class ChuteProblem:
         self._fluxes_per_r()
         self.set_r(self.r_target)
         ds_out = forms.outlet_measure(self.mesh, self.facet_tags, TAGS["outlet"], self.degree)
+        ds_top = forms.surface_measure(self.mesh, self.facet_tags, TAGS["surface"])
         F = forms.residual(self.W, self.w, self.scene, self.laws, self.Q_c, self.kin, case.numerics.supg,
-                           self.degree, self.transport, ds_out)
+                           self.degree, self.transport, ds_out, self.scheme, ds_top)
         self._dirichlet()
         n = case.numerics
         self.newton = ReducedNewton(
@@ -98,6 +100,8 @@ class ChuteProblem:
         edges = xi_nodes(self.spec)
         gy, wy = np.polynomial.legendre.leggauss(forms.column_points(self.degree))
         gy, wy = 0.5 * (gy + 1.0), 0.5 * wy
+        # the heavy part in the rule of forms.flux_constraint (box: the nodes in xi)
+        fy, fw = (np.array([0.0, 1.0]), np.array([0.5, 0.5])) if self.scheme == "box" else (gy, wy)
         ref = np.linspace(0.0, 1.0, self.degree + 1)  # equispaced Lagrange nodes per cell
         basis = np.array([np.prod([(gy - ref[m]) / (ref[k] - ref[m]) for m in range(len(ref)) if m != k], axis=0)
                           for k in range(len(ref))])  # (nodes, points)
@@ -108,8 +112,11 @@ class ChuteProblem:
             w = (b - a) * wy
             qv += np.dot(w, u_i)
             if self.inlet.f is not None:
-                f_i = expit(_logit(self.inlet.f(xn * h0)) @ basis)
-                qf += np.dot(w, f_i * u_i)
+                fbasis = np.array([np.prod([(fy - ref[m]) / (ref[k] - ref[m]) for m in range(len(ref)) if m != k],
+                                           axis=0) for k in range(len(ref))])
+                uf = self.inlet.u(xn * h0) @ fbasis
+                f_i = expit(_logit(self.inlet.f(xn * h0)) @ fbasis)
+                qf += np.dot((b - a) * fw, f_i * uf)
         phi = self.case.material.solids_fraction
         self._Q_vol, self._Q_f = phi * h0 * qv, phi * h0 * qf
 
@@ -246,10 +253,11 @@ class ChuteProblem:
         self._colsum = Reduction(V1, has_h=True)
         lam = ufl.TestFunction(V1)
         _, dxq = forms.measures(self.mesh, self.degree)
+        dxq_f = forms.species_column_measure(self.mesh, self.degree, self.scheme)
         fl = forms.split(self.w, self.scene, self.laws, self.kin, self.transport)
-        integrands = forms.column_integrands(fl, self.laws)
-        integrands["weight"] = 1.0 + 0.0 * fl.xi
-        self._col_forms = {k: fem.form(e * lam * dxq) for k, e in integrands.items()}
+        # one form per quadrature rule (newton.by_rule: FFCx mixes custom rules up)
+        self._col_forms = {k: [fem.form(p) for p in by_rule(F)]
+                           for k, F in forms.column_forms(fl, self.laws, lam, dxq, dxq_f).items()}
         self._V1 = V1
 
     def column_integrals(self) -> dict:
@@ -257,10 +265,11 @@ class ChuteProblem:
         b = fpetsc.create_vector(self._V1)
         br = self._colsum.create_reduced_vector()
         out = {}
-        for k, f in self._col_forms.items():
+        for k, parts in self._col_forms.items():
             with b.localForm() as bl:
                 bl.set(0.0)
-            fpetsc.assemble_vector(b, f)
+            for f in parts:
+                fpetsc.assemble_vector(b, f)
             b.ghostUpdate(addv=PETSc.InsertMode.ADD, mode=PETSc.ScatterMode.REVERSE)
             self._colsum.restrict(b, br)
             out[k] = self._colsum.gather_columns(br)

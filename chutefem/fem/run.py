@@ -53,7 +53,7 @@ def run_fem(case: Case, target: Path, force: bool, log=print, comm=None) -> Path
         "case": case.model_dump(mode="json"), "scene": case.scene, "method": "fem",
         "mesh": {"nx": case.numerics.nx, "nxi": case.numerics.nxi, "degree": case.numerics.degree,
                  "surface_grading": case.numerics.surface_grading, "inlet_grading": case.numerics.inlet_grading,
-                 "supg": case.numerics.supg},
+                 "supg": case.numerics.supg, "species_scheme": case.species_scheme},
         "unknowns": pb.unknowns(), "newton_iterations": report.newton_iterations,
         "continuation_steps": report.continuation_steps,
         "stages": [{k: v for k, v in s.items() if k != "residuals"} for s in report.stages],

@@ -1,0 +1,108 @@
+r"""The species equation as vertex-centred finite volumes in xi (the box method).
+
+Why: under a receding free surface (h' < 0) the paper's model carries heavy grains
+up to xi = 1, where S ~ 1/P is infinite; the continuum then has a packed heavy layer
+thinner than any cell on top of a depleted one. The logit-Galerkin form cannot hold
+both in its top cell: its surface node takes the depleted value and the heavy
+content of the fastest layer is too low, which through the mass-flux constraint is
+an h error that converges at order ~0.8 in nxi (README, "Accuracy and cost"). The
+marching solver's finite volumes, whose top cell can pack, converge faster. This is
+the same discrete operator on the FEM's nodes, so the top control volume can pack too.
+
+Node j of a column owns the control volume between the xi-midpoints of its two
+cells (half cells at the base and at the surface). Per cell (node b below, t above),
+evaluated at its xi-midpoint with Gauss points in x:
+
+  mesh motion  G = c f_donor,  c = -xi h'   (geometric-conservation form: moving
+               the grid alone keeps int f dy, f = 0 and f = 1 stay uniform)
+  segregation  Phi = k [B(Pe) f_b (1 - f_t) - B(-Pe) f_t (1 - f_b)]   (upward heavy
+               flux, exponentially fitted for an exclusion drift, marching/fluxes.py),
+               k = D/(h a),  Pe = B_r/(mu K phi) int_b^{b+a} dxi/m  (S h/D = B_r/(mu K phi m),
+               integrated exactly for m linear in the cell)
+  surface      G_s = -h' f_N^p: heavy grains leave a receding surface only from a packed
+               top (p = marching.column.SURFACE_BLOCKING_EXPONENT), Phi_s = 0; base: no flux
+
+with a = dxi, except in the top cell, whose upper node stands for its control volume
+[1 - dxi/2, 1] at the volume's centre 1 - dxi/4 (at xi = 1 itself P = 0 and Pe is
+infinite). The transport u (h f)_x is lumped in xi (node values: the control-volume
+content) and Galerkin in x, as the other FEM equations. With the nodal unknown g =
+logit f, f stays in (0, 1). Every other form (momentum, overburden, flux constraint)
+and the column rule are the Galerkin ones: a trapezoidal (nodal) rule in xi for the
+column integrals and the overburden's rho was measured too - the same errors in the
+developing flow, but an 8x larger far-field h defect (2.3e-3 d against 3.1e-4 at
+31 deg, nxi 100). The conservative transport keeps its own Galerkin form (forms.py).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import ufl
+
+from ..marching.column import SURFACE_BLOCKING_EXPONENT
+from ..physics import Laws, expit
+
+NX_GAUSS = 3  # Gauss points in x of the box rules (the transport terms are cubic there)
+
+
+def _tensor_rule(px, wx, py, wy):
+    X, Y = np.meshgrid(px, py, indexing="ij")
+    return np.column_stack([X.ravel(), Y.ravel()]), np.outer(wx, wy).ravel()
+
+
+def _gauss(n: int):
+    g, w = np.polynomial.legendre.leggauss(n)
+    return 0.5 * (g + 1.0), 0.5 * w
+
+
+LOBATTO2 = (np.array([0.0, 1.0]), np.array([0.5, 0.5]))  # the nodes of a Q1 cell in one direction
+MIDPOINT = (np.array([0.5]), np.array([1.0]))
+COLUMN_RULE = _tensor_rule(*LOBATTO2, *LOBATTO2)  # column integrals of f: the control-volume contents
+
+
+def _custom(mesh, rule):
+    pts, wts = rule
+    return ufl.Measure("dx", domain=mesh, metadata={"quadrature_rule": "custom", "quadrature_points": pts,
+                                                   "quadrature_weights": wts})
+
+
+def measures(mesh):
+    """(dx_node: Gauss in x, the nodes in xi: control-volume integrals;
+        dx_edge: Gauss in x, the cell midpoint in xi: the fluxes between a cell's two nodes)."""
+    gx = _gauss(NX_GAUSS)
+    return _custom(mesh, _tensor_rule(*gx, *LOBATTO2)), _custom(mesh, _tensor_rule(*gx, *MIDPOINT))
+
+
+def bernoulli(z):
+    """B(z) = z/(e^z - 1), written with e^{-|z|} only: no overflow in either branch
+    (FFCx evaluates both), B(0) = 1 by its series."""
+    e = ufl.exp(-abs(z))
+    big = ufl.conditional(ufl.gt(z, 0.0), z * e / (1.0 - e), z / (e - 1.0))
+    return ufl.conditional(ufl.lt(abs(z), 1e-4), 1.0 - 0.5 * z + z * z / 12.0, big)
+
+
+def species(fl, w, laws: Laws, mesh, ds_top):
+    """The paper's species equation, tested with w (``fl``: forms.Fields with g = logit f,
+    and m the overburden, or the frozen flow's P/(K phi h) in a segregation scene)."""
+    dx_node, dx_edge = measures(mesh)
+    dxi = ufl.Jacobian(mesh)[1, 1]  # columns are aligned: the cell height in xi
+    half = 0.5 * dxi * fl.g.dx(1)
+    f_b, f_t = expit(fl.g - half, ufl), expit(fl.g + half, ufl)  # the two nodes (g is linear in xi)
+    top = ufl.gt(fl.xi + 0.5 * dxi, 1.0 - 1e-9)
+    a = ufl.conditional(top, 0.75 * dxi, dxi)
+    # transport (lumped in xi) and mesh motion (donor cell; surface: packed-top closure)
+    c = -fl.xi * fl.hp
+    G = c * ufl.conditional(ufl.gt(c, 0.0), f_b, f_t)
+    uw = fl.u * w
+    F = fl.u * (fl.h * fl.f).dx(0) * w * dx_node - G * uw.dx(1) * dx_edge
+    if ds_top is not None and not isinstance(fl.hp, float):
+        F += -fl.hp * fl.f**SURFACE_BLOCKING_EXPONENT * uw * ds_top
+    # segregation-diffusion: int dxi/m from node b to b + a, m linear in the cell
+    m_xi = fl.m.dx(1)
+    m_b = fl.m - 0.5 * dxi * m_xi
+    log_integral = (ufl.ln(m_b + m_xi * a) - ufl.ln(m_b)) / m_xi
+    rho_mu = 0.5 * (laws.rho(f_b) + laws.rho(f_t)) if fl.rho_stress is fl.rho else fl.rho_stress
+    mu = laws.friction(fl.gd, fl.P, rho_mu, ufl)
+    Pe = laws.B / (mu * laws.K * laws.phi) * log_integral
+    k = laws.diffusivity(fl.gd, ufl) / (fl.h * a)
+    Phi = k * (bernoulli(Pe) * f_b * (1.0 - f_t) - bernoulli(-Pe) * f_t * (1.0 - f_b))
+    return F - Phi * w.dx(1) * dx_edge
