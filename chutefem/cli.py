@@ -156,8 +156,13 @@ def compare(
     case = load_case(case_file, set_ or [])
     report, ok = compare_case(case, reuse, tol_rel, tol_abs, force=True, log=out.print)
     out.print(f"FEM {report['resolution']['fem']}  vs  marching {report['resolution']['marching']}")
+    out.print("at x = 0.1 L, 0.25 L, 0.5 L, L (the tolerances apply here):")
     for k, v in report["differences"].items():
         out.print(f"  {k:12s} {'max rel' if k in RELATIVE else 'max abs'} difference {v:.3e}")
+    out.print("over the whole chute (every FEM column; information):")
+    for k, v in report["differences_whole_chute"].items():
+        name = k.removesuffix("_all_x")
+        out.print(f"  {name:12s} {'max rel' if name in RELATIVE else 'max abs'} difference {v:.3e}")
     out.print(f"written to runs/{case.name}/compare/ (compare.json, compare.csv)")
     if not ok:
         _fail("differences exceed the given tolerance (see the table above).", 1)
@@ -184,7 +189,7 @@ def study(
     case_file: CaseArg = None,
     out_dir: Annotated[Optional[Path], typer.Option("--out", help="output folder (default runs/<name>/study/)")] = None,
     levels: Annotated[Optional[int], typer.Option("--levels", min=2, help="levels per series (default: fem 3, marching 4)")] = None,
-    methods: Annotated[str, typer.Option("--methods", help="comma list of series: fem, fem-p2, fem-supg, fem-galerkin, marching, marching-dx")] = "fem,marching",
+    methods: Annotated[str, typer.Option("--methods", help="comma list of series: fem, fem-p2, fem-supg, fem-galerkin, fem-logit, marching, marching-dx")] = "fem,marching",
     reference: Annotated[str, typer.Option("--reference", help="marching (a finer marching solve) | richardson | a run folder")] = "marching",
     reference_nxi: Annotated[Optional[int], typer.Option("--reference-nxi", min=2, help="nxi of the marching reference (default 4 x the finest marching level)")] = None,
     richardson_order: Annotated[float, typer.Option("--richardson-order", help="order assumed by --reference richardson")] = 2.0,

@@ -1,12 +1,15 @@
 """FEM vs marching: two discretisations of the same model, compared station by station.
 
 Both methods write ``profiles.csv`` (x, h, v_avg, ycom_H, ycom_L, dycom) and
-``fields.npz`` (x, xi, h, u, f on their own grids). The marching profiles are
-interpolated to the FEM columns; the u and f fields of both are interpolated
-in xi to a common fine grid (inside both grids) at the stations x = 0.1 L,
-0.25 L, 0.5 L and L.
-Reported: max relative difference in h and v_avg, max absolute difference in
-y_com,H, y_com,L, Delta y_com and in the fields at the stations.
+``fields.npz`` (x, xi, h, u, f on their own grids). The table is the issue's: at
+the stations x = 0.1 L, 0.25 L, 0.5 L and L (profiles interpolated linearly in x;
+the u and f fields of both interpolated in xi to a common fine grid inside both
+grids), the max relative difference in h and v_avg and the max absolute
+difference in y_com,H, y_com,L, Delta y_com and in the fields; ``--tol-rel`` /
+``--tol-abs`` apply to it. The same profile differences maximised over the whole
+chute (every FEM column, the marching interpolated to it) are reported beside
+it (``*_all_x``), for information: they include the inlet layer (the first few d),
+where both methods are least resolved.
 """
 
 from __future__ import annotations
@@ -48,16 +51,22 @@ def _field_at(fields, name: str, x: float, xi: np.ndarray):
     return np.interp(xi, XI, col)
 
 
-def differences(fem_dir: Path, march_dir: Path, length: float) -> dict:
+def _profile_difference(k: str, xs, pf, pm) -> float:
+    mine, other = np.interp(xs, pf["x"], pf[k]), np.interp(xs, pm["x"], pm[k])
+    d = np.abs(mine - other)
+    return float(np.max(d / np.abs(other))) if k in RELATIVE else float(np.max(d))
+
+
+def differences(fem_dir: Path, march_dir: Path, length: float) -> tuple[dict, dict]:
+    """(the table at the stations, the profile differences over the whole chute)."""
     pf, pm = read_profiles(fem_dir), read_profiles(march_dir)
-    x = pf["x"]
-    table = {}
+    stations = np.array(STATIONS) * length
+    table, whole = {}, {}
     for k in RELATIVE + ABSOLUTE:
         if pf.get(k) is None or pm.get(k) is None:
             continue
-        other = np.interp(x, pm["x"], pm[k])
-        d = np.abs(pf[k] - other)
-        table[k] = float(np.max(d / np.abs(other))) if k in RELATIVE else float(np.max(d))
+        table[k] = _profile_difference(k, stations, pf, pm)
+        whole[f"{k}_all_x"] = _profile_difference(k, pf["x"], pf, pm)
     ff, fm = np.load(Path(fem_dir) / "fields.npz"), np.load(Path(march_dir) / "fields.npz")
     # only where both grids have data: the marching values sit at cell centres,
     # so the end half-cells would be extrapolation, not comparison
@@ -68,7 +77,7 @@ def differences(fem_dir: Path, march_dir: Path, length: float) -> dict:
         for s in STATIONS:
             d = np.abs(_field_at(ff, name, s * length, xi) - _field_at(fm, name, s * length, xi))
             table[f"{name}@{s:g}L"] = float(np.max(d))
-    return table
+    return table, whole
 
 
 def compare_case(case: Case, reuse: bool, tol_rel: float | None, tol_abs: float | None,
@@ -80,13 +89,13 @@ def compare_case(case: Case, reuse: bool, tol_rel: float | None, tol_abs: float 
         if not (reuse and (d / "summary.json").is_file()):
             run_case(case, method, d, force=True, log=log)
     summaries = {m: json.loads((d / "summary.json").read_text()) for m, d in dirs.items()}
-    table = differences(dirs["fem"], dirs["marching"], case.chute.length)
+    table, whole = differences(dirs["fem"], dirs["marching"], case.chute.length)
     ok = True
     for k, v in table.items():
         tol = tol_rel if k in RELATIVE else tol_abs
         if tol is not None and v > tol:
             ok = False
-    report = {"case": case.name, "differences": table,
+    report = {"case": case.name, "differences": table, "differences_whole_chute": whole,
               "tolerances": {"relative (h, v_avg)": tol_rel, "absolute (ycom, dycom, fields)": tol_abs},
               "within_tolerance": ok,
               "resolution": {m: s.get("mesh") for m, s in summaries.items()},
@@ -98,4 +107,7 @@ def compare_case(case: Case, reuse: bool, tol_rel: float | None, tol_abs: float 
             fh.write("quantity,kind,difference\n")
             for k, v in table.items():
                 fh.write(f"{k},{'max relative' if k in RELATIVE else 'max absolute'},{v!r}\n")
+            for k, v in whole.items():
+                kind = "max relative" if k.removesuffix("_all_x") in RELATIVE else "max absolute"
+                fh.write(f"{k},{kind} over the whole chute (information),{v!r}\n")
     return report, ok
