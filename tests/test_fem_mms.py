@@ -47,7 +47,7 @@ from dolfinx import fem
 from mpi4py import MPI
 
 from chutefem.config import load_case
-from chutefem.fem import forms
+from chutefem.fem import box, forms
 from chutefem.fem.columns import Reduction
 from chutefem.fem.mesh import TAGS, MeshSpec, create_mesh
 from chutefem.fem.newton import ReducedNewton
@@ -92,7 +92,7 @@ def exact_fields(ex: dict, scene: str, laws, msh, transport: str = "paper") -> f
 # -- one discrete MMS problem ----------------------------------------------------
 
 def mms_solve(scene: str, nx: int, nxi: int, degree: int = 1, m_top: float = 0.0, supg: bool = False,
-              thickening: bool = False, transport: str = "paper") -> dict:
+              thickening: bool = False, transport: str = "paper", scheme: str = "galerkin") -> dict:
     case = load_case(None, ["scene=flow"] if scene == "flow" else [])
     laws = case.laws()
     msh, tags = create_mesh(MeshSpec(L_MMS, nx, nxi), MPI.COMM_SELF)
@@ -103,6 +103,7 @@ def mms_solve(scene: str, nx: int, nxi: int, degree: int = 1, m_top: float = 0.0
     W = fem.functionspace(msh, ("Lagrange", degree, shape))
     w = fem.Function(W)
     dx, _ = forms.measures(msh, degree)
+    ds_top = forms.surface_measure(msh, tags, TAGS["surface"])
     fe = exact_fields(ex, "flow" if scene == "flow" else "coupled", laws, msh, transport)
     if scene == "momentum":
         v = ufl.TestFunction(W)
@@ -112,20 +113,27 @@ def mms_solve(scene: str, nx: int, nxi: int, degree: int = 1, m_top: float = 0.0
     elif scene == "segregation":
         v = ufl.TestFunction(W)
         fw = forms.Fields(u=ex["u"], h=ex["h"], rho=laws.rho(expit(w, ufl)), P=fe.P, gd=fe.gd, xi=ex["xi"],
-                          g=w, f=expit(w, ufl), rho_stress=fe.rho, mesh=msh)
-        F = forms.segregation(fw, v, laws, dx, supg, degree) - forms.segregation(fe, v, laws, dx, supg, degree)
+                          g=w, f=expit(w, ufl), m=fe.m, rho_stress=fe.rho, mesh=msh)
+        if scheme == "box":
+            F = box.species(fw, v, laws, msh, ds_top) - box.species(fe, v, laws, msh, ds_top)
+        else:
+            F = forms.segregation(fw, v, laws, dx, supg, degree) - forms.segregation(fe, v, laws, dx, supg, degree)
     else:
         # the package's full residual of the scene, minus the same pieces at the exact state
         Q = 1.0
-        F = forms.residual(W, w, scene, laws, Q, supg=supg, degree=degree, transport=transport, ds_out=ds_out)
+        F = forms.residual(W, w, scene, laws, Q, supg=supg, degree=degree, transport=transport, ds_out=ds_out,
+                           scheme=scheme, ds_top=ds_top)
         t = ufl.TestFunction(W)
         dx_, dxq = forms.measures(msh, degree)
         Fe = forms.momentum(fe, t[0], laws, dx_, supg, degree)
-        if scene == "coupled":
+        if scene == "coupled" and scheme == "box":
+            Fe += box.species(fe, t[1], laws, msh, ds_top) + forms.overburden(fe, t[2], dx_)
+        elif scene == "coupled":
             Fe += forms.segregation(fe, t[1], laws, dx_, supg, degree, dxq, ds_out) + forms.overburden(fe, t[2], dx_)
         if "om" in comps:
             Fe += forms.continuity(fe, t[comps.index("om")], dx_)
-        Fe += forms.flux_constraint(fe, t[len(comps) - 1], laws, Q, dxq)
+        Fe += forms.flux_constraint(fe, t[len(comps) - 1], laws, Q, dxq,
+                                    forms.species_column_measure(msh, degree, scheme))
         F = F - Fe
     has_h = "h" in comps
     red = Reduction(W, has_h=has_h)
@@ -164,7 +172,8 @@ def mms_solve(scene: str, nx: int, nxi: int, degree: int = 1, m_top: float = 0.0
     if has_h:
         a[red.nnon:] *= 1.01
     del a
-    newton = ReducedNewton(W, w, F, red, idx, val, prefix=f"mms_{scene}_{degree}_{nx}x{nxi}_{int(1000 * m_top)}_",
+    newton = ReducedNewton(W, w, F, red, idx, val,
+                           prefix=f"mms_{scene}_{degree}_{nx}x{nxi}_{int(1000 * m_top)}_{scheme}_",
                            snes_options={"snes_rtol": 1e-11, "snes_atol": 1e-12, "snes_max_it": 20})
     its, reason = newton.solve(xr)
     assert reason > 0, f"MMS Newton failed ({scene}, {nx}x{nxi}, degree {degree}): reason {reason}"
@@ -203,9 +212,9 @@ def slope(errs, key):
     return float(-np.polyfit(np.arange(e.size), e, 1)[0])
 
 
-def study(scene, meshes, degree=1, m_top=0.0, supg=False, thickening=False, transport="paper"):
+def study(scene, meshes, degree=1, m_top=0.0, supg=False, thickening=False, transport="paper", scheme="galerkin"):
     """Errors on each mesh and observed orders log2(e_k / e_{k+1}) (meshes halve the cell size)."""
-    errs = [mms_solve(scene, nx, nxi, degree, m_top, supg, thickening, transport) for nx, nxi in meshes]
+    errs = [mms_solve(scene, nx, nxi, degree, m_top, supg, thickening, transport, scheme) for nx, nxi in meshes]
     keys = [k for k in errs[0] if k != "iterations"]
     orders = {k: np.log2(np.array([e[k] for e in errs[:-1]]) / np.array([e[k] for e in errs[1:]])) for k in keys}
     return errs, orders
@@ -250,6 +259,30 @@ def test_mms_coupled_h_free_q1_lifted_surface(record_property):
     record_property("errors", errs)
     check_orders(orders, {"u_L2": 2.0, "u_H1": 1.0, "f_L2": 2.0, "f_H1": 1.0, "m_L2": 2.0, "h_L2": 2.0},
                  record_property, "orders")
+
+
+@pytest.mark.parametrize("scene,m_top", [("segregation", 0.0), ("coupled", 0.0), ("coupled", 0.3)])
+def test_mms_box_species_q1(scene, m_top, record_property):
+    """numerics.species_scheme = box (fem/box.py), h free in the coupled scene, with the physical
+    free surface m(1) = 0 (where the logit Galerkin f does not converge, see the xfail below).
+
+    u, m, h keep orders 2 / 1. f: the nodes below the surface converge at 2 (max nodal error
+    1.7e-3, 5.0e-4, 1.5e-4 on 16x8 .. 64x32), the surface node at ~1 (1.25e-2, 6.8e-3, 3.6e-3; it
+    depends on dx as much as on dxi: in its row the x-transport has the weight dxi/2 against
+    O(1/dxi) fluxes), which over a top cell of width dxi is L2 order 1.5 and H1 order 0.5.
+    Measured (not theory): f_L2 1.58-1.64 (segregation), 1.49-1.58 (coupled) on the last two
+    refinements; asserted at 1.55 +- 0.15, and f_H1 at 0.5 +- 0.3 (it falls from 0.8 to 0.5)."""
+    errs, orders = study(scene, Q1_MESHES, m_top=m_top, scheme="box")
+    record_property("errors", errs)
+    record_property("orders", {k: [round(float(o), 3) for o in v] for k, v in orders.items()})
+    last = {k: v[1:] for k, v in orders.items()}  # the first refinement (8x4) is pre-asymptotic
+    keys = {"f_L2": 1.55}
+    if scene == "coupled":
+        keys.update({"u_L2": 2.0, "u_H1": 1.0, "m_L2": 2.0, "h_L2": 2.0, "h_max": 2.0})
+    for key, theory in keys.items():
+        assert np.all(np.abs(last[key] - theory) <= TOL_ORDER), f"{key} orders {np.round(orders[key], 3)} vs {theory}"
+    assert np.all(np.abs(last["f_H1"] - 0.5) <= 0.3), orders["f_H1"]
+    assert errs[-1]["f_L2"] < 4e-3
 
 
 @pytest.mark.parametrize("scene", ["flow", "coupled"])

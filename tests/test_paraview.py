@@ -25,7 +25,7 @@ def _command(script_args):
 
 def test_paraview_screenshot_of_f(tmp_path):
     run = tmp_path / "run"
-    res = run_cli("run", ROOT / "cases" / "default.yaml", "--out", run, "--set", "chute.length=200",
+    res = run_cli("run", ROOT / "cases" / "default.yaml", "--out", run, "--set", "chute.length=1000",
                   "--set", "numerics.nx=40", "--set", "numerics.nxi=8", timeout=300)
     assert res.returncode == 0, res.stderr[-2000:]
     png = tmp_path / "shot.png"
@@ -38,7 +38,7 @@ def test_paraview_screenshot_of_f(tmp_path):
     assert info["array"] == "f [heavy volume fraction]"
     assert "u [sqrt(g d)]" in info["arrays"]
     xmin, xmax, ymin, ymax = info["bounds"]
-    assert (xmin, xmax) == pytest.approx((0.0, 200.0))
+    assert (xmin, xmax) == pytest.approx((0.0, 1000.0))
     assert ymin == pytest.approx(0.0, abs=1e-9) and 20.0 < ymax < 26.0  # physical y = xi h(x), not xi
     assert 0.0 < info["range"][0] < 0.5 < info["range"][1] < 1.0
     import matplotlib.image as mpimg

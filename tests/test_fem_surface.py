@@ -1,0 +1,52 @@
+"""The receding free surface of the paper's model (issue #3, item 5): convergence in nxi.
+
+Under a thinning layer (h' < 0) the paper's transport carries heavy grains up to xi = 1,
+where S ~ 1/P is infinite: a packed heavy layer thinner than any cell forms on top of a
+depleted one, and the mass-flux constraint turns any error in the heavy content of that
+fastest layer into an h error. The box scheme (fem/box.py, the default) must converge
+there faster than first order; the logit Galerkin form is kept as a numerics option and
+measured, not asserted (README, "Accuracy and cost": order ~0.8).
+
+Reference: the marching solver (an independent finite-volume discretisation with its own
+surface closure) at nxi 400 graded 10, rtol 1e-8 (its own h error ~1e-5 here).
+"""
+
+from __future__ import annotations
+
+import dolfinx_solver  # noqa: F401  (before dolfinx / petsc4py)
+import numpy as np
+import pytest
+from mpi4py import MPI
+
+from chutefem.config import load_case
+from chutefem.fem import strategy
+from chutefem.marching.run import column_integrals, march
+
+STATIONS = np.array([100.0, 250.0, 500.0, 1000.0])  # 0.1 L .. L, as chutefem compare
+MESH = ["numerics.nx=125", "numerics.surface_grading=10", "numerics.inlet_grading=10"]
+
+
+def _h_at_stations(x, h):
+    return np.interp(STATIONS, x, h)
+
+
+@pytest.mark.slow
+def test_box_scheme_converges_in_nxi_under_a_receding_surface(record_property):
+    ref_case = load_case(None, ["numerics.nxi=400", "numerics.surface_grading=10", "numerics.rtol=1e-8"])
+    mpb, res = march(ref_case, log=lambda *a, **k: None)
+    ci = column_integrals(mpb.column, res.x, res.z)
+    h_ref = _h_at_stations(ci.x, ci.h)
+    errors = {}
+    for nxi in (50, 100, 200):
+        case = load_case(None, MESH + [f"numerics.nxi={nxi}"])
+        assert case.species_scheme == "box"
+        pb, _ = strategy.solve(case, MPI.COMM_SELF, log=lambda *a, **k: None)
+        lo, hi = pb.f_range()
+        assert -1e-6 <= lo and hi <= 1.0 + 1e-6
+        errors[nxi] = float(np.max(np.abs(_h_at_stations(pb.red.xcol, pb.heights()) / h_ref - 1.0)))
+    orders = [float(np.log2(errors[a] / errors[b])) for a, b in ((50, 100), (100, 200))]
+    record_property("h_error_max_over_stations", errors)
+    record_property("orders", orders)
+    # issue #3: the finite-volume marcher of the feasibility study converged at 0.45-1 here
+    assert min(orders) > 1.0 and np.mean(orders) > 1.2, (errors, orders)
+    assert errors[200] < 2e-4, errors
