@@ -15,6 +15,8 @@ fem-p2     degree 2 on the fem ladder halved in each direction (the same
            unknowns as fem, level by level)
 fem-supg   the fem ladder with SUPG on
 fem-galerkin  the fem ladder with SUPG off
+fem-logit  the fem ladder with the logit Galerkin species scheme
+           (``species_scheme: galerkin``) instead of the box scheme
 marching   nxi = nxi_0 2^k (nxi_0 = the case's nxi or ``--marching-coarse``),
            adaptive steps with rtol = rtol_case / 4^k (the x error falls as
            the xi error does, both second order)
@@ -83,9 +85,10 @@ from .errors import InputError, SolverError
 from .output import SUMMARY, default_run_dir, write_json
 from .sweep import null_progress as _null_progress
 
-SERIES = ("fem", "fem-p2", "fem-supg", "fem-galerkin", "marching", "marching-dx")
+SERIES = ("fem", "fem-p2", "fem-supg", "fem-galerkin", "fem-logit", "marching", "marching-dx")
 DEFAULT_SERIES = ("fem", "marching")
-DEFAULT_LEVELS = {"fem": 3, "fem-p2": 3, "fem-supg": 3, "fem-galerkin": 3, "marching": 4, "marching-dx": 4}
+DEFAULT_LEVELS = {"fem": 3, "fem-p2": 3, "fem-supg": 3, "fem-galerkin": 3, "fem-logit": 3, "marching": 4,
+                  "marching-dx": 4}
 RELATIVE = ("h", "v_avg")
 ABSOLUTE = ("ycom_H", "ycom_L", "dycom")
 LENGTHS = ("L_flow", "L_seg")
@@ -141,10 +144,11 @@ def build_ladder(case: Case, series: list[str], levels: int | None = None,
             degree = 2 if s == "fem-p2" else num.degree
             shift = -1 if s == "fem-p2" else 0  # same unknowns as the degree-1 ladder
             supg = {"fem-supg": True, "fem-galerkin": False}.get(s, num.supg)
+            scheme = {"fem-logit": "galerkin", "fem-p2": "auto"}.get(s, num.species_scheme)
             for k in range(nlev):
                 nx, nxi = _scaled(nx0, e0 + k + shift), _scaled(nxi0, e0 + k + shift)
                 out.append(Level(s, "fem", f"{nx}x{nxi}",
-                                 {"nx": nx, "nxi": nxi, "degree": degree, "supg": supg},
+                                 {"nx": nx, "nxi": nxi, "degree": degree, "supg": supg, "species_scheme": scheme},
                                  math.sqrt(nx * nxi) * degree))
         else:
             n0 = marching_coarse if marching_coarse is not None else num.nxi
