@@ -23,7 +23,7 @@ from ..config import Case
 from ..inlet import inlet_state
 from ..kinematics import prescribed_flow
 from ..physics import expit, logit
-from . import forms
+from . import box, forms
 from .columns import Reduction
 from .mesh import TAGS, MeshSpec, create_mesh, xi_nodes
 from .newton import ReducedNewton, by_rule
@@ -101,10 +101,14 @@ class ChuteProblem:
         gy, wy = np.polynomial.legendre.leggauss(forms.column_points(self.degree))
         gy, wy = 0.5 * (gy + 1.0), 0.5 * wy
         # the heavy part in the rule of forms.flux_constraint (box: the nodes in xi)
-        fy, fw = (np.array([0.0, 1.0]), np.array([0.5, 0.5])) if self.scheme == "box" else (gy, wy)
+        fy, fw = box.LOBATTO2 if self.scheme == "box" else (gy, wy)
         ref = np.linspace(0.0, 1.0, self.degree + 1)  # equispaced Lagrange nodes per cell
-        basis = np.array([np.prod([(gy - ref[m]) / (ref[k] - ref[m]) for m in range(len(ref)) if m != k], axis=0)
-                          for k in range(len(ref))])  # (nodes, points)
+
+        def lagrange(pts):  # (nodes, points)
+            return np.array([np.prod([(pts - ref[m]) / (ref[k] - ref[m]) for m in range(len(ref)) if m != k], axis=0)
+                             for k in range(len(ref))])
+
+        basis, fbasis = lagrange(gy), lagrange(fy)
         qv = qf = 0.0
         for a, b in zip(edges[:-1], edges[1:]):
             xn = a + (b - a) * ref
@@ -112,8 +116,6 @@ class ChuteProblem:
             w = (b - a) * wy
             qv += np.dot(w, u_i)
             if self.inlet.f is not None:
-                fbasis = np.array([np.prod([(fy - ref[m]) / (ref[k] - ref[m]) for m in range(len(ref)) if m != k],
-                                           axis=0) for k in range(len(ref))])
                 uf = self.inlet.u(xn * h0) @ fbasis
                 f_i = expit(_logit(self.inlet.f(xn * h0)) @ fbasis)
                 qf += np.dot((b - a) * fw, f_i * uf)
