@@ -124,7 +124,8 @@ def mms_solve(scene: str, nx: int, nxi: int, degree: int = 1, m_top: float = 0.0
         F = forms.residual(W, w, scene, laws, Q, supg=supg, degree=degree, transport=transport, ds_out=ds_out,
                            scheme=scheme, ds_top=ds_top)
         t = ufl.TestFunction(W)
-        dx_, dxq = forms.measures(msh, degree)
+        dx_, _ = forms.measures(msh, degree)
+        dxq, dxq_f = forms.column_measures(msh, degree, scheme)
         Fe = forms.momentum(fe, t[0], laws, dx_, supg, degree)
         if scene == "coupled" and scheme == "box":
             Fe += box.species(fe, t[1], laws, msh, ds_top) + forms.overburden(fe, t[2], dx_)
@@ -132,8 +133,7 @@ def mms_solve(scene: str, nx: int, nxi: int, degree: int = 1, m_top: float = 0.0
             Fe += forms.segregation(fe, t[1], laws, dx_, supg, degree, dxq, ds_out) + forms.overburden(fe, t[2], dx_)
         if "om" in comps:
             Fe += forms.continuity(fe, t[comps.index("om")], dx_)
-        Fe += forms.flux_constraint(fe, t[len(comps) - 1], laws, Q, dxq,
-                                    forms.species_column_measure(msh, degree, scheme))
+        Fe += forms.flux_constraint(fe, t[len(comps) - 1], laws, Q, dxq, dxq_f)
         F = F - Fe
     has_h = "h" in comps
     red = Reduction(W, has_h=has_h)

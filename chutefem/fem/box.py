@@ -35,41 +35,20 @@ developing flow, but an 8x larger far-field h defect (2.3e-3 d against 3.1e-4 at
 
 from __future__ import annotations
 
-import numpy as np
 import ufl
 
 from ..marching.column import SURFACE_BLOCKING_EXPONENT
 from ..physics import Laws, expit
+from . import quadrature
 
 NX_GAUSS = 3  # Gauss points in x of the box rules (the transport terms are cubic there)
-
-
-def _tensor_rule(px, wx, py, wy):
-    X, Y = np.meshgrid(px, py, indexing="ij")
-    return np.column_stack([X.ravel(), Y.ravel()]), np.outer(wx, wy).ravel()
-
-
-def _gauss(n: int):
-    g, w = np.polynomial.legendre.leggauss(n)
-    return 0.5 * (g + 1.0), 0.5 * w
-
-
-LOBATTO2 = (np.array([0.0, 1.0]), np.array([0.5, 0.5]))  # the nodes of a Q1 cell in one direction
-MIDPOINT = (np.array([0.5]), np.array([1.0]))
-COLUMN_RULE = _tensor_rule(*LOBATTO2, *LOBATTO2)  # column integrals of f: the control-volume contents
-
-
-def _custom(mesh, rule):
-    pts, wts = rule
-    return ufl.Measure("dx", domain=mesh, metadata={"quadrature_rule": "custom", "quadrature_points": pts,
-                                                   "quadrature_weights": wts})
 
 
 def measures(mesh):
     """(dx_node: Gauss in x, the nodes in xi: control-volume integrals;
         dx_edge: Gauss in x, the cell midpoint in xi: the fluxes between a cell's two nodes)."""
-    gx = _gauss(NX_GAUSS)
-    return _custom(mesh, _tensor_rule(*gx, *LOBATTO2)), _custom(mesh, _tensor_rule(*gx, *MIDPOINT))
+    gx = quadrature.gauss(NX_GAUSS)
+    return quadrature.measure(mesh, gx, quadrature.LOBATTO2), quadrature.measure(mesh, gx, quadrature.MIDPOINT)
 
 
 def bernoulli(z):

@@ -26,7 +26,6 @@ from __future__ import annotations
 
 import dolfinx_solver  # noqa: F401  (before petsc4py)
 import numpy as np
-from mpi4py import MPI
 from petsc4py import PETSc
 
 

@@ -23,7 +23,7 @@ The species equation has two discretisations across the layer (``numerics.specie
 the logit Galerkin form above, and the box scheme (box.py: vertex-centred finite volumes
 in xi on the same nodes, the default for the paper's transport). Both share every other
 form; with the box scheme the column integrals of f (and the heavy part of the flux
-constraint) take its nodal rule in xi (``species_column_measure``).
+constraint) take its nodal rule in xi (``species_xi_rule``).
 
 Optional SUPG (``numerics.supg``) adds tau_s (b . grad test) R to the u and f
 equations, b = (h u, -xi h' u) the mapped transport velocity, R the strong
@@ -36,11 +36,10 @@ from __future__ import annotations
 import dataclasses
 from dataclasses import dataclass
 
-import numpy as np
 import ufl
 
 from ..physics import Laws, expit
-from . import box
+from . import box, quadrature
 
 
 @dataclass
@@ -201,32 +200,41 @@ def column_points(degree: int) -> int:
     return (volume_degree(degree) + 2) // 2
 
 
+def column_xi_rule(degree: int):
+    """The column rule's rule in xi: Gauss, as many points as the volume rule has."""
+    return quadrature.gauss(column_points(degree))
+
+
+def species_xi_rule(degree: int, scheme: str):
+    """The rule in xi of the column integrals of f (the heavy part of the flux constraint,
+    heavy flux, y_com): the box scheme's own, nodal (its control-volume contents, which it
+    transports and, in a segregation scene, conserves exactly), else the column rule's."""
+    return quadrature.LOBATTO2 if scheme == "box" else column_xi_rule(degree)
+
+
 def column_rule(degree: int, n_gauss: int | None = None):
     """Reference-cell rule: Gauss-Lobatto in x (at the Lagrange nodes), Gauss in xi.
 
     With it, a form tested by a column function reduces to its column integral
     at each node column exactly (the Lagrange basis is Kronecker at the points).
     """
-    if degree == 1:
-        gx, wx = np.array([0.0, 1.0]), np.array([0.5, 0.5])
-    elif degree == 2:
-        gx, wx = np.array([0.0, 0.5, 1.0]), np.array([1.0, 4.0, 1.0]) / 6.0
-    else:  # pragma: no cover - the schema allows degree 1 and 2
-        raise ValueError("column rule only for degree 1 and 2")
-    ng = n_gauss if n_gauss is not None else column_points(degree)
-    gy, wy = np.polynomial.legendre.leggauss(ng)
-    gy, wy = 0.5 * (gy + 1.0), 0.5 * wy
-    X, Y = np.meshgrid(gx, gy, indexing="ij")
-    return np.column_stack([X.ravel(), Y.ravel()]), np.outer(wx, wy).ravel()
+    xi_rule = quadrature.gauss(n_gauss) if n_gauss is not None else column_xi_rule(degree)
+    return quadrature.tensor(quadrature.lagrange_nodes(degree), xi_rule)
 
 
 def measures(mesh, degree: int):
     """(dx for the volume terms, dxq for the column terms)."""
-    pts, wts = column_rule(degree)
     dx = ufl.Measure("dx", domain=mesh, metadata={"quadrature_degree": volume_degree(degree)})
-    dxq = ufl.Measure("dx", domain=mesh, metadata={"quadrature_rule": "custom", "quadrature_points": pts,
-                                                  "quadrature_weights": wts})
-    return dx, dxq
+    return dx, quadrature.measure(mesh, quadrature.lagrange_nodes(degree), column_xi_rule(degree))
+
+
+def column_measures(mesh, degree: int, scheme: str):
+    """(dxq, dxq_f): the column rule, and the one of the column integrals of f
+    (``species_xi_rule``; the same measure object unless the scheme is box)."""
+    dxq = measures(mesh, degree)[1]
+    if scheme != "box":
+        return dxq, dxq
+    return dxq, quadrature.measure(mesh, quadrature.lagrange_nodes(degree), species_xi_rule(degree, scheme))
 
 
 def surface_measure(mesh, facet_tags, surface_tag: int):
@@ -248,40 +256,27 @@ def residual(W, w, scene: str, laws: Laws, Q, kin=None, supg: bool = False, degr
 
     ``scheme`` = "box" (paper transport, degree 1) takes the species equation from box.py
     (``ds_top``: the free surface); SUPG then applies to u only."""
-    dx, dxq = measures(W.mesh, degree)
+    dx, _ = measures(W.mesh, degree)
+    dxq, dxq_f = column_measures(W.mesh, degree, scheme)
     t = ufl.TestFunction(W)
     names = components(scene, transport)
     test = {n: (t[i] if t.ufl_shape else t) for i, n in enumerate(names)}
     fl = split(w, scene, laws, kin, transport)
-    if scheme == "box":
+    species = None
+    if "g" in test and scheme == "box":
         if scene == "segregation":  # the frozen flow's overburden, for the Peclet integral
             fl = dataclasses.replace(fl, m=fl.P / (laws.K * laws.phi * fl.h))
-
-        def species():
-            return box.species(fl, test["g"], laws, W.mesh, ds_top)
-
-    else:
-        def species():
-            return segregation(fl, test["g"], laws, dx, supg, degree, dxq, ds_out)
+        species = box.species(fl, test["g"], laws, W.mesh, ds_top)
+    elif "g" in test:
+        species = segregation(fl, test["g"], laws, dx, supg, degree, dxq, ds_out)
     if scene == "segregation":
-        return species()
+        return species
     F = momentum(fl, test["u"], laws, dx, supg, degree)
     if scene == "coupled":
-        F += species() + overburden(fl, test["m"], dx)
+        F += species + overburden(fl, test["m"], dx)
     if "om" in test:
         F += continuity(fl, test["om"], dx)
-    return F + flux_constraint(fl, test["h"], laws, Q, dxq, species_column_measure(W.mesh, degree, scheme))
-
-
-def species_column_measure(mesh, degree: int, scheme: str):
-    """The column rule of integrals of f: the box scheme's own (Gauss-Lobatto in x and xi: its
-    control-volume contents, which it transports and, in a segregation scene, conserves
-    exactly), else the column rule."""
-    if scheme != "box":
-        return measures(mesh, degree)[1]
-    return ufl.Measure("dx", domain=mesh, metadata={"quadrature_rule": "custom",
-                                                   "quadrature_points": box.COLUMN_RULE[0],
-                                                   "quadrature_weights": box.COLUMN_RULE[1]})
+    return F + flux_constraint(fl, test["h"], laws, Q, dxq, dxq_f)
 
 
 def column_forms(fl: Fields, laws: Laws, lam, dxq, dxq_f) -> dict:

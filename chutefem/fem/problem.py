@@ -23,7 +23,7 @@ from ..config import Case
 from ..inlet import inlet_state
 from ..kinematics import prescribed_flow
 from ..physics import expit, logit
-from . import box, forms
+from . import forms
 from .columns import Reduction
 from .mesh import TAGS, MeshSpec, create_mesh, xi_nodes
 from .newton import ReducedNewton, by_rule
@@ -98,10 +98,8 @@ class ChuteProblem:
         (A tabulated profile's interpolant differs from the profile by ~1e-4 in flux.)"""
         h0 = self.inlet.h0
         edges = xi_nodes(self.spec)
-        gy, wy = np.polynomial.legendre.leggauss(forms.column_points(self.degree))
-        gy, wy = 0.5 * (gy + 1.0), 0.5 * wy
-        # the heavy part in the rule of forms.flux_constraint (box: the nodes in xi)
-        fy, fw = box.LOBATTO2 if self.scheme == "box" else (gy, wy)
+        gy, wy = forms.column_xi_rule(self.degree)
+        fy, fw = forms.species_xi_rule(self.degree, self.scheme)  # the heavy part, as forms.flux_constraint
         ref = np.linspace(0.0, 1.0, self.degree + 1)  # equispaced Lagrange nodes per cell
 
         def lagrange(pts):  # (nodes, points)
@@ -254,8 +252,7 @@ class ChuteProblem:
         V1 = fem.functionspace(self.mesh, ("Lagrange", self.degree))
         self._colsum = Reduction(V1, has_h=True)
         lam = ufl.TestFunction(V1)
-        _, dxq = forms.measures(self.mesh, self.degree)
-        dxq_f = forms.species_column_measure(self.mesh, self.degree, self.scheme)
+        dxq, dxq_f = forms.column_measures(self.mesh, self.degree, self.scheme)
         fl = forms.split(self.w, self.scene, self.laws, self.kin, self.transport)
         # one form per quadrature rule (newton.by_rule: FFCx mixes custom rules up)
         self._col_forms = {k: [fem.form(p) for p in by_rule(F)]
