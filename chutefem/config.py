@@ -26,7 +26,7 @@ from pydantic import (
 )
 
 from .errors import InputError, NoSteadyFlowError
-from .physics import DEFAULT_SHEAR_RATE_FLOOR, Laws, Rheology, flowing_window_deg
+from .model.physics import DEFAULT_SHEAR_RATE_FLOOR, Laws, Rheology, flowing_window_deg
 
 MU_S_DEFAULT = math.tan(math.radians(20.16))
 MU_M_DEFAULT = math.tan(math.radians(37.65))
@@ -66,7 +66,7 @@ class Material(_Block):
         return self
 
 
-def _read_table(path: Path, value_name: str, lo: float, hi: float) -> np.ndarray:
+def read_table(path: Path, value_name: str, lo: float, hi: float) -> np.ndarray:
     """Read a two-column CSV (y, value); header optional. Raises ValueError."""
     if not path.is_file():
         raise ValueError(f"table file {path} does not exist (paths are relative to the case file)")
@@ -116,7 +116,7 @@ class VelocityInlet(_Block):
                 raise ValueError("profile 'table' needs 'file: <CSV with columns y,u>'")
             if self.mean is not None:
                 raise ValueError("'mean' is not used with profile 'table' (the table sets the profile): remove it")
-            _read_table(self.file, "u", 0.0, math.inf)
+            read_table(self.file, "u", 0.0, math.inf)
         elif self.file is not None:
             raise ValueError(f"'file' is only used with profile 'table', not '{self.profile}': remove it")
         return self
@@ -145,7 +145,7 @@ class ConcentrationInlet(_Block):
                 raise ValueError("profile 'table' needs 'file: <CSV with columns y,f>'")
             if self.value is not None:
                 raise ValueError("'value' is not used with profile 'table': remove it")
-            _read_table(self.file, "f", 0.0, 1.0)
+            read_table(self.file, "f", 0.0, 1.0)
         else:
             if self.file is not None:
                 raise ValueError("'file' is only used with profile 'table', not 'uniform': remove it")

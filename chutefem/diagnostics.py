@@ -22,7 +22,7 @@ import numpy as np
 
 from .config import Case
 from .errors import SolverError
-from .limits import binary_state, fully_developed
+from .model.limits import binary_state, fully_developed
 from .output import write_columns_csv
 
 DEVELOPED = 0.95

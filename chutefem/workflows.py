@@ -7,7 +7,7 @@ from typing import Callable
 
 from .config import Case
 from .errors import InputError
-from .limits import FullyDevelopedState, fully_developed
+from .model.limits import FullyDevelopedState, fully_developed
 from .output import atomic_run_dir, default_run_dir, write_columns_csv, write_json
 
 METHODS = ("fem", "marching", "paper")

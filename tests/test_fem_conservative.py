@@ -16,8 +16,8 @@ from mpi4py import MPI
 
 from chutefem.config import load_case
 from chutefem.fem import strategy
-from chutefem.limits import fully_developed
-from chutefem.physics import expit
+from chutefem.model.limits import fully_developed
+from chutefem.model.physics import expit
 
 COARSE = ["numerics.nx=125", "numerics.nxi=13"]
 

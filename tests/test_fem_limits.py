@@ -24,8 +24,9 @@ from mpi4py import MPI
 from chutefem.config import load_case
 from chutefem.fem import strategy
 from chutefem.fem.run import run_fem
-from chutefem.limits import bagnold_velocity, binary_state, fully_developed
-from chutefem.physics import expit
+from chutefem.model.bagnold import bagnold_velocity
+from chutefem.model.limits import binary_state, fully_developed
+from chutefem.model.physics import expit
 
 ROOT = Path(__file__).resolve().parents[1]
 CASES = ROOT / "cases"

@@ -51,7 +51,7 @@ from chutefem.fem import box, forms
 from chutefem.fem.columns import Reduction
 from chutefem.fem.mesh import TAGS, MeshSpec, create_mesh
 from chutefem.fem.newton import ReducedNewton
-from chutefem.physics import expit, logit
+from chutefem.model.physics import expit, logit
 
 L_MMS = 20.0
 TOL_ORDER = 0.15

@@ -8,10 +8,9 @@ from scipy.integrate import quad, solve_ivp
 
 from chutefem.config import load_case
 from chutefem.errors import NoSteadyFlowError
-from chutefem.inlet import inlet_fluxes
-from chutefem.limits import (
-    bagnold_flux, bagnold_height, bagnold_velocity, binary_state, fully_developed, monodisperse_state,
-)
+from chutefem.model.inlet import inlet_fluxes
+from chutefem.model.bagnold import bagnold_flux, bagnold_height, bagnold_velocity
+from chutefem.model.limits import binary_state, fully_developed, monodisperse_state
 
 
 def test_bagnold_closed_form_against_quadrature():

@@ -13,7 +13,8 @@ import pytest
 
 from chutefem.config import load_case
 from chutefem.errors import SolverError
-from chutefem.limits import binary_state, fully_developed, segregation_limit
+from chutefem.model.kinematics import prescribed_flow
+from chutefem.model.limits import binary_state, fully_developed, segregation_limit
 from chutefem.marching.fluxes import bernoulli, species_flux
 from chutefem.marching.jacobian import ColouredJacobian
 from chutefem.marching.run import column_integrals, march, run_marching
@@ -115,7 +116,7 @@ def test_segregation_conserves_heavy_flux_and_tends_to_equilibrium():
     case = load_case(None, ["scene=segregation", "chute.length=100000", "numerics.nxi=50"])
     pb, res, c = _outlet(case)
     assert np.abs(c.q_H / c.q_H[0] - 1).max() < 1e-11  # prescribed u: exactly conserved
-    lim = segregation_limit(case)
+    lim = segregation_limit(prescribed_flow(case))
     f = pb.column.split(res.z[-1])[0]["f"]
     f_exact = np.interp(pb.column.grid.xi, lim.profiles["xi"], lim.profiles["f"])
     assert np.abs(f - f_exact).max() < 1e-3

@@ -16,7 +16,7 @@ import pytest
 
 from chutefem.config import load_case
 from chutefem.errors import InputError
-from chutefem.limits import fully_developed
+from chutefem.model.limits import fully_developed
 from chutefem.marching.jacobian import ColouredJacobian
 from chutefem.marching.run import column_integrals, march, run_marching
 from chutefem.marching.setup import build_problem

@@ -7,7 +7,7 @@ import pytest
 import ufl
 
 from chutefem.config import load_case
-from chutefem.physics import expit, logit
+from chutefem.model.physics import expit, logit
 
 
 @pytest.fixture

@@ -38,7 +38,7 @@ from __future__ import annotations
 import ufl
 
 from ..marching.column import SURFACE_BLOCKING_EXPONENT
-from ..physics import Laws, expit
+from ..model.physics import Laws, expit
 from . import quadrature
 
 NX_GAUSS = 3  # Gauss points in x of the box rules (the transport terms are cubic there)

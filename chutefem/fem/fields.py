@@ -17,7 +17,7 @@ import numpy as np
 import ufl
 from dolfinx import fem, io
 
-from ..physics import expit
+from ..model.physics import expit
 from . import forms
 from .problem import ChuteProblem
 

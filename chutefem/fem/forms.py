@@ -38,7 +38,7 @@ from dataclasses import dataclass
 
 import ufl
 
-from ..physics import Laws, expit
+from ..model.physics import Laws, expit
 from . import box, quadrature
 
 

@@ -20,9 +20,9 @@ from petsc4py import PETSc
 from scipy.interpolate import RegularGridInterpolator
 
 from ..config import Case
-from ..inlet import inlet_state
-from ..kinematics import prescribed_flow
-from ..physics import expit, logit
+from ..model.inlet import inlet_state
+from ..model.kinematics import prescribed_flow
+from ..model.physics import expit, logit
 from . import forms
 from .columns import Reduction
 from .mesh import TAGS, MeshSpec, create_mesh, xi_nodes

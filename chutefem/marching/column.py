@@ -56,7 +56,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..physics import Laws
+from ..model.physics import Laws
 from .fluxes import overburden_log_integral, peclet, species_flux
 from .grid import XiGrid
 

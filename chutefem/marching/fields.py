@@ -17,7 +17,6 @@ from pathlib import Path
 import numpy as np
 
 from .column import Column, w_flux_faces
-from .setup import frozen_viscosity
 
 
 def station_fields(col: Column, z: np.ndarray, kinematics=None) -> dict[str, np.ndarray]:
@@ -28,7 +27,7 @@ def station_fields(col: Column, z: np.ndarray, kinematics=None) -> dict[str, np.
     if col.scene == "segregation":
         y = g.xi * h
         rho_c = np.full(g.n, kinematics.rho_T)
-        P, gd, eta = kinematics.P(y), kinematics.gd(y), frozen_viscosity(kinematics, y)
+        P, gd, eta = kinematics.P(y), kinematics.gd(y), kinematics.viscosity(y)
         S = laws.cos * (laws.r - 1.0) / (6.0 * laws.c * eta)
         return {"u": np.asarray(u, float), "f": f, "P": P, "gd": gd, "I": laws.inertial_number(gd, P, rho_c),
                 "eta": eta, "v_seg": -S * (1.0 - f), "rho": rho_c}

@@ -40,7 +40,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..physics import Laws
+from ..model.physics import Laws
 
 
 def bernoulli(z):

@@ -50,11 +50,10 @@ from scipy.sparse.linalg import splu
 from ..config import Case
 from ..diagnostics import ColumnIntegrals, summarize
 from ..errors import SolverError
-from ..inlet import inlet_fluxes, inlet_state
+from ..model.inlet import inlet_fluxes, inlet_state
 from ..output import atomic_run_dir, write_json
 from .fields import write_structured
 from .jacobian import ColouredJacobian
-from .setup import frozen_viscosity
 
 N_Y = 200
 DX = 1.0
@@ -152,7 +151,7 @@ def _lag(laws, y, u, f, ub, kin=None) -> Lagged:
     """Coefficients at the midpoints from the (interpolated) previous profiles."""
     ym = 0.5 * (y[1:] + y[:-1])
     if kin is not None:
-        P, gd, eta = kin.P(ym), kin.gd(ym), frozen_viscosity(kin, ym)
+        P, gd, eta = kin.P(ym), kin.gd(ym), kin.viscosity(ym)
         S = laws.cos * (laws.r - 1.0) / (6.0 * laws.c * eta)
         return Lagged(eta, S, laws.diffusivity(gd), P)
     rho = laws.rho(f) if f is not None else np.ones_like(u)
@@ -185,7 +184,7 @@ class PaperMarcher:
         st = inlet_state(case)
         self.ub = st.slip
         if self.scene == "segregation":
-            from ..kinematics import prescribed_flow
+            from ..model.kinematics import prescribed_flow
 
             self.kin = prescribed_flow(case)
             self.h0 = self.kin.h

@@ -17,7 +17,7 @@ import numpy as np
 from numpy.polynomial.legendre import leggauss
 
 from ..config import Case
-from ..inlet import inlet_fluxes, inlet_state
+from ..model.inlet import inlet_fluxes, inlet_state
 from .column import Column, Frozen
 from .fluxes import overburden_log_integral, peclet
 from .grid import XiGrid, make_grid
@@ -29,19 +29,6 @@ class Problem:
     z0: np.ndarray
     inlet_flux_rescale: float
     kinematics: object | None = None
-
-
-def frozen_viscosity(kin, y) -> np.ndarray:
-    """eta = tau/gd of the prescribed flow, tau = tau_over_depth (h - y); 0 at the surface.
-
-    (kinematics.PrescribedKinematics exposes tau_over_depth and gd; eta is formed
-    here so that this package does not depend on more of its interface.)
-    """
-    y = np.asarray(y, float)
-    tau = kin.tau_over_depth(y) * np.clip(kin.h - y, 0.0, None)
-    gd = kin.gd(y)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        return np.where(tau > 0, tau / np.where(gd > 0, gd, 1.0), 0.0)
 
 
 def cell_averages(fn, grid: XiGrid, h: float, npts: int = 4) -> np.ndarray:
@@ -83,7 +70,7 @@ def build_problem(case: Case, n: int | None = None, grading: float | None = None
 
 
 def _segregation_problem(case: Case, grid: XiGrid) -> Problem:
-    from ..kinematics import prescribed_flow
+    from ..model.kinematics import prescribed_flow
 
     laws = case.laws()
     kin = prescribed_flow(case)

@@ -22,13 +22,14 @@ import numpy as np
 from numpy.polynomial.legendre import leggauss
 from scipy.interpolate import PchipInterpolator
 
-from .config import Case, _read_table
+from ..config import Case, read_table
+from .physics import Laws
 
 Profile = Callable[[np.ndarray], np.ndarray]
 
 
 def _table_profile(path, lo, hi) -> Profile:
-    data = _read_table(path, "value", lo, hi)
+    data = read_table(path, "value", lo, hi)
     interp = PchipInterpolator(data[:, 0], data[:, 1], extrapolate=False)
     y0, y1, v0, v1 = data[0, 0], data[-1, 0], data[0, 1], data[-1, 1]
 
@@ -57,6 +58,17 @@ class InletState:
         wts = np.concatenate([0.5 * (b - a) * wg for a, b in zip(edges[:-1], edges[1:])])
         return pts, wts
 
+    def fluxes(self, laws: Laws, n: int = 400) -> tuple[float, float | None]:
+        """(Q, Q_H): total mass flux phi*int rho u dy and heavy flux phi*r*int f u dy."""
+        y, w = self.column_quadrature(n)
+        u = self.u(y)
+        if self.f is None:
+            return float(laws.phi * np.dot(w, u)), None
+        f = self.f(y)
+        Q = laws.phi * np.dot(w, laws.rho(f) * u)
+        QH = laws.phi * laws.r * np.dot(w, f * u)
+        return float(Q), float(QH)
+
 
 def inlet_state(case: Case) -> InletState:
     h0 = case.inlet.height
@@ -82,14 +94,5 @@ def inlet_state(case: Case) -> InletState:
 
 
 def inlet_fluxes(case: Case, n: int = 400) -> tuple[float, float | None]:
-    """(Q, Q_H): total mass flux phi*int rho u dy and heavy flux phi*r*int f u dy."""
-    st = inlet_state(case)
-    laws = case.laws()
-    y, w = st.column_quadrature(n)
-    u = st.u(y)
-    if st.f is None:
-        return float(laws.phi * np.dot(w, u)), None
-    f = st.f(y)
-    Q = laws.phi * np.dot(w, laws.rho(f) * u)
-    QH = laws.phi * laws.r * np.dot(w, f * u)
-    return float(Q), float(QH)
+    """(Q, Q_H) of the case's inlet (InletState.fluxes)."""
+    return inlet_state(case).fluxes(case.laws(), n)

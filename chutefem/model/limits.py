@@ -3,7 +3,7 @@ r"""Fully developed states: what every solver must reach far downstream.
 Far downstream all x-derivatives vanish, tau/P = mu* = tan(theta)/(1 - a tan(theta))
 at every depth and I = I* with mu(I*) = mu* (MODEL.md).
 
-* Monodisperse (Bagnold), closed form, at uniform density rho_c:
+* Monodisperse (Bagnold), closed form (bagnold.py), at uniform density rho_c:
   u(y) = u_b + (2/3) I* sqrt(K phi) [h^1.5 - (h - y)^1.5],
   Q = phi rho_c [u_b h + (3/5) C h^2.5],  C = (2/3) I* sqrt(K phi).
 * Binary, coupled: gd = I* sqrt(P/rho(f)) and zero net species flux,
@@ -28,9 +28,11 @@ from scipy.integrate import cumulative_simpson, simpson, solve_ivp
 from scipy.interpolate import CubicSpline
 from scipy.optimize import brentq, root
 
-from .config import Case
-from .errors import SolverError
-from .inlet import inlet_fluxes, inlet_state
+from ..config import Case
+from ..errors import SolverError
+from .bagnold import bagnold_coefficient, bagnold_height, bagnold_velocity
+from .inlet import inlet_fluxes
+from .kinematics import PrescribedKinematics, prescribed_flow
 from .physics import Laws, expit, logit
 
 S_MIN = -60.0  # ln(m/M) at which the surface is reached for all purposes (e^-60)
@@ -58,28 +60,6 @@ class FullyDevelopedState:
 
 
 # -- monodisperse ------------------------------------------------------------
-
-def bagnold_coefficient(laws: Laws) -> float:
-    """C in u = u_b + C [h^1.5 - (h-y)^1.5]: (2/3) I* sqrt(K phi)."""
-    return (2.0 / 3.0) * laws.rheology.inverse(laws.mu_star) * math.sqrt(laws.K * laws.phi)
-
-
-def bagnold_velocity(y, h: float, laws: Laws, slip: float = 0.0):
-    y = np.asarray(y, dtype=float)
-    return slip + bagnold_coefficient(laws) * (h**1.5 - np.clip(h - y, 0.0, None) ** 1.5)
-
-
-def bagnold_flux(h: float, laws: Laws, slip: float = 0.0, rho: float = 1.0) -> float:
-    return laws.phi * rho * (slip * h + 0.6 * bagnold_coefficient(laws) * h**2.5)
-
-
-def bagnold_height(Q: float, laws: Laws, slip: float = 0.0, rho: float = 1.0) -> float:
-    """h_inf with bagnold_flux(h_inf) = Q; closed form without slip."""
-    h_noslip = (Q / (0.6 * laws.phi * rho * bagnold_coefficient(laws))) ** 0.4
-    if slip == 0.0:
-        return h_noslip
-    return brentq(lambda h: bagnold_flux(h, laws, slip, rho) - Q, 1e-12, h_noslip, xtol=1e-14, rtol=1e-15)
-
 
 def monodisperse_state(laws: Laws, Q: float, slip: float = 0.0, rho: float = 1.0, n: int = 201) -> FullyDevelopedState:
     h = bagnold_height(Q, laws, slip, rho)
@@ -239,15 +219,12 @@ def fully_developed(case: Case) -> FullyDevelopedState:
         return monodisperse_state(laws, Q, slip)
     if case.scene == "coupled":
         return binary_state(laws, Q, Q_H, slip)
-    return segregation_limit(case)
+    return segregation_limit(prescribed_flow(case))
 
 
-def segregation_limit(case: Case) -> FullyDevelopedState:
-    """Far-field state of a segregation scene: frozen flow, equilibrium f."""
-    from .kinematics import prescribed_flow  # late import: kinematics builds on limits
-
-    kin = prescribed_flow(case)
-    laws = case.laws()
+def segregation_limit(kin: PrescribedKinematics) -> FullyDevelopedState:
+    """Far-field state of a segregation scene: the frozen flow ``kin``, equilibrium f."""
+    laws = kin.laws
     y, f = frozen_equilibrium(kin.tau_over_depth, kin.h, kin.u, laws, kin.heavy_volume_flux)
     u = kin.u(y)
     h = kin.h

@@ -22,9 +22,9 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.integrate import simpson
 
-from .config import Case
-from .inlet import inlet_fluxes, inlet_state
-from .limits import bagnold_coefficient, bagnold_height
+from ..config import Case, PrescribedFlow
+from .bagnold import bagnold_coefficient, bagnold_height
+from .inlet import InletState, inlet_state
 from .physics import Laws
 
 
@@ -66,18 +66,29 @@ class PrescribedKinematics:
             return np.full_like(np.asarray(y, float), self.laws.mu_star * KphiR)
         return self.laws.friction(self.gd0, self.P(y), self.rho_T) * KphiR
 
+    def viscosity(self, y) -> np.ndarray:
+        """eta = tau/gd of the prescribed flow, tau = tau_over_depth (h - y); 0 at the surface (numpy)."""
+        y = np.asarray(y, float)
+        tau = self.tau_over_depth(y) * np.clip(self.h - y, 0.0, None)
+        gd = self.gd(y)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            return np.where(tau > 0, tau / np.where(gd > 0, gd, 1.0), 0.0)
+
 
 def prescribed_flow(case: Case) -> PrescribedKinematics:
-    laws = case.laws()
-    st = inlet_state(case)
+    """The prescribed kinematics of a segregation case (``frozen_flow`` of its data)."""
+    return frozen_flow(case.laws(), inlet_state(case), case.flow, case.base.slip_velocity)
+
+
+def frozen_flow(laws: Laws, st: InletState, spec: PrescribedFlow, slip: float) -> PrescribedKinematics:
+    """The flow ``spec`` at the well-mixed density of the inlet ``st`` (``slip``: base.slip_velocity,
+    used by a fully developed flow; a uniform shear takes its own from slip_fraction)."""
     h0 = st.h0
     yq, wq = st.column_quadrature()
     f_T = float(np.dot(wq, st.f(yq)) / h0)
     rho_T = float(laws.rho(f_T))
-    spec = case.flow
     if spec.kind == "fully_developed":
-        Q, _ = inlet_fluxes(case)
-        slip = case.base.slip_velocity
+        Q, _ = st.fluxes(laws)
         h = bagnold_height(Q, laws, slip, rho_T)
         kin = dict(h=h, slip=slip, C=bagnold_coefficient(laws), Q=Q)
     else:
