@@ -22,6 +22,7 @@ import numpy as np
 
 from .config import Case
 from .errors import SolverError
+from .model.closures import centres_of_mass
 from .model.limits import binary_state, fully_developed
 from .output import write_columns_csv
 
@@ -46,11 +47,11 @@ class ColumnIntegrals:
 
     @property
     def ycom_H(self):
-        return None if self.F is None else self.h * self.X / self.F
+        return None if self.F is None else centres_of_mass(self.h, self.F, self.X)[0]
 
     @property
     def ycom_L(self):
-        return None if self.F is None else self.h * (0.5 - self.X) / (1.0 - self.F)
+        return None if self.F is None else centres_of_mass(self.h, self.F, self.X)[1]
 
     @property
     def dycom(self):

@@ -15,7 +15,7 @@ from chutefem.config import load_case
 from chutefem.errors import SolverError
 from chutefem.model.kinematics import prescribed_flow
 from chutefem.model.limits import binary_state, fully_developed, segregation_limit
-from chutefem.marching.fluxes import bernoulli, species_flux
+from chutefem.model.closures import bernoulli, exclusion_flux
 from chutefem.marching.jacobian import ColouredJacobian
 from chutefem.marching.run import column_integrals, march, run_marching
 from chutefem.marching.setup import build_problem
@@ -52,10 +52,10 @@ def test_species_flux_detailed_balance_and_bounds():
     f_lo = np.array([0.3, 0.6, 0.9, 0.99])
     g_hi = np.log(f_lo / (1 - f_lo)) - Pe  # the discrete equilibrium logit f_{j+1} = logit f_j - Pe
     f_hi = 1 / (1 + np.exp(-g_hi))
-    assert np.abs(species_flux(f_lo, f_hi, 1.0, Pe)).max() < 1e-14
+    assert np.abs(exclusion_flux(f_lo, f_hi, 1.0, Pe)).max() < 1e-14
     # an empty donor cannot give: no heavy leaves a cell with f = 0, none enters one with f = 1
-    assert (species_flux(np.zeros(4), f_hi, 1.0, Pe) <= 0).all()
-    assert (species_flux(f_lo, np.zeros(4), 1.0, Pe) >= 0).all()
+    assert (exclusion_flux(np.zeros(4), f_hi, 1.0, Pe) <= 0).all()
+    assert (exclusion_flux(f_lo, np.zeros(4), 1.0, Pe) >= 0).all()
     assert np.allclose(bernoulli(np.array([1e-9, 0.0])), 1.0)
 
 

@@ -16,11 +16,11 @@ evaluated at its xi-midpoint with Gauss points in x:
   mesh motion  G = c f_donor,  c = -xi h'   (geometric-conservation form: moving
                the grid alone keeps int f dy, f = 0 and f = 1 stay uniform)
   segregation  Phi = k [B(Pe) f_b (1 - f_t) - B(-Pe) f_t (1 - f_b)]   (upward heavy
-               flux, exponentially fitted for an exclusion drift, marching/fluxes.py),
+               flux, exponentially fitted for an exclusion drift, model/closures.py),
                k = D/(h a),  Pe = B_r/(mu K phi) int_b^{b+a} dxi/m  (S h/D = B_r/(mu K phi m),
                integrated exactly for m linear in the cell)
   surface      G_s = -h' f_N^p: heavy grains leave a receding surface only from a packed
-               top (p = marching.column.SURFACE_BLOCKING_EXPONENT), Phi_s = 0; base: no flux
+               top (model/closures.surface_trace), Phi_s = 0; base: no flux
 
 with a = dxi, except in the top cell, whose upper node stands for its control volume
 [1 - dxi/2, 1] at the volume's centre 1 - dxi/4 (at xi = 1 itself P = 0 and Pe is
@@ -37,9 +37,10 @@ from __future__ import annotations
 
 import ufl
 
-from ..marching.column import SURFACE_BLOCKING_EXPONENT
+from ..model import quadrature as rules
+from ..model.closures import exclusion_flux, peclet, surface_trace
 from ..model.physics import Laws, expit
-from . import quadrature
+from .quadrature import measure
 
 NX_GAUSS = 3  # Gauss points in x of the box rules (the transport terms are cubic there)
 
@@ -47,16 +48,8 @@ NX_GAUSS = 3  # Gauss points in x of the box rules (the transport terms are cubi
 def measures(mesh):
     """(dx_node: Gauss in x, the nodes in xi: control-volume integrals;
         dx_edge: Gauss in x, the cell midpoint in xi: the fluxes between a cell's two nodes)."""
-    gx = quadrature.gauss(NX_GAUSS)
-    return quadrature.measure(mesh, gx, quadrature.LOBATTO2), quadrature.measure(mesh, gx, quadrature.MIDPOINT)
-
-
-def bernoulli(z):
-    """B(z) = z/(e^z - 1), written with e^{-|z|} only: no overflow in either branch
-    (FFCx evaluates both), B(0) = 1 by its series."""
-    e = ufl.exp(-abs(z))
-    big = ufl.conditional(ufl.gt(z, 0.0), z * e / (1.0 - e), z / (e - 1.0))
-    return ufl.conditional(ufl.lt(abs(z), 1e-4), 1.0 - 0.5 * z + z * z / 12.0, big)
+    gx = rules.gauss(NX_GAUSS)
+    return measure(mesh, gx, rules.LOBATTO2), measure(mesh, gx, rules.MIDPOINT)
 
 
 def species(fl, w, laws: Laws, mesh, ds_top):
@@ -74,14 +67,14 @@ def species(fl, w, laws: Laws, mesh, ds_top):
     uw = fl.u * w
     F = fl.u * (fl.h * fl.f).dx(0) * w * dx_node - G * uw.dx(1) * dx_edge
     if ds_top is not None and not isinstance(fl.hp, float):
-        F += -fl.hp * fl.f**SURFACE_BLOCKING_EXPONENT * uw * ds_top
+        F += -fl.hp * surface_trace(fl.f) * uw * ds_top
     # segregation-diffusion: int dxi/m from node b to b + a, m linear in the cell
     m_xi = fl.m.dx(1)
     m_b = fl.m - 0.5 * dxi * m_xi
     log_integral = (ufl.ln(m_b + m_xi * a) - ufl.ln(m_b)) / m_xi
     rho_mu = 0.5 * (laws.rho(f_b) + laws.rho(f_t)) if fl.rho_stress is fl.rho else fl.rho_stress
     mu = laws.friction(fl.gd, fl.P, rho_mu, ufl)
-    Pe = laws.B / (mu * laws.K * laws.phi) * log_integral
+    Pe = peclet(laws, mu, log_integral)
     k = laws.diffusivity(fl.gd, ufl) / (fl.h * a)
-    Phi = k * (bernoulli(Pe) * f_b * (1.0 - f_t) - bernoulli(-Pe) * f_t * (1.0 - f_b))
+    Phi = exclusion_flux(f_b, f_t, k, Pe, ufl)
     return F - Phi * w.dx(1) * dx_edge

@@ -29,6 +29,23 @@ import numpy as np
 from petsc4py import PETSc
 
 
+def cluster_centres(values, rtol: float = 1e-8):
+    """Distinct coordinates up to rtol * max(span, 1), each the mean of its cluster, and the
+    cluster's smallest value and the tolerance. gmsh transfinite nodes of one column (or row)
+    differ by ~1e-12 relative: plain rounding could split one in two, so they are clustered."""
+    v = np.sort(values)
+    thr = rtol * max(v[-1] - v[0], 1.0)
+    starts = np.concatenate([[0], np.flatnonzero(np.diff(v) > thr) + 1])
+    centres = np.array([v[a:b].mean() for a, b in zip(starts, np.append(starts[1:], v.size))])
+    return centres, v[starts], thr
+
+
+def nearest(values, centres) -> np.ndarray:
+    """Index of the nearest of the sorted ``centres`` for each value."""
+    i = np.clip(np.searchsorted(centres, values), 1, len(centres) - 1)
+    return np.where(np.abs(values - centres[i - 1]) <= np.abs(values - centres[i]), i - 1, i)
+
+
 class Reduction:
     def __init__(self, W, has_h: bool = True, rtol: float = 1e-8):
         comm = W.mesh.comm
@@ -43,17 +60,10 @@ class Reduction:
         self.n_own = n_own
         coords = W.tabulate_dof_coordinates()            # (n_local_nodes, 3)
         self.coords_own = coords[:n_own, :2].copy()
-        # --- global column coordinates: cluster all node x with a tolerance ---
-        # (gmsh transfinite nodes of one column differ by ~1e-12 relative; plain
-        #  rounding can split a column in two -> must cluster, not round)
+        # --- global column coordinates: all node x, clustered with a tolerance ---
         xs = np.unique(self.coords_own[:, 0])
-        allx = np.sort(np.concatenate(comm.allgather(xs)))
-        span = max(allx[-1] - allx[0], 1.0)
-        thr = rtol * span
-        starts = np.concatenate([[0], np.flatnonzero(np.diff(allx) > thr) + 1])
-        bounds = np.append(allx[starts], np.inf)
-        self.xcol = np.array([allx[s0:s1].mean() for s0, s1 in
-                              zip(starts, np.append(starts[1:], allx.size))])
+        self.xcol, lows, thr = cluster_centres(np.concatenate(comm.allgather(xs)), rtol)
+        bounds = np.append(lows, np.inf)
         ncol = self.xcol.size
         self.ncol = ncol
         col_of_node = np.searchsorted(bounds, self.coords_own[:, 0] + 0.5 * thr, side="right") - 1

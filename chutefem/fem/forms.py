@@ -38,8 +38,10 @@ from dataclasses import dataclass
 
 import ufl
 
+from ..model import quadrature as rules
 from ..model.physics import Laws, expit
-from . import box, quadrature
+from . import box
+from .quadrature import measure
 
 
 @dataclass
@@ -202,14 +204,14 @@ def column_points(degree: int) -> int:
 
 def column_xi_rule(degree: int):
     """The column rule's rule in xi: Gauss, as many points as the volume rule has."""
-    return quadrature.gauss(column_points(degree))
+    return rules.gauss(column_points(degree))
 
 
 def species_xi_rule(degree: int, scheme: str):
     """The rule in xi of the column integrals of f (the heavy part of the flux constraint,
     heavy flux, y_com): the box scheme's own, nodal (its control-volume contents, which it
     transports and, in a segregation scene, conserves exactly), else the column rule's."""
-    return quadrature.LOBATTO2 if scheme == "box" else column_xi_rule(degree)
+    return rules.LOBATTO2 if scheme == "box" else column_xi_rule(degree)
 
 
 def column_rule(degree: int, n_gauss: int | None = None):
@@ -218,14 +220,14 @@ def column_rule(degree: int, n_gauss: int | None = None):
     With it, a form tested by a column function reduces to its column integral
     at each node column exactly (the Lagrange basis is Kronecker at the points).
     """
-    xi_rule = quadrature.gauss(n_gauss) if n_gauss is not None else column_xi_rule(degree)
-    return quadrature.tensor(quadrature.lagrange_nodes(degree), xi_rule)
+    xi_rule = rules.gauss(n_gauss) if n_gauss is not None else column_xi_rule(degree)
+    return rules.tensor(rules.lagrange_nodes(degree), xi_rule)
 
 
 def measures(mesh, degree: int):
     """(dx for the volume terms, dxq for the column terms)."""
     dx = ufl.Measure("dx", domain=mesh, metadata={"quadrature_degree": volume_degree(degree)})
-    return dx, quadrature.measure(mesh, quadrature.lagrange_nodes(degree), column_xi_rule(degree))
+    return dx, measure(mesh, rules.lagrange_nodes(degree), column_xi_rule(degree))
 
 
 def column_measures(mesh, degree: int, scheme: str):
@@ -234,7 +236,7 @@ def column_measures(mesh, degree: int, scheme: str):
     dxq = measures(mesh, degree)[1]
     if scheme != "box":
         return dxq, dxq
-    return dxq, quadrature.measure(mesh, quadrature.lagrange_nodes(degree), species_xi_rule(degree, scheme))
+    return dxq, measure(mesh, rules.lagrange_nodes(degree), species_xi_rule(degree, scheme))
 
 
 def surface_measure(mesh, facet_tags, surface_tag: int):

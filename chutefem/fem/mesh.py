@@ -26,6 +26,8 @@ import numpy as np
 from dolfinx.io import gmsh as gmshio
 from mpi4py import MPI
 
+from ..model.grading import geometric_sizes, progression_ratio
+
 TAGS = {"base": 2, "outlet": 3, "surface": 4, "inlet": 1}
 
 
@@ -64,7 +66,7 @@ def _build_model(spec: MeshSpec, name: str = "chute"):
     else:
         # cells grow by p per cell from the inlet, p^(nx-1) = inlet_grading; the base runs
         # downstream, the surface curve upstream: opposite ratios (columns stay aligned)
-        p = spec.inlet_grading ** (1.0 / max(spec.nx - 1, 1))
+        p = progression_ratio(spec.nx, spec.inlet_grading, shrinking=False)
         m.setTransfiniteCurve(base, spec.nx + 1, "Progression", p)
         m.setTransfiniteCurve(surface, spec.nx + 1, "Progression", 1.0 / p)
     g = spec.surface_grading
@@ -74,7 +76,7 @@ def _build_model(spec: MeshSpec, name: str = "chute"):
     else:
         # geometric progression with ratio q per cell, q^(nxi-1) = 1/g; the outlet
         # curve runs up (xi increasing), the inlet curve down: opposite ratios
-        q = g ** (-1.0 / max(spec.nxi - 1, 1))
+        q = progression_ratio(spec.nxi, g)
         m.setTransfiniteCurve(outlet, spec.nxi + 1, "Progression", q)
         m.setTransfiniteCurve(inlet, spec.nxi + 1, "Progression", 1.0 / q)
     m.setTransfiniteSurface(surf, cornerTags=[p0, p1, p2, p3])
@@ -136,6 +138,5 @@ def xi_nodes(spec: MeshSpec) -> np.ndarray:
     """Node coordinates in xi of the mesh (for tests and diagnostics)."""
     if spec.surface_grading == 1.0:
         return np.linspace(0.0, 1.0, spec.nxi + 1)
-    q = spec.surface_grading ** (-1.0 / max(spec.nxi - 1, 1))
-    sizes = q ** np.arange(spec.nxi)
+    sizes = geometric_sizes(spec.nxi, spec.surface_grading)
     return np.concatenate([[0.0], np.cumsum(sizes) / sizes.sum()])

@@ -22,9 +22,9 @@ from scipy.interpolate import RegularGridInterpolator
 from ..config import Case
 from ..model.inlet import inlet_state
 from ..model.kinematics import prescribed_flow
-from ..model.physics import expit, logit
+from ..model.physics import expit, logit, mixture_density
 from . import forms
-from .columns import Reduction
+from .columns import Reduction, cluster_centres, nearest
 from .mesh import TAGS, MeshSpec, create_mesh, xi_nodes
 from .newton import ReducedNewton, by_rule
 
@@ -35,19 +35,6 @@ COMPONENTS = {s: forms.components(s) for s in ("flow", "coupled", "segregation")
 
 def _logit(f):
     return logit(np.clip(f, F_CLIP, 1.0 - F_CLIP))
-
-
-def _centres(values, rtol: float = 1e-8) -> np.ndarray:
-    """Distinct coordinates up to a tolerance (gmsh nodes of one row differ by ~1e-12)."""
-    v = np.sort(values)
-    starts = np.concatenate([[0], np.flatnonzero(np.diff(v) > rtol * max(np.ptp(v), 1.0)) + 1])
-    return np.array([v[a:b].mean() for a, b in zip(starts, np.append(starts[1:], v.size))])
-
-
-def _cluster(values, centres) -> np.ndarray:
-    """Index of the nearest centre for each value."""
-    i = np.clip(np.searchsorted(centres, values), 1, len(centres) - 1)
-    return np.where(np.abs(values - centres[i - 1]) <= np.abs(values - centres[i]), i - 1, i)
 
 
 class ChuteProblem:
@@ -197,7 +184,7 @@ class ChuteProblem:
             nonh[:, comps.index("g")] = _logit(f_of(X[:, 1] * hh))
         if "m" in comps:
             fbar = float(np.dot(wq, self.inlet.f(y))) / h0
-            nonh[:, comps.index("m")] = (1.0 + (self.r - 1.0) * fbar) * (1.0 - X[:, 1])
+            nonh[:, comps.index("m")] = mixture_density(fbar, self.r) * (1.0 - X[:, 1])
         if self.has_h:
             a[red.nnon:] = h0
         del a
@@ -211,10 +198,10 @@ class ChuteProblem:
             out["h"] = red.gather_columns(xr)
         for c in range(red.bs - red.nh):
             d = red.gather_component(xr, c)
-            ix = _cluster(d[:, 0], red.xcol)
-            xi = _centres(d[:, 1])
+            ix = nearest(d[:, 0], red.xcol)
+            xi = cluster_centres(d[:, 1])[0]
             grid = np.full((red.xcol.size, xi.size), np.nan)
-            grid[ix, _cluster(d[:, 1], xi)] = d[:, 2]
+            grid[ix, nearest(d[:, 1], xi)] = d[:, 2]
             if np.isnan(grid).any():  # pragma: no cover - the mesh is structured by construction
                 raise RuntimeError("solution snapshot is not a structured grid")
             out["comps"].append(grid)

@@ -18,7 +18,7 @@ momentum  phi rho_j u_j [du_j - xi_j (dh/h) (u_xi)_j] = phi rho_j sin(theta)
           tau_{1/2} from the base node u = u_b, tau_{N+1/2} = 0 (P = 0);
 species   (u_j/h) [d(h f)_j + (G_{j+1/2} - G_{j-1/2})/dxi_j] = -(Phi_{j+1/2} - Phi_{j-1/2})/(h dxi_j),
           G = -xi h' f the mesh-motion flux (donor cell; G = 0 at the base, at the
-          surface f = f_N^20 ~ 0 unless the top is packed, see _surface_trace),
+          surface f = f_N^20 ~ 0 unless the top is packed, model/closures.surface_trace),
           Phi_{1/2} = Phi_{N+1/2} = 0 (no total flux through base or surface);
 overburden m_j - m_{j+1} = rho_j dxi_j, m_{N+1} = 0;
 constraint phi h sum_j rho_j u_j dxi_j = Q   (the row that determines h).
@@ -26,7 +26,8 @@ constraint phi h sum_j rho_j u_j dxi_j = Q   (the row that determines h).
 In the momentum equation the mesh-motion derivative (u_xi) is a second-order
 three-point difference (grid.py: u is smooth); the species equation uses the
 conservative (geometric-conservation) form above, because f has an unresolved
-boundary layer under a receding surface; the face fluxes are in fluxes.py. Every function here
+boundary layer under a receding surface; the face fluxes are model/closures.py's, their
+Peclet integral is in fluxes.py. Every function here
 accepts a leading batch axis (z of shape (..., n)) and complex values, so the
 Jacobian can be assembled from a handful of batched complex-step residuals.
 
@@ -56,11 +57,10 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ..model.closures import exclusion_flux, from_top, peclet, surface_trace
 from ..model.physics import Laws
-from .fluxes import overburden_log_integral, peclet, species_flux
+from .fluxes import overburden_log_integral
 from .grid import XiGrid
-
-SURFACE_BLOCKING_EXPONENT = 20  # see Column._surface_trace
 
 FIELDS = {"flow": ("u",), "coupled": ("u", "f", "m"), "segregation": ("f",)}
 TRANSPORTS = ("paper", "conservative")
@@ -181,7 +181,7 @@ class Column:
     def overburden(self, f):
         """m at the lower faces of the cells for a given f (the m-equations solved)."""
         rho = self.laws.rho(np.asarray(f, float)) * self.grid.dxi
-        return np.cumsum(rho[::-1])[::-1]
+        return from_top(rho)
 
     def faces_of_flow(self, u, rho, m_lower, h):
         """gd, P, rho at the N faces below each cell (face 0 = base): the shear-stress inputs."""
@@ -250,7 +250,7 @@ class Column:
                 hscale = h[..., None]
             else:
                 k, Pe, hscale = self.frozen.k, self.frozen.Pe, self.frozen.h
-            phi_i = species_flux(f[..., :-1], f[..., 1:], k, Pe)
+            phi_i = exclusion_flux(f[..., :-1], f[..., 1:], k, Pe)
             zero = np.zeros_like(phi_i[..., :1])
             dPhi = np.concatenate([phi_i, zero], axis=-1) - np.concatenate([zero, phi_i], axis=-1)
             if self.conservative:
@@ -310,18 +310,8 @@ class Column:
         return q / self.Q - 1.0
 
     def _surface_trace(self, f):
-        """f at the free surface, as seen by the mesh-motion flux: f_N ** p.
-
-        Zero-flux equilibrium over the top half cell gives
-        logit f(1) = logit f_N - int_{xi_N}^1 S h/D dxi = -infinity (S/D ~ 1/P),
-        so f(1) = 0 for any f_N < 1: a receding surface pushes the heavy grains it
-        uncovers down instead of removing them, and a rising one takes in pure light
-        grains. Only a packed top (f_N -> 1, exclusion blocks the segregation flux)
-        lets heavy grains leave. f_N ** p (p = SURFACE_BLOCKING_EXPONENT) is that
-        switch made smooth: < 1e-3 for f_N < 0.7, -> 1 as f_N -> 1, so f_N <= 1 holds
-        and uniform f = 1 stays uniform (discrete GCL).
-        """
-        return f[..., -1] ** SURFACE_BLOCKING_EXPONENT
+        """f at the free surface, as seen by the mesh-motion flux (model.closures.surface_trace)."""
+        return surface_trace(f[..., -1])
 
     def _transported_names(self) -> tuple:
         """The N-blocks after z in ``transported``, in order."""

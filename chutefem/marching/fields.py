@@ -28,7 +28,7 @@ def station_fields(col: Column, z: np.ndarray, kinematics=None) -> dict[str, np.
         y = g.xi * h
         rho_c = np.full(g.n, kinematics.rho_T)
         P, gd, eta = kinematics.P(y), kinematics.gd(y), kinematics.viscosity(y)
-        S = laws.cos * (laws.r - 1.0) / (6.0 * laws.c * eta)
+        S = laws.segregation_from_viscosity(eta)
         return {"u": np.asarray(u, float), "f": f, "P": P, "gd": gd, "I": laws.inertial_number(gd, P, rho_c),
                 "eta": eta, "v_seg": -S * (1.0 - f), "rho": rho_c}
     m_up = np.concatenate([m[1:], [0.0]])

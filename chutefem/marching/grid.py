@@ -27,6 +27,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..errors import InputError
+from ..model.grading import geometric_sizes
 
 
 def _three_point_weights(x0: float, nodes: np.ndarray) -> np.ndarray:
@@ -70,8 +71,7 @@ def make_grid(n: int, grading: float = 1.0) -> XiGrid:
     if grading == 1.0:
         dxi = np.full(n, 1.0 / n)
     else:
-        q = grading ** (-1.0 / (n - 1))
-        dxi = q ** np.arange(n)
+        dxi = geometric_sizes(n, grading)
         dxi /= dxi.sum()
     faces = np.concatenate([[0.0], np.cumsum(dxi)])
     faces[-1] = 1.0

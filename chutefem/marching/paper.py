@@ -50,6 +50,7 @@ from scipy.sparse.linalg import splu
 from ..config import Case
 from ..diagnostics import ColumnIntegrals, summarize
 from ..errors import SolverError
+from ..model.closures import from_top
 from ..model.inlet import inlet_fluxes, inlet_state
 from ..output import atomic_run_dir, write_json
 from .fields import write_structured
@@ -152,12 +153,11 @@ def _lag(laws, y, u, f, ub, kin=None) -> Lagged:
     ym = 0.5 * (y[1:] + y[:-1])
     if kin is not None:
         P, gd, eta = kin.P(ym), kin.gd(ym), kin.viscosity(ym)
-        S = laws.cos * (laws.r - 1.0) / (6.0 * laws.c * eta)
-        return Lagged(eta, S, laws.diffusivity(gd), P)
+        return Lagged(eta, laws.segregation_from_viscosity(eta), laws.diffusivity(gd), P)
     rho = laws.rho(f) if f is not None else np.ones_like(u)
     # overburden at the nodes by the trapezoid rule, from the top; midpoints by averaging
     seg = 0.5 * (rho[1:] + rho[:-1]) * np.diff(y)
-    m_nodes = np.concatenate([np.cumsum(seg[::-1])[::-1], [0.0]])
+    m_nodes = np.concatenate([from_top(seg), [0.0]])
     P = laws.K * laws.phi * 0.5 * (m_nodes[1:] + m_nodes[:-1])
     rho_m = 0.5 * (rho[1:] + rho[:-1])
     gd = np.diff(u) / np.diff(y)
@@ -296,7 +296,7 @@ def _node_fields(pm: PaperMarcher, H, U, F):
         else:
             rho = laws.rho(f) if f is not None else np.ones(N_Y)
             seg = 0.5 * (rho[1:] + rho[:-1]) * np.diff(y)
-            P = laws.K * laws.phi * np.concatenate([np.cumsum(seg[::-1])[::-1], [0.0]])
+            P = laws.K * laws.phi * np.concatenate([from_top(seg), [0.0]])
             gd = np.gradient(u, y)
         with np.errstate(divide="ignore", invalid="ignore"):
             out["u"].append(u)

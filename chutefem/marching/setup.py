@@ -14,12 +14,13 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from numpy.polynomial.legendre import leggauss
 
 from ..config import Case
+from ..model import quadrature
+from ..model.closures import peclet
 from ..model.inlet import inlet_fluxes, inlet_state
 from .column import Column, Frozen
-from .fluxes import overburden_log_integral, peclet
+from .fluxes import overburden_log_integral
 from .grid import XiGrid, make_grid
 
 
@@ -32,10 +33,9 @@ class Problem:
 
 
 def cell_averages(fn, grid: XiGrid, h: float, npts: int = 4) -> np.ndarray:
-    xg, wg = leggauss(npts)
-    a, b = grid.faces[:-1, None], grid.faces[1:, None]
-    xi = 0.5 * (b - a) * xg + 0.5 * (a + b)
-    return (fn(xi * h) * wg).sum(axis=1) / 2.0
+    rule = quadrature.legendre(npts)
+    xi, _ = quadrature.on_interval(grid.faces[:-1, None], grid.faces[1:, None], rule)
+    return (fn(xi * h) * rule[1]).sum(axis=1) / 2.0  # the mean: reference weights sum to 2
 
 
 def build_problem(case: Case, n: int | None = None, grading: float | None = None) -> Problem:

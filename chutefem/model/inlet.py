@@ -19,10 +19,10 @@ from dataclasses import dataclass
 from typing import Callable
 
 import numpy as np
-from numpy.polynomial.legendre import leggauss
 from scipy.interpolate import PchipInterpolator
 
 from ..config import Case, read_table
+from . import quadrature
 from .physics import Laws
 
 Profile = Callable[[np.ndarray], np.ndarray]
@@ -52,11 +52,7 @@ class InletState:
 
     def column_quadrature(self, n: int = 400) -> tuple[np.ndarray, np.ndarray]:
         """Gauss points and weights on [0, h0], composite over 8 panels."""
-        xg, wg = leggauss(n // 8)
-        edges = np.linspace(0.0, self.h0, 9)
-        pts = np.concatenate([0.5 * (b - a) * xg + 0.5 * (a + b) for a, b in zip(edges[:-1], edges[1:])])
-        wts = np.concatenate([0.5 * (b - a) * wg for a, b in zip(edges[:-1], edges[1:])])
-        return pts, wts
+        return quadrature.composite(np.linspace(0.0, self.h0, 9), quadrature.legendre(n // 8))
 
     def fluxes(self, laws: Laws, n: int = 400) -> tuple[float, float | None]:
         """(Q, Q_H): total mass flux phi*int rho u dy and heavy flux phi*r*int f u dy."""

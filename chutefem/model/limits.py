@@ -31,6 +31,7 @@ from scipy.optimize import brentq, root
 from ..config import Case
 from ..errors import SolverError
 from .bagnold import bagnold_coefficient, bagnold_height, bagnold_velocity
+from .closures import centres_of_mass
 from .inlet import inlet_fluxes
 from .kinematics import PrescribedKinematics, prescribed_flow
 from .physics import Laws, expit, logit
@@ -153,8 +154,7 @@ def binary_state(laws: Laws, Q: float, Q_H: float, slip: float = 0.0, n: int = 4
     zend = sol.y[:, -1]
     h = zend[0] + M * tail  # rho -> 1 at the surface
     Fint, Yf, Uint = zend[6], zend[5], zend[7]
-    ycom_H = Yf / Fint
-    ycom_L = (0.5 * h * h - Yf) / (h - Fint)
+    ycom_H, ycom_L = centres_of_mass(h, Fint / h, Yf / (h * h))
     # profiles on an even grid in y: invert y(s), monotone
     s_grid = np.concatenate([np.linspace(0.0, -12.0, 4000), np.linspace(-12.0, S_MIN, 400)[1:]])
     zs = sol.sol(s_grid)
@@ -228,10 +228,7 @@ def segregation_limit(kin: PrescribedKinematics) -> FullyDevelopedState:
     y, f = frozen_equilibrium(kin.tau_over_depth, kin.h, kin.u, laws, kin.heavy_volume_flux)
     u = kin.u(y)
     h = kin.h
-    Fint = np.trapezoid(f, y)
-    Yf = np.trapezoid(y * f, y)
-    ycom_H = Yf / Fint
-    ycom_L = (0.5 * h * h - Yf) / (h - Fint)
+    ycom_H, ycom_L = centres_of_mass(h, np.trapezoid(f, y) / h, np.trapezoid(y * f, y) / (h * h))
     return FullyDevelopedState(
         I_star=laws.rheology.inverse(laws.mu_star), h_inf=h, v_inf=float(np.trapezoid(u, y) / h),
         u_surface=float(u[-1]), Q=kin.Q, Q_H=laws.phi * laws.r * kin.heavy_volume_flux,

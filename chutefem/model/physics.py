@@ -105,7 +105,7 @@ class Laws:
     # -- laws ----------------------------------------------------------------
     def rho(self, f):
         """Mixture density 1 + (r - 1) f (in units of rho_L)."""
-        return 1.0 + (self.r - 1.0) * f
+        return mixture_density(f, self.r)
 
     def pressure(self, overburden):
         """P = K phi * integral_y^h rho dy' (overburden in physical y)."""
@@ -139,6 +139,10 @@ class Laws:
             self.friction(gd, P, rho, mod) * P
         )
 
+    def segregation_from_viscosity(self, eta):
+        """S = cos(theta)(r-1)/(6 c eta) for a known viscosity (a prescribed, frozen flow)."""
+        return self.cos * (self.r - 1.0) / (6.0 * self.c * eta)
+
     def segregation_velocity(self, f, gd, P, rho, mod=np):
         """Heavy-species segregation velocity v_seg,H = -S (1 - f) (negative: down)."""
         return -self.segregation_coefficient(gd, P, rho, mod) * (1.0 - f)
@@ -146,6 +150,11 @@ class Laws:
     def diffusivity(self, gd, mod=np):
         """D = b |gd|_r (d = 1)."""
         return self.b * self.abs_shear_rate(gd, mod)
+
+
+def mixture_density(f, r):
+    """1 + (r - 1) f, for a density ratio r that is not (yet) the laws' (continuation in r)."""
+    return 1.0 + (r - 1.0) * f
 
 
 def flowing_window_deg(rheology: Rheology, a: float) -> tuple[float, float]:
