@@ -18,7 +18,7 @@ from chutefem.model.limits import binary_state, fully_developed, segregation_lim
 from chutefem.model.closures import bernoulli, exclusion_flux
 from chutefem.marching.jacobian import ColouredJacobian
 from chutefem.marching.run import column_integrals, march, run_marching
-from chutefem.marching.setup import build_problem
+from chutefem.marching.problem import build_problem
 
 QUIET = lambda *a: None  # noqa: E731
 

@@ -19,7 +19,7 @@ from chutefem.errors import InputError
 from chutefem.model.limits import fully_developed
 from chutefem.marching.jacobian import ColouredJacobian
 from chutefem.marching.run import column_integrals, march, run_marching
-from chutefem.marching.setup import build_problem
+from chutefem.marching.problem import build_problem
 from chutefem.marching.stepper import Marcher
 from chutefem.workflows import run_case
 

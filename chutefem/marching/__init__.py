@@ -8,7 +8,7 @@ same model, MODEL.md). Layers, from the bottom up:
 - ``fluxes``    face fluxes: shear stress, and the exponentially fitted
                 (Scharfetter-Gummel) segregation-diffusion flux;
 - ``column``    the discrete equations of one station (residual of a scene);
-- ``setup``     from a case to a column and its inlet station;
+- ``problem``   from a case to the discrete problem: a column and its inlet station;
 - ``jacobian``  exact sparse Jacobian by complex-step differentiation with a
                 column colouring (no finite differences, no trial increments);
 - ``stepper``   BDF2 in x (implicit Euler first step), Newton, step control;

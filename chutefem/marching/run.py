@@ -26,7 +26,7 @@ from ..diagnostics import ColumnIntegrals, summarize
 from ..output import atomic_run_dir, write_json
 from .column import Column
 from .fields import write_vts
-from .setup import build_problem
+from .problem import build_problem
 from .stepper import MarchResult, Marcher
 
 
