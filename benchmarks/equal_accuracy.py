@@ -1,6 +1,6 @@
 """Cost at equal accuracy on the default coupled case (r = 2, theta = 25 deg, h0 = 25, linear
 inlet mean 5, f0 = 0.5, L = 1000): FEM meshes (the paper resolution 1000 x 100 and graded
-meshes that are at least as accurate), the marching solver and `--method paper`.
+meshes that are at least as accurate), the marching solver and `--method baseline`.
 
 Each configuration is a cold start of `chutefem run` (forms cached by the JIT cache after the
 first run), timed from outside, --repeat times (median); peak memory is the process's maximum RSS (/usr/bin/time).
@@ -9,7 +9,7 @@ from --ref when it exists): max over x in {100, 250, 500, 1000} of |h/h_ref - 1|
 |v_avg/v_ref - 1| and |Delta y_com - ref|.
 
     python benchmarks/equal_accuracy.py [--repeat 3] [--only fem-1000x100,marching-50]
-    python benchmarks/equal_accuracy.py --set chute.theta_deg=29 --only marching-25-g10,paper
+    python benchmarks/equal_accuracy.py --set chute.theta_deg=29 --only marching-25-g10,baseline
 
 ``--set KEY=VALUE`` (repeatable) changes the case for every run, the reference included
 (which is then kept under runs/bench_reference_<key>-<value>...).
@@ -28,6 +28,8 @@ from pathlib import Path
 
 import numpy as np
 
+from chutefem.runs.folder import read_run
+
 ROOT = Path(__file__).resolve().parents[1]
 STATIONS = np.array([100.0, 250.0, 500.0, 1000.0])
 
@@ -39,7 +41,7 @@ CONFIGS = {
     "marching-100-g10": ("marching", {"nxi": 100, "surface_grading": 10}),
     "marching-50-g10": ("marching", {"nxi": 50, "surface_grading": 10}),
     "marching-25-g10": ("marching", {"nxi": 25, "surface_grading": 10}),
-    "paper": ("paper", {}),
+    "baseline": ("baseline", {}),
 }
 
 
@@ -63,11 +65,10 @@ def run(method: str, numerics: dict, out: Path, case_sets: tuple = ()) -> tuple[
 
 
 def errors(run_dir: Path, ref: Path) -> dict:
-    z = np.genfromtxt(run_dir / "profiles.csv", delimiter=",", names=True)
-    r = np.genfromtxt(ref / "profiles.csv", delimiter=",", names=True)
+    z, r = read_run(run_dir), read_run(ref)
 
     def at(p, key):
-        return np.interp(STATIONS, p["x"], p[key])
+        return p.profile(key, STATIONS)
 
     return {"h": float(np.max(np.abs(at(z, "h") / at(r, "h") - 1))),
             "v_avg": float(np.max(np.abs(at(z, "v_avg") / at(r, "v_avg") - 1))),
@@ -92,7 +93,7 @@ def main() -> None:
     for name in a.only.split(","):
         method, numerics = CONFIGS[name]
         walls = []
-        for _ in range(a.repeat if method != "paper" else 1):
+        for _ in range(a.repeat if method != "baseline" else 1):
             wall, s = run(method, numerics, tmp / name, tuple(a.sets))
             walls.append(wall)
         e = errors(tmp / name, a.ref)

@@ -18,7 +18,8 @@ import dolfinx_solver  # noqa: F401  (before dolfinx)
 from mpi4py import MPI
 
 from chutefem.config import load_case
-from chutefem.fem import mesh as fmesh, problem as fproblem, strategy
+from chutefem.fem import problem as fproblem, strategy
+from chutefem.runs.dispatch import marching_start
 
 T = defaultdict(float)
 
@@ -69,7 +70,7 @@ def main():
     timed(CP, "snapshot", "snapshot")
     timed(CP, "guess_from", "guess_from")
     t0, c0 = time.perf_counter(), time.process_time()
-    strategy.solve(case, comm, log=lambda *x: None)
+    strategy.solve(case, comm, log=lambda *x: None, start=marching_start(case, lambda *x: None))
     T["TOTAL strategy.solve"] = time.perf_counter() - t0
     T["TOTAL strategy.solve (cpu)"] = time.process_time() - c0
     if comm.rank == 0:

@@ -1,12 +1,12 @@
-"""Benchmark: marching solver vs the paper's algorithm (``--method paper``) on one case.
+"""Benchmark: marching solver vs the paper's algorithm (``--method baseline``) on one case.
 
 Case: coupled, r = 2, theta = 29 deg, L = 1000, h0 = 25, linear inlet of mean 5,
 f0 = 0.5 (``config.load_case(None, ["chute.theta_deg=29"])``). Prints wall time
 and the outlet values h, v_avg, Delta y_com with their errors against a fine
-marching reference (nxi and rtol below). The paper baseline (dx = 1, N_y = 200,
-h by increments) is run once; pass --skip-paper to leave it out.
+marching reference (nxi and rtol below). The baseline (dx = 1, N_y = 200,
+h by increments) is run once; pass --skip-baseline to leave it out.
 
-    PYTHONPATH=. python benchmarks/marching_bench.py [--skip-paper] [--ref-n 800] [--ref-grading 30]
+    PYTHONPATH=. python benchmarks/marching_bench.py [--skip-baseline] [--ref-n 800] [--ref-grading 30]
 """
 
 from __future__ import annotations
@@ -15,27 +15,27 @@ import argparse
 import time
 
 from chutefem.config import load_case
-from chutefem.marching.paper import PaperMarcher, paper_integrals
-from chutefem.marching.run import column_integrals, march
+from chutefem.marching.baseline import BaselineMarcher, baseline_profiles
+from chutefem.marching.solve import column_profiles, march
 
 QUIET = lambda *a: None  # noqa: E731
 
 
 def outlet(c):
-    return float(c.h[-1]), float(c.U[-1]), float(c.dycom[-1]), float(abs(c.q / c.q[0] - 1).max())
+    return float(c.h[-1]), float(c.v_avg[-1]), float(c.dycom[-1]), float(abs(c.q / c.q[0] - 1).max())
 
 
 def run_marching(case, n, rtol, grading=1.0):
     t = time.perf_counter()
     pb, res = march(case, log=QUIET, n=n, dx=None, rtol=rtol, grading=grading)
     wall = time.perf_counter() - t
-    c = column_integrals(pb.column, res.x, res.z)
+    c = column_profiles(pb.column, res.x, res.z)
     return wall, outlet(c), f"steps {res.steps}, Newton its {res.newton_iterations}"
 
 
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--skip-paper", action="store_true")
+    ap.add_argument("--skip-baseline", action="store_true")
     ap.add_argument("--ref-n", type=int, default=800)
     ap.add_argument("--ref-grading", type=float, default=30.0)
     args = ap.parse_args()
@@ -47,15 +47,15 @@ def main():
                        (200, 30, 1e-6), (200, 30, 1e-8)]:
         wall, val, info = run_marching(case, n, rtol, g)
         rows.append((f"marching N={n} grading={g} rtol={rtol:g}", wall, val, info))
-    if not args.skip_paper:
-        pm = PaperMarcher(case, QUIET)
+    if not args.skip_baseline:
+        pm = BaselineMarcher(case, QUIET)
         t = time.perf_counter()
         xs, H, U, F = pm.run()
         wall = time.perf_counter() - t
-        c = paper_integrals(pm, xs, H, U, F)
-        rows.append(("paper baseline dx=1 N=200", wall, outlet(c),
+        c = baseline_profiles(pm, xs, H, U, F)
+        rows.append(("baseline dx=1 N=200", wall, outlet(c),
                      f"h trials {pm.trials}, Newton its {pm.newton_iterations}"))
-    print(f"case: coupled r=2, theta=29, L=1000, h0=25, linear inlet mean 5, f0=0.5")
+    print("case: coupled r=2, theta=29, L=1000, h0=25, linear inlet mean 5, f0=0.5")
     print(f"{'method':44s} {'wall s':>8s} {'h(L)':>10s} {'err':>9s} {'v_avg(L)':>10s} {'err':>9s} "
           f"{'dycom(L)':>10s} {'err':>9s} {'flux err':>9s}  work")
     for name, wall, (h, v, dy, fe), info in rows:

@@ -13,14 +13,14 @@ prints the largest change of each published quantity.
 from __future__ import annotations
 
 import argparse
-import csv
-import json
 import subprocess
 import sys
 import tempfile
 from pathlib import Path
 
 import numpy as np
+
+from chutefem.runs.folder import read_run
 
 ROOT = Path(__file__).resolve().parents[1]
 QUANTITIES = ("h", "v_avg", "ycom_H", "ycom_L", "dycom")
@@ -32,11 +32,8 @@ def solve(case: Path, method: str, delta: float, out: Path, extra: list[str]) ->
     res = subprocess.run(cmd, capture_output=True, text=True, cwd=ROOT)
     if res.returncode != 0:
         raise SystemExit(res.stderr)
-    with open(out / "profiles.csv") as fh:
-        rows = list(csv.DictReader(fh))
-    prof = {k: np.array([float(r[k]) for r in rows]) for k in QUANTITIES}
-    s = json.loads((out / "summary.json").read_text())
-    return {"profiles": prof, "summary": s}
+    run = read_run(out)
+    return {"profiles": {k: run.profile(k) for k in QUANTITIES}, "summary": run.summary}
 
 
 def main() -> None:

@@ -1,8 +1,15 @@
-"""Command line: ``chutefem run | validate | limit`` (typer).
+"""Command line (typer): the commands only parse, call runs/ and print.
+
+- ``chutefem run CASE [--method fem|marching|baseline]``: solve, write the run folder;
+- ``chutefem validate CASE...``: check case (and sweep) files without solving;
+- ``chutefem limit CASE``: the fully developed state the case tends to;
+- ``chutefem compare CASE``: FEM against marching, station by station;
+- ``chutefem sweep SWEEP``: a base case times a grid of overrides, resumable;
+- ``chutefem study CASE``: a convergence study, error against wall time, resumable.
 
 Every command turns a :class:`~chutefem.errors.ChutefemError` into a
 one-paragraph message on stderr and its exit code (2: input, 1: solver);
-Ctrl-C exits 130 and leaves no result folder behind (see output.py).
+Ctrl-C exits 130 and leaves no result folder behind (see runs/folder.py).
 """
 
 from __future__ import annotations
@@ -92,7 +99,7 @@ def validate(
 ) -> None:
     """Check case files without solving (schema, scene rules, flowing window)."""
     from .config import load_case, read_case_dict
-    from .sweep import load_sweep
+    from .runs.sweep import load_sweep
 
     for path in cases:
         raw = read_case_dict(path)
@@ -113,7 +120,7 @@ def validate(
 def limit(case_file: CaseArg = None, out_dir: OutOpt = None, set_: SetOpt = None, force: ForceOpt = False) -> None:
     """Print and write the fully developed state the case tends to."""
     from .config import load_case
-    from .workflows import write_limit
+    from .runs.dispatch import write_limit
 
     case = load_case(case_file, set_ or [])
     target, state = write_limit(case, out_dir, force)
@@ -127,13 +134,13 @@ def limit(case_file: CaseArg = None, out_dir: OutOpt = None, set_: SetOpt = None
 def run(
     case_file: CaseArg = None,
     out_dir: OutOpt = None,
-    method: Annotated[str, typer.Option(help="fem (default) | marching | paper")] = "fem",
+    method: Annotated[str, typer.Option(help="fem (default) | marching | baseline (the paper's Algorithm 1)")] = "fem",
     set_: SetOpt = None,
     force: ForceOpt = False,
 ) -> None:
     """Solve a case and write summary.json, profiles.csv and ParaView fields."""
     from .config import load_case
-    from .workflows import run_case
+    from .runs.dispatch import run_case
 
     case = load_case(case_file, set_ or [])
     target = run_case(case, method, out_dir, force, log=out.print)
@@ -150,11 +157,11 @@ def compare(
     tol_abs: Annotated[Optional[float], typer.Option("--tol-abs", help="max absolute difference in y_com, fields")] = None,
 ) -> None:
     """Solve with FEM and marching and tabulate their differences (exit 1 beyond tolerance)."""
-    from .compare import RELATIVE, compare_case
     from .config import load_case
+    from .runs.compare import RELATIVE, compare_case
 
     case = load_case(case_file, set_ or [])
-    report, ok = compare_case(case, reuse, tol_rel, tol_abs, force=True, log=out.print)
+    report, ok = compare_case(case, reuse, tol_rel, tol_abs, log=out.print)
     out.print(f"FEM {report['resolution']['fem']}  vs  marching {report['resolution']['marching']}")
     out.print("at x = 0.1 L, 0.25 L, 0.5 L, L (the tolerances apply here):")
     for k, v in report["differences"].items():
@@ -176,9 +183,11 @@ def sweep(
     jobs: Annotated[int, typer.Option("--jobs", "-j", min=1, help="parallel processes on this machine")] = 1,
 ) -> None:
     """Run a parameter sweep, resumably; under mpiexec the points spread over ranks."""
-    from .sweep import run_sweep
+    from .runs.sweep import run_sweep
 
-    target = run_sweep(sweep_file, out_dir, jobs, progress=_progress_bar("sweep") if _is_root() else None)
+    root = _is_root()
+    target = run_sweep(sweep_file, out_dir, jobs, progress=_progress_bar("sweep") if root else None,
+                       log=out.print if root else (lambda *a, **k: None))
     if target is not None and _is_root():
         out.print(f"sweep results written to {target}/results.csv (one folder per point)")
 
@@ -201,11 +210,15 @@ def study(
     force: Annotated[bool, typer.Option("--force", help="rerun every level (default: reuse finished ones)")] = False,
 ) -> None:
     """Convergence study: the case on a ladder of resolutions per method, error against wall time (resumable)."""
-    from .study import markdown_table, orders_table, run_study
+    from .config import load_case
+    from .runs.study import StudySpec, markdown_table, orders_table, run_study
 
-    result = run_study(case_file, set_ or [], out_dir, methods, levels, reference, reference_nxi, richardson_order,
-                       fem_coarse, marching_coarse, marching_grading, marching_dx0, force, progress=_progress_bar("study"),
-                       log=out.print)
+    spec = StudySpec.from_options(methods=methods, levels=levels, reference=reference, reference_nxi=reference_nxi,
+                                  richardson_order=richardson_order, fem_coarse=fem_coarse,
+                                  marching_coarse=marching_coarse, marching_grading=marching_grading,
+                                  marching_dx0=marching_dx0)
+    case = load_case(case_file, set_ or [])
+    result = run_study(case, spec, out_dir, force, progress=_progress_bar("study"), log=out.print)
     out.print("observed orders between successive levels:")
     for line in orders_table(result):
         out.print("  " + line, markup=False)

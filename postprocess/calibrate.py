@@ -120,7 +120,8 @@ def solve_one(out: str, base: str, sets: list[str], kind: str, L: float, numeric
     """Run one case (resumable: an existing summary.json is reused), doubling L until measured."""
     from chutefem.config import load_case
     from chutefem.errors import ChutefemError, NoSteadyFlowError
-    from chutefem.workflows import run_case
+    from chutefem.runs.dispatch import run_case
+    from chutefem.runs.folder import read_run, read_summary
 
     while True:
         folder = Path(out) / f"L{L:g}"
@@ -138,13 +139,14 @@ def solve_one(out: str, base: str, sets: list[str], kind: str, L: float, numeric
                 failed.parent.mkdir(parents=True, exist_ok=True)
                 failed.write_text(json.dumps(res))
                 return res
-        sm = json.loads((folder / "summary.json").read_text())
+        sm = read_summary(folder)
         res = {"status": "ok", "L": L, "folder": str(folder), "wall_s": sm.get("wall_time_s"), "numerics": numerics,
                "dycom_outlet": sm.get("dycom_outlet"), "f_max": sm.get("f_max"),
                "species_flux_drift": sm.get("species_flux_drift"),
                "species_flux_outlet_change": sm.get("species_flux_outlet_change")}
         if kind != "L_flow":
-            fields = dict(np.load(folder / "fields.npz"))
+            run = read_run(folder)
+            fields = {"x": run.x, "xi": run.xi, **run.fields}
             f_out = fields["f"][-1]
             res["f_outlet_range"] = [float(f_out.min()), float(f_out.max())]
             # the paper's non-conservative species equation can drive one species out of the

@@ -36,7 +36,7 @@ ROOT = HERE.parent
 sys.path.insert(0, str(HERE))
 sys.path.insert(0, str(ROOT))
 
-from plot_run import CONTOURS, f_colormap, read_profiles  # noqa: E402
+from plot_run import CONTOURS, f_colormap, load_run as read_folder  # noqa: E402
 
 PAPER = ROOT / "cases" / "paper"
 # sweep files in the order they are run (cheap first)
@@ -53,7 +53,7 @@ class Sweep:
     """The points of one sweep file and their run folders (``runs/sweeps/<name>/<point>``)."""
 
     def __init__(self, stem: str, runs: Path):
-        from chutefem.sweep import load_sweep
+        from chutefem.runs.sweep import load_sweep
 
         spec, _, _, points = load_sweep(PAPER / f"{stem}.yaml")
         self.name, self.folder = spec.name, runs / "sweeps" / spec.name
@@ -69,15 +69,16 @@ class Sweep:
         raise KeyError(f"{self.name}: no grid point with {match}")
 
     def summary(self, **match) -> dict | None:
+        from chutefem.runs.folder import read_summary
+
         folder = self.find(**match)
-        return json.loads((folder / "summary.json").read_text()) if folder else None
+        return read_summary(folder) if folder else None
 
 
 def load_run(folder: Path | None):
     if folder is None:
         return None
-    return {"fields": dict(np.load(folder / "fields.npz")), "prof": read_profiles(folder),
-            "summary": json.loads((folder / "summary.json").read_text()), "folder": folder}
+    return read_folder(folder)
 
 
 class Missing(Exception):

@@ -8,8 +8,6 @@ Contours as in the paper: f = 0.2 (black), 0.4 (dark grey), 0.6 (light grey), 0.
 from __future__ import annotations
 
 import argparse
-import csv
-import json
 from pathlib import Path
 
 import matplotlib
@@ -17,6 +15,8 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
+
+from chutefem.runs.folder import read_run  # noqa: E402
 
 CONTOURS = {0.2: "black", 0.4: "0.35", 0.6: "0.75", 0.8: "white"}
 
@@ -36,23 +36,26 @@ def f_colormap(ax, fields, title=None, colorbar=True):
     return pc
 
 
-def read_profiles(folder: Path) -> dict:
-    with open(Path(folder) / "profiles.csv") as fh:
-        rows = list(csv.DictReader(fh))
-    return {k: np.array([float(r[k]) if r[k] else np.nan for r in rows]) for k in rows[0]}
+def load_run(folder: Path) -> dict:
+    """A run folder (chutefem's reader) as plain arrays: "fields" (x, xi, h, u, f), "prof"
+    (the profiles.csv columns, NaN where the scene has none), "summary", "folder"."""
+    run = read_run(folder)
+    fields = {"x": run.x, "xi": run.xi, "h": run.h, **run.fields}
+    nan = np.full(len(run.profiles.x), np.nan)
+    prof = {k: nan if v is None else v for k, v in run.profiles.columns().items()}
+    return {"fields": fields, "prof": prof, "summary": run.summary, "folder": Path(folder)}
 
 
 def plot_run(folder: Path, out: Path) -> Path:
-    folder = Path(folder)
-    fields = np.load(folder / "fields.npz")
-    prof = read_profiles(folder)
+    run = load_run(folder)
+    fields, prof = run["fields"], run["prof"]
     binary = "f" in fields
     fig, axes = plt.subplots(2 if binary else 1, 2, figsize=(11, 6 if binary else 3.2), squeeze=False)
     if binary:
         gs = axes[0, 0].get_gridspec()
         for a in axes[0]:
             a.remove()
-        name = json.loads((folder / "summary.json").read_text())["case"]["name"]
+        name = run["summary"]["case"]["name"]
         f_colormap(fig.add_subplot(gs[0, :]), fields, title=f"heavy fraction f ({name})")
         row = axes[1]
     else:

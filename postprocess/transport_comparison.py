@@ -16,7 +16,6 @@ from __future__ import annotations
 
 import argparse
 import csv
-import json
 import sys
 from pathlib import Path
 
@@ -24,14 +23,14 @@ import matplotlib
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
 
 HERE = Path(__file__).resolve().parent
 ROOT = HERE.parent
 sys.path.insert(0, str(ROOT))
 
 from chutefem.config import load_case  # noqa: E402
-from chutefem.workflows import run_case  # noqa: E402
+from chutefem.runs.dispatch import run_case  # noqa: E402
+from chutefem.runs.folder import read_run  # noqa: E402
 
 CASES = [(1.5, 29.0), (2.0, 29.0), (2.7, 29.0), (2.0, 25.0), (2.0, 31.0)]
 TRANSPORTS = ("paper", "conservative")
@@ -66,8 +65,8 @@ def main() -> None:
         color = f"C{k}"
         for transport, ls in zip(TRANSPORTS, ("-", "--")):
             d = solve(r, theta, transport, a, a.runs)
-            s = json.loads((d / "summary.json").read_text())
-            p = np.genfromtxt(d / "profiles.csv", delimiter=",", names=True)
+            run = read_run(d)
+            s, p = run.summary, run.profiles.columns()
             label = f"r = {r:g}, {theta:g} deg" if transport == "paper" else None
             for axis, key in zip(ax, ("h", "v_avg", "dycom")):
                 axis.plot(p["x"], p[key], ls, color=color, lw=1.2, label=label)

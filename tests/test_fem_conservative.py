@@ -16,6 +16,7 @@ from mpi4py import MPI
 
 from chutefem.config import load_case
 from chutefem.fem import strategy
+from chutefem.runs.dispatch import marching_start
 from chutefem.model.limits import fully_developed
 from chutefem.model.physics import expit
 
@@ -24,7 +25,7 @@ COARSE = ["numerics.nx=125", "numerics.nxi=13"]
 
 def _solve(overrides):
     case = load_case(None, overrides)
-    pb, report = strategy.solve(case, MPI.COMM_SELF, log=lambda *a, **k: None)
+    pb, report = strategy.solve(case, MPI.COMM_SELF, log=lambda *a, **k: None, start=marching_start(case, lambda *a, **k: None))
     return case, pb, report
 
 

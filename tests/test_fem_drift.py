@@ -12,7 +12,8 @@ from mpi4py import MPI
 
 from chutefem.config import load_case
 from chutefem.fem import strategy
-from chutefem.marching.run import column_integrals, march
+from chutefem.runs.dispatch import marching_start
+from chutefem.marching.solve import column_profiles, march
 
 
 def _drift(q_H) -> float:
@@ -23,10 +24,10 @@ def _drift(q_H) -> float:
 def test_species_flux_drift_equals_model_prediction(record_property):
     fine = load_case(None, ["numerics.nxi=400", "numerics.surface_grading=10", "numerics.rtol=1e-8"])
     mpb, res = march(fine, log=lambda *a, **k: None)
-    model = _drift(column_integrals(mpb.column, res.x, res.z).q_H)
+    model = _drift(column_profiles(mpb.column, res.x, res.z).q_H)
     case = load_case(None, ["numerics.nx=250", "numerics.nxi=200", "numerics.surface_grading=10",
                             "numerics.inlet_grading=10"])
-    pb, _ = strategy.solve(case, MPI.COMM_SELF, log=lambda *a, **k: None)
+    pb, _ = strategy.solve(case, MPI.COMM_SELF, log=lambda *a, **k: None, start=marching_start(case, lambda *a, **k: None))
     fem = _drift(pb.column_integrals()["q_H"])
     record_property("drift", {"model (marching 400)": model, "fem 250x200": fem})
     assert 0.01 < model < 0.05  # the paper's model drifts by percents here

@@ -23,7 +23,7 @@ from mpi4py import MPI
 
 from chutefem.config import load_case
 from chutefem.fem import strategy
-from chutefem.fem.run import run_fem
+from chutefem.runs.dispatch import marching_start, run_case
 from chutefem.model.bagnold import bagnold_velocity
 from chutefem.model.limits import binary_state, fully_developed
 from chutefem.model.physics import expit
@@ -38,7 +38,7 @@ def _quiet(*args, **kwargs):
 
 def solve(path, overrides):
     case = load_case(path, overrides)
-    pb, report = strategy.solve(case, MPI.COMM_SELF, log=_quiet)
+    pb, report = strategy.solve(case, MPI.COMM_SELF, log=_quiet, start=marching_start(case, _quiet))
     return case, pb, report
 
 
@@ -136,12 +136,12 @@ CASE_FILES = sorted(CASES.glob("*.yaml"))
 
 @pytest.fixture(scope="module")
 def case_runs(tmp_path_factory):
-    """Every shipped case through run_fem (summary.json, fields.npz), at its own resolution."""
+    """Every shipped case through the FEM run (summary.json, fields.npz), at its own resolution."""
     out = {}
     root = tmp_path_factory.mktemp("fem_cases")
     for path in CASE_FILES:
         case = load_case(path)
-        target = run_fem(case, root / path.stem, force=False, log=_quiet, comm=MPI.COMM_WORLD)
+        target = run_case(case, "fem", root / path.stem, force=False, log=_quiet, comm=MPI.COMM_WORLD)
         out[path.stem] = (json.loads((target / "summary.json").read_text()), np.load(target / "fields.npz"))
     return out
 

@@ -20,7 +20,8 @@ from mpi4py import MPI
 
 from chutefem.config import load_case
 from chutefem.fem import strategy
-from chutefem.marching.run import column_integrals, march
+from chutefem.runs.dispatch import marching_start
+from chutefem.marching.solve import column_profiles, march
 
 STATIONS = np.array([100.0, 250.0, 500.0, 1000.0])  # 0.1 L .. L, as chutefem compare
 MESH = ["numerics.nx=125", "numerics.surface_grading=10", "numerics.inlet_grading=10"]
@@ -34,13 +35,13 @@ def _h_at_stations(x, h):
 def test_box_scheme_converges_in_nxi_under_a_receding_surface(record_property):
     ref_case = load_case(None, ["numerics.nxi=400", "numerics.surface_grading=10", "numerics.rtol=1e-8"])
     mpb, res = march(ref_case, log=lambda *a, **k: None)
-    ci = column_integrals(mpb.column, res.x, res.z)
+    ci = column_profiles(mpb.column, res.x, res.z)
     h_ref = _h_at_stations(ci.x, ci.h)
     errors = {}
     for nxi in (50, 100, 200):
         case = load_case(None, MESH + [f"numerics.nxi={nxi}"])
         assert case.species_scheme == "box"
-        pb, _ = strategy.solve(case, MPI.COMM_SELF, log=lambda *a, **k: None)
+        pb, _ = strategy.solve(case, MPI.COMM_SELF, log=lambda *a, **k: None, start=marching_start(case, lambda *a, **k: None))
         lo, hi = pb.f_range()
         assert -1e-6 <= lo and hi <= 1.0 + 1e-6
         errors[nxi] = float(np.max(np.abs(_h_at_stations(pb.red.xcol, pb.heights()) / h_ref - 1.0)))

@@ -17,7 +17,8 @@ from chutefem.model.kinematics import prescribed_flow
 from chutefem.model.limits import binary_state, fully_developed, segregation_limit
 from chutefem.model.closures import bernoulli, exclusion_flux
 from chutefem.marching.jacobian import ColouredJacobian
-from chutefem.marching.run import column_integrals, march, run_marching
+from chutefem.marching.solve import column_profiles, march
+from chutefem.runs.dispatch import run_case
 from chutefem.marching.problem import build_problem
 
 QUIET = lambda *a: None  # noqa: E731
@@ -25,7 +26,7 @@ QUIET = lambda *a: None  # noqa: E731
 
 def _outlet(case, **kw):
     pb, res = march(case, log=QUIET, **kw)
-    return pb, res, column_integrals(pb.column, res.x, res.z)
+    return pb, res, column_profiles(pb.column, res.x, res.z)
 
 
 # -- building blocks -------------------------------------------------------------
@@ -68,7 +69,7 @@ def test_order_in_dx_is_two_flow_scene():
     errs = []
     for dx in (4.0, 2.0, 1.0):
         c = _outlet(case, n=30, dx=dx)[2]
-        errs.append([abs(c.h[-1] - ref.h[-1]), abs(c.U[-1] - ref.U[-1])])
+        errs.append([abs(c.h[-1] - ref.h[-1]), abs(c.v_avg[-1] - ref.v_avg[-1])])
     orders = np.log2(np.array(errs[:-1]) / np.array(errs[1:]))
     assert np.all(np.abs(orders - 2.0) < 0.15), orders
 
@@ -76,7 +77,7 @@ def test_order_in_dx_is_two_flow_scene():
 def test_order_in_nxi_is_two_flow_scene():
     """Finite volumes in xi: h and v_avg at x = L, N = 25, 50, 100 (adaptive x, rtol 1e-8)."""
     case = load_case(None, ["scene=flow", "chute.length=1000"])
-    vals = np.array([[c.h[-1], c.U[-1]] for c in (_outlet(case, n=n, rtol=1e-8)[2] for n in (25, 50, 100, 200))])
+    vals = np.array([[c.h[-1], c.v_avg[-1]] for c in (_outlet(case, n=n, rtol=1e-8)[2] for n in (25, 50, 100, 200))])
     d = np.abs(np.diff(vals, axis=0))
     orders = np.log2(d[:-1] / d[1:])
     assert np.all(np.abs(orders - 2.0) < 0.15), orders
@@ -136,9 +137,9 @@ def test_flux_constraint_and_bounds_at_every_station():
 
 # -- outputs and failure -----------------------------------------------------------
 
-def test_run_marching_writes_the_shared_outputs(tmp_path):
+def test_marching_run_writes_the_shared_outputs(tmp_path):
     case = load_case(None, ["chute.length=200", "numerics.nxi=20"])
-    out = run_marching(case, tmp_path / "run", False, QUIET)
+    out = run_case(case, "marching", tmp_path / "run", False, QUIET)
     s = json.loads((out / "summary.json").read_text())
     for key in ("case", "scene", "method", "mesh", "unknowns", "newton_iterations", "continuation_steps",
                 "wall_time_s", "converged", "h_outlet", "v_avg_outlet", "L_flow", "L_seg", "flux_error",
@@ -146,7 +147,7 @@ def test_run_marching_writes_the_shared_outputs(tmp_path):
         assert key in s, key
     assert s["method"] == "marching" and s["converged"] and s["flux_error"] < 1e-10
     lines = (out / "profiles.csv").read_text().splitlines()
-    assert lines[0] == "x,h,v_avg,ycom_H,ycom_L,dycom" and len(lines) == s["mesh"]["steps"] + 2
+    assert lines[0] == "x,h,v_avg,ycom_H,ycom_L,dycom,q,q_H" and len(lines) == s["mesh"]["steps"] + 2
     import pyvista as pv
 
     grid = pv.read(out / "fields.vts")
@@ -160,13 +161,11 @@ def test_newton_failure_raises_solver_error_naming_station():
         march(case, log=QUIET)
 
 
-def test_paper_baseline_runs_and_is_labelled(tmp_path):
-    from chutefem.marching.paper import run_paper
-
+def test_baseline_runs_and_is_labelled(tmp_path):
     case = load_case(None, ["chute.length=5"])
-    out = run_paper(case, tmp_path / "paper", False, QUIET)
+    out = run_case(case, "baseline", tmp_path / "baseline", False, QUIET)
     s = json.loads((out / "summary.json").read_text())
-    assert s["method"] == "paper" and s["mesh"]["nxi"] == 200 and s["mesh"]["steps"] == 5
+    assert s["method"] == "baseline" and s["mesh"]["nxi"] == 200 and s["mesh"]["steps"] == 5
     assert s["flux_error"] < 1e-6
     assert (out / "profiles.csv").exists() and (out / "fields.vts").exists()
 

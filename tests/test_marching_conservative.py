@@ -18,10 +18,10 @@ from chutefem.config import load_case
 from chutefem.errors import InputError
 from chutefem.model.limits import fully_developed
 from chutefem.marching.jacobian import ColouredJacobian
-from chutefem.marching.run import column_integrals, march, run_marching
+from chutefem.marching.solve import column_profiles, march
+from chutefem.runs.dispatch import run_case
 from chutefem.marching.problem import build_problem
-from chutefem.marching.stepper import Marcher
-from chutefem.workflows import run_case
+from chutefem.marching.stepper import Marcher, MarchSettings
 
 QUIET = lambda *a: None  # noqa: E731
 CONS = "model.transport=conservative"
@@ -29,7 +29,7 @@ CONS = "model.transport=conservative"
 
 def _outlet(case, **kw):
     pb, res = march(case, log=QUIET, **kw)
-    return pb, res, column_integrals(pb.column, res.x, res.z)
+    return pb, res, column_profiles(pb.column, res.x, res.z)
 
 
 @pytest.mark.parametrize("scene", ["coupled", "flow", "segregation"])
@@ -58,7 +58,7 @@ def test_default_case_conserves_volume_mass_and_heavy_flux_at_every_station(tmp_
     """Default case (coupled r = 2, 25 deg, L = 1000, nxi = 25). Measured: every flux to
     < 3e-10 (the paper's model: heavy flux drifts by 3.5 %, volume flux by 1.8 %)."""
     case = load_case(None, [CONS])
-    out = run_marching(case, tmp_path / "run", False, QUIET)
+    out = run_case(case, "marching", tmp_path / "run", False, QUIET)
     s = json.loads((out / "summary.json").read_text())
     assert s["transport"] == "conservative" and s["converged"]
     assert s["species_flux_drift"] <= 1e-8 and s["flux_error"] <= 1e-8 and s["volume_flux_error"] <= 1e-8
@@ -66,7 +66,7 @@ def test_default_case_conserves_volume_mass_and_heavy_flux_at_every_station(tmp_
     # the same from the profiles of every station, in the solver's quadrature
     pb, res, c = _outlet(case)
     laws = case.laws()
-    qV = c.h * c.U
+    qV = c.h * c.v_avg
     for q in (qV, c.q, c.q_H):
         assert np.abs(q / q[0] - 1).max() <= 1e-8
     # mass = phi (volume + (r - 1) heavy volume): conserved because both parts are
@@ -85,7 +85,7 @@ def test_flow_scene_conserves_and_tends_to_bagnold_state():
     """Monodisperse 29 deg, L = 20000, nxi = 50: h(L) / h_inf - 1 measured 1e-6 (paper form: < 1e-4 asserted)."""
     case = load_case(None, ["scene=flow", "chute.length=20000", "numerics.nxi=50", "chute.theta_deg=29", CONS])
     c = _outlet(case)[2]
-    assert np.abs(c.h * c.U / (c.h[0] * c.U[0]) - 1).max() <= 1e-8
+    assert np.abs(c.h * c.v_avg / (c.h[0] * c.v_avg[0]) - 1).max() <= 1e-8
     h_inf = fully_developed(case).h_inf
     assert abs(c.h[-1] / h_inf - 1) < 1e-4
 
@@ -150,9 +150,9 @@ def test_order_in_dx_from_a_developed_station():
     col = pb.column
 
     def outlet(dx):
-        r = Marcher(col, res.z[-1], 100.0, dx=dx, rtol=1e-6, newton_tol=1e-13, newton_max_it=50).run()
-        c = column_integrals(col, r.x, r.z)
-        return np.array([c.h[-1], c.U[-1], c.dycom[-1]])
+        r = Marcher(col, res.z[-1], 100.0, MarchSettings(dx=dx, rtol=1e-6, newton_tol=1e-13, newton_max_it=50)).run()
+        c = column_profiles(col, r.x, r.z)
+        return np.array([c.h[-1], c.v_avg[-1], c.dycom[-1]])
 
     ref = outlet(0.125)
     errs = np.array([np.abs(outlet(dx) - ref) for dx in (4.0, 2.0, 1.0)])
@@ -160,7 +160,7 @@ def test_order_in_dx_from_a_developed_station():
     assert np.all(np.abs(orders - 2.0) < 0.15), orders
 
 
-def test_paper_baseline_refuses_conservative_transport(tmp_path):
+def test_baseline_refuses_conservative_transport(tmp_path):
     case = load_case(None, ["chute.length=5", CONS])
     with pytest.raises(InputError, match="transport"):
-        run_case(case, "paper", tmp_path / "p", False, QUIET)
+        run_case(case, "baseline", tmp_path / "p", False, QUIET)

@@ -22,7 +22,7 @@ def test_run_writes_outputs_and_refuses_overwrite(tmp_path):
     assert res.returncode == 0, res.stderr
     s = json.loads((out / "summary.json").read_text())
     assert s["converged"] is True and s["method"] == "fem"
-    assert (out / "profiles.csv").read_text().splitlines()[0] == "x,h,v_avg,ycom_H,ycom_L,dycom"
+    assert (out / "profiles.csv").read_text().splitlines()[0] == "x,h,v_avg,ycom_H,ycom_L,dycom,q,q_H"
     res = run_cli("run", CASES / "flow.yaml", *TINY, "--out", out)
     assert res.returncode == 2 and "--force" in res.stderr and "Traceback" not in res.stderr
 

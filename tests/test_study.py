@@ -4,13 +4,14 @@ import csv
 import json
 
 from chutefem.config import load_case
-from chutefem.study import Richardson, build_ladder, error_keys, observed_order, reference_level
+from chutefem.runs.study import Richardson, StudySpec, build_ladder, error_keys, observed_order, reference_level
 from conftest import CASES, run_cli
 
 
 def test_default_ladder_and_reference():
     case = load_case(CASES / "default.yaml")
-    ladder = build_ladder(case, ["fem", "fem-p2", "marching", "marching-dx"])
+    spec = StudySpec(methods=["fem", "fem-p2", "marching", "marching-dx"])
+    ladder = build_ladder(case, spec)
     labels = {s: [lv.label for lv in ladder if lv.series == s] for s in ("fem", "fem-p2", "marching")}
     assert labels["fem"] == ["125x12", "250x25", "500x50"]
     assert labels["fem-p2"] == ["62x6", "125x12", "250x25"]  # same unknowns as the degree-1 ladder
@@ -20,7 +21,7 @@ def test_default_ladder_and_reference():
     assert all(lv.overrides["surface_grading"] == 30.0 for lv in march)  # binary: graded
     dxs = [lv.overrides["dx"] for lv in ladder if lv.series == "marching-dx"]
     assert dxs == [2.5, 1.25, 0.625, 0.3125]  # h0/10, halved
-    ref = reference_level(case, ladder)
+    ref = reference_level(case, ladder, spec)
     assert ref.overrides["nxi"] == 800 and ref.overrides["rtol"] < march[-1].overrides["rtol"]
     assert "f" in error_keys("coupled") and "f" not in error_keys("flow") and "L_seg" not in error_keys("flow")
 

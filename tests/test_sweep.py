@@ -4,7 +4,7 @@ import json
 
 import yaml
 
-from chutefem.sweep import load_sweep
+from chutefem.runs.sweep import load_sweep
 from conftest import CASES, run_cli
 
 

@@ -2,8 +2,12 @@
 
 mesh.py (gmsh, columns), forms.py (weak forms from named terms), box.py (the
 species equation as finite volumes in xi, the default for the paper transport),
-quadrature.py (the custom rules of both), columns.py
-(h(x) through the column extension T), newton.py (SNES on the reduced
-system), problem.py (one discrete problem), strategy.py (mesh sequencing and
-continuation), fields.py (ParaView output), run.py (the command).
+quadrature.py (the custom ufl measures of both), columns.py (h(x) through the
+column extension T), newton.py (SNES on the reduced system), problem.py (one
+discrete problem), strategy.py (mesh sequencing and continuation), fields.py
+(ParaView output, nodal arrays), solve.py (a case in, a Solution out).
+
+It imports the model layer (chutefem/model/), never marching/: the marching
+start of a coupled case arrives as a Solution from the layer above
+(runs/dispatch.marching_start).
 """

@@ -5,8 +5,8 @@ carries them on Q1 (dolfinx writes XDMF functions only at the mesh degree).
 Field names say their units (the scales of MODEL.md: velocity sqrt(g d),
 stress rho_L g d, shear rate sqrt(g/d)). At the free surface P = 0, where I
 and the segregation velocity are infinite, the output (only) evaluates them
-with P + 1e-12. A ``fields.npz`` with the structured nodal arrays
-(x, xi, h, u, f) serves the post-processing scripts.
+with P + 1e-12. ``nodal_fields`` gives the structured nodal arrays (x, xi, u, f)
+of the Solution (fields.npz, written by runs/folder.py).
 """
 
 from __future__ import annotations
@@ -44,7 +44,9 @@ def _expressions(pb: ChuteProblem) -> dict:
     return out
 
 
-def write_fields(pb: ChuteProblem, folder: Path) -> list[str]:
+def write_paraview(pb: ChuteProblem, h: np.ndarray, folder: Path) -> list[str]:
+    """fields.bp (VTX, the solver's degree) and fields.xdmf/.h5 (Q1) in physical (x, y = xi h);
+    ``h``: the column heights. Collective."""
     msh = pb.mesh
     exprs = _expressions(pb)
     spaces = {d: fem.functionspace(msh, ("Lagrange", d)) for d in sorted({pb.degree, 1})}
@@ -59,32 +61,30 @@ def write_fields(pb: ChuteProblem, folder: Path) -> list[str]:
             else:  # a constant field (e.g. a prescribed uniform shear rate)
                 fn.x.array[:] = float(e)
             funcs[d].append(fn)
-    xcol, h = pb.red.xcol, pb.heights()
     X = msh.geometry.x
     xi_saved = X[:, 1].copy()
-    X[:, 1] = xi_saved * np.interp(X[:, 0], xcol, h)
-    written = []
+    X[:, 1] = xi_saved * np.interp(X[:, 0], pb.red.xcol, h)
     try:
         with io.VTXWriter(msh.comm, str(Path(folder) / "fields.bp"), funcs[pb.degree], engine="BP4") as vtx:
             vtx.write(0.0)
-        written.append("fields.bp")
         with io.XDMFFile(msh.comm, str(Path(folder) / "fields.xdmf"), "w") as xf:
             xf.write_mesh(msh)
             for fn in funcs[1]:
                 xf.write_function(fn, 0.0)
-        written += ["fields.xdmf", "fields.h5"]
     finally:
         X[:, 1] = xi_saved
+    return ["fields.bp", "fields.xdmf", "fields.h5"]
+
+
+def nodal_fields(pb: ChuteProblem) -> tuple[np.ndarray, np.ndarray, dict[str, np.ndarray]]:
+    """(x, xi, {u, f}): the nodal values as structured grids (collective; every rank gets them).
+    A segregation scene's u is its prescribed flow at the nodes."""
     snap = pb.snapshot()
-    if msh.comm.rank == 0:
-        comps = pb.comps
-        arrays = {"x": snap["x"], "xi": snap["xi"], "h": h}
-        if "u" in comps:
-            arrays["u"] = snap["comps"][comps.index("u")]
-        else:
-            arrays["u"] = pb.kin.u(np.outer(np.ones_like(snap["x"]), snap["xi"]) * pb.kin.h)
-        if "g" in comps:
-            arrays["f"] = expit(snap["comps"][comps.index("g")])
-        np.savez_compressed(Path(folder) / "fields.npz", **arrays)
-    written.append("fields.npz")
-    return written
+    comps = pb.comps
+    if "u" in comps:
+        fields = {"u": snap["comps"][comps.index("u")]}
+    else:
+        fields = {"u": pb.kin.u(np.outer(np.ones_like(snap["x"]), snap["xi"]) * pb.kin.h)}
+    if "g" in comps:
+        fields["f"] = expit(snap["comps"][comps.index("g")])
+    return snap["x"], snap["xi"], fields

@@ -283,14 +283,14 @@ def residual(W, w, scene: str, laws: Laws, Q, kin=None, supg: bool = False, degr
 
 def column_forms(fl: Fields, laws: Laws, lam, dxq, dxq_f) -> dict:
     """Column integrals (int_0^1 . dxi, tested by column functions lam) that feed
-    diagnostics.ColumnIntegrals, each in the rule the equations use: f-parts in ``dxq_f``."""
+    solution.Profiles, each in the rule the equations use: f-parts in ``dxq_f``."""
     out = {"U": fl.u * lam * dxq, "weight": lam * dxq}
     if fl.f is None:
         out["q"] = laws.phi * fl.rho * fl.u * fl.h * lam * dxq
         return out
     heavy = laws.phi * fl.f * fl.u * fl.h * lam * dxq_f
     out.update({"q": laws.phi * fl.u * fl.h * lam * dxq + (laws.r - 1.0) * heavy, "q_H": laws.r * heavy,
-                "F": fl.f * lam * dxq_f, "X": fl.xi * fl.f * lam * dxq_f})
+                "f_mean": fl.f * lam * dxq_f, "xif_mean": fl.xi * fl.f * lam * dxq_f})
     return out
 
 

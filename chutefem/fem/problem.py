@@ -33,7 +33,8 @@ F_CLIP = 1e-12  # inlet f is clipped to [F_CLIP, 1 - F_CLIP] for its logit
 COMPONENTS = {s: forms.components(s) for s in ("flow", "coupled", "segregation")}  # paper transport
 
 
-def _logit(f):
+def clipped_logit(f):
+    """logit f with f clipped to [F_CLIP, 1 - F_CLIP]: the FEM unknown g of data f in [0, 1]."""
     return logit(np.clip(f, F_CLIP, 1.0 - F_CLIP))
 
 
@@ -102,7 +103,7 @@ class ChuteProblem:
             qv += np.dot(w, u_i)
             if self.inlet.f is not None:
                 uf = self.inlet.u(xn * h0) @ fbasis
-                f_i = expit(_logit(self.inlet.f(xn * h0)) @ fbasis)
+                f_i = expit(clipped_logit(self.inlet.f(xn * h0)) @ fbasis)
                 qf += np.dot((b - a) * fw, f_i * uf)
         phi = self.case.material.solids_fraction
         self._Q_vol, self._Q_f = phi * h0 * qv, phi * h0 * qf
@@ -140,7 +141,7 @@ class ChuteProblem:
             c = comps.index("g")
             f_in = self.kin.f_inlet(X[inlet, 1] * self.kin.h) if self.kin else self.inlet.f(X[inlet, 1] * h0)
             idx += list(red.red_local(inlet, c))
-            val += list(_logit(f_in))
+            val += list(clipped_logit(f_in))
         if "m" in comps:
             idx += list(red.red_local(surf, comps.index("m")))
             val += [0.0] * surf.size
@@ -181,7 +182,7 @@ class ChuteProblem:
         if "g" in comps:
             f_of = self.kin.f_inlet if self.kin else self.inlet.f
             hh = self.kin.h if self.kin else h0
-            nonh[:, comps.index("g")] = _logit(f_of(X[:, 1] * hh))
+            nonh[:, comps.index("g")] = clipped_logit(f_of(X[:, 1] * hh))
         if "m" in comps:
             fbar = float(np.dot(wq, self.inlet.f(y))) / h0
             nonh[:, comps.index("m")] = mixture_density(fbar, self.r) * (1.0 - X[:, 1])

@@ -21,17 +21,24 @@ The user never tunes this; what was done is reported (stages, iterations).
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import Callable
+
+import numpy as np
 
 from ..config import Case
 from ..errors import SolverError
+from ..model.closures import from_top
+from ..solution import Solution
 from .mesh import MeshSpec
-from .problem import ChuteProblem
+from .problem import ChuteProblem, clipped_logit
 
 MAX_COARSE_CELLS = 8000
 MIN_COARSE_NXI = 10
 MIN_STEP_FRACTION = 1.0 / 256
 FIRST_STEP_FRACTION = 1.0 / 2  # first r step, as a fraction of r_target - 1 (halved on failure)
 MARCHING_START_MAX_IT = 15  # Newton from the marching start on the coarsest level: else continuation
+
+StartProvider = Callable[[int], "Solution | None"]  # nxi -> a start on that many cells per column
 
 
 @dataclass
@@ -89,13 +96,16 @@ def continuation(pb: ChuteProblem, report: SolveReport, log, start=None) -> bool
     return True
 
 
-def solve(case: Case, comm, log=print, monitor=None) -> tuple[ChuteProblem, SolveReport]:
+def solve(case: Case, comm, log=print, monitor=None, start: StartProvider | None = None
+          ) -> tuple[ChuteProblem, SolveReport]:
+    """Solve ``case`` on ``comm``; ``start``: nxi -> a Solution (the marching solution, from the
+    layer above) to start the coupled scene from, and the last resort of a failed level."""
     n = case.numerics
     target = MeshSpec(case.chute.length, n.nx, n.nxi, n.surface_grading, n.inlet_grading)
     report = SolveReport()
+    starts = StartCache(start, comm, log)
     snap = None
     pb = None
-    marching = {}  # nxi -> the marching solution as a snapshot (None: none exists), solved once
     for level, spec in enumerate(sequencing_levels(target)):
         if pb is not None:
             pb.release()  # the coarser level's factors and matrices: ~15 % of the peak memory
@@ -110,85 +120,75 @@ def solve(case: Case, comm, log=print, monitor=None) -> tuple[ChuteProblem, Solv
             # the marching solution on this level's column resolution (~0.5 s) is a start
             # from which the coarse level converges in ~7 Newton iterations, where the
             # continuation in r needs ~20; capped, so that a bad start costs little
-            guess = marching_start(case, pb, log, nxi=spec.nxi, cache=marching)
+            guess = starts.guess(pb, spec.nxi)
             if guess is not None:
                 ok = _attempt(pb, guess, "marching", report, log, max_it=MARCHING_START_MAX_IT)
         if not ok and coupled:
             ok = continuation(pb, report, log)
         if not ok:
             # last resort: the marching solution (a different, robust discretisation) as the start
-            guess = marching_start(case, pb, log, cache=marching)
+            guess = starts.guess(pb, case.numerics.nxi)
             if guess is not None:
                 pb.set_r(pb.r_target)
                 ok = _attempt(pb, guess, "marching start", report, log)
         if not ok:
             # a marching solution existed: the case has a steady state, the FEM missed it
-            raise newton_failure(case, pb, report, any(v is not None for v in marching.values()))
+            raise newton_failure(case, pb, report, starts.found_any)
         snap = pb.snapshot()
     return pb, report
 
 
-def marching_start(case: Case, pb: ChuteProblem, log, nxi: int | None = None, cache: dict | None = None):
-    """The marching solution of the case, as a snapshot-shaped initial guess for ``pb``.
+class StartCache:
+    """The starts of one solve: ``provider(nxi)`` called on rank 0 once per nxi, turned into a
+    snapshot of the problem's unknowns there and broadcast (None: no start)."""
 
-    The marching method converged on every row of the stiff-case matrix (inlets far
-    from equilibrium, r = 10, both ends of the flowing window) where Newton from the
-    naive start did not; its fields are interpolated onto the FEM mesh. It is computed
-    in memory on rank 0 (``nxi`` cells per column, default numerics.nxi) and broadcast;
-    ``cache`` (nxi -> snapshot or None) keeps it for the other stages and levels.
-    """
-    nxi = nxi or case.numerics.nxi
-    if cache is not None and nxi in cache:
-        snap = cache[nxi]
-    else:
-        snap = _marching_snapshot(case, pb, log, nxi)
-        if cache is not None:
-            cache[nxi] = snap
-    if snap is None:
-        return None
-    log("  starting from the marching solution")
-    return pb.guess_from(snap)
+    def __init__(self, provider: StartProvider | None, comm, log):
+        self.provider, self.comm, self.log = provider, comm, log
+        self.snapshots: dict[int, dict | None] = {}
+
+    @property
+    def found_any(self) -> bool:
+        """A start existed: the marching solver found a steady state of the case."""
+        return any(v is not None for v in self.snapshots.values())
+
+    def guess(self, pb: ChuteProblem, nxi: int):
+        if nxi not in self.snapshots:
+            snap = None
+            if self.comm.rank == 0 and self.provider is not None:
+                sol = self.provider(nxi)
+                snap = None if sol is None else start_snapshot(sol, pb.scene, pb.case)
+            self.snapshots[nxi] = self.comm.bcast(snap, root=0)
+        snap = self.snapshots[nxi]
+        if snap is None:
+            return None
+        self.log("  starting from the marching solution")
+        return pb.guess_from(snap)
 
 
-def _marching_snapshot(case: Case, pb: ChuteProblem, log, nxi: int):
-    """The marching solution on rank 0, closed at xi = 0 and 1, broadcast (None if it failed)."""
-    import numpy as np
-
-    from ..errors import ChutefemError
-    from ..marching.run import station_arrays
-    from .problem import _logit
-
-    snap = None
-    if pb.comm.rank == 0:
-        try:
-            data = station_arrays(case, n=nxi)
-        except ChutefemError as exc:
-            log(f"  marching start unavailable: {exc}")
-            data = None
-        if data is not None:
-            xi, comps = data["xi"], []
-            if "u" in data and pb.scene != "segregation":
-                comps.append(data["u"])
-            if "f" in data:
-                f = data["f"]
-                comps.append(_logit(f))
-                if pb.scene == "coupled":
-                    rho = 1.0 + (pb.r_target - 1.0) * f
-                    # overburden int_xi^1 rho: cell-centre values, midpoint sums from the top
-                    dxi = np.diff(np.concatenate([[0.0], 0.5 * (xi[1:] + xi[:-1]), [1.0]]))
-                    m = np.cumsum((rho * dxi)[:, ::-1], axis=1)[:, ::-1] - 0.5 * rho * dxi
-                    comps.append(m)
-            # close the cell-centre grids at xi = 0 and 1 (no extrapolation into P < 0):
-            # u = u_b at the base, m = 0 at the surface, the rest constant to the boundary
-            kinds = (["u"] if pb.scene != "segregation" else []) + (["g"] if "f" in data else []) + \
-                (["m"] if pb.scene == "coupled" else [])
-            closed = []
-            for kind, c in zip(kinds, comps):
-                lo = np.full(c.shape[0], case.base.slip_velocity) if kind == "u" else c[:, 0]
-                hi = np.zeros(c.shape[0]) if kind == "m" else c[:, -1]
-                closed.append(np.column_stack([lo, c, hi]))
-            snap = {"x": data["x"], "xi": np.concatenate([[0.0], xi, [1.0]]), "comps": closed, "h": data["h"]}
-    return pb.comm.bcast(snap, root=0)
+def start_snapshot(sol: Solution, scene: str, case: Case) -> dict:
+    """A Solution on cell-centre grids (the marching's) as a snapshot of the FEM unknowns
+    (u, g = logit f, m the overburden), closed at xi = 0 and 1 without extrapolating into
+    P < 0: u = u_b at the base, m = 0 at the surface, the rest constant to the boundary."""
+    xi, comps, kinds = sol.xi, [], []
+    if "u" in sol.fields and scene != "segregation":
+        comps.append(sol.fields["u"])
+        kinds.append("u")
+    if "f" in sol.fields:
+        f = sol.fields["f"]
+        comps.append(clipped_logit(f))
+        kinds.append("g")
+        if scene == "coupled":
+            rho = case.laws().rho(f)
+            # overburden int_xi^1 rho: cell-centre values, midpoint sums from the top
+            dxi = np.diff(np.concatenate([[0.0], 0.5 * (xi[1:] + xi[:-1]), [1.0]]))
+            comps.append(from_top(rho * dxi) - 0.5 * rho * dxi)
+            kinds.append("m")
+    closed = []
+    for kind, c in zip(kinds, comps):
+        lo = np.full(c.shape[0], case.base.slip_velocity) if kind == "u" else c[:, 0]
+        hi = np.zeros(c.shape[0]) if kind == "m" else c[:, -1]
+        closed.append(np.column_stack([lo, c, hi]))
+    return {"x": sol.x, "xi": np.concatenate([[0.0], xi, [1.0]]), "comps": closed, "h": sol.h}
 
 
 def newton_failure(case: Case, pb: ChuteProblem, report: SolveReport, steady_found: bool = False) -> SolverError:

@@ -1,20 +1,22 @@
 """Marching solver: x is time-like, a finite-volume column in xi = y/h(x) per station.
 
 An independent cross-check of the FEM solver (a different discretisation of the
-same model, MODEL.md). Layers, from the bottom up:
+same model, MODEL.md): it imports the model layer (chutefem/model/), never fem/.
+Layers, from the bottom up:
 
 - ``grid``      the xi cells (optionally graded toward the free surface) and their
                 difference / quadrature weights;
-- ``fluxes``    face fluxes: shear stress, and the exponentially fitted
-                (Scharfetter-Gummel) segregation-diffusion flux;
+- ``fluxes``    the Peclet integral of the segregation-diffusion face flux (the flux
+                itself is model/closures.py's exclusion Scharfetter-Gummel flux);
 - ``column``    the discrete equations of one station (residual of a scene);
 - ``problem``   from a case to the discrete problem: a column and its inlet station;
 - ``jacobian``  exact sparse Jacobian by complex-step differentiation with a
                 column colouring (no finite differences, no trial increments);
 - ``stepper``   BDF2 in x (implicit Euler first step), Newton, step control;
-- ``fields``    derived fields and the ParaView structured grid;
-- ``run``       ``run_marching``: outputs of a run;
-- ``paper``     ``run_paper``: the paper's algorithm, a clearly labelled baseline.
+- ``fields``    derived fields and the ParaView structured grid (fields.vts);
+- ``solve``     a case in, a Solution out (``--method marching``);
+- ``baseline``  the paper's Algorithm 1 re-implemented, a clearly labelled
+                baseline (``--method baseline``), also a Solution.
 
 numpy/scipy only: no dolfinx import anywhere in this package.
 """

@@ -54,6 +54,7 @@ is -d(Q_V), zero to that tolerance.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import NamedTuple
 
 import numpy as np
 
@@ -111,6 +112,16 @@ def vertical_species_flux(W_faces, f):
     zero = np.zeros_like(f[..., :1])
     fc = np.concatenate([zero, 0.5 * (f[..., :-1] + f[..., 1:]), zero], axis=-1)
     return W_faces * fc
+
+
+class State(NamedTuple):
+    """A station's fields for any scene (f None in a flow; rho, m None in a segregation scene)."""
+
+    u: np.ndarray
+    f: np.ndarray | None
+    rho: np.ndarray | None
+    m: np.ndarray | None
+    h: np.ndarray
 
 
 @dataclass
@@ -194,7 +205,7 @@ class Column:
         P = self.laws.K * self.laws.phi * h[..., None] * m_lower
         return gd, P, rho_f
 
-    def _fields(self, z):
+    def state(self, z) -> State:
         """u, f, rho, m (lower faces), h for any scene, batched."""
         g, laws = self.grid, self.laws
         flds, h = self.split(z)
@@ -212,13 +223,13 @@ class Column:
             rho = None
             m = None
             h = np.full(f.shape[:-1], self.frozen.h)
-        return u, f, rho, m, h
+        return State(u, f, rho, m, h)
 
     # -- residual ----------------------------------------------------------------
     def residual(self, z, a0: float, hist: np.ndarray) -> np.ndarray:
         """Scaled residual of the station equations; hist = known part of the BDF formula."""
         g, laws = self.grid, self.laws
-        u, f, rho, m, h = self._fields(z)
+        u, f, rho, m, h = self.state(z)
         hist_f, hist_h = self.split(hist[..., : self.size])
         hist_x = self._split_transported(hist[..., self.size:])  # BDF history of h f, or h u f and h u
         if self.conservative:
@@ -329,7 +340,7 @@ class Column:
         names = self._transported_names()
         if not names:
             return z
-        u, f, rho, m, h = self._fields(z)
+        u, f, rho, m, h = self.state(z)
         h = h[..., None]
         blocks = {"hf": lambda: h * f, "huf": lambda: h * u * f, "hu": lambda: h * u}
         return np.concatenate([z] + [blocks[n]() for n in names], axis=-1)
@@ -337,7 +348,7 @@ class Column:
     def constraint_gradient(self, z) -> np.ndarray:
         """Exact row d(q/Q - 1)/dz over the cell unknowns (the h entry comes from the h column)."""
         g, laws = self.grid, self.laws
-        u, f, rho, m, h = self._fields(z)
+        u, f, rho, m, h = self.state(z)
         zero = np.zeros_like(u)
         if self.conservative:
             grads = {"u": h * g.dxi / self.QV, "f": zero, "m": zero, "w": zero}

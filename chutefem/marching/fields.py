@@ -22,7 +22,7 @@ from .column import Column, w_flux_faces
 def station_fields(col: Column, z: np.ndarray, kinematics=None) -> dict[str, np.ndarray]:
     """u, f, P, gd, I, eta, v_seg (and rho) at the cell centres of one station z."""
     g, laws = col.grid, col.laws
-    u, f, rho, m, h = col._fields(z)
+    u, f, rho, m, h = col.state(z)
     h = float(np.asarray(h).reshape(-1)[0])
     if col.scene == "segregation":
         y = g.xi * h
@@ -57,14 +57,11 @@ def write_structured(path: Path, x: np.ndarray, Y: np.ndarray, fields: dict[str,
     grid.save(str(path))
 
 
-def write_vts(path: Path, col: Column, x: np.ndarray, zs: np.ndarray, kinematics=None) -> None:
+def write_vts(path: Path, col: Column, x: np.ndarray, zs: np.ndarray, kinematics=None) -> list[str]:
+    """fields.vts: every station's fields at the cell centres, physical (x, y = xi h)."""
     per = [station_fields(col, z, kinematics) for z in zs]
-    h = np.array([float(np.asarray(col._fields(z)[4]).reshape(-1)[0]) for z in zs])
+    h = np.array([float(np.asarray(col.state(z)[4]).reshape(-1)[0]) for z in zs])
     Y = col.grid.xi[None, :] * h[:, None]
     fields = {name: np.array([p[name] for p in per]) for name in per[0]}
     write_structured(path, x, Y, {**fields, "xi": np.repeat(col.grid.xi[None, :], len(x), axis=0)})
-    # the structured arrays shared with the FEM (compare, postprocess): cell centres in xi
-    arrays = {"x": np.asarray(x, float), "xi": col.grid.xi, "h": h, "u": fields["u"]}
-    if "f" in fields:
-        arrays["f"] = fields["f"]
-    np.savez_compressed(Path(path).with_name("fields.npz"), **arrays)
+    return [Path(path).name]

@@ -167,19 +167,37 @@ class Newton:
         return f"{what} in cell {cell + 1}/{col.grid.n} (xi = {col.grid.xi[cell]:.4f}, {kind})"
 
 
+@dataclass(frozen=True)
+class MarchSettings:
+    """Step control and Newton tolerances of one march (``dx`` None: adaptive steps with ``rtol``;
+    ``dx0``, ``dx_max``: first and largest adaptive step, default min(1e-4, L/10) and L/200)."""
+
+    dx: float | None
+    rtol: float
+    newton_tol: float
+    newton_max_it: int
+    dx0: float = 1e-4
+    dx_max: float | None = None
+
+    @classmethod
+    def of_case(cls, case, dx="case", rtol: float | None = None) -> "MarchSettings":
+        """The case's numerics; ``dx`` (None: adaptive) and ``rtol`` override them (studies)."""
+        num = case.numerics
+        return cls(dx=num.dx if dx == "case" else dx, rtol=num.rtol if rtol is None else rtol,
+                   newton_tol=num.newton_rtol, newton_max_it=num.newton_max_it)
+
+
 class Marcher:
     """Integrate the column equations from x = 0 to L."""
 
-    def __init__(self, col: Column, z0: np.ndarray, L: float, *, dx: float | None, rtol: float,
-                 newton_tol: float, newton_max_it: int, log=None, dx0: float = 1e-4,
-                 dx_max: float | None = None):
+    def __init__(self, col: Column, z0: np.ndarray, L: float, settings: MarchSettings, log=None):
         self.col, self.z0, self.L = col, z0, L
-        self.fixed_dx = dx
-        self.rtol = rtol
-        self.newton = Newton(col, newton_tol, newton_max_it)
+        self.fixed_dx = settings.dx
+        self.rtol = settings.rtol
+        self.newton = Newton(col, settings.newton_tol, settings.newton_max_it)
         self.log = log or (lambda *_: None)
-        self.dx0 = min(dx0, L / 10)
-        self.dx_max = dx_max if dx_max is not None else L / 200
+        self.dx0 = min(settings.dx0, L / 10)
+        self.dx_max = settings.dx_max if settings.dx_max is not None else L / 200
 
     # -- error norm ------------------------------------------------------------
     def error_norm(self, e: np.ndarray, z: np.ndarray) -> float:

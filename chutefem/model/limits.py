@@ -158,7 +158,7 @@ def binary_state(laws: Laws, Q: float, Q_H: float, slip: float = 0.0, n: int = 4
     # profiles on an even grid in y: invert y(s), monotone
     s_grid = np.concatenate([np.linspace(0.0, -12.0, 4000), np.linspace(-12.0, S_MIN, 400)[1:]])
     zs = sol.sol(s_grid)
-    y_s, f_s, u_s = zs[0], expit(zs[1]), zs[2]
+    y_s, u_s = zs[0], zs[2]
     yq = np.linspace(0.0, h, n)
     keep = s_grid > -30.0  # beyond, y is h to machine precision
     g_of_y = CubicSpline(y_s[keep], zs[1][keep])

@@ -45,7 +45,7 @@ Errors (compare.py conventions): h(x) and v_avg(x) max relative over the
 level's own columns (the reference interpolated there), y_com,H, y_com,L,
 Delta y_com max absolute; L_flow, L_seg absolute difference (when both are
 not null); the u and f fields max absolute over xi at x = 0.1 L, 0.25 L,
-0.5 L and L (``compare._field_at``; ``u``/``f`` is the max over the stations),
+0.5 L and L (``Solution.field_at``; ``u``/``f`` is the max over the stations),
 and ``u_L1``/``f_L1``, their mean absolute error over xi (max over the
 stations): the max-norm of f does not converge under refinement where the
 free-surface layer f ~ (1 - xi)^A is unresolved, its xi-mean does.
@@ -53,11 +53,12 @@ Observed order between levels k-1 and k: log(e_{k-1}/e_k) / log(n_k/n_{k-1}),
 n = sqrt(nx nxi) degree (FEM) or nxi (marching).
 
 Every level is an ordinary run, ``<out>/<series>/<label>/``, solved in its
-own process (``chutefem run``), so that its wall time and peak memory (the
-child's peak resident set, ``os.wait4``) are its own. Run folders are atomic
-(output.py): a killed study restarted with the same command reuses the
-finished levels whose ``summary.json`` holds the same case, and redoes the
-rest. Outputs: ``study.csv``, ``study.json``, ``work_precision.png`` (error vs
+own process (``chutefem run``, runs/batch.run_child), so that its wall time and
+peak memory (the child's peak resident set, ``os.wait4``) are its own. The batch
+engine (runs/batch.py) makes the study resumable: restarted with the same command
+it reuses the levels whose folder holds this very case and method, and redoes the
+rest (a level computed for another case is recomputed, never reused). The options
+of a study are one frozen :class:`StudySpec`. Outputs: ``study.csv``, ``study.json``, ``work_precision.png`` (error vs
 wall time, log-log, one panel per quantity, one line per series) and
 ``error_vs_resolution.png``.
 """
@@ -65,25 +66,23 @@ wall time, log-log, one panel per quantity, one line per series) and
 from __future__ import annotations
 
 import csv
+import io
 import json
 import math
-import os
-import signal
-import subprocess
-import sys
-import time
 from dataclasses import dataclass, field
+from functools import partial
 from pathlib import Path
 from typing import Callable
 
 import numpy as np
-import yaml
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
-from .compare import STATIONS, _field_at, read_profiles
-from .config import Case, load_case
-from .errors import InputError, SolverError
-from .output import SUMMARY, default_run_dir, write_json
-from .sweep import null_progress as _null_progress
+from ..config import Case, case_from_dict
+from ..errors import InputError, SolverError
+from ..solution import Solution
+from .batch import Job, process_file, run_child, run_jobs, state
+from .compare import STATIONS
+from .folder import SUMMARY, atomic_file, default_run_dir, read_run, write_json, write_text
 
 SERIES = ("fem", "fem-p2", "fem-supg", "fem-galerkin", "fem-logit", "marching", "marching-dx")
 DEFAULT_SERIES = ("fem", "marching")
@@ -95,6 +94,59 @@ LENGTHS = ("L_flow", "L_seg")
 FIELDS = ("u", "f")
 GRADED = 30.0  # surface grading of binary marching runs with uniform case cells
 REF_FACTOR = 4  # reference nxi / finest marching nxi
+
+
+class StudySpec(BaseModel):
+    """The options of a study (``chutefem study``), validated up front like a case."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+    methods: tuple[str, ...] = Field(DEFAULT_SERIES, description="the series, in order")
+    levels: int | None = Field(None, ge=2, description="levels per series (default: fem 3, marching 4)")
+    reference: str = Field("marching", description="marching | richardson | a run folder")
+    reference_nxi: int | None = Field(None, ge=2, description="nxi of the marching reference")
+    richardson_order: float = Field(2.0, gt=0.0, description="order assumed by --reference richardson")
+    fem_coarse: tuple[int, int] | None = Field(None, description="coarsest FEM mesh NXxNXI")
+    marching_coarse: int | None = Field(None, ge=2, description="coarsest marching nxi")
+    marching_grading: float | None = Field(None, ge=1.0, description="surface grading of marching runs")
+    marching_dx0: float | None = Field(None, gt=0.0, description="coarsest fixed step of the marching-dx series")
+
+    @field_validator("methods", mode="before")
+    @classmethod
+    def _series(cls, v):
+        if isinstance(v, str):
+            v = [s.strip() for s in v.split(",") if s.strip()]
+        for s in v:
+            if s not in SERIES:
+                raise ValueError(f"unknown series {s!r}; use a comma list of {', '.join(SERIES)}")
+        return v
+
+    @field_validator("fem_coarse", mode="before")
+    @classmethod
+    def _resolution(cls, v):
+        if isinstance(v, str):
+            try:
+                a, b = v.lower().split("x")
+                return int(a), int(b)
+            except ValueError:
+                raise ValueError(f"{v!r}: expected NXxNXI, e.g. 125x12") from None
+        return v
+
+    @model_validator(mode="after")
+    def _some_series(self):
+        if not self.methods:
+            raise ValueError("methods is empty; give e.g. fem,marching")
+        return self
+
+    @classmethod
+    def from_options(cls, **options) -> "StudySpec":
+        """From the command's options (None: the default); a bad one is an InputError naming it."""
+        try:
+            return cls(**{k: v for k, v in options.items() if v is not None})
+        except ValidationError as err:
+            msgs = [f"--{'-'.join(str(p) for p in e['loc'][:1]).replace('_', '-') or 'methods'}: "
+                    f"{e['msg'].removeprefix('Value error, ')}" for e in err.errors()]
+            raise InputError("invalid study options: " + "; ".join(msgs)) from None
 
 
 @dataclass
@@ -111,11 +163,9 @@ class Level:
     def name(self) -> str:
         return f"{self.series}/{self.label}"
 
-
-def _fem_base(case: Case, coarse: tuple[int, int] | None):
-    if coarse is not None:
-        return coarse, 0
-    return (case.numerics.nx, case.numerics.nxi), -1
+    @property
+    def job(self) -> Job:
+        return Job(self.name, self.case, self.method, self.folder)
 
 
 def _scaled(v: int, e: int) -> int:
@@ -129,48 +179,53 @@ def _marching_grading(case: Case, grading: float | None) -> float:
     return GRADED if case.binary and g == 1.0 else g
 
 
-def build_ladder(case: Case, series: list[str], levels: int | None = None,
-                 fem_coarse: tuple[int, int] | None = None, marching_coarse: int | None = None,
-                 marching_grading: float | None = None, marching_dx0: float | None = None) -> list[Level]:
+def build_ladder(case: Case, spec: StudySpec) -> list[Level]:
     """The levels of every series, coarse to fine (not yet bound to a folder)."""
-    num = case.numerics
     out: list[Level] = []
-    for s in series:
-        if s not in SERIES:
-            raise InputError(f"--methods: unknown series {s!r}; use a comma list of {', '.join(SERIES)}")
-        nlev = levels if levels is not None else DEFAULT_LEVELS[s]
-        if s.startswith("fem"):
-            (nx0, nxi0), e0 = _fem_base(case, fem_coarse)
-            degree = 2 if s == "fem-p2" else num.degree
-            shift = -1 if s == "fem-p2" else 0  # same unknowns as the degree-1 ladder
-            supg = {"fem-supg": True, "fem-galerkin": False}.get(s, num.supg)
-            scheme = {"fem-logit": "galerkin", "fem-p2": "auto"}.get(s, num.species_scheme)
-            for k in range(nlev):
-                nx, nxi = _scaled(nx0, e0 + k + shift), _scaled(nxi0, e0 + k + shift)
-                out.append(Level(s, "fem", f"{nx}x{nxi}",
-                                 {"nx": nx, "nxi": nxi, "degree": degree, "supg": supg, "species_scheme": scheme},
-                                 math.sqrt(nx * nxi) * degree))
-        else:
-            n0 = marching_coarse if marching_coarse is not None else num.nxi
-            g = _marching_grading(case, marching_grading)
-            # fixed steps must resolve the inlet layer (a few h0 long) from the first level:
-            # dx_0 = h0/10 unless given (not L-based: BDF2 on an unresolved stiff inlet layer
-            # shows order ~1 in max over x)
-            dx0 = marching_dx0 if marching_dx0 is not None else case.inlet.height / 10
-            for k in range(nlev):
-                n = n0 * 2 ** k
-                if s == "marching":
-                    ov = {"nxi": n, "surface_grading": g, "rtol": num.rtol / 4 ** k, "dx": None}
-                    label = f"nxi{n}"
-                else:
-                    ov = {"nxi": n, "surface_grading": g, "dx": dx0 / 2 ** k}
-                    label = f"nxi{n}-dx{dx0 / 2 ** k:g}"
-                out.append(Level(s, "marching", label, ov, float(n)))
+    for s in spec.methods:
+        nlev = spec.levels if spec.levels is not None else DEFAULT_LEVELS[s]
+        out += _fem_levels(case, spec, s, nlev) if s.startswith("fem") else _marching_levels(case, spec, s, nlev)
     return out
 
 
-def reference_level(case: Case, ladder: list[Level], nxi: int | None = None,
-                    marching_grading: float | None = None) -> Level:
+def _fem_levels(case: Case, spec: StudySpec, s: str, nlev: int) -> list[Level]:
+    num = case.numerics
+    (nx0, nxi0), e0 = (spec.fem_coarse, 0) if spec.fem_coarse is not None else ((num.nx, num.nxi), -1)
+    degree = 2 if s == "fem-p2" else num.degree
+    shift = -1 if s == "fem-p2" else 0  # same unknowns as the degree-1 ladder
+    supg = {"fem-supg": True, "fem-galerkin": False}.get(s, num.supg)
+    scheme = {"fem-logit": "galerkin", "fem-p2": "auto"}.get(s, num.species_scheme)
+    out = []
+    for k in range(nlev):
+        nx, nxi = _scaled(nx0, e0 + k + shift), _scaled(nxi0, e0 + k + shift)
+        out.append(Level(s, "fem", f"{nx}x{nxi}",
+                         {"nx": nx, "nxi": nxi, "degree": degree, "supg": supg, "species_scheme": scheme},
+                         math.sqrt(nx * nxi) * degree))
+    return out
+
+
+def _marching_levels(case: Case, spec: StudySpec, s: str, nlev: int) -> list[Level]:
+    num = case.numerics
+    n0 = spec.marching_coarse if spec.marching_coarse is not None else num.nxi
+    g = _marching_grading(case, spec.marching_grading)
+    # fixed steps must resolve the inlet layer (a few h0 long) from the first level:
+    # dx_0 = h0/10 unless given (not L-based: BDF2 on an unresolved stiff inlet layer
+    # shows order ~1 in max over x)
+    dx0 = spec.marching_dx0 if spec.marching_dx0 is not None else case.inlet.height / 10
+    out = []
+    for k in range(nlev):
+        n = n0 * 2 ** k
+        if s == "marching":
+            ov = {"nxi": n, "surface_grading": g, "rtol": num.rtol / 4 ** k, "dx": None}
+            label = f"nxi{n}"
+        else:
+            ov = {"nxi": n, "surface_grading": g, "dx": dx0 / 2 ** k}
+            label = f"nxi{n}-dx{dx0 / 2 ** k:g}"
+        out.append(Level(s, "marching", label, ov, float(n)))
+    return out
+
+
+def reference_level(case: Case, ladder: list[Level], spec: StudySpec) -> Level:
     """The default reference: a marching solve finer than every marching level."""
     march = [lv for lv in ladder if lv.method == "marching"]
     if march:
@@ -179,15 +234,14 @@ def reference_level(case: Case, ladder: list[Level], nxi: int | None = None,
     else:  # FEM-only study: as if the default marching ladder had run
         finest_n = case.numerics.nxi * 2 ** (DEFAULT_LEVELS["marching"] - 1)
         rtol = case.numerics.rtol / 4 ** (DEFAULT_LEVELS["marching"] - 1)
-    n = nxi if nxi is not None else REF_FACTOR * finest_n
-    ov = {"nxi": n, "surface_grading": _marching_grading(case, marching_grading), "rtol": rtol / 16, "dx": None}
+    n = spec.reference_nxi if spec.reference_nxi is not None else REF_FACTOR * finest_n
+    ov = {"nxi": n, "surface_grading": _marching_grading(case, spec.marching_grading), "rtol": rtol / 16, "dx": None}
     return Level("reference", "marching", f"marching-nxi{n}", ov, float(n))
 
 
-def _bind(lv: Level, base: dict, overrides: list[str], source: str, root: Path) -> Level:
-    from .config import apply_overrides, case_from_dict
-
-    data = apply_overrides(base, overrides)
+def _bind(lv: Level, case: Case, root: Path) -> Level:
+    """The level's case (the study's case with the level's numerics) and folder."""
+    data = json.loads(json.dumps(case.model_dump(mode="json")))
     num = dict(data.get("numerics") or {})
     for k, v in lv.overrides.items():
         if v is None:
@@ -195,108 +249,19 @@ def _bind(lv: Level, base: dict, overrides: list[str], source: str, root: Path) 
         else:
             num[k] = v
     data["numerics"] = num
-    lv.case = case_from_dict(data, f"{source} (study level {lv.name})", None)
+    lv.case = case_from_dict(data, f"case '{case.name}' (study level {lv.name})", None)
     lv.folder = root / lv.series / lv.label
     return lv
 
 
-# -- running -----------------------------------------------------------------
-
-def _finished(lv: Level) -> bool:
-    p = lv.folder / SUMMARY
-    if not p.is_file():
-        return False
-    try:
-        s = json.loads(p.read_text())
-    except (OSError, ValueError):
-        return False
-    return s.get("case") == lv.case.model_dump(mode="json") and s.get("method") == lv.method
-
-
-def _process_file(lv: Level) -> Path:
-    return lv.folder.parent / f"{lv.folder.name}.process.json"
-
-
-def run_level(lv: Level, force: bool = False) -> dict:
-    """Solve one level in a child ``chutefem run``; returns its process record."""
-    lv.folder.parent.mkdir(parents=True, exist_ok=True)
-    case_file = lv.folder.parent / f"{lv.folder.name}.case.yaml"
-    case_file.write_text(yaml.safe_dump(lv.case.model_dump(mode="json"), sort_keys=False))
-    log_file = lv.folder.parent / f"{lv.folder.name}.log"
-    cmd = [sys.executable, "-m", "chutefem.cli", "run", str(case_file), "--method", lv.method,
-           "--out", str(lv.folder)]
-    if force or lv.folder.exists():  # a stale level (another case) is replaced
-        cmd.append("--force")
-    env = dict(os.environ)
-    env.pop("CHUTEFEM_DEBUG", None)
-    t0 = time.perf_counter()
-    with open(log_file, "w") as log:
-        proc = subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT, env=env)
-        try:
-            _, status, usage = os.wait4(proc.pid, 0)
-        except BaseException:  # Ctrl-C: the child got SIGINT too; let it remove its partial folder
-            try:
-                proc.send_signal(signal.SIGINT)
-                proc.wait(timeout=20)
-            except (subprocess.TimeoutExpired, OSError):
-                proc.kill()
-                proc.wait()
-            raise
-        proc.returncode = os.waitstatus_to_exitcode(status)
-    wall = time.perf_counter() - t0
-    if proc.returncode == 130:
-        raise KeyboardInterrupt
-    rec = {"command": cmd, "exit_code": proc.returncode, "process_wall_s": wall,
-           "process_peak_memory_mb": usage.ru_maxrss / 1024.0, "log": str(log_file)}
-    if proc.returncode != 0 or not (lv.folder / SUMMARY).is_file():
-        tail = [ln for ln in log_file.read_text().splitlines() if ln.strip()][-3:]
-        rec["error"] = " ".join(tail) or f"exit code {proc.returncode}"
-        return rec
-    write_json(_process_file(lv), rec)
-    return rec
-
-
-# -- reading and errors ----------------------------------------------------------
-
-@dataclass
-class RunData:
-    folder: Path
-    summary: dict
-    profiles: dict
-    fields: dict
-
-    @classmethod
-    def load(cls, folder: Path) -> "RunData":
-        folder = Path(folder)
-        for f in (SUMMARY, "profiles.csv", "fields.npz"):
-            if not (folder / f).is_file():
-                raise InputError(f"reference/level folder {folder} has no {f}: it is not a finished run")
-        with np.load(folder / "fields.npz") as z:
-            fields = {k: np.asarray(z[k]) for k in z.files}
-        return cls(folder, json.loads((folder / SUMMARY).read_text()), read_profiles(folder), fields)
-
-    def profile(self, key, x):
-        p = self.profiles.get(key)
-        return None if p is None else np.interp(x, self.profiles["x"], p)
-
-    def field(self, name, xs, xi):
-        return None if name not in self.fields else _field_at(self.fields, name, xs, xi)
-
-    def scalar(self, key):
-        v = self.summary.get(key)
-        return None if v is None else float(v)
-
-    def xi_range(self):
-        xi = self.fields["xi"]
-        return float(xi[0]), float(xi[-1])
-
+# -- errors ---------------------------------------------------------------------
 
 @dataclass
 class Richardson:
-    """q_f + (q_f - q_c)/(2^p - 1) from the two finest levels of one series."""
+    """q_f + (q_f - q_c)/(2^p - 1) from the two finest levels of one series (read back as Solutions)."""
 
-    fine: RunData
-    coarse: RunData
+    fine: Solution
+    coarse: Solution
     p: float
     ratio: float = 2.0
 
@@ -310,8 +275,8 @@ class Richardson:
     def profile(self, key, x):
         return self._mix(self.fine.profile(key, x), self.coarse.profile(key, x))
 
-    def field(self, name, xs, xi):
-        return self._mix(self.fine.field(name, xs, xi), self.coarse.field(name, xs, xi))
+    def field_at(self, name, x, xi):
+        return self._mix(self.fine.field_at(name, x, xi), self.coarse.field_at(name, x, xi))
 
     def scalar(self, key):
         return self._mix(self.fine.scalar(key), self.coarse.scalar(key))
@@ -333,9 +298,10 @@ def error_keys(scene: str) -> list[str]:
     return keys
 
 
-def errors(run: RunData, ref, length: float, x: np.ndarray | None = None, xi_range=None) -> dict:
-    """Errors of ``run`` against ``ref`` at columns ``x`` (default: the run's own)."""
-    x = run.profiles["x"] if x is None else x
+def errors(run: Solution, ref, length: float, x: np.ndarray | None = None, xi_range=None) -> dict:
+    """Errors of ``run`` against ``ref`` (a Solution or a Richardson) at columns ``x`` (default:
+    the run's own)."""
+    x = run.profiles.x if x is None else x
     out: dict[str, float | None] = {}
     for k in RELATIVE + ABSOLUTE:
         a, b = run.profile(k, x), ref.profile(k, x)
@@ -352,7 +318,7 @@ def errors(run: RunData, ref, length: float, x: np.ndarray | None = None, xi_ran
     for name in FIELDS:
         per, l1 = [], []
         for s in STATIONS:
-            a, b = run.field(name, s * length, xi), ref.field(name, s * length, xi)
+            a, b = run.field_at(name, s * length, xi), ref.field_at(name, s * length, xi)
             if a is None or b is None:
                 continue
             out[f"{name}@{s:g}L"] = float(np.max(np.abs(a - b)))
@@ -381,129 +347,125 @@ class StudyResult:
     failed: list[str] = field(default_factory=list)
 
 
-def parse_resolution(text: str | None) -> tuple[int, int] | None:
-    if text is None:
-        return None
-    try:
-        a, b = text.lower().split("x")
-        return int(a), int(b)
-    except ValueError:
-        raise InputError(f"--fem-coarse {text!r}: expected NXxNXI, e.g. 125x12") from None
+@dataclass(frozen=True)
+class Reference:
+    """What the errors are measured against: kind marching (``level``, a finer run of this
+    study), richardson (per series) or run (the folder ``path``)."""
+
+    kind: str
+    text: str
+    level: Level | None = None
+    path: Path | None = None
 
 
-def run_study(case_path: Path | None, overrides: list[str] | None = None, out_dir: Path | None = None,
-              methods: str = ",".join(DEFAULT_SERIES), levels: int | None = None,
-              reference: str = "marching", reference_nxi: int | None = None,
-              richardson_order: float = 2.0, fem_coarse: str | None = None,
-              marching_coarse: int | None = None, marching_grading: float | None = None,
-              marching_dx0: float | None = None, force: bool = False, progress=None, log: Callable = print) -> StudyResult:
-    overrides = list(overrides or [])
-    case = load_case(case_path, overrides)
+def run_study(case: Case, spec: StudySpec, out_dir: Path | None = None, force: bool = False, progress=None,
+              log: Callable = print) -> StudyResult:
+    """Solve every level (resumably; ``force``: all again), measure, write the tables and plots."""
     case.check_flowing_window()
-    if levels is not None and levels < 2:
-        raise InputError(f"--levels {levels}: a study needs at least 2 levels per series")
-    series = [s.strip() for s in methods.split(",") if s.strip()]
-    if not series:
-        raise InputError("--methods is empty; give e.g. fem,marching")
     root = Path(out_dir) if out_dir is not None else default_run_dir(case.name, "study")
-    source = "<built-in default>" if case_path is None else str(case_path)
-    # every level starts from the validated case (overrides applied, table paths resolved)
-    base = json.loads(json.dumps(case.model_dump(mode="json")))
-    overrides = []
-    ladder = build_ladder(case, series, levels, parse_resolution(fem_coarse), marching_coarse, marching_grading,
-                          marching_dx0)
-    for lv in ladder:
-        _bind(lv, base, overrides, source, root)
-
-    ref_kind = reference
-    ref_level = None
-    if reference == "marching":
-        ref_level = _bind(reference_level(case, ladder, reference_nxi, marching_grading), base, overrides,
-                          source, root)
-        ref_text = (f"marching nxi {ref_level.overrides['nxi']}, surface_grading "
-                    f"{ref_level.overrides['surface_grading']:g}, rtol {ref_level.overrides['rtol']:.3g} "
-                    f"({ref_level.folder}); the marching method is second order and cheap")
-    elif reference == "richardson":
-        ref_text = (f"Richardson extrapolation of each series' two finest levels, assumed order "
-                    f"{richardson_order:g}, at the series' coarsest columns")
-    else:
-        ref_path = Path(reference)
-        RunData.load(ref_path)  # fail before any solve
-        ref_kind = "run"
-        ref_text = f"the run in {ref_path}"
-
-    todo = ([ref_level] if ref_level is not None else []) + ladder
-    root.mkdir(parents=True, exist_ok=True)
-    process: dict[str, dict] = {}
-    failed: list[str] = []
-    done0 = sum(1 for lv in todo if not force and _finished(lv))
-    log(f"study of '{case.name}' ({case.scene}): {len(ladder)} levels in {', '.join(series)}; "
-        f"{done0} of {len(todo)} runs already finished in {root}/")
-    log(f"reference: {ref_text}")
-    with (progress or _null_progress)(len(todo), done0) as report:
-        for lv in todo:
-            if not force and _finished(lv):
-                continue
-            report(lv.name, "running")
-            rec = run_level(lv, force)
-            if "error" in rec:
-                failed.append(lv.name)
-                process[lv.name] = rec
-                report(lv.name, "failed")
-                log(f"  {lv.name} failed: {rec['error']} (log: {rec['log']})")
-                if lv is ref_level:
-                    raise SolverError(f"the reference run {lv.name} failed: {rec['error']} (log: {rec['log']})")
-            else:
-                report(lv.name, f"{rec['process_wall_s']:.1f} s")
-
-    # -- errors
-    length = case.chute.length
+    ladder = [_bind(lv, case, root) for lv in build_ladder(case, spec)]
+    ref = _reference(case, spec, ladder, root)
+    failed = _run_levels(case, spec, ladder, ref, root, force, progress, log)
     keys = error_keys(case.scene)
-    rows: list[dict] = []
-    data: dict[str, RunData | None] = {}
-    for lv in ladder:
-        data[lv.name] = RunData.load(lv.folder) if lv.name not in failed and _finished(lv) else None
-    refs: dict[str, object] = {}
-    evalx: dict[str, np.ndarray | None] = {}
-    xir: dict[str, tuple | None] = {}
-    for s in series:
-        lvls = [lv for lv in ladder if lv.series == s and data[lv.name] is not None]
-        evalx[s] = xir[s] = None
-        if ref_kind == "marching":
-            refs[s] = RunData.load(ref_level.folder)
-        elif ref_kind == "run":
-            refs[s] = RunData.load(Path(reference))
-        elif len(lvls) >= 2:
-            f_, c_ = data[lvls[-1].name], data[lvls[-2].name]
-            refs[s] = Richardson(f_, c_, richardson_order, lvls[-1].n / lvls[-2].n)
-            evalx[s] = data[lvls[0].name].profiles["x"]
-            ranges = [data[lv.name].xi_range() for lv in lvls]
-            xir[s] = (max(r[0] for r in ranges), min(r[1] for r in ranges))
-        else:
-            refs[s] = None
+    rows = _rows(case, spec, ladder, ref, failed, keys)
+    orders = _orders(rows, spec.methods, keys)
+    ref_est = reference_error_estimate(rows, ref.level)
+    if ref_est:
+        log("reference error estimate (finest marching level's error / ((nxi_ref/nxi)^2 - 1), order 2 "
+            "assumed): " + ", ".join(f"{k} {v:.1e}" for k, v in ref_est.items() if k in PLOT_KEYS))
+    result = StudyResult(root, rows, orders, ref.text, failed)
+    _write_outputs(result, case, spec, keys, ref, ref_est)
+    return result
+
+
+def _reference(case: Case, spec: StudySpec, ladder: list[Level], root: Path) -> Reference:
+    if spec.reference == "marching":
+        lv = _bind(reference_level(case, ladder, spec), case, root)
+        return Reference("marching", f"marching nxi {lv.overrides['nxi']}, surface_grading "
+                         f"{lv.overrides['surface_grading']:g}, rtol {lv.overrides['rtol']:.3g} "
+                         f"({lv.folder}); the marching method is second order and cheap", level=lv)
+    if spec.reference == "richardson":
+        return Reference("richardson", f"Richardson extrapolation of each series' two finest levels, assumed "
+                         f"order {spec.richardson_order:g}, at the series' coarsest columns")
+    path = Path(spec.reference)
+    read_run(path)  # fail before any solve
+    return Reference("run", f"the run in {path}", path=path)
+
+
+def _run_levels(case: Case, spec: StudySpec, ladder: list[Level], ref: Reference, root: Path, force: bool,
+                progress, log: Callable) -> list[str]:
+    """Solve what is not finished (the reference first: if it fails, the study stops); the
+    names of the levels that failed."""
+    todo = ([ref.level] if ref.level is not None else []) + ladder
+    root.mkdir(parents=True, exist_ok=True)
+    jobs = [lv.job for lv in todo]
+    done0 = 0 if force else sum(state(job)[0] == "finished" for job in jobs)
+    log(f"study of '{case.name}' ({case.scene}): {len(ladder)} levels in {', '.join(spec.methods)}; "
+        f"{done0} of {len(todo)} runs already finished in {root}/")
+    log(f"reference: {ref.text}")
+    runner = partial(_run_level, reference=ref.level.name if ref.level is not None else None)
+    records = run_jobs(jobs, runner, force=force, progress=progress, log=log)
+    failed = [lv.name for lv in todo if records[lv.name]["status"] != "ok"]
+    for name in failed:
+        log(f"  {name} failed: {records[name]['error']} (log: {records[name].get('log')})")
+    return failed
+
+
+def _run_level(job: Job, replace: bool, reference: str | None) -> dict:
+    rec = run_child(job, replace)
+    if rec["status"] != "ok" and job.name == reference:
+        raise SolverError(f"the reference run {job.name} failed: {rec['error']} (log: {rec['log']})")
+    return rec
+
+
+def _rows(case: Case, spec: StudySpec, ladder: list[Level], ref: Reference, failed: list[str], keys) -> list[dict]:
+    """One row per level: its resolution, cost and errors against the reference."""
+    data = {lv.name: read_run(lv.folder) if lv.name not in failed and state(lv.job)[0] == "finished" else None
+            for lv in ladder}
+    refs = {s: _series_reference(s, ladder, data, ref, spec) for s in spec.methods}
+    rows = []
     for lv in ladder:
         d = data[lv.name]
-        rec = process.get(lv.name) or _read_process(lv)
         row = {"series": lv.series, "method": lv.method, "label": lv.label, "resolution_n": lv.n,
                "nx": lv.overrides.get("nx", ""), "nxi": lv.overrides["nxi"],
                "degree": lv.overrides.get("degree", ""), "supg": lv.overrides.get("supg", ""),
                "surface_grading": lv.case.numerics.surface_grading,
                "rtol": lv.overrides.get("rtol", "") if lv.method == "marching" else "",
                "dx": lv.overrides.get("dx", "") or "",
-               "status": "ok" if d is not None else "failed", "reference": ref_kind}
+               "status": "ok" if d is not None else "failed", "reference": ref.kind}
         if d is not None:
-            s = d.summary
+            s, rec = d.summary, _read_process(lv)
             row.update({"unknowns": s.get("unknowns"), "newton_iterations": s.get("newton_iterations"),
                         "steps": (s.get("mesh") or {}).get("steps", ""),
                         "wall_time_s": s.get("wall_time_s"),
                         "process_wall_s": rec.get("process_wall_s", ""),
                         "peak_memory_mb": rec.get("process_peak_memory_mb", s.get("peak_memory_mb", ""))})
-            ref = refs.get(lv.series)
-            if ref is not None:
-                e = errors(d, ref, length, evalx[lv.series], xir[lv.series])
-                for k in keys:
-                    row[f"err_{k}"] = e.get(k)
+            against, x, xir = refs[lv.series]
+            if against is not None:
+                e = errors(d, against, case.chute.length, x, xir)
+                row.update({f"err_{k}": e.get(k) for k in keys})
         rows.append(row)
+    return rows
+
+
+def _series_reference(s: str, ladder: list[Level], data: dict, ref: Reference, spec: StudySpec):
+    """(what series ``s`` is measured against, the columns, the xi range): None where a
+    Richardson reference lacks two finished levels."""
+    if ref.kind == "marching":
+        return read_run(ref.level.folder), None, None
+    if ref.kind == "run":
+        return read_run(ref.path), None, None
+    lvls = [lv for lv in ladder if lv.series == s and data[lv.name] is not None]
+    if len(lvls) < 2:
+        return None, None, None
+    fine, coarse = data[lvls[-1].name], data[lvls[-2].name]
+    ranges = [data[lv.name].xi_range() for lv in lvls]
+    return (Richardson(fine, coarse, spec.richardson_order, lvls[-1].n / lvls[-2].n), data[lvls[0].name].profiles.x,
+            (max(r[0] for r in ranges), min(r[1] for r in ranges)))
+
+
+def _orders(rows: list[dict], series, keys) -> dict[str, dict[str, list]]:
+    """Observed orders between successive levels, per series and quantity (also set in the rows)."""
     orders: dict[str, dict[str, list]] = {}
     for s in series:
         srows = [r for r in rows if r["series"] == s]
@@ -517,12 +479,7 @@ def run_study(case_path: Path | None, overrides: list[str] | None = None, out_di
                 if i:
                     col.append(o)
             orders[s][k] = col
-    ref_est = reference_error_estimate(rows, ref_level)
-    if ref_est:
-        log("reference error estimate (finest marching level's error / ((nxi_ref/nxi)^2 - 1), order 2 "
-            "assumed): " + ", ".join(f"{k} {v:.1e}" for k, v in ref_est.items() if k in PLOT_KEYS))
-    _write_outputs(root, case, rows, keys, orders, ref_kind, ref_text, ref_level, series, ref_est)
-    return StudyResult(root, rows, orders, ref_text, failed)
+    return orders
 
 
 def reference_error_estimate(rows, ref_level) -> dict:
@@ -538,57 +495,51 @@ def reference_error_estimate(rows, ref_level) -> dict:
 
 
 def _read_process(lv: Level) -> dict:
-    p = _process_file(lv)
+    p = process_file(lv.job)
     try:
         return json.loads(p.read_text()) if p.is_file() else {}
     except (OSError, ValueError):
         return {}
 
 
-def _atomic_text(path: Path, text: str) -> None:
-    tmp = path.with_name(f".{path.name}.partial-{os.getpid()}")
-    tmp.write_text(text)
-    tmp.replace(path)
-
-
-def _write_outputs(root, case, rows, keys, orders, ref_kind, ref_text, ref_level, series, ref_est) -> None:
+def _write_outputs(result: StudyResult, case: Case, spec: StudySpec, keys, ref: Reference, ref_est: dict) -> None:
+    root, rows = result.out, result.rows
     cols: list[str] = []
     for r in rows:
         cols += [k for k in r if k not in cols]
-    import io
-
     buf = io.StringIO()
     w = csv.DictWriter(buf, fieldnames=cols, extrasaction="ignore", lineterminator="\n")
     w.writeheader()
     for r in rows:
         w.writerow({k: "" if r.get(k) is None else (repr(r[k]) if isinstance(r.get(k), float) else r[k])
                     for k in cols})
-    _atomic_text(root / "study.csv", buf.getvalue())
-    ref_info = {"kind": ref_kind, "description": ref_text}
-    if ref_level is not None:
-        rs = json.loads((ref_level.folder / SUMMARY).read_text())
-        rp = _read_process(ref_level)
-        ref_info.update({"folder": str(ref_level.folder), "numerics": ref_level.overrides,
-                         "wall_time_s": rs.get("wall_time_s"), "unknowns": rs.get("unknowns"),
-                         "process_wall_s": rp.get("process_wall_s"),
-                         "peak_memory_mb": rp.get("process_peak_memory_mb")})
-    if ref_est:
-        ref_info["error_estimate"] = ref_est
-        ref_info["error_estimate_basis"] = ("finest marching level's error / ((nxi_ref/nxi_finest)^2 - 1): "
-                                            "order 2 assumed; an estimate, not a bound")
-    figs = plot_study(root, rows, keys, series, ref_text, case.name)
-    report = {"case": case.name, "scene": case.scene, "reference": ref_info, "series": series,
-              "quantities": keys,
+    write_text(root / "study.csv", buf.getvalue())
+    figs = plot_study(root, rows, keys, spec.methods, ref.text, case.name)
+    report = {"case": case.name, "scene": case.scene, "reference": _reference_info(ref, ref_est),
+              "series": list(spec.methods), "quantities": keys,
               "error_definitions": {"h, v_avg": "max relative over x", "ycom_H, ycom_L, dycom": "max absolute over x",
                                     "L_flow, L_seg": "absolute", "u, f": "max absolute over xi at x/L in "
                                     + ", ".join(f"{s:g}" for s in STATIONS) + " (u, f: max over the stations)",
                                     "u_L1, f_L1": "mean absolute over xi (401 uniform points of the common xi "
                                     "range), max over the stations"},
               "order_definition": "log(e_{k-1}/e_k)/log(n_k/n_{k-1}); n = sqrt(nx nxi) degree (FEM), nxi (marching)",
-              "orders": orders, "levels": rows, "files": ["study.csv", *figs]}
-    tmp = root / f".study.json.partial-{os.getpid()}"
-    write_json(tmp, report)
-    tmp.replace(root / "study.json")
+              "orders": result.orders, "levels": rows, "files": ["study.csv", *figs]}
+    write_json(root / "study.json", report)
+
+
+def _reference_info(ref: Reference, ref_est: dict) -> dict:
+    info = {"kind": ref.kind, "description": ref.text}
+    if ref.level is not None:
+        rs = json.loads((ref.level.folder / SUMMARY).read_text())
+        rp = _read_process(ref.level)
+        info.update({"folder": str(ref.level.folder), "numerics": ref.level.overrides,
+                     "wall_time_s": rs.get("wall_time_s"), "unknowns": rs.get("unknowns"),
+                     "process_wall_s": rp.get("process_wall_s"), "peak_memory_mb": rp.get("process_peak_memory_mb")})
+    if ref_est:
+        info["error_estimate"] = ref_est
+        info["error_estimate_basis"] = ("finest marching level's error / ((nxi_ref/nxi_finest)^2 - 1): "
+                                        "order 2 assumed; an estimate, not a bound")
+    return info
 
 
 PLOT_KEYS = ("h", "v_avg", "ycom_H", "ycom_L", "dycom", "L_flow", "L_seg", "u", "f", "f_L1")
@@ -633,10 +584,9 @@ def plot_study(root: Path, rows, keys, series, ref_text: str, name: str) -> list
         fig.suptitle(f"{name}: error vs {xlabel.split(' [')[0]}; reference: {ref_text.split(' (')[0]}",
                      fontsize=9)
         fig.tight_layout()
-        tmp = root / f".{fname}.partial-{os.getpid()}.png"
-        fig.savefig(tmp, dpi=110)
+        with atomic_file(root / fname) as tmp:
+            fig.savefig(tmp, dpi=110)
         plt.close(fig)
-        tmp.replace(root / fname)
         written.append(fname)
     return written
 

@@ -1,4 +1,4 @@
-r"""BASELINE, not the marching solver: the paper's own algorithm, re-implemented.
+r"""BASELINE (``--method baseline``), not the marching solver: the paper's own algorithm, re-implemented.
 
 Kumawat et al., Supplementary Material, Algorithm 1 (MATLAB ``pdepe``):
 march in x with a fixed step dx = 1 on a fixed grid of N_y = 200 points across
@@ -48,11 +48,10 @@ import numpy as np
 from scipy.sparse.linalg import splu
 
 from ..config import Case
-from ..diagnostics import ColumnIntegrals, summarize
 from ..errors import SolverError
 from ..model.closures import from_top
 from ..model.inlet import inlet_fluxes, inlet_state
-from ..output import atomic_run_dir, write_json
+from ..solution import Profiles, Solution
 from .fields import write_structured
 from .jacobian import ColouredJacobian
 
@@ -80,7 +79,7 @@ class Lagged:
     P: np.ndarray
 
 
-class PaperStep:
+class BaselineStep:
     """Residual of one backward-Euler pdepe-like step on the node grid of a trial h.
 
     Unknowns per node: (u, f) (coupled), (u) (flow), (f) (segregation). The
@@ -175,7 +174,7 @@ def _interp(y_new, y_old, v_old, extrapolate: bool):
     return out
 
 
-class PaperMarcher:
+class BaselineMarcher:
     def __init__(self, case: Case, log: Callable = print):
         self.case, self.log = case, log
         self.laws = case.laws()
@@ -213,7 +212,7 @@ class PaperMarcher:
         ui = _interp(y, y_old, u_old, True) if self.scene != "segregation" else self.u0
         fi = _interp(y, y_old, f_old, False) if f_old is not None else None
         lag = _lag(self.laws, y, ui, fi, self.ub, self.kin)
-        step = PaperStep(self.scene, self.laws, h, self.ub, lag, u_frozen=self.u0 if self.kin else None)
+        step = BaselineStep(self.scene, self.laws, h, self.ub, lag, u_frozen=self.u0 if self.kin else None)
         cur = {"u": ui, "f": fi}
         z0 = np.stack([cur[n] for n in step.names], axis=-1).reshape(-1)
         a0, hist = 1.0 / DX, -z0 / DX
@@ -226,9 +225,9 @@ class PaperMarcher:
             z = z + splu(J).solve(-R)
             self.newton_iterations += 1
         else:
-            raise SolverError(f"paper baseline: the implicit step did not converge at h = {h:.6g}")
+            raise SolverError(f"baseline: the implicit step did not converge at h = {h:.6g}")
         if not np.isfinite(z).all():
-            raise SolverError(f"paper baseline: non-finite solution at h = {h:.6g}")
+            raise SolverError(f"baseline: non-finite solution at h = {h:.6g}")
         v = step.split(z)
         return v.get("u", self.u0), v.get("f")
 
@@ -259,7 +258,7 @@ class PaperMarcher:
                     last_sign = sign
                     ht -= sign * dh  # flux too large: thinner layer
                 else:
-                    raise SolverError(f"paper baseline: h not found within {MAX_TRIALS} trials at x = {xs[k]:.6g}")
+                    raise SolverError(f"baseline: h not found within {MAX_TRIALS} trials at x = {xs[k]:.6g}")
                 h = ht
             y = np.linspace(0.0, h, N_Y)
             u, f = u_new, f_new
@@ -274,18 +273,20 @@ class PaperMarcher:
         return xs, np.array(H), np.array(US), (None if f is None else np.array(FS))
 
 
-def paper_integrals(pm: PaperMarcher, xs, H, U, F) -> ColumnIntegrals:
+def baseline_profiles(pm: BaselineMarcher, xs, H, U, F) -> Profiles:
+    """Per-station profiles by the trapezoidal rule on the node grid (the one its flux test uses)."""
     laws = pm.laws
     xi = np.linspace(0.0, 1.0, N_Y)
     Ub = np.trapezoid(U, xi, axis=1)
     q = np.array([pm.flux(h, u, f) for h, u, f in zip(H, U, F if F is not None else [None] * len(H))])
     if F is None:
-        return ColumnIntegrals(x=xs, h=H, U=Ub, q=q)
-    return ColumnIntegrals(x=xs, h=H, U=Ub, q=q, q_H=laws.phi * laws.r * H * np.trapezoid(F * U, xi, axis=1),
-                           F=np.trapezoid(F, xi, axis=1), X=np.trapezoid(F * xi, xi, axis=1))
+        return Profiles.from_integrals(xs, H, Ub, q)
+    return Profiles.from_integrals(xs, H, Ub, q, q_H=laws.phi * laws.r * H * np.trapezoid(F * U, xi, axis=1),
+                                   f_mean=np.trapezoid(F, xi, axis=1), xif_mean=np.trapezoid(F * xi, xi, axis=1))
 
 
-def _node_fields(pm: PaperMarcher, H, U, F):
+def node_fields(pm: BaselineMarcher, H, U, F) -> dict[str, np.ndarray]:
+    """u, P, gd, I, eta (f, v_seg) at the nodes of every station, for the ParaView file."""
     laws = pm.laws
     out = {k: [] for k in ("u", "P", "gd", "I", "eta") + (("f", "v_seg") if F is not None else ())}
     for k, (h, u) in enumerate(zip(H, U)):
@@ -310,29 +311,27 @@ def _node_fields(pm: PaperMarcher, H, U, F):
     return {k: np.array(v) for k, v in out.items()}
 
 
-def run_paper(case: Case, target: Path, force: bool, log: Callable = print) -> Path:
-    target = Path(target)
-    with atomic_run_dir(target, force) as tmp:
-        log(f"paper baseline (Kumawat et al. Algorithm 1): dx = {DX:g}, N_y = {N_Y}, dh0 = {DH0:g}, "
-            f"flux tolerance {FLUX_TOL:g}; the case's numerics are not used")
-        pm = PaperMarcher(case, log)
-        xs, H, U, F = pm.run()
-        cols = paper_integrals(pm, xs, H, U, F)
-        f_range = None if F is None else (float(F.min()), float(F.max()))
-        summary = {
-            "case": case.model_dump(mode="json"), "scene": case.scene, "method": "paper",
-            "baseline": "re-implementation of the paper's Algorithm 1 (pdepe-like BE step, h by increments)",
-            "mesh": {"nxi": N_Y, "steps": len(xs) - 1, "dx_min": DX, "dx_max": DX, "dh0": DH0},
-            "unknowns": N_Y * (2 if case.scene == "coupled" else 1),
-            "newton_iterations": pm.newton_iterations, "h_trials": pm.trials, "continuation_steps": 0,
-            "wall_time_s": pm.wall, "converged": True,
-        }
-        summary.update(summarize(case, cols, f_range))
-        cols.write_csv(tmp / "profiles.csv")
-        fields = _node_fields(pm, H, U, F)
+def solve(case: Case, log: Callable = print) -> Solution:
+    """The baseline's Solution of ``case`` (the case's numerics are not used)."""
+    log(f"baseline (Kumawat et al. Algorithm 1): dx = {DX:g}, N_y = {N_Y}, dh0 = {DH0:g}, "
+        f"flux tolerance {FLUX_TOL:g}; the case's numerics are not used")
+    pm = BaselineMarcher(case, log)
+    xs, H, U, F = pm.run()
+    stats = {
+        "baseline": "re-implementation of the paper's Algorithm 1 (pdepe-like BE step, h by increments)",
+        "mesh": {"nxi": N_Y, "steps": len(xs) - 1, "dx_min": DX, "dx_max": DX, "dh0": DH0},
+        "unknowns": N_Y * (2 if case.scene == "coupled" else 1),
+        "newton_iterations": pm.newton_iterations, "h_trials": pm.trials, "continuation_steps": 0,
+        "wall_time_s": pm.wall,
+    }
+    log(f"done: {len(xs) - 1} stations, {pm.trials} h trials, {pm.newton_iterations} Newton iterations, "
+        f"h(L) = {H[-1]:.6g}, {pm.wall:.1f} s")
+
+    def paraview(folder: Path) -> list[str]:
         Y = np.linspace(0.0, 1.0, N_Y)[None, :] * H[:, None]
-        write_structured(tmp / "fields.vts", xs, Y, fields)
-        write_json(tmp / "summary.json", summary)
-        log(f"done: {len(xs) - 1} stations, {pm.trials} h trials, {pm.newton_iterations} Newton iterations, "
-            f"h(L) = {H[-1]:.6g}, {pm.wall:.1f} s")
-    return target
+        write_structured(folder / "fields.vts", xs, Y, node_fields(pm, H, U, F))
+        return ["fields.vts"]
+
+    fields = {"u": np.asarray(U, float)} | ({} if F is None else {"f": np.asarray(F, float)})
+    return Solution(method="baseline", scene=case.scene, x=xs, xi=np.linspace(0.0, 1.0, N_Y), h=H, fields=fields,
+                    profiles=baseline_profiles(pm, xs, H, U, F), stats=stats, case=case, paraview=paraview)

@@ -1,68 +1,34 @@
-"""Derived quantities every solver reports (MODEL.md), from per-column integrals.
+"""Derived quantities every solver reports (MODEL.md), from its per-station profiles.
 
-A solver hands over, for each station x_j, integrals over its own column
-computed with the quadrature consistent with its discretisation (so that the
-flux it imposes is the flux measured here):
-
-    h(x), U = int_0^1 u dxi, q = int_0^h phi rho u dy, and for binary scenes
-    q_H = int_0^h phi r f u dy, F = int_0^1 f dxi, X = int_0^1 xi f dxi.
-
-From those: v_avg = U, y_com,H = h X / F, y_com,L = h (1/2 - X)/(1 - F),
-Delta y_com = y_com,L - y_com,H, the flux errors and the development lengths
-L_flow and L_seg, with the rules of MODEL.md (null plus a reason when the
-domain is too short; the reference far-field value and how it was obtained
-are reported next to each length).
+A solver hands over, for each station x_j, integrals over its own column computed
+with the quadrature consistent with its discretisation (so that the flux it imposes
+is the flux measured here): h(x), v_avg = int_0^1 u dxi, q = int_0^h phi rho u dy
+and, for binary scenes, q_H = int_0^h phi r f u dy and the centres of mass
+(solution.Profiles). From those: Delta y_com = y_com,L - y_com,H, the flux errors and
+the development lengths L_flow and L_seg, with the rules of MODEL.md (null plus a
+reason when the domain is too short; the reference far-field value and how it was
+obtained are reported next to each length).
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import numpy as np
 
-from .config import Case
-from .errors import SolverError
-from .model.closures import centres_of_mass
-from .model.limits import binary_state, fully_developed
-from .output import write_columns_csv
+from ..config import Case
+from ..errors import SolverError
+from ..model.limits import FullyDevelopedState, binary_state, fully_developed
+from ..solution import Profiles, Solution
 
 DEVELOPED = 0.95
 SATURATION_WINDOW = 0.2  # last fraction of the domain inspected for saturation
 SATURATION_TOL = 1e-3  # relative change there that counts as saturated
+INLET_FLUX_TOLERANCE = 1e-3  # tabulated profiles' interpolants are off by ~1e-4 (fem/problem.py)
 
 
-@dataclass
-class ColumnIntegrals:
-    x: np.ndarray
-    h: np.ndarray
-    U: np.ndarray
-    q: np.ndarray
-    q_H: np.ndarray | None = None
-    F: np.ndarray | None = None
-    X: np.ndarray | None = None
-
-    @property
-    def v_avg(self):
-        return self.U
-
-    @property
-    def ycom_H(self):
-        return None if self.F is None else centres_of_mass(self.h, self.F, self.X)[0]
-
-    @property
-    def ycom_L(self):
-        return None if self.F is None else centres_of_mass(self.h, self.F, self.X)[1]
-
-    @property
-    def dycom(self):
-        return None if self.F is None else self.ycom_L - self.ycom_H
-
-    def profiles(self) -> dict:
-        return {"x": self.x, "h": self.h, "v_avg": self.v_avg, "ycom_H": self.ycom_H,
-                "ycom_L": self.ycom_L, "dycom": self.dycom}
-
-    def write_csv(self, path) -> None:
-        write_columns_csv(path, self.profiles())
+def summary_of(sol: Solution) -> dict:
+    """summary.json of a converged solve: the case, the method's statistics, every result."""
+    return {"case": sol.case.model_dump(mode="json"), "scene": sol.scene, "method": sol.method, **sol.stats,
+            "converged": True, **summarize(sol.case, sol.profiles, sol.f_range)}
 
 
 def check_finite(name: str, values: np.ndarray, x: np.ndarray | None = None) -> None:
@@ -96,13 +62,11 @@ def development_length(x, y, y_inf: float):
     return float(x[i - 1] + t * (x[i] - x[i - 1])), None
 
 
-def _saturated(x, y) -> bool:
+def saturated(x, y) -> bool:
+    """y has stopped changing over the last SATURATION_WINDOW of the domain."""
     tail = x >= x[-1] - SATURATION_WINDOW * (x[-1] - x[0])
     change = abs(y[-1] - y[0])
     return change > 0 and np.ptp(y[tail]) <= SATURATION_TOL * change
-
-
-INLET_FLUX_TOLERANCE = 1e-3  # tabulated profiles' interpolants are off by ~1e-4 (problem._fluxes_per_r)
 
 
 def inlet_warnings(err: float) -> list[str]:
@@ -120,42 +84,50 @@ def inlet_warnings(err: float) -> list[str]:
             "profile's flux."]
 
 
-def summarize(case: Case, cols: ColumnIntegrals, f_range: tuple[float, float] | None = None) -> dict:
+def summarize(case: Case, p: Profiles, f_range: tuple[float, float] | None = None) -> dict:
     """The result keys shared by every method (summary.json)."""
-    check_finite("h", cols.h, cols.x)
-    check_finite("v_avg", cols.U, cols.x)
+    check_finite("h", p.h, p.x)
+    check_finite("v_avg", p.v_avg, p.x)
     fd = fully_developed(case)
-    Q = fd.Q
     out: dict = {
-        "h_inlet": float(cols.h[0]), "h_outlet": float(cols.h[-1]),
-        "v_avg_inlet": float(cols.U[0]), "v_avg_outlet": float(cols.U[-1]),
-        "h_inf": fd.h_inf, "v_inf": fd.v_inf, "Q": Q,
+        "h_inlet": float(p.h[0]), "h_outlet": float(p.h[-1]),
+        "v_avg_inlet": float(p.v_avg[0]), "v_avg_outlet": float(p.v_avg[-1]),
+        "h_inf": fd.h_inf, "v_inf": fd.v_inf, "Q": fd.Q,
         # conservation: every column against the inlet column, which is the flux the
         # discretisation can represent (its interpolant of the inlet profiles)
-        "flux_error": float(np.max(np.abs(cols.q / cols.q[0] - 1.0))),
+        "flux_error": float(np.max(np.abs(p.q / p.q[0] - 1.0))),
         # how far that discrete inlet flux is from the profiles' exact integral
-        "inlet_flux_representation_error": float(cols.q[0] / Q - 1.0),
+        "inlet_flux_representation_error": float(p.q[0] / fd.Q - 1.0),
         # the volume flux h v_avg: imposed by conservative transport, drifting in the paper's model
-        "volume_flux_error": float(np.max(np.abs(cols.h * cols.U / (cols.h[0] * cols.U[0]) - 1.0))),
+        "volume_flux_error": float(np.max(np.abs(p.h * p.v_avg / (p.h[0] * p.v_avg[0]) - 1.0))),
         "transport": case.model.transport,
     }
     out["warnings"] = inlet_warnings(out["inlet_flux_representation_error"])
     if case.scene == "flow":
-        out["species_flux_drift"] = None
-        out["f_min"] = out["f_max"] = None
-        out["L_flow"], reason = development_length(cols.x, cols.U, fd.v_inf)
+        out.update(species_flux_drift=None, f_min=None, f_max=None)
+        _length(out, "L_flow", p.x, p.v_avg, fd.v_inf)
         out["L_flow_basis"] = "Bagnold state of the inlet mass flux"
-        if reason:
-            out["L_flow_reason"] = reason
         out["L_seg"], out["L_seg_reason"] = None, "monodisperse flow: no segregation"
         return out
+    out.update(_segregation(case, p, fd, f_range))
+    return out
 
-    drift = cols.q_H / cols.q_H[0] - 1.0
-    out["species_flux_drift"] = float(np.max(np.abs(drift)))
-    out["species_flux_outlet_change"] = float(drift[-1])
+
+def _length(out: dict, key: str, x, y, y_inf: float) -> None:
+    """out[key] = the development length of y towards y_inf, and out[key_reason] when null."""
+    out[key], reason = development_length(x, y, y_inf)
+    if reason:
+        out[f"{key}_reason"] = reason
+
+
+def _segregation(case: Case, p: Profiles, fd: FullyDevelopedState, f_range) -> dict:
+    """The keys of a binary scene: the heavy flux, y_com, and L_flow and L_seg against the far
+    field each transport model can state (exact, or estimated from the outlet heavy flux)."""
+    drift = p.q_H / p.q_H[0] - 1.0
+    dy = p.dycom
+    out = {"species_flux_drift": float(np.max(np.abs(drift))), "species_flux_outlet_change": float(drift[-1])}
     out["f_min"], out["f_max"] = (float(f_range[0]), float(f_range[1])) if f_range else (None, None)
-    dy = cols.dycom
-    out.update({"ycom_H_outlet": float(cols.ycom_H[-1]), "ycom_L_outlet": float(cols.ycom_L[-1]),
+    out.update({"ycom_H_outlet": float(p.ycom_H[-1]), "ycom_L_outlet": float(p.ycom_L[-1]),
                 "dycom_inlet": float(dy[0]), "dycom_outlet": float(dy[-1])})
     if case.scene == "segregation":
         # frozen flow: the heavy flux is conserved, the far field is exact
@@ -164,28 +136,30 @@ def summarize(case: Case, cols: ColumnIntegrals, f_range: tuple[float, float] | 
     elif case.model.transport == "conservative":
         # both fluxes are conserved: the far field is the fully developed state of the inlet fluxes
         ref_dy, basis = fd.dycom_inf, "fully developed state of the inlet fluxes (exact: conservative transport)"
-        out["L_flow"], reason = development_length(cols.x, cols.U, fd.v_inf)
+        _length(out, "L_flow", p.x, p.v_avg, fd.v_inf)
         out["L_flow_basis"], out["v_inf_reference"] = basis, fd.v_inf
-        if reason:
-            out["L_flow_reason"] = reason
     else:
-        far = binary_state(case.laws(), Q, float(cols.q_H[-1]), case.base.slip_velocity)
-        out["dycom_inf_outlet_flux"] = far.dycom_inf
-        if _saturated(cols.x, cols.U):
-            v_ref, vbasis = float(cols.U[-1]), "run's own saturated value"
-        else:
-            v_ref, vbasis = far.v_inf, "fully developed state of the outlet heavy flux (estimate)"
-        out["L_flow"], reason = development_length(cols.x, cols.U, v_ref)
-        out["L_flow_basis"], out["v_inf_reference"] = vbasis, v_ref
-        if reason:
-            out["L_flow_reason"] = reason
-        if _saturated(cols.x, dy):
-            ref_dy, basis = float(dy[-1]), "run's own saturated value"
-        else:
-            ref_dy, basis = far.dycom_inf, "fully developed state of the outlet heavy flux (estimate)"
+        ref_dy, basis = _paper_far_field(case, p, fd, out)
     out["dycom_inf_reference"], out["L_seg_basis"] = ref_dy, basis
     out["dycom_inf"] = fd.dycom_inf
-    out["L_seg"], reason = development_length(cols.x, dy, ref_dy)
-    if reason:
-        out["L_seg_reason"] = reason
+    _length(out, "L_seg", p.x, dy, ref_dy)
     return out
+
+
+def _paper_far_field(case: Case, p: Profiles, fd: FullyDevelopedState, out: dict) -> tuple[float, str]:
+    """The paper's model conserves neither flux: the far field is the run's own saturated value
+    where it has one, else the fully developed state of the outlet heavy flux (an estimate).
+    Sets L_flow; returns the reference of L_seg and its basis."""
+    far = binary_state(case.laws(), fd.Q, float(p.q_H[-1]), case.base.slip_velocity)
+    out["dycom_inf_outlet_flux"] = far.dycom_inf
+    estimate = "fully developed state of the outlet heavy flux (estimate)"
+    if saturated(p.x, p.v_avg):
+        v_ref, vbasis = float(p.v_avg[-1]), "run's own saturated value"
+    else:
+        v_ref, vbasis = far.v_inf, estimate
+    _length(out, "L_flow", p.x, p.v_avg, v_ref)
+    out["L_flow_basis"], out["v_inf_reference"] = vbasis, v_ref
+    dy = p.dycom
+    if saturated(p.x, dy):
+        return float(dy[-1]), "run's own saturated value"
+    return far.dycom_inf, estimate

@@ -1,0 +1,77 @@
+"""The marching solver's front: march a case from the inlet to x = L, return its Solution.
+
+Profiles use the midpoint rule of the finite-volume cells, the very quadrature with
+which the flux constraint is imposed, so ``flux_error`` is the Newton residual of the
+constraint (~1e-12), not a quadrature mismatch. The nodal fields are the cell-centre
+values (no value is invented at xi = 0 or 1); the ParaView file is fields.vts
+(fields.py).
+"""
+
+from __future__ import annotations
+
+from typing import Callable
+
+import numpy as np
+
+from ..config import Case
+from ..solution import Profiles, Solution
+from .column import Column
+from .fields import write_vts
+from .problem import build_problem
+from .stepper import Marcher, MarchResult, MarchSettings
+
+
+def column_profiles(col: Column, x: np.ndarray, zs: np.ndarray) -> Profiles:
+    """Per-station profiles with the cells' midpoint rule (the solver's own quadrature)."""
+    g, laws = col.grid, col.laws
+    u, f, rho, m, h = col.state(zs)
+    h = np.broadcast_to(h, (len(x),)).astype(float)
+    U = u @ g.dxi
+    if col.scene == "segregation":
+        rho = np.full_like(u, col.frozen.rho_T)
+    q = laws.phi * h * ((rho * u) @ g.dxi)
+    if f is None:
+        return Profiles.from_integrals(x, h, U, q)
+    return Profiles.from_integrals(x, h, U, q, q_H=laws.phi * laws.r * h * ((f * u) @ g.dxi),
+                                   f_mean=f @ g.dxi, xif_mean=f @ (g.xi * g.dxi))
+
+
+def march(case: Case, log: Callable = print, n: int | None = None, grading: float | None = None,
+          dx: float | None = "case", rtol: float | None = None):
+    """Solve a case; returns (problem, MarchResult). Overrides are for convergence studies."""
+    pb = build_problem(case, n=n, grading=grading)
+    settings = MarchSettings.of_case(case, dx=dx, rtol=rtol)
+    return pb, Marcher(pb.column, pb.z0, case.chute.length, settings, log=log).run()
+
+
+def solve(case: Case, log: Callable = print, n: int | None = None) -> Solution:
+    """The marching Solution of ``case`` (``n``: cells per column instead of numerics.nxi)."""
+    log(f"marching {case.name}: scene {case.scene}, L = {case.chute.length:g}, nxi = {n or case.numerics.nxi}")
+    if case.scene != "flow" and case.numerics.surface_grading == 1.0 and case.model.transport == "paper":
+        log("  note: binary scenes converge in nxi at order ~2 only on cells graded toward the surface "
+            "(e.g. --set numerics.surface_grading=30); uniform cells give order ~1")
+    pb, res = march(case, log, n=n)
+    col = pb.column
+    u, f, _, _, h = col.state(res.z)
+    x = np.asarray(res.x, float)
+    profiles = column_profiles(col, res.x, res.z)
+    fields = {"u": np.asarray(u, float)} | ({} if f is None else {"f": np.asarray(f, float)})
+    log(f"done: {res.steps} steps, {res.newton_iterations} Newton iterations, h(L) = {profiles.h[-1]:.6g}, "
+        f"{res.wall_time_s:.2f} s")
+    return Solution(method="marching", scene=case.scene, x=x, xi=col.grid.xi,
+                    h=np.broadcast_to(np.asarray(h, float), (len(x),)).copy(), fields=fields, profiles=profiles,
+                    stats=_stats(case, pb, res), case=case,
+                    paraview=lambda folder: write_vts(folder / "fields.vts", col, res.x, res.z, pb.kinematics))
+
+
+def _stats(case: Case, pb, res: MarchResult) -> dict:
+    """The march's statistics for summary.json: grid, steps, Newton iterations, wall time."""
+    col, num = pb.column, case.numerics
+    return {
+        "mesh": {"nxi": col.grid.n, "surface_grading": float(col.grid.dxi[0] / col.grid.dxi[-1]), "steps": res.steps,
+                 "dx_min": float(res.dx.min()), "dx_max": float(res.dx.max()),
+                 "step_control": "fixed" if num.dx is not None else f"adaptive, rtol {num.rtol:g}"},
+        "unknowns": int(col.size), "newton_iterations": int(res.newton_iterations),
+        "rejected_steps": int(res.rejected_steps), "continuation_steps": 0,
+        "wall_time_s": float(res.wall_time_s), "inlet_flux_rescale": pb.inlet_flux_rescale,
+    }

@@ -1,0 +1,226 @@
+"""The one batch engine under study and sweep: many runs, resumable, serial or in parallel.
+
+A :class:`Job` is one run: a validated case, a method and its run folder. Before
+running, every job's folder is inspected (``state``): *finished* when its summary.json
+carries the job's resume key (runs/folder.resume_key: the case's content, its table
+files' content and the method), *stale* when it holds a result for another case or
+method (named in the log, then recomputed: a resume never returns a result for a
+different case), else *missing*. ``run_jobs`` runs what is not finished with a runner:
+
+- ``run_here``: in this process, serially on its own MPI rank (sweeps; under
+  ``mpiexec -n N`` rank 0 hands out jobs through mpi4py.futures, ``--jobs`` > 1 uses
+  a process pool on this machine);
+- ``run_child``: a child ``chutefem run`` whose wall time and peak memory are its own
+  (studies: ``os.wait4``), recorded in ``<folder>.process.json`` beside the folder.
+
+A killed batch restarted with the same command skips the finished jobs and never
+mistakes a half-written folder (runs/folder.py) for one.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from concurrent.futures import Future, ProcessPoolExecutor, as_completed
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Callable
+
+import yaml
+
+from ..config import Case
+from ..errors import ChutefemError
+from .folder import SUMMARY, resume_key, write_json
+
+
+@dataclass(frozen=True)
+class Job:
+    name: str  # for progress and tables
+    case: Case
+    method: str
+    folder: Path
+
+
+def state(job: Job) -> tuple[str, str | None]:
+    """("finished" | "stale" | "missing", what differs when stale)."""
+    path = Path(job.folder) / SUMMARY
+    try:
+        stored = json.loads(path.read_text())
+    except (OSError, ValueError):
+        return "missing", None
+    if stored.get("resume_key") == resume_key(job.case, job.method) and stored.get("converged"):
+        return "finished", None
+    return "stale", describe_change(stored, job)
+
+
+def describe_change(stored: dict, job: Job) -> str:
+    """What separates a stored result from ``job``: key paths with old -> new values."""
+    if stored.get("method") != job.method:
+        return f"method {stored.get('method')} -> {job.method}"
+    if "resume_key" not in stored:
+        return "a result without a resume key (written before chutefem stored one)"
+    changes = _dict_changes(stored.get("case") or {}, job.case.model_dump(mode="json"))
+    return ", ".join(changes[:4]) + (f" and {len(changes) - 4} more" if len(changes) > 4 else "") if changes \
+        else "the content of a table file"
+
+
+def _dict_changes(old: dict, new: dict, prefix: str = "") -> list[str]:
+    out = []
+    for k in sorted(set(old) | set(new), key=str):
+        a, b, path = old.get(k), new.get(k), f"{prefix}{k}"
+        if isinstance(a, dict) and isinstance(b, dict):
+            out += _dict_changes(a, b, f"{path}.")
+        elif a != b:
+            out.append(f"{path} {a!r} -> {b!r}")
+    return out
+
+
+def run_jobs(jobs: list[Job], runner: Callable[[Job, bool], dict], *, parallel: int = 1, force: bool = False,
+             progress=None, log: Callable = lambda *a, **k: None) -> dict[str, dict] | None:
+    """Run every job that is not finished (all with ``force``); name -> the runner's record
+    ({"status": "ok" | "failed", ...}), finished ones {"status": "ok", "resumed": True}.
+    None on an MPI worker rank (it served jobs and has nothing else to do)."""
+    records: dict[str, dict] = {}
+    todo: list[tuple[Job, bool]] = []
+    for job in jobs:
+        status, change = state(job)
+        if status == "finished" and not force:
+            records[job.name] = {"status": "ok", "resumed": True}
+            continue
+        if status == "stale":
+            log(f"  {job.name}: its folder holds another result ({change}): recomputed")
+        todo.append((job, Path(job.folder).exists()))
+    with _executor(parallel) as pool, (progress or null_progress)(len(jobs), len(jobs) - len(todo)) as report:
+        if pool is None:
+            return None
+
+        def finish(fut: Future, name: str) -> None:
+            records[name] = fut.result()
+            report(name, records[name].get("summary_line") or records[name]["status"])
+
+        pending: dict[Future, str] = {}
+        for job, replace in todo:
+            report(job.name, "running")
+            fut = pool.submit(runner, job, replace)
+            if fut.done():  # the serial executor: report each job as it ends
+                finish(fut, job.name)
+            else:
+                pending[fut] = job.name
+        for fut in as_completed(pending):
+            finish(fut, pending[fut])
+    return records
+
+
+def run_here(job: Job, replace: bool) -> dict:
+    """One job in this process, serially (MPI.COMM_SELF); ``replace``: its folder may be replaced."""
+    from mpi4py import MPI
+
+    from .dispatch import run_case
+
+    try:
+        run_case(job.case, job.method, job.folder, force=replace, log=lambda *a, **k: None, comm=MPI.COMM_SELF)
+        return {"status": "ok"}
+    except ChutefemError as exc:
+        return {"status": "failed", "error": str(exc)}
+    except Exception as exc:  # noqa: BLE001 - one broken job must not end the batch
+        return {"status": "failed", "error": f"internal error ({type(exc).__name__}: {exc})"}
+
+
+def process_file(job: Job) -> Path:
+    return job.folder.parent / f"{job.folder.name}.process.json"
+
+
+def run_child(job: Job, replace: bool) -> dict:
+    """One job in a child ``chutefem run`` (its wall time and peak resident memory are its own);
+    the record is kept in ``<folder>.process.json``, the child's output in ``<folder>.log``."""
+    job.folder.parent.mkdir(parents=True, exist_ok=True)
+    case_file = job.folder.parent / f"{job.folder.name}.case.yaml"
+    case_file.write_text(yaml.safe_dump(job.case.model_dump(mode="json"), sort_keys=False))
+    log_file = job.folder.parent / f"{job.folder.name}.log"
+    cmd = [sys.executable, "-m", "chutefem.cli", "run", str(case_file), "--method", job.method,
+           "--out", str(job.folder)] + (["--force"] if replace else [])
+    env = {k: v for k, v in os.environ.items() if k != "CHUTEFEM_DEBUG"}
+    t0 = time.perf_counter()
+    with open(log_file, "w") as log:
+        proc = subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT, env=env)
+        code, usage = _wait(proc)
+    rec = {"command": cmd, "exit_code": code, "process_wall_s": time.perf_counter() - t0,
+           "process_peak_memory_mb": usage.ru_maxrss / 1024.0, "log": str(log_file)}
+    if code != 0 or not (job.folder / SUMMARY).is_file():
+        tail = [ln for ln in log_file.read_text().splitlines() if ln.strip()][-3:]
+        return {"status": "failed", "error": " ".join(tail) or f"exit code {code}", **rec}
+    write_json(process_file(job), rec)
+    return {"status": "ok", "summary_line": f"{rec['process_wall_s']:.1f} s", **rec}
+
+
+def _wait(proc: subprocess.Popen):
+    """(exit code, rusage) of a child; Ctrl-C: the child got SIGINT too, it removes its partial folder."""
+    try:
+        _, status, usage = os.wait4(proc.pid, 0)
+    except BaseException:
+        try:
+            proc.send_signal(signal.SIGINT)
+            proc.wait(timeout=20)
+        except (subprocess.TimeoutExpired, OSError):
+            proc.kill()
+            proc.wait()
+        raise
+    code = os.waitstatus_to_exitcode(status)
+    if code == 130:
+        raise KeyboardInterrupt
+    return code, usage
+
+
+class _Serial:
+    """A stand-in executor that runs jobs in this process (parallel = 1)."""
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        return False
+
+    def submit(self, fn, *args):
+        fut: Future = Future()
+        try:
+            fut.set_result(fn(*args))
+        except BaseException as exc:  # noqa: BLE001 - re-raised by result()
+            fut.set_exception(exc)
+        return fut
+
+
+def _executor(parallel: int):
+    import dolfinx_solver  # noqa: F401  (sets up the PETSc/MPI libraries before mpi4py)
+    from mpi4py import MPI
+
+    if MPI.COMM_WORLD.size > 1:
+        from mpi4py.futures import MPICommExecutor
+
+        # PetscInitialize (and dolfinx's start-up) are collective over COMM_WORLD:
+        # do them on every rank now, or the first worker to solve waits forever
+        import dolfinx  # noqa: F401
+        from petsc4py import PETSc  # noqa: F401
+
+        return MPICommExecutor(MPI.COMM_WORLD, root=0)
+    if parallel > 1:
+        import multiprocessing as mp
+
+        return ProcessPoolExecutor(max_workers=parallel, mp_context=mp.get_context("spawn"))
+    return _Serial()
+
+
+class null_progress:
+    """A progress display that shows nothing (the default for library use)."""
+
+    def __init__(self, total, done):
+        pass
+
+    def __enter__(self):
+        return lambda name, status: None
+
+    def __exit__(self, *exc):
+        return False

@@ -1,0 +1,125 @@
+"""What the commands do, as plain functions (the CLI only parses and prints).
+
+``solve`` picks the solver of a method and returns its Solution; ``run_case`` solves
+and writes the run folder (runs/folder.py). The FEM's start on a coupled case is the
+marching solution, handed in from here (``marching_start``) so that fem/ and marching/
+never import each other: the cross-check stays independent.
+"""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+from typing import Callable
+
+from ..config import Case
+from ..errors import ChutefemError, InputError, SolverError
+from ..model.limits import FullyDevelopedState, fully_developed
+from ..solution import Solution
+from .folder import atomic_run_dir, check_target, default_run_dir, write_columns_csv, write_failed, write_json, write_run
+
+METHODS = ("fem", "marching", "baseline")
+RENAMED = {"paper": "baseline"}  # old spelling -> new: refused with a hint
+# methods that implement model.transport = conservative (the baseline is the paper's model only)
+CONSERVATIVE_METHODS: tuple[str, ...] = ("fem", "marching")
+
+
+def quiet(*args, **kwargs) -> None:
+    """A log that prints nothing."""
+
+
+def check_method(method: str, case: Case | None = None, option: str = "--method") -> None:
+    """An InputError unless ``method`` is known (and, given ``case``, implements its transport)."""
+    if method in RENAMED:
+        raise InputError(f"{option} {method!r} is now called {RENAMED[method]!r} (the paper's Algorithm 1, "
+                         f"re-implemented as a baseline): use {option} {RENAMED[method]}")
+    if method not in METHODS:
+        raise InputError(f"{option} {method!r} is not known; use one of {', '.join(METHODS)}")
+    if case is not None and case.model.transport != "paper" and method not in CONSERVATIVE_METHODS:
+        raise InputError(
+            f"model.transport = '{case.model.transport}' is not available with {option} {method}: "
+            f"use {option} {' or '.join(CONSERVATIVE_METHODS)}, or transport 'paper'"
+        )
+
+
+def solve(case: Case, method: str, log: Callable = print, comm=None) -> Solution:
+    """Solve ``case`` with ``method``; ``comm`` (MPI) for the FEM."""
+    check_method(method, case)
+    case.check_flowing_window()
+    # solvers are imported here: the marching solver must not pay for dolfinx
+    if method == "fem":
+        from ..fem.solve import solve as solve_fem
+
+        return solve_fem(case, comm, log=log, start=marching_start(case, log))
+    if method == "marching":
+        from ..marching.solve import solve as solve_marching
+
+        return solve_marching(case, log)
+    from ..marching.baseline import solve as solve_baseline
+
+    return solve_baseline(case, log)
+
+
+def run_case(case: Case, method: str, out_dir: Path | None, force: bool, log: Callable = print, comm=None) -> Path:
+    """Solve ``case`` with ``method`` into ``out_dir`` (default runs/<name>/<method>/)."""
+    started = time.perf_counter()
+    check_method(method, case)
+    case.check_flowing_window()
+    if method == "fem" and comm is None:
+        from mpi4py import MPI
+
+        comm = MPI.COMM_WORLD
+    root = comm is None or comm.rank == 0
+    say = log if root else quiet
+    target = Path(out_dir) if out_dir is not None else default_run_dir(case.name, method)
+    check_target(target, force, comm)  # before any solve
+    try:
+        sol = solve(case, method, log=say, comm=comm)
+    except SolverError as exc:
+        state = getattr(exc, "last_state", None)
+        if state is not None:
+            exc.failed_dir = write_failed(state, target, exc, comm)
+        raise
+    summary = write_run(sol, target, force, comm, started=started)
+    for w in summary["warnings"]:
+        say(f"  warning: {w}")
+    say(f"  h_outlet = {summary['h_outlet']:.6g}, v_avg_outlet = {summary['v_avg_outlet']:.6g}, "
+        f"flux_error = {summary['flux_error']:.1e}, wall {time.perf_counter() - started:.1f} s")
+    return target
+
+
+def marching_start(case: Case, log: Callable = print) -> Callable[[int], Solution | None]:
+    """The FEM's start provider: nxi -> the marching solution of ``case`` with nxi cells per
+    column (None when the marching solver fails on it), solved once per nxi.
+
+    The marching method converged on every row of the stiff-case matrix (inlets far from
+    equilibrium, r = 10, both ends of the flowing window) where Newton from the naive start
+    did not. Called on rank 0 only (fem/strategy.py broadcasts what it makes of it)."""
+    from ..marching.solve import solve as solve_marching
+
+    cache: dict[int, Solution | None] = {}
+
+    def start(nxi: int) -> Solution | None:
+        if nxi not in cache:
+            try:
+                cache[nxi] = solve_marching(case, quiet, n=nxi)
+            except ChutefemError as exc:
+                log(f"  marching start unavailable: {exc}")
+                cache[nxi] = None
+        return cache[nxi]
+
+    return start
+
+
+def write_limit(case: Case, out_dir: Path | None = None, force: bool = False) -> tuple[Path, FullyDevelopedState]:
+    """Compute the fully developed state and write summary.json + profiles.csv (across the layer)."""
+    state = fully_developed(case)
+    target = Path(out_dir) if out_dir is not None else default_run_dir(case.name, "limit")
+    with atomic_run_dir(target, force) as tmp:
+        write_json(tmp / "summary.json", {
+            "case": case.model_dump(mode="json"), "scene": case.scene, "method": "limit",
+            "basis": "inlet fluxes (Q, Q_H)" if case.scene == "coupled" else "inlet mass flux Q",
+            **state.summary(),
+        })
+        write_columns_csv(tmp / "profiles.csv", state.profiles)
+    return target, state
