@@ -57,3 +57,9 @@ def test_output_path_that_is_a_file(tmp_path):
 def test_unknown_method_is_an_input_error(tmp_path):
     res = run_cli("run", CASES / "flow.yaml", "--method", "magic", "--out", tmp_path / "x")
     assert res.returncode == 2 and "magic" in res.stderr and "Traceback" not in res.stderr
+
+
+def test_method_paper_is_refused_with_a_hint(tmp_path):
+    res = run_cli("run", CASES / "flow.yaml", "--method", "paper", "--out", tmp_path / "x")
+    assert res.returncode == 2 and "--method baseline" in res.stderr and "Traceback" not in res.stderr
+    assert len(" ".join(res.stderr.split())) < 200 and not (tmp_path / "x").exists()

@@ -50,7 +50,7 @@ from chutefem.config import load_case
 from chutefem.fem import box, forms
 from chutefem.fem.columns import Reduction
 from chutefem.fem.mesh import TAGS, MeshSpec, create_mesh
-from chutefem.fem.newton import ReducedNewton
+from chutefem.fem.newton import Constraints, ReducedNewton
 from chutefem.model.physics import expit, logit
 
 L_MMS = 20.0
@@ -100,47 +100,48 @@ def mms_solve(scene: str, nx: int, nxi: int, degree: int = 1, m_top: float = 0.0
     ex = manufactured(msh, m_top, thickening, kinematic=transport == "conservative")
     comps = COMPONENTS[scene] if scene in ("momentum", "segregation") else forms.components(scene, transport)
     shape = (len(comps),) if len(comps) > 1 else ()
-    W = fem.functionspace(msh, ("Lagrange", degree, shape))
-    w = fem.Function(W)
+    V = fem.functionspace(msh, ("Lagrange", degree, shape))
+    w = fem.Function(V)
     dx, _ = forms.measures(msh, degree)
     ds_top = forms.surface_measure(msh, tags, TAGS["surface"])
     fe = exact_fields(ex, "flow" if scene == "flow" else "coupled", laws, msh, transport)
     if scene == "momentum":
-        v = ufl.TestFunction(W)
+        v = ufl.TestFunction(V)
         fw = forms.Fields(u=w, h=ex["h"], rho=fe.rho, P=fe.P, gd=w.dx(1) / ex["h"], xi=ex["xi"],
                           rho_stress=fe.rho, mesh=msh)
         F = forms.momentum(fw, v, laws, dx, supg, degree) - forms.momentum(fe, v, laws, dx, supg, degree)
     elif scene == "segregation":
-        v = ufl.TestFunction(W)
+        v = ufl.TestFunction(V)
         fw = forms.Fields(u=ex["u"], h=ex["h"], rho=laws.rho(expit(w, ufl)), P=fe.P, gd=fe.gd, xi=ex["xi"],
                           g=w, f=expit(w, ufl), m=fe.m, rho_stress=fe.rho, mesh=msh)
         if scheme == "box":
             F = box.species(fw, v, laws, msh, ds_top) - box.species(fe, v, laws, msh, ds_top)
         else:
-            F = forms.segregation(fw, v, laws, dx, supg, degree) - forms.segregation(fe, v, laws, dx, supg, degree)
+            ms = forms.Measures(dx)
+            F = forms.segregation(fw, v, laws, ms, supg, degree) - forms.segregation(fe, v, laws, ms, supg, degree)
     else:
         # the package's full residual of the scene, minus the same pieces at the exact state
         Q = 1.0
-        F = forms.residual(W, w, scene, laws, Q, supg=supg, degree=degree, transport=transport, ds_out=ds_out,
-                           scheme=scheme, ds_top=ds_top)
-        t = ufl.TestFunction(W)
+        F = forms.residual(w, laws, Q, forms.Discretisation(scene, transport, scheme, degree, supg), tags)
+        t = ufl.TestFunction(V)
         dx_, _ = forms.measures(msh, degree)
         dxq, dxq_f = forms.column_measures(msh, degree, scheme)
         Fe = forms.momentum(fe, t[0], laws, dx_, supg, degree)
         if scene == "coupled" and scheme == "box":
             Fe += box.species(fe, t[1], laws, msh, ds_top) + forms.overburden(fe, t[2], dx_)
         elif scene == "coupled":
-            Fe += forms.segregation(fe, t[1], laws, dx_, supg, degree, dxq, ds_out) + forms.overburden(fe, t[2], dx_)
+            Fe += (forms.segregation(fe, t[1], laws, forms.Measures(dx_, dxq, dxq_f, ds_out), supg, degree)
+                   + forms.overburden(fe, t[2], dx_))
         if "om" in comps:
             Fe += forms.continuity(fe, t[comps.index("om")], dx_)
         Fe += forms.flux_constraint(fe, t[len(comps) - 1], laws, Q, dxq, dxq_f)
         F = F - Fe
     has_h = "h" in comps
-    red = Reduction(W, has_h=has_h)
+    red = Reduction(V, has_h=has_h)
 
     # initial guess and Dirichlet data from the nodal interpolant of the exact state
     vec = ufl.as_vector([ex[c] for c in comps]) if shape else ex[comps[0]]
-    w.interpolate(fem.Expression(vec, W.element.interpolation_points))
+    w.interpolate(fem.Expression(vec, V.element.interpolation_points))
     bs = red.bs
     nodal = w.x.array[: red.n_own * bs].reshape(-1, bs).copy()
     xr = red.create_reduced_vector()
@@ -172,9 +173,9 @@ def mms_solve(scene: str, nx: int, nxi: int, degree: int = 1, m_top: float = 0.0
     if has_h:
         a[red.nnon:] *= 1.01
     del a
-    newton = ReducedNewton(W, w, F, red, idx, val,
+    newton = ReducedNewton(w, F, red, Constraints(idx, val),
                            prefix=f"mms_{scene}_{degree}_{nx}x{nxi}_{int(1000 * m_top)}_{scheme}_",
-                           snes_options={"snes_rtol": 1e-11, "snes_atol": 1e-12, "snes_max_it": 20})
+                           options={"snes_rtol": 1e-11, "snes_atol": 1e-12, "snes_max_it": 20})
     its, reason = newton.solve(xr)
     assert reason > 0, f"MMS Newton failed ({scene}, {nx}x{nxi}, degree {degree}): reason {reason}"
 
@@ -435,8 +436,9 @@ def test_weak_forms_are_the_mapped_physical_equations(operator, record_property)
     n = ufl.FacetNormal(msh)
     op = forms.momentum if operator == "momentum" else forms.segregation
     strong = fem.assemble_vector(fem.form(h * R * v * dx + flux * v * n[1] * ds)).array
-    weak = fem.assemble_vector(fem.form(op(forms.Fields(**kw), v, laws, dx))).array
-    mutant = fem.assemble_vector(fem.form(op(_NoSlope(**kw), v, laws, dx))).array
+    measure = dx if operator == "momentum" else forms.Measures(dx)
+    weak = fem.assemble_vector(fem.form(op(forms.Fields(**kw), v, laws, measure))).array
+    mutant = fem.assemble_vector(fem.form(op(_NoSlope(**kw), v, laws, measure))).array
     rel = np.linalg.norm(weak - strong) / np.linalg.norm(strong)
     rel_mutant = np.linalg.norm(mutant - strong) / np.linalg.norm(strong)
     record_property("relative_mismatch", (float(rel), float(rel_mutant)))

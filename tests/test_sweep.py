@@ -63,3 +63,72 @@ def test_sweep_under_mpiexec_spreads_points_over_ranks(tmp_path):
     assert res.returncode == 0, res.stderr
     rows = (out / "results.csv").read_text().splitlines()
     assert len(rows) == 4 and all(",ok," in r for r in rows[1:])
+
+
+def _results(out):
+    import csv
+
+    with open(out / "results.csv") as fh:
+        return {r["point"]: r for r in csv.DictReader(fh)}
+
+
+def test_a_changed_base_case_is_recomputed_never_resumed(tmp_path):
+    """The issue's scenario: the base case's theta_deg changes from 27 to 31 and the same sweep
+    file runs again. Every point's folder holds a theta = 27 result: each is recomputed (the log
+    names the change), results.csv reports theta = 31, and an unchanged rerun solves nothing."""
+    base = tmp_path / "base.yaml"
+
+    def write_base(theta):
+        base.write_text(yaml.safe_dump({"name": "b", "scene": "flow", "chute": {"theta_deg": theta, "length": 200.0},
+                                        "numerics": {"nxi": 6}}))
+
+    write_base(27)
+    s = tmp_path / "s.yaml"
+    s.write_text(yaml.safe_dump({"name": "stale", "base": "base.yaml", "method": "marching",
+                                 "grid": {"inlet.height": [20.0, 25.0]}}))
+    out = tmp_path / "o"
+    assert run_cli("sweep", s, "--out", out).returncode == 0
+    at27 = _results(out)
+    write_base(31)
+    res = run_cli("sweep", s, "--out", out)
+    assert res.returncode == 0, res.stderr
+    assert res.stdout.count("recomputed") == 2 and "chute.theta_deg 27.0 -> 31.0" in res.stdout
+    at31 = _results(out)
+    for name, row in at31.items():
+        summary = json.loads((out / name / "summary.json").read_text())
+        assert summary["case"]["chute"]["theta_deg"] == 31
+        assert row["h_outlet"] == repr(summary["h_outlet"]) != at27[name]["h_outlet"]
+    # the theta = 31 answer is the one a fresh sweep gives
+    fresh = tmp_path / "fresh"
+    assert run_cli("sweep", s, "--out", fresh).returncode == 0
+    assert {n: r["h_outlet"] for n, r in _results(fresh).items()} == {n: r["h_outlet"] for n, r in at31.items()}
+    stamps = {p: p.stat().st_mtime_ns for p in out.glob("*/summary.json")}
+    res = run_cli("sweep", s, "--out", out)
+    assert res.returncode == 0 and "recomputed" not in res.stdout
+    assert {p: p.stat().st_mtime_ns for p in out.glob("*/summary.json")} == stamps
+
+
+def test_a_changed_table_file_is_recomputed(tmp_path):
+    """The resume key holds the content of the case's table files, not only their path."""
+    table = tmp_path / "u.csv"
+    table.write_text("y,u\n0,0\n25,10\n")
+    base = {"name": "b", "scene": "flow", "chute": {"theta_deg": 29, "length": 200.0}, "numerics": {"nxi": 6},
+            "inlet": {"velocity": {"profile": "table", "file": str(table)}}}
+    s = tmp_path / "s.yaml"
+    s.write_text(yaml.safe_dump({"name": "tab", "base": base, "method": "marching", "grid": {"chute.theta_deg": [29]}}))
+    out = tmp_path / "o"
+    assert run_cli("sweep", s, "--out", out).returncode == 0
+    before = _results(out)["theta_deg-29"]["h_outlet"]
+    table.write_text("y,u\n0,1\n25,9\n")  # same path, another inlet
+    res = run_cli("sweep", s, "--out", out)
+    assert res.returncode == 0 and "recomputed" in res.stdout and "table file" in res.stdout
+    assert _results(out)["theta_deg-29"]["h_outlet"] != before
+
+
+def test_the_old_method_name_is_refused_with_the_new_one(tmp_path):
+    s = tmp_path / "s.yaml"
+    s.write_text(yaml.safe_dump({"name": "old", "base": str(CASES / "flow.yaml"), "method": "paper",
+                                 "grid": {"chute.theta_deg": [29]}}))
+    res = run_cli("sweep", s, "--out", tmp_path / "o")
+    assert res.returncode == 2 and "baseline" in res.stderr and "Traceback" not in res.stderr
+    assert not (tmp_path / "o").exists()

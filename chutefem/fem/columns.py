@@ -1,6 +1,6 @@
 """h(x) as an unknown of x alone: the column extension T = blockdiag(I, E).
 
-All fields live in one blocked Lagrange space W; when the scene has a layer
+All fields live in one blocked Lagrange space V; when the scene has a layer
 height, its LAST component H is the 2D stand-in for h(x). E maps the 1D column
 dofs h_j onto every 2D H-node of column j, so the reduced unknowns are
 (all other dofs, h_j). Residual T^T R and Jacobian T^T J T (PETSc PtAP) are
@@ -47,18 +47,18 @@ def nearest(values, centres) -> np.ndarray:
 
 
 class Reduction:
-    def __init__(self, W, has_h: bool = True, rtol: float = 1e-8):
-        comm = W.mesh.comm
+    def __init__(self, V, has_h: bool = True, rtol: float = 1e-8):
+        comm = V.mesh.comm
         self.comm = comm
-        im = W.dofmap.index_map
-        bs = W.dofmap.index_map_bs
+        im = V.dofmap.index_map
+        bs = V.dofmap.index_map_bs
         self.bs = bs
         self.has_h = has_h
         nh = 1 if has_h else 0  # column-constant components (the last one, if any)
         self.nh = nh
         n_own = im.size_local
         self.n_own = n_own
-        coords = W.tabulate_dof_coordinates()            # (n_local_nodes, 3)
+        coords = V.tabulate_dof_coordinates()            # (n_local_nodes, 3)
         self.coords_own = coords[:n_own, :2].copy()
         # --- global column coordinates: all node x, clustered with a tolerance ---
         xs = np.unique(self.coords_own[:, 0])
@@ -128,13 +128,17 @@ class Reduction:
 
     def ptap(self, J):
         if self.Jr is None:
+            key = None
             if self.comm.size == 1:
                 # serial: the "rap" algorithm (T^T (J T)) is 3x faster than the default
                 # "scalable" here, symbolic and numeric (T has one entry per row)
                 prefix = f"chute_red{id(self)}_"
                 J.setOptionsPrefix(prefix)
-                PETSc.Options()[prefix + "matptap_via"] = "rap"
+                key = prefix + "matptap_via"
+                PETSc.Options()[key] = "rap"
             self.Jr = J.PtAP(self.T)
+            if key is not None:
+                PETSc.Options().delValue(key)  # read by the symbolic product just made
             self.Jr.setOption(PETSc.Mat.Option.KEEP_NONZERO_PATTERN, True)
         else:
             J.PtAP(self.T, result=self.Jr)

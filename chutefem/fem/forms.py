@@ -41,6 +41,7 @@ import ufl
 from ..model import quadrature as rules
 from ..model.physics import Laws, expit
 from . import box
+from .mesh import TAGS
 from .quadrature import measure
 
 
@@ -137,13 +138,14 @@ def species_flux(fl: Fields, laws: Laws):
     return S * fl.f * (1 - fl.f) + (D / fl.h) * fl.f.dx(1), D
 
 
-def segregation(fl: Fields, w, laws: Laws, dx, supg: bool = False, degree: int = 1, dxq=None, ds_out=None):
+def segregation(fl: Fields, w, laws: Laws, ms: Measures, supg: bool = False, degree: int = 1):
     """The species equation: the paper's non-conservative form, or (``fl.conservative``) the
-    conservative one, which needs the column rule ``dxq`` and the outlet measure ``ds_out``."""
+    conservative one, which needs the column rule ``ms.dxq`` and the outlet measure ``ms.ds_out``."""
     flux, D = species_flux(fl, laws)
     adv = fl.h * fl.u * fl.f.dx(0) + fl.W * fl.f.dx(1)
+    dx = ms.dx
     if fl.conservative:
-        F = conservative_transport(fl, w, dxq, ds_out) + (flux - fl.W * fl.f) * w.dx(1) * dx
+        F = conservative_transport(fl, w, ms.dxq, ms.ds_out) + (flux - fl.W * fl.f) * w.dx(1) * dx
     else:
         F = (adv * w + flux * w.dx(1)) * dx
     if supg:
@@ -162,8 +164,8 @@ def conservative_transport(fl: Fields, w, dxq, ds_out):
     difference of the column heavy fluxes q_H(x_k) = int h u f dxi at the Gauss-Lobatto nodes:
     (q_{i+1} - q_{i-1})/2 = 0 inside, (q_N - q_{N-1})/2 = 0 at the outlet, hence q_H(x_k) = q_H(0)
     at EVERY node column, exactly (to solver tolerance), in the constraint's own quadrature."""
-    F = fl.h * fl.u * fl.f
-    return -F * w.dx(0) * dxq + F * w * ds_out
+    huf = fl.h * fl.u * fl.f  # the heavy flux
+    return -huf * w.dx(0) * dxq + huf * w * ds_out
 
 
 def continuity(fl: Fields, q, dx):
@@ -252,33 +254,68 @@ def outlet_measure(mesh, facet_tags, outlet_tag: int, degree: int):
                        metadata={"quadrature_degree": 2 * column_points(degree) - 1})
 
 
-def residual(W, w, scene: str, laws: Laws, Q, kin=None, supg: bool = False, degree: int = 1,
-             transport: str = "paper", ds_out=None, scheme: str = "galerkin", ds_top=None):
+@dataclass(frozen=True)
+class Discretisation:
+    """The discrete choices of one problem: scene, transport, species scheme (box | galerkin,
+    ``Case.species_scheme``), Lagrange degree, SUPG."""
+
+    scene: str
+    transport: str = "paper"
+    scheme: str = "galerkin"
+    degree: int = 1
+    supg: bool = False
+
+    @classmethod
+    def of_case(cls, case) -> "Discretisation":
+        return cls(case.scene, case.model.transport, case.species_scheme, case.numerics.degree, case.numerics.supg)
+
+
+@dataclass(frozen=True)
+class Measures:
+    """The measures of a problem's forms: volume terms, the column rule, the column rule of the
+    integrals of f (``species_xi_rule``), the outlet and the free surface."""
+
+    dx: object
+    dxq: object = None
+    dxq_f: object = None
+    ds_out: object = None
+    ds_top: object = None
+
+
+def problem_measures(mesh, facet_tags, disc: Discretisation) -> Measures:
+    dx, _ = measures(mesh, disc.degree)
+    dxq, dxq_f = column_measures(mesh, disc.degree, disc.scheme)
+    return Measures(dx, dxq, dxq_f, outlet_measure(mesh, facet_tags, TAGS["outlet"], disc.degree),
+                    surface_measure(mesh, facet_tags, TAGS["surface"]))
+
+
+def residual(w, laws: Laws, Q, disc: Discretisation, facet_tags, kin=None):
     """The residual of a scene: only the pieces that scene (and transport) needs.
 
-    ``scheme`` = "box" (paper transport, degree 1) takes the species equation from box.py
-    (``ds_top``: the free surface); SUPG then applies to u only."""
-    dx, _ = measures(W.mesh, degree)
-    dxq, dxq_f = column_measures(W.mesh, degree, scheme)
-    t = ufl.TestFunction(W)
-    names = components(scene, transport)
+    ``disc.scheme`` = "box" (paper transport, degree 1) takes the species equation from box.py;
+    SUPG then applies to u only. ``kin``: the prescribed flow of a segregation scene."""
+    V = w.function_space
+    ms = problem_measures(V.mesh, facet_tags, disc)
+    scene = disc.scene
+    t = ufl.TestFunction(V)
+    names = components(scene, disc.transport)
     test = {n: (t[i] if t.ufl_shape else t) for i, n in enumerate(names)}
-    fl = split(w, scene, laws, kin, transport)
+    fl = split(w, scene, laws, kin, disc.transport)
     species = None
-    if "g" in test and scheme == "box":
+    if "g" in test and disc.scheme == "box":
         if scene == "segregation":  # the frozen flow's overburden, for the Peclet integral
             fl = dataclasses.replace(fl, m=fl.P / (laws.K * laws.phi * fl.h))
-        species = box.species(fl, test["g"], laws, W.mesh, ds_top)
+        species = box.species(fl, test["g"], laws, V.mesh, ms.ds_top)
     elif "g" in test:
-        species = segregation(fl, test["g"], laws, dx, supg, degree, dxq, ds_out)
+        species = segregation(fl, test["g"], laws, ms, disc.supg, disc.degree)
     if scene == "segregation":
         return species
-    F = momentum(fl, test["u"], laws, dx, supg, degree)
+    F = momentum(fl, test["u"], laws, ms.dx, disc.supg, disc.degree)
     if scene == "coupled":
-        F += species + overburden(fl, test["m"], dx)
+        F += species + overburden(fl, test["m"], ms.dx)
     if "om" in test:
-        F += continuity(fl, test["om"], dx)
-    return F + flux_constraint(fl, test["h"], laws, Q, dxq, dxq_f)
+        F += continuity(fl, test["om"], ms.dx)
+    return F + flux_constraint(fl, test["h"], laws, Q, ms.dxq, ms.dxq_f)
 
 
 def column_forms(fl: Fields, laws: Laws, lam, dxq, dxq_f) -> dict:

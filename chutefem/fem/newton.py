@@ -1,7 +1,12 @@
 """Newton (PETSc SNES) on the reduced system  T^T R(T x) = 0,  J_r = T^T J T (PtAP).
 
-Exact Jacobian (ufl.derivative), backtracking line search. Options are set
-under a unique prefix so that solvers never share PETSc options.
+Exact Jacobian (ufl.derivative), backtracking line search. PETSc options: the
+module defaults PETSC_OPTIONS merged with the problem's overrides, set under a
+unique prefix (solvers never share options) and removed from the global database
+after use (the FESTIM pattern, instead of silencing PETSc's check for unused
+options): the SNES, KSP and PC options once setFromOptions has read them, the MUMPS
+ones (read at every symbolic factorisation: the first, and after an SNES reset)
+when the solver is released.
 
 Linear solves: a MUMPS LU (PORD ordering) of J_r. The factorisation is 70 %
 of the solve at 1000 x 100, so J_r (PtAP) and its LU are *lagged* where that
@@ -25,6 +30,7 @@ the residual rows are replaced by x - x_D and the Jacobian rows by identity
 from __future__ import annotations
 
 import time
+from dataclasses import dataclass, field
 
 import dolfinx_solver  # noqa: F401
 import numpy as np
@@ -73,26 +79,46 @@ def by_rule(F_ufl) -> list:
     return [ufl.Form(groups[k]) for k in sorted(groups)]
 
 
+LATE_OPTIONS = ("mat_mumps_",)  # read at factorisation time, not by setFromOptions
+PETSC_OPTIONS = {
+    "snes_type": "newtonls", "snes_linesearch_type": "bt",
+    "snes_rtol": 1e-10, "snes_atol": 1e-9, "snes_stol": 0.0, "snes_max_it": 50,
+    # a failed (lagged) linear solve refreshes the LU instead of aborting Newton
+    "snes_max_linear_solve_fail": 1000,
+    # preonly with a fresh LU, GMRES with a lagged one (see _set_krylov)
+    "ksp_type": "preonly", "ksp_rtol": KSP_RTOL, "ksp_atol": 0.0,
+    "ksp_max_it": 4 * LAG_MAX_KSP_ITS, "pc_type": "lu", "pc_factor_mat_solver_type": "mumps",
+    # PORD ordering: 45 % fewer factorisation flops, 15 % less fill than METIS here
+    "mat_mumps_icntl_7": 4, "mat_mumps_icntl_14": 200,
+}
+
+
+@dataclass(frozen=True)
+class Constraints:
+    """What the iteration must respect: Dirichlet rows (local reduced indices, values) and the
+    unknowns whose residual needs them > 0 (local reduced indices: h, the overburden m, as
+    P = K phi h m is under a square root; see ReducedNewton._keep_positive)."""
+
+    bc_idx: np.ndarray
+    bc_val: np.ndarray
+    positive: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
+
+
 class ReducedNewton:
-    def __init__(self, W, w, F_ufl, red, bc_idx, bc_val, jit_options=None,
-                 prefix="chute_", snes_options=None, monitor=None, positive=None):
-        self.W, self.w, self.red = W, w, red
-        # local reduced indices of unknowns whose residual needs them > 0 (h, the overburden m:
-        # P = K phi h m under a square root); see _keep_positive
-        self.positive = np.asarray(positive if positive is not None else [], dtype=np.int64)
-        dw = ufl.TrialFunction(W)
-        t0 = time.perf_counter()
-        parts = by_rule(F_ufl)
-        self.F = [fem.form(part, jit_options=jit_options) for part in parts]
-        jac = [ufl.algorithms.expand_derivatives(ufl.derivative(part, w, dw)) for part in parts]
-        self.Jf = [fem.form(J, jit_options=jit_options) for J in jac if not J.empty()]  # cell parts first
-        self.t_compile = time.perf_counter() - t0
-        self.b = fpetsc.create_vector(W)                 # 0.11: takes a FunctionSpace
+    def __init__(self, w, F_ufl, red, constraints: Constraints, prefix: str = "chute_",
+                 options: dict | None = None, monitor=None):
+        """Newton on ``F_ufl`` (a residual form in the Function ``w``) reduced by ``red``;
+        ``options`` override PETSC_OPTIONS under ``prefix``; ``monitor(it, |F|)`` per iteration."""
+        V = w.function_space
+        self.w, self.red = w, red
+        self.positive = np.asarray(constraints.positive, dtype=np.int64)
+        self._forms(F_ufl, V)
+        self.b = fpetsc.create_vector(V)                 # 0.11: takes a FunctionSpace
         self.A = fpetsc.create_matrix(self.Jf[0])  # the first part is a cell integral: the full pattern
         self.Fr = red.create_reduced_vector()
         self.xr = red.create_reduced_vector()
-        self.bc_idx = np.asarray(bc_idx, dtype=PETSc.IntType)
-        self.bc_val = np.asarray(bc_val, dtype=PETSc.ScalarType)
+        self.bc_idx = np.asarray(constraints.bc_idx, dtype=PETSc.IntType)
+        self.bc_val = np.asarray(constraints.bc_val, dtype=PETSc.ScalarType)
         self.bc_glob = (self.bc_idx + red.rstart).astype(PETSc.IntType)
         self.monitor = monitor
         self.t_asm = 0.0
@@ -101,31 +127,41 @@ class ReducedNewton:
         self.n_J = 0
         self.n_factor = 0
         self._prebuilt = False
-        opts = {"snes_type": "newtonls", "snes_linesearch_type": "bt",
-                "snes_rtol": 1e-10, "snes_atol": 1e-9, "snes_stol": 0.0, "snes_max_it": 50,
-                # a failed (lagged) linear solve refreshes the LU instead of aborting Newton
-                "snes_max_linear_solve_fail": 1000,
-                # preonly with a fresh LU, GMRES with a lagged one (see _set_krylov)
-                "ksp_type": "preonly", "ksp_rtol": KSP_RTOL, "ksp_atol": 0.0,
-                "ksp_max_it": 4 * LAG_MAX_KSP_ITS, "pc_type": "lu", "pc_factor_mat_solver_type": "mumps",
-                # PORD ordering: 45 % fewer factorisation flops, 15 % less fill than METIS here
-                "mat_mumps_icntl_7": 4, "mat_mumps_icntl_14": 200}
-        if snes_options:
-            opts.update(snes_options)
-        self.prefix = prefix
-        o = PETSc.Options()
-        # abandoned stages (e.g. a failed sequencing level) leave options unread: no exit warning
-        o["options_left"] = 0
-        for k, v in opts.items():
-            o[prefix + k] = v
-        self.snes = PETSc.SNES().create(W.mesh.comm)
-        self.snes.setOptionsPrefix(prefix)
-        self.snes.setFromOptions()
-        self.snes.getKSP().setFromOptions()
-        self.snes.getKSP().getPC().setFromOptions()
+        self.prefix, self.options = prefix, {**PETSC_OPTIONS, **(options or {})}
+        self.snes = self._create_snes(V.mesh.comm)
         self.history = []
         self.snes.setMonitor(self._monitor)
         self._set_callbacks()
+
+    def _forms(self, F_ufl, V) -> None:
+        """The residual and Jacobian forms, one per quadrature rule (by_rule), compiled."""
+        dw = ufl.TrialFunction(V)
+        t0 = time.perf_counter()
+        parts = by_rule(F_ufl)
+        self.F = [fem.form(part) for part in parts]
+        jac = [ufl.algorithms.expand_derivatives(ufl.derivative(part, self.w, dw)) for part in parts]
+        self.Jf = [fem.form(J) for J in jac if not J.empty()]  # cell parts first
+        self.t_compile = time.perf_counter() - t0
+
+    def _create_snes(self, comm):
+        opts = PETSc.Options()
+        for k, v in self.options.items():
+            opts[self.prefix + k] = v
+        snes = PETSc.SNES().create(comm)
+        snes.setOptionsPrefix(self.prefix)
+        snes.setFromOptions()
+        snes.getKSP().setFromOptions()
+        snes.getKSP().getPC().setFromOptions()
+        self._remove_options(keep_late=True)
+        return snes
+
+    def _remove_options(self, keep_late: bool = False) -> None:
+        opts = PETSc.Options()
+        for k in self.options:
+            if keep_late and k.startswith(LATE_OPTIONS):
+                continue
+            if opts.hasName(self.prefix + k):
+                opts.delValue(self.prefix + k)
 
     def _set_callbacks(self):
         """Residual, step limiter and (once J_r exists) Jacobian: set again after an SNES reset."""
@@ -254,11 +290,13 @@ class ReducedNewton:
 
     def release(self):
         """Free the PETSc objects (MUMPS factors, J, J_r) now, not at garbage collection:
-        an abandoned mesh level would otherwise stay resident during the next one."""
+        an abandoned mesh level would otherwise stay resident during the next one; and
+        remove this solver's options from PETSc's global database."""
         for obj in (self.snes, self.A, self.red.Jr, self.b):
             if obj is not None:
                 obj.destroy()
         self.red.Jr = None
+        self._remove_options()
 
     def solve(self, xr0, max_it: int | None = None):
         """xr0: reduced initial guess (Dirichlet values are enforced in it); ``max_it``

@@ -25,12 +25,15 @@ from ..model.kinematics import prescribed_flow
 from ..model.physics import expit, logit, mixture_density
 from . import forms
 from .columns import Reduction, cluster_centres, nearest
-from .mesh import TAGS, MeshSpec, create_mesh, xi_nodes
-from .newton import ReducedNewton, by_rule
+from .mesh import MeshSpec, create_mesh, xi_nodes
+from .newton import Constraints, ReducedNewton, by_rule
 
 F_CLIP = 1e-12  # inlet f is clipped to [F_CLIP, 1 - F_CLIP] for its logit
 
-COMPONENTS = {s: forms.components(s) for s in ("flow", "coupled", "segregation")}  # paper transport
+def newton_options(case: Case) -> dict:
+    """The case's overrides of newton.PETSC_OPTIONS (a numerics.petsc_options would merge here)."""
+    n = case.numerics
+    return {"snes_rtol": n.newton_rtol, "snes_max_it": n.newton_max_it}
 
 
 def clipped_logit(f):
@@ -51,10 +54,10 @@ class ChuteProblem:
         self.comps = forms.components(self.scene, self.transport)
         ncomp = len(self.comps)
         shape = (ncomp,) if ncomp > 1 else ()
-        self.W = fem.functionspace(self.mesh, ("Lagrange", self.degree, shape))
-        self.w = fem.Function(self.W, name="state")
+        self.V = fem.functionspace(self.mesh, ("Lagrange", self.degree, shape))  # the blocked space
+        self.w = fem.Function(self.V, name="state")
         self.has_h = self.scene != "segregation"
-        self.red = Reduction(self.W, has_h=self.has_h)
+        self.red = Reduction(self.V, has_h=self.has_h)
         self.inlet = inlet_state(case)
         self.kin = prescribed_flow(case) if self.scene == "segregation" else None
         # continuation parameter (density ratio) and the flux it implies
@@ -65,17 +68,10 @@ class ChuteProblem:
         self.laws = forms.with_parameters(base_laws, r=self.r_c) if self.scene == "coupled" else base_laws
         self._fluxes_per_r()
         self.set_r(self.r_target)
-        ds_out = forms.outlet_measure(self.mesh, self.facet_tags, TAGS["outlet"], self.degree)
-        ds_top = forms.surface_measure(self.mesh, self.facet_tags, TAGS["surface"])
-        F = forms.residual(self.W, self.w, self.scene, self.laws, self.Q_c, self.kin, case.numerics.supg,
-                           self.degree, self.transport, ds_out, self.scheme, ds_top)
-        self._dirichlet()
-        n = case.numerics
-        self.newton = ReducedNewton(
-            self.W, self.w, F, self.red, self.bc_idx, self.bc_val, prefix=prefix, monitor=monitor,
-            snes_options={"snes_rtol": n.newton_rtol, "snes_max_it": n.newton_max_it},
-            positive=self._positive_unknowns(),
-        )
+        F = forms.residual(self.w, self.laws, self.Q_c, forms.Discretisation.of_case(case), self.facet_tags, self.kin)
+        bc_idx, bc_val = self._dirichlet()
+        self.newton = ReducedNewton(self.w, F, self.red, Constraints(bc_idx, bc_val, self._positive_unknowns()),
+                                    prefix=prefix, options=newton_options(case), monitor=monitor)
         self._column_forms()
 
     # -- data -----------------------------------------------------------------
@@ -114,9 +110,6 @@ class ChuteProblem:
             return self._Q_vol  # phi int u h (the constraint carries phi either way)
         return self._Q_vol + (r - 1.0) * self._Q_f
 
-    def mass_flux(self, r: float) -> float:
-        return self._Q_vol + (r - 1.0) * self._Q_f
-
     def set_r(self, r: float) -> None:
         self.r = float(r)
         self.r_c.value = self.r
@@ -152,8 +145,7 @@ class ChuteProblem:
             hi = red.h_local([0])
             idx += list(hi)
             val += [h0] * hi.size
-        self.bc_idx = np.array(idx, dtype=np.int32)
-        self.bc_val = np.array(val, dtype=float)
+        return np.array(idx, dtype=np.int32), np.array(val, dtype=float)
 
     def _positive_unknowns(self) -> np.ndarray:
         """Local reduced indices of h and of the overburden m below the surface: the residual

@@ -102,40 +102,49 @@ def solve(case: Case, comm, log=print, monitor=None, start: StartProvider | None
     layer above) to start the coupled scene from, and the last resort of a failed level."""
     n = case.numerics
     target = MeshSpec(case.chute.length, n.nx, n.nxi, n.surface_grading, n.inlet_grading)
-    report = SolveReport()
-    starts = StartCache(start, comm, log)
-    snap = None
-    pb = None
-    for level, spec in enumerate(sequencing_levels(target)):
+    report, starts, snap, pb = SolveReport(), StartCache(start, comm, log), None, None
+    try:
+        for level, spec in enumerate(sequencing_levels(target)):
+            if pb is not None:
+                pb.release()  # the coarser level's factors and matrices: ~15 % of the peak memory
+            pb = ChuteProblem(case, spec, comm, prefix=f"chute{level}_", monitor=monitor)
+            if not _solve_level(pb, snap, starts, report, log):
+                # a marching solution existed: the case has a steady state, the FEM missed it
+                raise newton_failure(case, pb, report, starts.found_any)
+            snap = pb.snapshot()
+    except BaseException:
         if pb is not None:
-            pb.release()  # the coarser level's factors and matrices: ~15 % of the peak memory
-        pb = ChuteProblem(case, spec, comm, prefix=f"chute{level}_", monitor=monitor)
-        ok = False
-        coupled = pb.scene == "coupled" and pb.r_target > 1.0
-        if snap is not None:
-            ok = _attempt(pb, pb.guess_from(snap), "sequencing", report, log)
-        elif not coupled:
-            ok = _attempt(pb, pb.naive_guess(), "direct", report, log)
-        else:
-            # the marching solution on this level's column resolution (~0.5 s) is a start
-            # from which the coarse level converges in ~7 Newton iterations, where the
-            # continuation in r needs ~20; capped, so that a bad start costs little
-            guess = starts.guess(pb, spec.nxi)
-            if guess is not None:
-                ok = _attempt(pb, guess, "marching", report, log, max_it=MARCHING_START_MAX_IT)
-        if not ok and coupled:
-            ok = continuation(pb, report, log)
-        if not ok:
-            # last resort: the marching solution (a different, robust discretisation) as the start
-            guess = starts.guess(pb, case.numerics.nxi)
-            if guess is not None:
-                pb.set_r(pb.r_target)
-                ok = _attempt(pb, guess, "marching start", report, log)
-        if not ok:
-            # a marching solution existed: the case has a steady state, the FEM missed it
-            raise newton_failure(case, pb, report, starts.found_any)
-        snap = pb.snapshot()
+            pb.release()  # its PETSc solver and options; its state stays readable (SolverError.problem)
+        raise
     return pb, report
+
+
+def _solve_level(pb: ChuteProblem, snap: dict | None, starts: "StartCache", report: SolveReport, log) -> bool:
+    """One mesh level: from the coarser level's snapshot, else directly (flow, segregation) or
+    from the marching start (coupled), then continuation in r, then the marching start as the
+    last resort."""
+    ok = False
+    coupled = pb.scene == "coupled" and pb.r_target > 1.0
+    if snap is not None:
+        ok = _attempt(pb, pb.guess_from(snap), "sequencing", report, log)
+    elif not coupled:
+        ok = _attempt(pb, pb.naive_guess(), "direct", report, log)
+    else:
+        # the marching solution on this level's column resolution (~0.5 s) is a start
+        # from which the coarse level converges in ~7 Newton iterations, where the
+        # continuation in r needs ~20; capped, so that a bad start costs little
+        guess = starts.guess(pb, pb.spec.nxi)
+        if guess is not None:
+            ok = _attempt(pb, guess, "marching", report, log, max_it=MARCHING_START_MAX_IT)
+    if not ok and coupled:
+        ok = continuation(pb, report, log)
+    if not ok:
+        # last resort: the marching solution (a different, robust discretisation) as the start
+        guess = starts.guess(pb, pb.case.numerics.nxi)
+        if guess is not None:
+            pb.set_r(pb.r_target)
+            ok = _attempt(pb, guess, "marching start", report, log)
+    return ok
 
 
 class StartCache:

@@ -228,10 +228,12 @@ class Column:
     # -- residual ----------------------------------------------------------------
     def residual(self, z, a0: float, hist: np.ndarray) -> np.ndarray:
         """Scaled residual of the station equations; hist = known part of the BDF formula."""
-        g, laws = self.grid, self.laws
-        u, f, rho, m, h = self.state(z)
+        g = self.grid
+        st = self.state(z)
+        u, f, rho, m, h = st
         hist_f, hist_h = self.split(hist[..., : self.size])
         hist_x = self._split_transported(hist[..., self.size:])  # BDF history of h f, or h u f and h u
+        W = hdot = faces = None
         if self.conservative:
             W = w_flux_faces(self.split(z)[0]["w"]) if "w" in self.names else np.zeros(u.shape[:-1] + (g.n + 1,))
         if self.has_h:
@@ -239,36 +241,15 @@ class Column:
             hdot = (dh / h)[..., None] * g.xi  # xi h'/h at the centres
         out = {}
         if self.scene in ("flow", "coupled"):
-            gd, P, rho_f = self.faces_of_flow(u, rho, m, h)
-            tau = laws.shear_stress(gd, P, rho_f)
-            tau_up = np.concatenate([tau[..., 1:], np.zeros_like(tau[..., :1])], axis=-1)
-            du = a0 * u + hist_f["u"]
-            uxi = g.ddxi_u_batched(u, self.slip)
-            div = (tau_up - tau) / (laws.phi * h[..., None] * g.dxi)
-            if self.conservative:
-                transport_u = u * du + vertical_advection_of_u(W, uxi, h)
-            else:
-                transport_u = u * (du - hdot * uxi)
-            out["u"] = (rho * (transport_u - laws.sin) - div) / self.u_scale
+            faces = self.faces_of_flow(u, rho, m, h)
+            out["u"] = self._momentum(st, faces, a0 * u + hist_f["u"], hdot, W)
         if f is not None:
-            if self.scene == "coupled":
-                gd_i, P_i, rho_i = gd[..., 1:], P[..., 1:], rho_f[..., 1:]
-                D = laws.diffusivity(gd_i)
-                mu = laws.friction(gd_i, P_i, rho_i)
-                L = overburden_log_integral(m[..., 1:], rho[..., :-1], rho[..., 1:], g.dxi[:-1], g.dxi[1:])
-                Pe = peclet(laws, mu, L)
-                k = D / (h[..., None] * g.dface)
-                hscale = h[..., None]
-            else:
-                k, Pe, hscale = self.frozen.k, self.frozen.Pe, self.frozen.h
-            phi_i = exclusion_flux(f[..., :-1], f[..., 1:], k, Pe)
-            zero = np.zeros_like(phi_i[..., :1])
-            dPhi = np.concatenate([phi_i, zero], axis=-1) - np.concatenate([zero, phi_i], axis=-1)
+            dPhi, hscale = self._segregation_divergence(st, faces)
             if self.conservative:
                 # d(h u f)/dx|_xi + d(W f)/dxi, divided by h like the other forms
                 huf_dot = a0 * h[..., None] * u * f + hist_x["huf"]
-                F = vertical_species_flux(W, f)
-                transport_f = (huf_dot + np.diff(F, axis=-1) / g.dxi) / hscale
+                Wf = vertical_species_flux(W, f)
+                transport_f = (huf_dot + np.diff(Wf, axis=-1) / g.dxi) / hscale
             elif self.has_h:
                 # Mesh motion in conservative (geometric-conservation) form:
                 #   h f_x|_y = (h f)_x|_xi + d/dxi (c f),  c = -xi h',
@@ -297,16 +278,59 @@ class Column:
             else:
                 transport_f = u * (a0 * f + hist_f["f"])
             out["f"] = (transport_f + dPhi / (hscale * g.dxi)) / self.u_scale
-        if self.scene == "coupled":
-            m_up = np.concatenate([m[..., 1:], np.zeros_like(m[..., :1])], axis=-1)
-            out["m"] = (m - m_up) / g.dxi - rho
-        if "w" in self.names:
-            hu_dot = a0 * h[..., None] * u + hist_x["hu"]
-            out["w"] = continuity_residual(self.split(z)[0]["w"], hu_dot, g.dxi) / (h[..., None] * self.u_scale)
+        out.update(self._auxiliary_rows(st, z, a0, hist_x))
         block = np.stack([out[n] for n in self.names], axis=-1).reshape(z.shape[:-1] + (-1,))
         if not self.has_h:
             return block
         return np.concatenate([block, self._flux_constraint(u, rho, h)[..., None]], axis=-1)
+
+    def _auxiliary_rows(self, st: State, z, a0: float, hist_x: dict) -> dict:
+        """The rows of the auxiliary unknowns: the overburden m (coupled), W (conservative)."""
+        g, out = self.grid, {}
+        if self.scene == "coupled":
+            m_up = np.concatenate([st.m[..., 1:], np.zeros_like(st.m[..., :1])], axis=-1)
+            out["m"] = (st.m - m_up) / g.dxi - st.rho
+        if "w" in self.names:
+            hu_dot = a0 * st.h[..., None] * st.u + hist_x["hu"]
+            out["w"] = continuity_residual(self.split(z)[0]["w"], hu_dot, g.dxi) / (st.h[..., None] * self.u_scale)
+        return out
+
+    def _momentum(self, st: State, faces, du, hdot, W):
+        """The momentum rows (scaled): ``faces`` = faces_of_flow, ``du`` the BDF u', ``hdot`` =
+        xi h'/h at the centres (paper transport), ``W`` the mapped vertical velocity (conservative)."""
+        g, laws = self.grid, self.laws
+        u, rho, h = st.u, st.rho, st.h
+        gd, P, rho_f = faces
+        tau = laws.shear_stress(gd, P, rho_f)
+        tau_up = np.concatenate([tau[..., 1:], np.zeros_like(tau[..., :1])], axis=-1)
+        uxi = g.ddxi_u_batched(u, self.slip)
+        div = (tau_up - tau) / (laws.phi * h[..., None] * g.dxi)
+        if self.conservative:
+            transport_u = u * du + vertical_advection_of_u(W, uxi, h)
+        else:
+            transport_u = u * (du - hdot * uxi)
+        return (rho * (transport_u - laws.sin) - div) / self.u_scale
+
+    def _segregation_divergence(self, st: State, faces):
+        """(Phi_{j+1/2} - Phi_{j-1/2} per cell, the h it is divided by): the exclusion flux through
+        the interior faces (zero through base and surface); frozen k and Pe in a segregation scene."""
+        g, laws = self.grid, self.laws
+        f = st.f
+        if self.scene == "coupled":
+            gd, P, rho_f = faces
+            m, rho, h = st.m, st.rho, st.h
+            gd_i, P_i, rho_i = gd[..., 1:], P[..., 1:], rho_f[..., 1:]
+            D = laws.diffusivity(gd_i)
+            mu = laws.friction(gd_i, P_i, rho_i)
+            L = overburden_log_integral(m[..., 1:], rho[..., :-1], rho[..., 1:], g.dxi[:-1], g.dxi[1:])
+            Pe = peclet(laws, mu, L)
+            k = D / (h[..., None] * g.dface)
+            hscale = h[..., None]
+        else:
+            k, Pe, hscale = self.frozen.k, self.frozen.Pe, self.frozen.h
+        phi_i = exclusion_flux(f[..., :-1], f[..., 1:], k, Pe)
+        zero = np.zeros_like(phi_i[..., :1])
+        return np.concatenate([phi_i, zero], axis=-1) - np.concatenate([zero, phi_i], axis=-1), hscale
 
     def _flux_constraint(self, u, rho, h):
         """The row that determines h: mass flux / Q - 1 (paper), volume flux / Q_V - 1 (conservative).

@@ -365,7 +365,13 @@ def run_study(case: Case, spec: StudySpec, out_dir: Path | None = None, force: b
     root = Path(out_dir) if out_dir is not None else default_run_dir(case.name, "study")
     ladder = [_bind(lv, case, root) for lv in build_ladder(case, spec)]
     ref = _reference(case, spec, ladder, root)
-    failed = _run_levels(case, spec, ladder, ref, root, force, progress, log)
+    todo = ([ref.level] if ref.level is not None else []) + ladder
+    root.mkdir(parents=True, exist_ok=True)
+    done0 = 0 if force else sum(state(lv.job)[0] == "finished" for lv in todo)
+    log(f"study of '{case.name}' ({case.scene}): {len(ladder)} levels in {', '.join(spec.methods)}; "
+        f"{done0} of {len(todo)} runs already finished in {root}/")
+    log(f"reference: {ref.text}")
+    failed = _run_levels(todo, ref.level, force, progress, log)
     keys = error_keys(case.scene)
     rows = _rows(case, spec, ladder, ref, failed, keys)
     orders = _orders(rows, spec.methods, keys)
@@ -392,19 +398,11 @@ def _reference(case: Case, spec: StudySpec, ladder: list[Level], root: Path) -> 
     return Reference("run", f"the run in {path}", path=path)
 
 
-def _run_levels(case: Case, spec: StudySpec, ladder: list[Level], ref: Reference, root: Path, force: bool,
-                progress, log: Callable) -> list[str]:
-    """Solve what is not finished (the reference first: if it fails, the study stops); the
+def _run_levels(todo: list[Level], reference: Level | None, force: bool, progress, log: Callable) -> list[str]:
+    """Solve what is not finished (the ``reference`` first: if it fails, the study stops); the
     names of the levels that failed."""
-    todo = ([ref.level] if ref.level is not None else []) + ladder
-    root.mkdir(parents=True, exist_ok=True)
-    jobs = [lv.job for lv in todo]
-    done0 = 0 if force else sum(state(job)[0] == "finished" for job in jobs)
-    log(f"study of '{case.name}' ({case.scene}): {len(ladder)} levels in {', '.join(spec.methods)}; "
-        f"{done0} of {len(todo)} runs already finished in {root}/")
-    log(f"reference: {ref.text}")
-    runner = partial(_run_level, reference=ref.level.name if ref.level is not None else None)
-    records = run_jobs(jobs, runner, force=force, progress=progress, log=log)
+    runner = partial(_run_level, reference=reference.name if reference is not None else None)
+    records = run_jobs([lv.job for lv in todo], runner, force=force, progress=progress, log=log)
     failed = [lv.name for lv in todo if records[lv.name]["status"] != "ok"]
     for name in failed:
         log(f"  {name} failed: {records[name]['error']} (log: {records[name].get('log')})")
