@@ -152,7 +152,7 @@ def run(
 def compare(
     case_file: CaseArg = None,
     set_: SetOpt = None,
-    reuse: Annotated[bool, typer.Option("--reuse", help="read existing runs/<name>/{fem,marching} instead of solving")] = False,
+    reuse: Annotated[bool, typer.Option("--reuse", help="reuse runs/<name>/{fem,marching} when they hold this very case (else solve)")] = False,
     tol_rel: Annotated[Optional[float], typer.Option("--tol-rel", help="max relative difference in h, v_avg")] = None,
     tol_abs: Annotated[Optional[float], typer.Option("--tol-abs", help="max absolute difference in y_com, fields")] = None,
 ) -> None:

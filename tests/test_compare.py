@@ -45,3 +45,21 @@ def test_compare_exits_1_beyond_the_tolerance(tmp_path):
     assert res.returncode == 1, res.stdout[-2000:] + res.stderr[-2000:]
     assert "exceed the given tolerance" in (res.stdout + res.stderr)
     assert (tmp_path / "runs" / "flow_theta29" / "compare" / "compare.csv").is_file()
+
+
+def test_compare_reuse_reads_only_runs_of_this_very_case(tmp_path):
+    case, overrides = SCENES["flow"]
+    small = overrides + ["numerics.nx=50", "numerics.nxi=10"]
+    assert _compare(tmp_path, case, small).returncode == 0
+    runs = tmp_path / "runs" / "flow_theta29"
+
+    def stamps():
+        return {m: (runs / m / "summary.json").stat().st_mtime_ns for m in ("fem", "marching")}
+
+    before = stamps()
+    res = _compare(tmp_path, case, small, "--reuse")
+    assert res.returncode == 0 and "newton" not in res.stdout and stamps() == before  # nothing solved
+    res = _compare(tmp_path, case, small + ["chute.theta_deg=28"], "--reuse")
+    assert res.returncode == 0, res.stderr
+    assert res.stdout.count("holds another case") == 2 and "chute.theta_deg 29.0 -> 28.0" in res.stdout
+    assert json.loads((runs / "fem" / "summary.json").read_text())["case"]["chute"]["theta_deg"] == 28.0

@@ -1,4 +1,4 @@
-"""FEM solutions against the exact limits of the model (chutefem/limits.py) and its invariants.
+"""FEM solutions against the exact limits of the model (chutefem/model/limits.py) and its invariants.
 
 (a) The flow scene reaches the Bagnold state far downstream (L = 10000).
 (b) The coupled scene reaches the fully developed coupled state of the OUTLET
