@@ -38,7 +38,9 @@ ForceOpt = Annotated[bool, typer.Option("--force", help="replace an existing out
 
 
 def _fail(message: str, code: int) -> None:
-    err.print(textwrap.fill(message, width=100, break_long_words=False, break_on_hyphens=False), style="red")
+    # markup=False: messages quote the schema's descriptions in [brackets], which rich would take for style tags
+    err.print(textwrap.fill(message, width=100, break_long_words=False, break_on_hyphens=False), style="red",
+              markup=False)
     raise typer.Exit(code)
 
 

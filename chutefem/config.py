@@ -2,8 +2,13 @@
 
 A case is data, checked up front: every block is a frozen pydantic model that
 forbids unknown keys, so a misspelt option fails at once with its key path.
-Defaults are those of MODEL.md. Scene rules (which blocks a scene uses) are
-checked here too, so a solver never sees a case it cannot honour.
+Types are strict (a quoted "25" is not a number, a number is not a name; an
+integer is accepted where a float is meant) and numbers finite; the YAML is
+read by ``yaml_strict`` (duplicate keys and non-finite numbers refused with
+their line). Defaults and their sources are in docs/model.md; every field's
+description is what docs/case-reference.md shows (``python -m chutefem.casedoc``
+writes that page from this schema). Scene rules (which blocks a scene uses)
+are checked here too, so a solver never sees a case it cannot honour.
 """
 
 from __future__ import annotations
@@ -25,6 +30,7 @@ from pydantic import (
     model_validator,
 )
 
+from . import yaml_strict
 from .errors import InputError, NoSteadyFlowError
 from .physics import DEFAULT_SHEAR_RATE_FLOOR, Laws, Rheology, flowing_window_deg
 
@@ -36,7 +42,10 @@ Scene = Literal["flow", "segregation", "coupled"]
 
 
 class _Block(BaseModel):
-    model_config = ConfigDict(extra="forbid", frozen=True, validate_default=True)
+    # strict: no string-to-number (or number-to-string, or 1-to-true) coercion; an int for a float stays
+    # accepted (pydantic's strict mode allows it). allow_inf_nan: the Python API gets the same finiteness
+    # rule that yaml_strict applies to files.
+    model_config = ConfigDict(extra="forbid", frozen=True, validate_default=True, strict=True, allow_inf_nan=False)
 
 
 class Chute(_Block):
@@ -98,7 +107,7 @@ def _read_table(path: Path, value_name: str, lo: float, hi: float) -> np.ndarray
 class VelocityInlet(_Block):
     profile: Literal["linear", "bagnold", "table"] = Field("linear", description="linear | bagnold | table")
     mean: float | None = Field(None, gt=0.0, description="mean inlet velocity U > 0 (linear, bagnold; default 5)")
-    file: Path | None = Field(None, description="CSV of y,u (profile: table)")
+    file: Path | None = Field(None, strict=False, description="CSV of y,u (profile: table), relative to the case file")
 
     _absolute_file = field_validator("file")(lambda cls, v, info: _resolve(v, info) if v is not None else v)
 
@@ -127,7 +136,7 @@ class ConcentrationInlet(_Block):
     value: float | None = Field(
         None, ge=0.0, le=1.0, description="heavy fraction f_T in [0, 1], strictly inside for a mixture"
     )
-    file: Path | None = Field(None, description="CSV of y,f (profile: table)")
+    file: Path | None = Field(None, strict=False, description="CSV of y,f (profile: table), relative to the case file")
 
     _absolute_file = field_validator("file")(lambda cls, v, info: _resolve(v, info) if v is not None else v)
 
@@ -168,7 +177,7 @@ class Base(_Block):
 
 
 class PrescribedFlow(_Block):
-    """Kinematics of a segregation scene (MODEL.md, Scenes)."""
+    """Kinematics of a segregation scene (docs/model.md, Scenes)."""
 
     kind: Literal["fully_developed", "uniform_shear"] = Field(
         "fully_developed", description="fully_developed | uniform_shear"
@@ -193,7 +202,7 @@ class PrescribedFlow(_Block):
 class ModelOptions(_Block):
     transport: Literal["paper", "conservative"] = Field(
         "paper",
-        description="paper (v_y neglected, non-conservative species equation, as in MODEL.md) | "
+        description="paper (v_y neglected, non-conservative species equation, as in the paper) | "
         "conservative (v_y from continuity, conservative species equation, h from the volume flux)",
     )
 
@@ -384,6 +393,37 @@ def _known_keys(model: type[BaseModel], loc: tuple) -> list[str]:
     return list(cur.model_fields) if cur is not None else []
 
 
+def _given(value: Any) -> str:
+    """What was given, in the user's terms (YAML reads yes/no/on/off as booleans)."""
+    kind = {bool: "a boolean", int: "an integer", float: "a decimal number", str: "a string"}.get(type(value))
+    if isinstance(value, dict):
+        kind = "a block"
+    elif isinstance(value, list):
+        kind = "a list"
+    return f" ({kind})" if kind else ""
+
+
+def _type_hint(kind: str, value: Any) -> str:
+    """Say how to write what was meant, for the errors strict types raise."""
+    if kind in ("float_type", "int_type") and isinstance(value, str):
+        return "; write the number without quotes"
+    if kind == "int_type" and isinstance(value, float):
+        return "; write a whole number without a decimal point"
+    if kind in ("float_type", "int_type") and isinstance(value, bool):
+        return "; YAML reads yes/no/on/off/true/false as booleans: give a number"
+    if kind == "string_type" and isinstance(value, bool):
+        return "; YAML reads yes/no/on/off/true/false as booleans: quote the text"
+    if kind == "string_type" and isinstance(value, (int, float)):
+        return "; quote it to use it as text"
+    if kind == "bool_type":
+        return "; write true or false"
+    if kind == "finite_number":
+        return " (.inf and .nan are refused)"
+    if kind in ("model_type", "model_attributes_type", "dict_type") and value is None:
+        return "; the block is empty: give its keys or remove it"
+    return ""
+
+
 def format_validation_error(err: ValidationError, source: str) -> str:
     lines = []
     for e in err.errors():
@@ -398,15 +438,15 @@ def format_validation_error(err: ValidationError, source: str) -> str:
         else:
             text = e["msg"].removeprefix("Value error, ")
             shown = e.get("input")
-            value = f" = {shown!r}" if shown is not None and not isinstance(shown, dict) else ""
+            value = f" = {shown!r}{_given(shown)}" if shown is not None and not isinstance(shown, dict) else ""
             desc = _field_description(Case, loc)
-            msg = f"{path}{value}: {text}" + (f" [{desc}]" if desc else "")
+            msg = f"{path}{value}: {text}{_type_hint(e['type'], shown)}" + (f" [{desc}]" if desc else "")
         lines.append(msg)
     return f"invalid case {source}: " + "; ".join(lines) + ". Fix the case file (or the --set override) and retry."
 
 
 def apply_overrides(data: dict, overrides: list[str]) -> dict:
-    """Apply ``key.path=value`` strings (value parsed as YAML) to a nested dict."""
+    """Apply ``key.path=value`` strings (value parsed as YAML, strictly) to a nested dict."""
     data = _deepcopy(data)
     for item in overrides:
         if "=" not in item:
@@ -416,8 +456,8 @@ def apply_overrides(data: dict, overrides: list[str]) -> dict:
         if not parts:
             raise InputError(f"--set {item!r}: empty key path")
         try:
-            value = yaml.safe_load(raw) if raw.strip() else None
-        except yaml.YAMLError:
+            value = yaml_strict.parse(raw, f"--set {item!r}", tuple(parts), lines=False) if raw.strip() else None
+        except yaml.YAMLError:  # not YAML (e.g. an unbalanced bracket): the text itself, for the schema to judge
             value = raw
         node = data
         for i, p in enumerate(parts[:-1]):
@@ -448,6 +488,7 @@ def case_from_dict(data: Any, source: str = "<dict>", base_dir: Path | None = No
 
 
 def read_case_dict(path: Path) -> dict:
+    """The YAML document of a case (or sweep) file, read strictly (yaml_strict); never empty."""
     path = Path(path)
     if path.is_dir():
         raise InputError(f"case path {path} is a folder; give a YAML case file")
@@ -458,13 +499,17 @@ def read_case_dict(path: Path) -> dict:
     except (OSError, UnicodeDecodeError) as exc:
         raise InputError(f"case file {path} cannot be read: {exc}") from None
     try:
-        data = yaml.safe_load(text)
+        data = yaml_strict.parse(text, f"case file {path}")
     except yaml.YAMLError as exc:
-        mark = getattr(exc, "problem_mark", None)
-        where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark else ""
-        problem = getattr(exc, "problem", None) or str(exc).splitlines()[0]
-        raise InputError(f"case file {path} is not valid YAML{where}: {problem}. Fix the syntax and retry.") from None
-    return {} if data is None else data
+        where = yaml_strict.syntax_message(exc)
+        raise InputError(f"case file {path} is not valid YAML{where}. Fix the syntax and retry.") from None
+    if data is None:
+        raise InputError(
+            f"case file {path} is empty (or holds only comments). An empty file is not taken as the default "
+            "case: give at least a name (e.g. 'name: my_case'; every other key has a default), or omit the "
+            "case argument to run the built-in default case."
+        )
+    return data
 
 
 def load_case(path: Path | None = None, overrides: list[str] | None = None) -> Case:

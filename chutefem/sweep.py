@@ -2,7 +2,7 @@
 
 A sweep file is YAML::
 
-    name: theta29_rho_fT            # output folder runs/sweeps/<name>/
+    name: theta29_rho_fT            # output folder runs/sweeps/<name>/ (default: the file's stem)
     base: ../default.yaml           # a case file (relative to this file) or an inline case
     method: fem                     # fem | marching | paper
     grid:                           # key path -> list of values; points = product
@@ -23,6 +23,7 @@ import csv
 import itertools
 import json
 import math
+import re
 from concurrent.futures import Future, ProcessPoolExecutor, as_completed
 from pathlib import Path
 from typing import Any, Literal
@@ -35,10 +36,13 @@ from .errors import ChutefemError, InputError
 from .output import SUMMARY, write_json
 
 
+NAME_PATTERN = r"^[A-Za-z0-9][A-Za-z0-9_.+-]*$"
+
+
 class SweepSpec(BaseModel):
     model_config = ConfigDict(extra="forbid", frozen=True)
 
-    name: str = Field(pattern=r"^[A-Za-z0-9][A-Za-z0-9_.+-]*$", description="sweep name (output folder)")
+    name: str = Field(pattern=NAME_PATTERN, description="sweep name (output folder; default: the file's stem)")
     base: str | dict = Field(description="a case file path (relative to the sweep file) or an inline case")
     method: Literal["fem", "marching", "paper"] = "fem"
     grid: dict[str, list[Any]] = Field(description="key path -> list of values")
@@ -66,6 +70,13 @@ def load_sweep(path: Path):
     """Return (spec, base case dict, base dir, list of (point name, overrides))."""
     path = Path(path)
     raw = read_case_dict(path)
+    if isinstance(raw, dict) and "name" not in raw:
+        if not re.fullmatch(NAME_PATTERN, path.stem):
+            raise InputError(
+                f"invalid sweep {path}: it has no 'name:' and its file name '{path.stem}' cannot stand in for one "
+                "(a name is letters, digits, _ . + -, the output folder's name): add 'name: <name>' or rename the file"
+            )
+        raw = {"name": path.stem, **raw}
     try:
         spec = SweepSpec.model_validate(raw)
     except ValidationError as err:

@@ -139,3 +139,78 @@ def test_bad_override_is_an_input_error(tmp_path):
 def test_missing_case_file():
     res = run_cli("validate", "no/such/case.yaml")
     assert res.returncode == 2 and "does not exist" in res.stderr
+
+
+# Malformed values that the schema alone let through (issue #17): each must stop `validate` and `run` with
+# exit 2 and the key path before any solve. (description, case text, words the message must contain)
+STRICT = [
+    ("length inf", GOOD.replace("length: 1000.0", "length: .inf"), ["chute.length", "not a finite number", "line 3"]),
+    ("height inf", GOOD.replace("height: 25.0", "height: .inf"), ["inlet.height", "not a finite number"]),
+    ("mean velocity inf", GOOD.replace("mean: 5.0", "mean: .inf"), ["inlet.velocity.mean", "not a finite number"]),
+    ("mu_m inf", GOOD.replace("material: {density_ratio: 2.0}", "material: {density_ratio: 2.0, mu_m: .inf}"),
+     ["material.mu_m", "not a finite number"]),
+    ("c nan", GOOD.replace("material: {density_ratio: 2.0}", "material: {density_ratio: 2.0, c: .nan}"),
+     ["material.c", "not a finite number"]),
+    ("theta minus inf", GOOD.replace("theta_deg: 25.0", "theta_deg: -.inf"), ["chute.theta_deg", "not a finite number"]),
+    ("overflow to inf", GOOD.replace("nx: 10, nxi: 5", "nx: 10, nxi: 5, rtol: 1e400"), ["numerics.rtol", "not a finite"]),
+    ("top key twice", GOOD + "chute: {theta_deg: 26.0}\n", ["key 'chute' is given twice", "lines 3 and 10"]),
+    ("nested key twice", GOOD.replace("height: 25.0", "height: 25.0\n  height: 20.0"),
+     ["key 'inlet.height' is given twice", "lines 6 and 7"]),
+    ("key twice in a flow mapping", GOOD.replace("theta_deg: 25.0,", "theta_deg: 25.0, theta_deg: 26.0,"),
+     ["key 'chute.theta_deg' is given twice"]),
+    ("string for a number", GOOD.replace("theta_deg: 25.0", 'theta_deg: "25"'),
+     ["chute.theta_deg = '25' (a string)", "valid number", "without quotes"]),
+    ("string for an integer", GOOD.replace("nx: 10", "nx: '10'"), ["numerics.nx = '10' (a string)", "valid integer"]),
+    ("number for a string", GOOD.replace("name: t", "name: 2025"), ["name = 2025 (an integer)", "valid string", "quote"]),
+    ("boolean for a string", GOOD.replace("name: t", "name: yes"), ["name = True (a boolean)", "quote"]),
+    ("string for a boolean", GOOD.replace("nx: 10", "nx: 10, supg: 'false'"), ["numerics.supg = 'false' (a string)",
+                                                                              "true or false"]),
+    ("number for a boolean", GOOD.replace("nx: 10", "nx: 10, supg: 1"), ["numerics.supg = 1 (an integer)", "boolean"]),
+    ("number for a choice", GOOD.replace("scene: coupled", "scene: 3"), ["scene = 3 (an integer)", "'coupled'"]),
+    ("decimal for an integer", GOOD.replace("nx: 10", "nx: 10.0"), ["numerics.nx = 10.0", "whole number"]),
+    ("empty file", "", ["is empty", "not taken as the default case"]),
+    ("only comments", "# a case\n", ["is empty"]),
+    ("empty block", GOOD.replace("chute: {theta_deg: 25.0, length: 1000.0}", "chute:"), ["chute", "block is empty"]),
+]
+
+
+@pytest.mark.parametrize("command", ["validate", "run"])
+@pytest.mark.parametrize("label,text,words", STRICT, ids=[s[0] for s in STRICT])
+def test_malformed_value_stops_before_any_solve(tmp_path, command, label, text, words):
+    out = tmp_path / "out"
+    extra = ["--out", out] if command == "run" else []
+    res = run_cli(command, _write(tmp_path, text), *extra)
+    assert res.returncode == 2, (res.stdout, res.stderr)
+    assert "Traceback" not in res.stderr + res.stdout and not out.exists()
+    msg = " ".join(res.stderr.split())
+    for w in words:
+        assert w in msg, f"{w!r} not in: {msg}"
+
+
+@pytest.mark.parametrize("override,words", [
+    ("chute.length=.inf", ["--set 'chute.length=.inf'", "chute.length = .inf", "not a finite number"]),
+    ("inlet.height=.nan", ["inlet.height = .nan", "not a finite number"]),
+    ("chute={theta_deg: 25, theta_deg: 26}", ["key 'chute.theta_deg' is given twice"]),
+    ("chute.theta_deg='25'", ["chute.theta_deg = '25' (a string)"]),
+    ("name=123", ["name = 123 (an integer)", "quote"]),
+])
+@pytest.mark.parametrize("command", ["validate", "run"])
+def test_malformed_override_stops_before_any_solve(tmp_path, command, override, words):
+    out = tmp_path / "out"
+    extra = ["--out", out] if command == "run" else []
+    res = run_cli(command, _write(tmp_path, GOOD), "--set", override, *extra)
+    assert res.returncode == 2, (res.stdout, res.stderr)
+    assert "Traceback" not in res.stderr and not out.exists()
+    msg = " ".join(res.stderr.split())
+    for w in words:
+        assert w in msg, f"{w!r} not in: {msg}"
+
+
+def test_strict_types_keep_what_is_well_formed(tmp_path):
+    """An integer for a float, exponent floats without a dot (YAML 1.2: 1e-7 is a number, PyYAML's 1.1
+    reads a string) and an explicit empty mapping stay valid."""
+    text = GOOD.replace("theta_deg: 25.0", "theta_deg: 25").replace("nx: 10", "nx: 10, rtol: 1e-7, newton_rtol: 2E-11")
+    case = load_case(_write(tmp_path, text), ["chute.length=5e2"])
+    assert case.chute.theta_deg == 25.0 and isinstance(case.chute.theta_deg, float)
+    assert case.numerics.rtol == 1e-7 and case.numerics.newton_rtol == 2e-11 and case.chute.length == 500.0
+    assert load_case(_write(tmp_path, "{}\n", "empty_mapping.yaml")) == Case()

@@ -63,3 +63,17 @@ def test_sweep_under_mpiexec_spreads_points_over_ranks(tmp_path):
     assert res.returncode == 0, res.stderr
     rows = (out / "results.csv").read_text().splitlines()
     assert len(rows) == 4 and all(",ok," in r for r in rows[1:])
+
+
+def test_sweep_name_defaults_to_the_file_stem_and_grid_values_are_checked(tmp_path):
+    p = tmp_path / "theta_scan.yaml"
+    p.write_text(f"base: {CASES / 'flow.yaml'}\nmethod: fem\ngrid:\n  chute.theta_deg: [25, 26]\n")
+    spec, _, _, points = load_sweep(p)
+    assert spec.name == "theta_scan" and len(points) == 2
+    p.write_text(f"base: {CASES / 'flow.yaml'}\ngrid:\n  chute.length: [100, .inf]\n")
+    res = run_cli("validate", p)
+    assert res.returncode == 2 and "grid.chute.length[1] = .inf" in " ".join(res.stderr.split())
+    bad = tmp_path / "no good.yaml"
+    bad.write_text(f"base: {CASES / 'flow.yaml'}\ngrid:\n  chute.theta_deg: [25]\n")
+    res = run_cli("validate", bad)
+    assert res.returncode == 2 and "has no 'name:'" in " ".join(res.stderr.split())
