@@ -1,13 +1,20 @@
 # Two entry points, both self-installing: `make run` and `make test`.
 # They create (or reuse) the project's own virtual environment in .venv/
 # with Python >= 3.12 (pyenv's 3.12.1 on the project's machines).
+# `make docs` builds the documentation site into site/ (warnings are errors);
+# `make reference` rewrites docs/case-reference.md from the case schema;
+# `make lint` runs ruff (installs the dev tools: ruff, pre-commit).
 SHELL := /bin/bash
 VENV  := .venv
 STAMP := $(VENV)/.installed
+DEV_STAMP := $(VENV)/.dev-installed
 PYTHON ?= $(shell command -v python3.12 2>/dev/null || PYENV_VERSION=3.12.1 pyenv which python 2>/dev/null || command -v python3)
 CASE ?= cases/default.yaml
+# setuptools prints an informational note on every editable install ("be careful with folders named like
+# your package"): not a warning about this project, so it is filtered out of the install's output
+QUIET_INSTALL := PYTHONWARNINGS="ignore:Editable installation"
 
-.PHONY: run test venv clean
+.PHONY: run test venv docs reference lint clean
 
 venv: $(STAMP)
 
@@ -15,8 +22,12 @@ $(STAMP): pyproject.toml
 	@$(PYTHON) -c 'import sys; assert sys.version_info >= (3, 12), f"chutefem needs Python >= 3.12, found {sys.version.split()[0]} at {sys.executable}; set PYTHON=/path/to/python3.12"'
 	@test -x $(VENV)/bin/python || $(PYTHON) -m venv $(VENV)
 	$(VENV)/bin/python -m pip install --quiet --upgrade pip
-	$(VENV)/bin/python -m pip install --quiet -e ".[test]"
+	$(QUIET_INSTALL) $(VENV)/bin/python -m pip install --quiet -e ".[test]"
 	@touch $(STAMP)
+
+$(DEV_STAMP): $(STAMP)
+	$(QUIET_INSTALL) $(VENV)/bin/python -m pip install --quiet -e ".[dev]"
+	@touch $(DEV_STAMP)
 
 run: $(STAMP)
 	$(VENV)/bin/chutefem run $(CASE) --force  # the front door is re-runnable: it replaces its own previous result
@@ -24,5 +35,14 @@ run: $(STAMP)
 test: $(STAMP)
 	$(VENV)/bin/python -m pytest
 
+docs: $(STAMP)
+	$(VENV)/bin/mkdocs build --strict --site-dir site
+
+reference: $(STAMP)
+	$(VENV)/bin/python -m chutefem.casedoc docs/case-reference.md
+
+lint: $(DEV_STAMP)
+	$(VENV)/bin/ruff check .
+
 clean:
-	rm -rf $(VENV) runs
+	rm -rf $(VENV) runs site

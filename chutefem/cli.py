@@ -37,6 +37,23 @@ OutOpt = Annotated[Optional[Path], typer.Option("--out", help="output folder (de
 ForceOpt = Annotated[bool, typer.Option("--force", help="replace an existing output folder")]
 
 
+def _print_version(value: bool) -> None:
+    if value:
+        from . import __version__
+
+        out.print(f"chutefem {__version__}")
+        raise typer.Exit()
+
+
+@app.callback()
+def _options(
+    version: Annotated[
+        bool, typer.Option("--version", callback=_print_version, is_eager=True, help="print the version and exit")
+    ] = False,
+) -> None:
+    """chutefem: steady 2D dense binary granular chute flows (mu(I) rheology + segregation)."""
+
+
 def _fail(message: str, code: int) -> None:
     # markup=False: messages quote the schema's descriptions in [brackets], which rich would take for style tags
     err.print(textwrap.fill(message, width=100, break_long_words=False, break_on_hyphens=False), style="red",

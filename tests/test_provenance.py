@@ -1,0 +1,61 @@
+"""The provenance block: versions, commit, command line and start time of a run."""
+
+import json
+import platform
+import re
+import subprocess
+from datetime import UTC, datetime, timedelta, timezone
+
+import numpy
+import scipy
+
+import chutefem
+from chutefem.provenance import git_state, provenance
+from conftest import ROOT
+
+
+def test_provenance_names_the_versions_the_command_and_the_start():
+    started = datetime(2026, 3, 4, 5, 6, 7, tzinfo=timezone(timedelta(hours=2)))
+    p = provenance(2, ["chutefem", "run", "cases/default.yaml"], started)
+    assert json.loads(json.dumps(p)) == p
+    assert p["chutefem"] == chutefem.__version__
+    assert p["numpy"] == numpy.__version__ and p["scipy"] == scipy.__version__
+    assert p["python"] == platform.python_version()
+    assert re.fullmatch(r"0\.11\.\d.*", p["dolfinx"]) and re.fullmatch(r"3\.\d+\.\d+.*", p["petsc"])
+    assert p["mpi_ranks"] == 2 and p["command"] == ["chutefem", "run", "cases/default.yaml"]
+    assert p["started_utc"] == "2026-03-04T03:06:07+00:00"
+    assert datetime.fromisoformat(provenance(1)["started_utc"]).tzinfo == UTC
+
+
+def test_petsc_version_is_the_loaded_library_when_there_is_one():
+    import dolfinx_solver  # noqa: F401  (before petsc4py)
+    from petsc4py import PETSc
+
+    assert provenance(1)["petsc"] == ".".join(map(str, PETSc.Sys.getVersion()))
+
+
+def test_commit_of_this_checkout():
+    head = subprocess.run(["git", "rev-parse", "HEAD"], cwd=ROOT, capture_output=True, text=True)
+    state = git_state()
+    if head.returncode != 0:  # an exported tree, not a checkout
+        assert state == {"git_commit": None, "git_dirty": None}
+    else:
+        assert state["git_commit"] == head.stdout.strip() and isinstance(state["git_dirty"], bool)
+
+
+def test_commit_and_dirty_flag_only_for_a_checkout_holding_the_package(tmp_path):
+    git = ["git", "-c", "user.name=t", "-c", "user.email=t@t", "-c", "init.defaultBranch=main"]
+    pkg = tmp_path / "repo" / "chutefem"
+    pkg.mkdir(parents=True)
+    (pkg / "x.py").write_text("a = 1\n")
+    assert git_state(pkg) == {"git_commit": None, "git_dirty": None}  # not a checkout
+    subprocess.run([*git, "init", "-q"], cwd=pkg.parent, check=True)
+    subprocess.run([*git, "add", "."], cwd=pkg.parent, check=True)
+    subprocess.run([*git, "commit", "-qm", "c"], cwd=pkg.parent, check=True)
+    head = subprocess.run(["git", "rev-parse", "HEAD"], cwd=pkg.parent, capture_output=True, text=True).stdout.strip()
+    assert git_state(pkg) == {"git_commit": head, "git_dirty": False}
+    (pkg / "x.py").write_text("a = 2\n")
+    assert git_state(pkg) == {"git_commit": head, "git_dirty": True}
+    nested = pkg.parent / "venv" / "site" / "chutefem"  # installed inside another repository: not its commit
+    nested.mkdir(parents=True)
+    assert git_state(nested) == {"git_commit": None, "git_dirty": None}
