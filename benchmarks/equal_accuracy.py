@@ -13,6 +13,9 @@ from --ref when it exists): max over x in {100, 250, 500, 1000} of |h/h_ref - 1|
 
 ``--set KEY=VALUE`` (repeatable) changes the case for every run, the reference included
 (which is then kept under runs/bench_reference_<key>-<value>...).
+
+Prints the table and writes it as Markdown to docs/results/equal_accuracy[_<key>-<value>...].md
+(included by docs/benchmarks.md; ``--table FILE`` writes elsewhere).
 """
 
 from __future__ import annotations
@@ -29,6 +32,9 @@ from pathlib import Path
 import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+from chutefem.provenance import table_note  # noqa: E402
+
 STATIONS = np.array([100.0, 250.0, 500.0, 1000.0])
 
 CONFIGS = {
@@ -40,6 +46,16 @@ CONFIGS = {
     "marching-50-g10": ("marching", {"nxi": 50, "surface_grading": 10}),
     "marching-25-g10": ("marching", {"nxi": 25, "surface_grading": 10}),
     "paper": ("paper", {}),
+}
+LABELS = {
+    "fem-1000x100": "FEM 1000 x 100 (the paper's resolution, uniform)",
+    "fem-250x100-g10-ig10": "FEM 250 x 100, graded 10 in xi and in x",
+    "fem-250x50-g10-ig10": "FEM 250 x 50, graded 10 in xi and in x",
+    "fem-125x25-g10-ig10": "FEM 125 x 25, graded 10 in xi and in x",
+    "marching-100-g10": "marching nxi 100, graded 10",
+    "marching-50-g10": "marching nxi 50, graded 10",
+    "marching-25-g10": "marching nxi 25, graded 10",
+    "paper": "baseline, the paper's algorithm (dx = 1, N = 200, uniform)",
 }
 
 
@@ -80,8 +96,10 @@ def main() -> None:
     ap.add_argument("--only", default=",".join(CONFIGS))
     ap.add_argument("--ref", type=Path, default=None, help="default runs/bench_reference[_<sets>]")
     ap.add_argument("--set", dest="sets", action="append", default=[], metavar="KEY=VALUE")
+    ap.add_argument("--table", type=Path, default=None, help="default docs/results/equal_accuracy[_<sets>].md")
     a = ap.parse_args()
     tag = "".join("_" + kv.replace("=", "-").replace("/", "-") for kv in a.sets)
+    a.table = a.table or ROOT / "docs" / "results" / f"equal_accuracy{tag}.md"
     a.ref = a.ref or ROOT / "runs" / f"bench_reference{tag}"
     if not (a.ref / "summary.json").exists():
         print("computing the reference (marching nxi 800, graded 30, rtol 1e-8) ...", flush=True)
@@ -89,6 +107,8 @@ def main() -> None:
     tmp = Path(tempfile.mkdtemp(prefix="chutefem_eqacc_"))
     print(f"{'configuration':22s} {'unknowns':>9s} {'wall s (median)':>15s} {'peak MB':>8s} "
           f"{'err h':>9s} {'err v_avg':>9s} {'err dycom':>9s}", flush=True)
+    rows = ["| configuration | unknowns | wall s | peak MB | error h | error v_avg | error Delta y_com |",
+            "|---|---|---|---|---|---|---|"]
     for name in a.only.split(","):
         method, numerics = CONFIGS[name]
         walls = []
@@ -100,6 +120,16 @@ def main() -> None:
         print(f"{name:22s} {s.get('unknowns') or 0:9d} {statistics.median(walls):15.2f} "
               f"{mem:8.0f} {e['h']:9.2e} {e['v_avg']:9.2e} {e['dycom']:9.2e}",
               flush=True)
+        unknowns = f"{s['unknowns']}" if method == "fem" else f"{s.get('unknowns') or 0} per column"
+        rows.append(f"| {LABELS[name]} | {unknowns} | {statistics.median(walls):.1f} | {mem:.0f} | {e['h']:.1e} | "
+                    f"{e['v_avg']:.1e} | {e['dycom']:.1e} |")
+    note = table_note(sys.argv, ROOT) + (
+        f" Cold starts of `chutefem run` (wall: median of {a.repeat}; the baseline once), peak resident memory of "
+        "the process; errors max over x = 100, 250, 500, 1000 against marching nxi 800 graded 30, rtol 1e-8 "
+        "(relative for h and v_avg, absolute in d for Delta y_com).")
+    a.table.parent.mkdir(parents=True, exist_ok=True)
+    a.table.write_text(note + "\n\n" + "\n".join(rows) + "\n")
+    print(f"wrote {a.table}")
 
 
 if __name__ == "__main__":

@@ -13,6 +13,9 @@ Newton iterations and peak memory come from summary.json. Prints medians of
 commit: git archive <commit> | tar -x -C DIR), interleaved run by run with
 this one, so that before/after medians come from the same session on a shared
 machine.
+
+Writes the table as Markdown to docs/results/fem_bench.md (included by
+docs/benchmarks.md; ``--table FILE`` writes elsewhere).
 """
 
 from __future__ import annotations
@@ -29,6 +32,8 @@ import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+from chutefem.provenance import table_note  # noqa: E402
 
 
 def run_once(nx: int, nxi: int, ranks: int, out: Path, src: Path = ROOT) -> dict:
@@ -55,12 +60,14 @@ def main() -> None:
     ap.add_argument("--levels", default="250x25,500x50,1000x100")
     ap.add_argument("--ranks", default="1,2")
     ap.add_argument("--src", default="", help="other source trees to time alongside this one (comma-separated)")
+    ap.add_argument("--table", type=Path, default=ROOT / "docs" / "results" / "fem_bench.md")
     a = ap.parse_args()
     srcs = [ROOT] + [Path(p).resolve() for p in a.src.split(",") if p]
     tmp = Path(tempfile.mkdtemp(prefix="chutefem_bench_"))
     print(f"{'source':>24s} {'mesh':>9s} {'ranks':>5s} {'unknowns':>9s} {'newton':>6s} {'wall s (median)':>16s} "
           f"{'peak MB':>8s} {'h(L)':>18s} {'dycom(L)':>18s} {'flux_error':>10s}")
     medians = {}
+    rows = ["| source | mesh | ranks | unknowns | Newton its | wall s (median) | peak MB |", "|---|---|---|---|---|---|---|"]
     for level in a.levels.split(","):
         nx, nxi = map(int, level.split("x"))
         for ranks in map(int, a.ranks.split(",")):
@@ -76,12 +83,21 @@ def main() -> None:
                 print(f"{name:>24s} {level:>9s} {ranks:5d} {r['unknowns']:9d} {r['its']:6d} {med:16.2f} "
                       f"{max(x['mem'] for x in runs[src]):8.0f} {r['h_out']:18.12f} {r['dycom_out']:18.12f} "
                       f"{r['flux_error']:10.1e}", flush=True)
+                rows.append(f"| {name} | {level} | {ranks} | {r['unknowns']} | {r['its']} | {med:.1f} | "
+                            f"{max(x['mem'] for x in runs[src]):.0f} |")
     for src in srcs:
         for level in a.levels.split(","):
             if (src, level, 1) in medians and (src, level, 2) in medians:
                 name = "this tree" if src == ROOT else src.name
-                print(f"{name}: speed-up 2 ranks vs 1 on {level}: "
-                      f"{medians[(src, level, 1)] / medians[(src, level, 2)]:.2f}x")
+                speedup = medians[(src, level, 1)] / medians[(src, level, 2)]
+                print(f"{name}: speed-up 2 ranks vs 1 on {level}: {speedup:.2f}x")
+                rows.append(f"| {name} | {level} | 2 vs 1 | | | speed-up {speedup:.2f}x | |")
+    note = table_note(sys.argv, ROOT) + (
+        f" The default case on the paper's uniform meshes; cold starts of `chutefem run`, median of {a.repeat}; "
+        "peak memory from summary.json (the sum over ranks); sources interleaved run by run.")
+    a.table.parent.mkdir(parents=True, exist_ok=True)
+    a.table.write_text(note + "\n\n" + "\n".join(rows) + "\n")
+    print(f"wrote {a.table}")
     shutil.rmtree(tmp, ignore_errors=True)
 
 

@@ -5,20 +5,29 @@ mesh level: mesh generation, problem set-up (space, Reduction, forms),
 Newton (split into residual assembly, Jacobian assembly + PtAP, and the rest
 = MUMPS analysis/factorisation/solve; with the number of LU factorisations),
 snapshot/interpolation. Extra PETSc options may be passed with PETSC_OPTIONS.
+Prints the phases and writes them as Markdown to docs/results/fem_phases_<nx>x<nxi>_<ranks>ranks.md
+(``--table FILE`` writes elsewhere).
 
     python benchmarks/fem_phases.py [--nx 1000 --nxi 100]
+    mpiexec -n 2 python benchmarks/fem_phases.py
 """
 from __future__ import annotations
 
 import argparse
+import sys
 import time
 from collections import defaultdict
+from pathlib import Path
 
 import dolfinx_solver  # noqa: F401  (before dolfinx)
 from mpi4py import MPI
 
 from chutefem.config import load_case
-from chutefem.fem import mesh as fmesh, problem as fproblem, strategy
+from chutefem.fem import problem as fproblem
+from chutefem.fem import strategy
+from chutefem.provenance import table_note
+
+ROOT = Path(__file__).resolve().parents[1]
 
 T = defaultdict(float)
 
@@ -40,6 +49,7 @@ def main():
     ap.add_argument("--case", default="cases/default.yaml")
     ap.add_argument("--nx", type=int, default=1000)
     ap.add_argument("--nxi", type=int, default=100)
+    ap.add_argument("--table", type=Path, default=None)
     a = ap.parse_args()
     comm = MPI.COMM_WORLD
     case = load_case(a.case, overrides=[f"numerics.nx={a.nx}", f"numerics.nxi={a.nxi}"])
@@ -73,8 +83,15 @@ def main():
     T["TOTAL strategy.solve"] = time.perf_counter() - t0
     T["TOTAL strategy.solve (cpu)"] = time.process_time() - c0
     if comm.rank == 0:
+        rows = ["| phase | seconds (a count for its and factorisations) |", "|---|---|"]
         for k in sorted(T):
             print(f"{k:32s} {T[k]:8.3f}")
+            rows.append(f"| {k.strip()} | {T[k]:.3f} |")
+        table = a.table or ROOT / "docs" / "results" / f"fem_phases_{a.nx}x{a.nxi}_{comm.size}ranks.md"
+        note = table_note(sys.argv, ROOT) + f" The case {a.case} at {a.nx} x {a.nxi} on {comm.size} rank(s), in-process."
+        table.parent.mkdir(parents=True, exist_ok=True)
+        table.write_text(note + "\n\n" + "\n".join(rows) + "\n")
+        print(f"wrote {table}")
 
 
 if __name__ == "__main__":

@@ -4,21 +4,29 @@ Case: coupled, r = 2, theta = 29 deg, L = 1000, h0 = 25, linear inlet of mean 5,
 f0 = 0.5 (``config.load_case(None, ["chute.theta_deg=29"])``). Prints wall time
 and the outlet values h, v_avg, Delta y_com with their errors against a fine
 marching reference (nxi and rtol below). The paper baseline (dx = 1, N_y = 200,
-h by increments) is run once; pass --skip-paper to leave it out.
+h by increments) is run once; pass --skip-paper to leave it out. Prints the table
+and writes it as Markdown to docs/results/marching_bench.md (included by
+docs/benchmarks.md; ``--table FILE`` writes elsewhere).
 
-    PYTHONPATH=. python benchmarks/marching_bench.py [--skip-paper] [--ref-n 800] [--ref-grading 30]
+    python benchmarks/marching_bench.py [--skip-paper] [--ref-n 800] [--ref-grading 30]
 """
 
 from __future__ import annotations
 
 import argparse
+import sys
 import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
 
 from chutefem.config import load_case
 from chutefem.marching.paper import PaperMarcher, paper_integrals
 from chutefem.marching.run import column_integrals, march
+from chutefem.provenance import table_note
 
-QUIET = lambda *a: None  # noqa: E731
+QUIET = lambda *a: None
 
 
 def outlet(c):
@@ -38,6 +46,7 @@ def main():
     ap.add_argument("--skip-paper", action="store_true")
     ap.add_argument("--ref-n", type=int, default=800)
     ap.add_argument("--ref-grading", type=float, default=30.0)
+    ap.add_argument("--table", type=Path, default=ROOT / "docs" / "results" / "marching_bench.md")
     args = ap.parse_args()
     case = load_case(None, ["chute.theta_deg=29"])
     rows = []
@@ -53,14 +62,24 @@ def main():
         xs, H, U, F = pm.run()
         wall = time.perf_counter() - t
         c = paper_integrals(pm, xs, H, U, F)
-        rows.append(("paper baseline dx=1 N=200", wall, outlet(c),
+        rows.append(("baseline (the paper's algorithm) dx=1 N=200", wall, outlet(c),
                      f"h trials {pm.trials}, Newton its {pm.newton_iterations}"))
-    print(f"case: coupled r=2, theta=29, L=1000, h0=25, linear inlet mean 5, f0=0.5")
+    print("case: coupled r=2, theta=29, L=1000, h0=25, linear inlet mean 5, f0=0.5")
     print(f"{'method':44s} {'wall s':>8s} {'h(L)':>10s} {'err':>9s} {'v_avg(L)':>10s} {'err':>9s} "
           f"{'dycom(L)':>10s} {'err':>9s} {'flux err':>9s}  work")
+    table = ["| method | wall s | h(L) | error | v_avg(L) | error | Delta y_com(L) | error | flux error | work |",
+             "|---|---|---|---|---|---|---|---|---|---|"]
     for name, wall, (h, v, dy, fe), info in rows:
         print(f"{name:44s} {wall:8.2f} {h:10.6f} {h - ref[0]:9.2e} {v:10.6f} {v - ref[1]:9.2e} "
               f"{dy:10.6f} {dy - ref[2]:9.2e} {fe:9.1e}  {info}")
+        table.append(f"| {name} | {wall:.2f} | {h:.6f} | {h - ref[0]:.1e} | {v:.6f} | {v - ref[1]:.1e} | {dy:.6f} | "
+                     f"{dy - ref[2]:.1e} | {fe:.1e} | {info} |")
+    note = table_note(sys.argv, ROOT) + (
+        " Case: coupled, r = 2, theta = 29 deg, L = 1000, h0 = 25, linear inlet of mean 5, f0 = 0.5; outlet values "
+        "and their signed errors against the reference (the first row); in-process, wall times of one run each.")
+    args.table.parent.mkdir(parents=True, exist_ok=True)
+    args.table.write_text(note + "\n\n" + "\n".join(table) + "\n")
+    print(f"wrote {args.table}")
 
 
 if __name__ == "__main__":

@@ -49,21 +49,29 @@ class _Block(BaseModel):
 
 
 class Chute(_Block):
-    theta_deg: float = Field(25.0, gt=0.0, lt=90.0, description="inclination in degrees, in (0, 90)")
+    """The incline (lengths in grain diameters d)."""
+
+    theta_deg: float = Field(
+        25.0, gt=0.0, lt=90.0,
+        description="inclination theta in degrees; a steady flow needs it inside the flowing window set by "
+        "mu_s, mu_m and a (20.16-37.65 deg for the defaults)",
+    )
     length: float = Field(1000.0, gt=0.0, description="chute length L in grain diameters, > 0")
 
 
 class Material(_Block):
+    """The grains: mu(I) rheology, diffusion and drag (sources of the defaults: docs/model.md)."""
+
     density_ratio: float | None = Field(
         None, ge=1.0, description="rho_H/rho_L, >= 1 (binary scenes; default 2.0)"
     )
     solids_fraction: float = Field(0.58, gt=0.0, le=PHI_MAX, description="solids fraction phi in (0, 0.74]")
-    mu_s: float = Field(MU_S_DEFAULT, gt=0.0, description="static friction mu_s > 0, below mu_m")
-    mu_m: float = Field(MU_M_DEFAULT, gt=0.0, description="limiting friction mu_m > mu_s")
-    I0: float = Field(0.434, gt=0.0, description="rheology constant I0 > 0")
-    a: float = Field(0.0, ge=0.0, lt=10.0, description="stress anisotropy a in [0, 10), with a tan(theta) < 1")
-    b: float = Field(0.041, gt=0.0, description="diffusion constant b > 0 (D = b gd d^2)")
-    c: float = Field(3.0, gt=0.0, description="drag coefficient c > 0 (Stokes: 3)")
+    mu_s: float = Field(MU_S_DEFAULT, gt=0.0, description="static friction mu_s of mu(I), below mu_m (default tan 20.16 deg)")
+    mu_m: float = Field(MU_M_DEFAULT, gt=0.0, description="limiting friction mu_m of mu(I) (default tan 37.65 deg)")
+    I0: float = Field(0.434, gt=0.0, description="rheology constant I0 of mu(I)")
+    a: float = Field(0.0, ge=0.0, lt=10.0, description="stress anisotropy a: P = sigma_yy (1 - a tan theta); needs a tan theta < 1")
+    b: float = Field(0.041, gt=0.0, description="diffusion constant b: D = b gd d^2")
+    c: float = Field(3.0, gt=0.0, description="drag coefficient c of the segregation velocity (Stokes: 3; the paper gives none)")
 
     @model_validator(mode="after")
     def _friction_order(self):
@@ -105,6 +113,9 @@ def _read_table(path: Path, value_name: str, lo: float, hi: float) -> np.ndarray
 
 
 class VelocityInlet(_Block):
+    """Inlet velocity u0(y): linear u_b + 2 (U - u_b) y/h0, Bagnold-shaped with mean U, or a table
+    (CSV of y,u; a monotone PCHIP interpolant through it)."""
+
     profile: Literal["linear", "bagnold", "table"] = Field("linear", description="linear | bagnold | table")
     mean: float | None = Field(None, gt=0.0, description="mean inlet velocity U > 0 (linear, bagnold; default 5)")
     file: Path | None = Field(None, strict=False, description="CSV of y,u (profile: table), relative to the case file")
@@ -132,9 +143,11 @@ class VelocityInlet(_Block):
 
 
 class ConcentrationInlet(_Block):
+    """Inlet heavy fraction f0(y), binary scenes only: uniform f_T or a table (CSV of y,f)."""
+
     profile: Literal["uniform", "table"] = Field("uniform", description="uniform | table")
     value: float | None = Field(
-        None, ge=0.0, le=1.0, description="heavy fraction f_T in [0, 1], strictly inside for a mixture"
+        None, ge=0.0, le=1.0, description="inlet heavy fraction f_T (profile uniform; default 0.5), strictly inside (0, 1)"
     )
     file: Path | None = Field(None, strict=False, description="CSV of y,f (profile: table), relative to the case file")
 
@@ -167,12 +180,16 @@ class ConcentrationInlet(_Block):
 
 
 class Inlet(_Block):
+    """The inflow at x = 0: layer height h0, velocity and (binary scenes) heavy fraction."""
+
     height: float = Field(25.0, gt=0.0, description="inlet layer height h0 > 0 (grain diameters)")
     velocity: VelocityInlet = VelocityInlet()
     concentration: ConcentrationInlet | None = None
 
 
 class Base(_Block):
+    """The base y = 0."""
+
     slip_velocity: float = Field(0.0, ge=0.0, description="basal slip velocity u_b >= 0")
 
 
@@ -200,6 +217,8 @@ class PrescribedFlow(_Block):
 
 
 class ModelOptions(_Block):
+    """Which form of the model is solved (docs/model.md, Transport)."""
+
     transport: Literal["paper", "conservative"] = Field(
         "paper",
         description="paper (v_y neglected, non-conservative species equation, as in the paper) | "
@@ -208,10 +227,13 @@ class ModelOptions(_Block):
 
 
 class Numerics(_Block):
+    """Discretisation and solver settings (docs/numerics.md). nx, degree, supg, species_scheme and
+    inlet_grading are the FEM's; rtol and dx the marching solver's; the rest are shared."""
+
     nx: int = Field(250, ge=2, le=100_000, description="cells along the chute, >= 2")
     nxi: int = Field(25, ge=2, le=10_000, description="cells across the layer (FEM and marching), >= 2")
     degree: int = Field(1, ge=1, le=2, description="Lagrange degree of the FEM fields, 1 or 2")
-    supg: bool = Field(False, description="SUPG stabilisation of the x-transport (FEM; off: see fem/forms.py)")
+    supg: bool = Field(False, description="SUPG stabilisation of the x-transport (FEM; off by default, see docs/numerics.md)")
     species_scheme: Literal["auto", "box", "galerkin"] = Field(
         "auto",
         description="FEM species equation across the layer: box (vertex-centred finite volumes in xi, "
@@ -229,7 +251,7 @@ class Numerics(_Block):
     newton_rtol: float = Field(1e-10, gt=0.0, lt=1.0, description="Newton relative residual tolerance")
     newton_max_it: int = Field(50, ge=1, le=1000, description="Newton iterations per stage (continuation step, mesh level)")
     shear_rate_floor: float = Field(
-        DEFAULT_SHEAR_RATE_FLOOR, gt=0.0, le=1e-2, description="regularisation delta of |gd| (physics.py)"
+        DEFAULT_SHEAR_RATE_FLOOR, gt=0.0, le=1e-2, description="delta in |gd| -> sqrt(gd^2 + delta^2), the model's only regularisation"
     )
 
 
@@ -238,12 +260,14 @@ class Case(_Block):
         "rho2_theta25", pattern=r"^[A-Za-z0-9][A-Za-z0-9_.+-]*$", max_length=120,
         description="case name, used for the output folder (letters, digits, _ . + -)",
     )
-    scene: Scene = Field("coupled", description="flow | segregation | coupled")
+    scene: Scene = Field(
+        "coupled", description="flow (monodisperse: u, h) | segregation (f on a prescribed flow) | coupled (u, f, h)"
+    )
     chute: Chute = Chute()
     material: Material = Material()
     inlet: Inlet = Inlet()
     base: Base = Base()
-    flow: PrescribedFlow | None = Field(None, description="prescribed kinematics (segregation scene only)")
+    flow: PrescribedFlow | None = Field(None, description="prescribed kinematics (scene segregation only)")
     model: ModelOptions = ModelOptions()
     numerics: Numerics = Numerics()
 

@@ -61,7 +61,7 @@ def _petsc4py_version() -> str | None:
         import petsc4py
 
         return petsc4py.__version__
-    except Exception:  # noqa: BLE001 - provenance must never fail a run
+    except Exception:
         return None
 
 
@@ -112,3 +112,27 @@ def provenance(ranks: int, argv: list[str] | None = None, started: datetime | No
         "command": list(sys.argv if argv is None else argv),
         "started_utc": started.astimezone(UTC).isoformat(timespec="seconds"),
     }
+
+
+def _shown_arg(arg: str, root: Path) -> str:
+    """A command-line argument as a results table may show it: paths inside the repository relative to it,
+    absolute paths outside it by their name only (a committed table never carries a machine's path)."""
+    p = Path(arg)
+    if not p.is_absolute():
+        return arg
+    try:
+        return str(p.resolve().relative_to(root.resolve()))
+    except ValueError:
+        return f".../{p.name}"
+
+
+def table_note(argv: list[str], root: Path, when: datetime | None = None) -> str:
+    """The sentence a script-written results table (docs/results/*.md) opens with: the command that wrote
+    it (``argv`` = [script, *args]), when (UTC date) and from which code (version, commit, dirty flag)."""
+    when = (when or datetime.now(UTC)).astimezone(UTC)
+    command = " ".join(["python", *(_shown_arg(a, root) for a in argv)])
+    git = git_state()
+    code = f"chutefem {__version__}"
+    if git["git_commit"]:
+        code += f" at commit {git['git_commit'][:10]}" + (" with uncommitted changes" if git["git_dirty"] else "")
+    return f"Written by `{command}` on {when:%Y-%m-%d} (UTC), {code}."

@@ -40,7 +40,8 @@ collapses to one species) is degenerate and not counted, >= 90 % is counted but 
 c from the c = 3 distance (L ~ c) and doubled until the
 distance is reached. Runs go to <out>/a<a>_c<c>/<run>/ (default
 runs/calibration/), finished runs are skipped (resumable), and the measured numbers are
-collected in <out>/results.json and tabulated (markdown) in <out>/calibration.md.
+collected in <out>/results.json and tabulated (markdown) in <out>/calibration.md and in
+docs/results/calibration.md (``--table FILE`` elsewhere), which docs/paper-figures.md includes.
 """
 
 from __future__ import annotations
@@ -56,12 +57,14 @@ from pathlib import Path
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
-import numpy as np  # noqa: E402
+import numpy as np
 
 HERE = Path(__file__).resolve().parent
 ROOT = HERE.parent
 sys.path.insert(0, str(ROOT))
 CASES = ROOT / "cases"
+
+from chutefem.provenance import table_note
 
 
 # run name -> (base case, overrides, what is measured, c = 3 distance used to size the chute)
@@ -276,6 +279,7 @@ def main(argv=None) -> int:
                     help="cells across the layer for the S2 (uniform-shear) runs: the f = 0.8 onset sits in the "
                          "sub-surface shock and converges only slowly (nxi 50/100/200/400: 161/96/72/61 d at c = 0.4)")
     ap.add_argument("--table-only", action="store_true")
+    ap.add_argument("--table", type=Path, default=ROOT / "docs" / "results" / "calibration.md")
     args = ap.parse_args(argv)
     numerics = [f"numerics.nxi={args.nxi}", "numerics.surface_grading=30"]
     numerics_slip = [f"numerics.nxi={args.nxi_slip}", "numerics.surface_grading=30"]
@@ -311,7 +315,7 @@ def main(argv=None) -> int:
                 a, c, name = futs[fut]
                 try:
                     r = fut.result()
-                except Exception as exc:  # noqa: BLE001 - report, keep going
+                except Exception as exc:
                     r = {"status": "failed", "reason": repr(exc)[:300]}
                 if c is None:
                     flows[(a, name)] = r
@@ -356,6 +360,9 @@ def main(argv=None) -> int:
         text += (f"\nlowest E among points with no run losing >= {100 * LOSS_FLAG:.0f} % of a species "
                  f"(the chosen calibration): {rbest[1]} (E = {rbest[0]:.4f})")
     (out / "calibration.md").write_text(text + "\n")
+    args.table.parent.mkdir(parents=True, exist_ok=True)
+    args.table.write_text(table_note(sys.argv, ROOT) + " Marching solver, cells graded 30 towards the surface; "
+                       "distances in d.\n\n" + text + "\n")
     print(text)
     return 0
 

@@ -9,7 +9,8 @@ a figure whose runs are missing is skipped with a note, never faked.
 
 Outputs (PNG, matplotlib Agg) in runs/figures/, named after the paper's figure labels, and
 ``measurements.json`` / ``measurements.md`` with the numbers the figures show (f = 0.8
-onset, L_flow(theta), v_avg maxima, y_com saturation, L_seg). If ParaView's ``pvpython`` or
+onset, L_flow(theta), v_avg maxima, y_com saturation, L_seg); the same numbers go to
+docs/results/paper_measurements.md (``--table FILE`` elsewhere) for docs/paper-figures.md. If ParaView's ``pvpython`` or
 ``pvbatch`` is installed, a field rendering of the default case is added
 (postprocess/paraview_screenshot.py, under xvfb-run when there is no display).
 """
@@ -28,15 +29,17 @@ from pathlib import Path
 import matplotlib
 
 matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
+import matplotlib.pyplot as plt
+import numpy as np
 
 HERE = Path(__file__).resolve().parent
 ROOT = HERE.parent
 sys.path.insert(0, str(HERE))
 sys.path.insert(0, str(ROOT))
 
-from plot_run import CONTOURS, f_colormap, read_profiles  # noqa: E402
+from plot_run import CONTOURS, f_colormap, read_profiles
+
+from chutefem.provenance import table_note
 
 PAPER = ROOT / "cases" / "paper"
 # sweep files in the order they are run (cheap first)
@@ -523,12 +526,16 @@ def run_sweeps(jobs: int) -> dict:
     return status
 
 
-def write_measurements(out: Path, meas: dict):
+def write_measurements(out: Path, meas: dict, table: Path):
     (out / "measurements.json").write_text(json.dumps(meas, indent=2, default=float))
-    lines = ["# Measurements from the sweeps (default constants, c = 3)", ""]
+    body = []
     for k, v in meas.items():
-        lines += [f"## {k}", "", "```", json.dumps(v, indent=2, default=float), "```", ""]
-    (out / "measurements.md").write_text("\n".join(lines))
+        body += [f"### {k}", "", "```", json.dumps(v, indent=2, default=float), "```", ""]
+    (out / "measurements.md").write_text("\n".join(["# Measurements from the sweeps (default constants, c = 3)", "",
+                                                    *body]))
+    table.parent.mkdir(parents=True, exist_ok=True)
+    note = table_note(sys.argv, ROOT) + " The numbers the figures show (default constants, c = 3; distances in d)."
+    table.write_text("\n".join([note, "", *body]))
 
 
 def main(argv=None):
@@ -538,6 +545,7 @@ def main(argv=None):
     ap.add_argument("--only", nargs="*", choices=sorted(FIGURES), help="figure groups to draw (default: all)")
     ap.add_argument("--runs", type=Path, default=ROOT / "runs", help="runs root (default: runs/)")
     ap.add_argument("--out", type=Path, default=None, help="figure folder (default: <runs>/figures)")
+    ap.add_argument("--table", type=Path, default=ROOT / "docs" / "results" / "paper_measurements.md")
     a = ap.parse_args(argv)
     if not a.no_run:  # the sweeps run in the repository root: runs/sweeps/<name>/
         run_sweeps(a.jobs)
@@ -556,7 +564,7 @@ def main(argv=None):
             skipped[key] = str(exc)
             print(f"  skipped: {exc}")
     meas["skipped"] = skipped
-    write_measurements(out, meas)
+    write_measurements(out, meas, a.table)
     print(f"{len(made)} figures in {out}; measurements in {out / 'measurements.md'}")
     return 0 if not skipped else 3
 

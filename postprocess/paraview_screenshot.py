@@ -23,8 +23,16 @@ import sys
 
 import paraview.simple as pvs  # pvpython / pvbatch provide it
 from paraview.simple import (
-    ColorBy, Contour, CreateView, GetColorTransferFunction, GetScalarBar, Render, SaveScreenshot,
-    Show, Text, Transform,
+    ColorBy,
+    Contour,
+    CreateView,
+    GetColorTransferFunction,
+    GetScalarBar,
+    Render,
+    SaveScreenshot,
+    Show,
+    Text,
+    Transform,
 )
 
 # dolfinx's XDMF holds one Grid per function (the same mesh each time); the Xdmf3 reader

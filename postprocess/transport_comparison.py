@@ -1,15 +1,17 @@
 """What the paper's simplification costs: `transport: paper` against `transport: conservative`.
 
     python postprocess/transport_comparison.py [--method marching|fem] [--length 40000] [--nxi 50]
-                                               [--out postprocess/figures] [--runs runs/transport]
+                                               [--out postprocess/figures] [--tables docs/results]
+                                               [--runs runs/transport]
 
-Cases (MODEL.md defaults, h0 = 25, linear inlet mean 5, f0 = 0.5): r in {1.5, 2, 2.7} at 29 deg
+Cases (the model's defaults, h0 = 25, linear inlet mean 5, f0 = 0.5): r in {1.5, 2, 2.7} at 29 deg
 and r = 2 at 25 and 31 deg, each with both transports on a chute long enough for segregation to
 develop. Runs are reused when their summary.json exists (delete the runs folder to redo them).
 
 Writes transport_comparison.png (h, v_avg and Delta y_com against x, solid paper, dashed
-conservative), transport_comparison.csv and transport_comparison.md (the table the README quotes:
-h, v_avg, Delta y_com at the outlet, L_flow, L_seg, the heavy-flux drift).
+conservative) into --out, and transport_comparison.csv and transport_comparison.md (the table
+docs/model.md includes: h, v_avg, Delta y_com at the outlet, L_flow, L_seg, the heavy-flux drift)
+into --tables.
 """
 
 from __future__ import annotations
@@ -23,15 +25,16 @@ from pathlib import Path
 import matplotlib
 
 matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
+import matplotlib.pyplot as plt
+import numpy as np
 
 HERE = Path(__file__).resolve().parent
 ROOT = HERE.parent
 sys.path.insert(0, str(ROOT))
 
-from chutefem.config import load_case  # noqa: E402
-from chutefem.workflows import run_case  # noqa: E402
+from chutefem.config import load_case
+from chutefem.provenance import table_note
+from chutefem.workflows import run_case
 
 CASES = [(1.5, 29.0), (2.0, 29.0), (2.7, 29.0), (2.0, 25.0), (2.0, 31.0)]
 TRANSPORTS = ("paper", "conservative")
@@ -57,9 +60,11 @@ def main() -> None:
     ap.add_argument("--nx", type=int, default=500, help="FEM cells along the chute")
     ap.add_argument("--grading", type=float, default=10.0)
     ap.add_argument("--out", type=Path, default=HERE / "figures")
+    ap.add_argument("--tables", type=Path, default=ROOT / "docs" / "results")
     ap.add_argument("--runs", type=Path, default=ROOT / "runs" / "transport")
     a = ap.parse_args()
     a.out.mkdir(parents=True, exist_ok=True)
+    a.tables.mkdir(parents=True, exist_ok=True)
     rows = []
     fig, ax = plt.subplots(3, 1, figsize=(7.5, 9), sharex=True)
     for k, (r, theta) in enumerate(CASES):
@@ -81,7 +86,7 @@ def main() -> None:
     fig.suptitle(f"transport: paper vs conservative ({a.method}, nxi {a.nxi}, grading {a.grading:g})", fontsize=10)
     fig.tight_layout()
     fig.savefig(a.out / "transport_comparison.png", dpi=120)
-    with open(a.out / "transport_comparison.csv", "w", newline="") as fh:
+    with open(a.tables / "transport_comparison.csv", "w", newline="") as fh:
         w = csv.DictWriter(fh, fieldnames=list(rows[0]))
         w.writeheader()
         w.writerows(rows)
@@ -96,7 +101,10 @@ def main() -> None:
                      f"{fmt(row['v_avg_outlet'], '.4f')} | {fmt(row['dycom_outlet'], '.3f')} | "
                      f"{fmt(row['L_flow'], '.0f')} | {fmt(row['L_seg'], '.0f')} | "
                      f"{fmt(row['species_flux_outlet_change'], '+.2e')} |")
-    (a.out / "transport_comparison.md").write_text("\n".join(lines) + "\n")
+    note = table_note(sys.argv, ROOT) + (
+        f" Method {a.method}, nxi {a.nxi} graded {a.grading:g}, L = {a.length:g}; h0 = 25, linear inlet mean 5, "
+        "f0 = 0.5, c = 3, a = 0. The heavy-flux drift is the outlet change q_H(L)/q_H(0) - 1.")
+    (a.tables / "transport_comparison.md").write_text(note + "\n\n" + "\n".join(lines) + "\n")
     print("\n".join(lines))
 
 

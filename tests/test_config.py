@@ -4,9 +4,9 @@ import textwrap
 
 import pytest
 import yaml
+from conftest import CASES, run_cli
 
 from chutefem.config import Case, load_case
-from conftest import CASES, run_cli
 
 GOOD = textwrap.dedent("""\
     name: t

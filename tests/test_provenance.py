@@ -8,10 +8,10 @@ from datetime import UTC, datetime, timedelta, timezone
 
 import numpy
 import scipy
+from conftest import ROOT
 
 import chutefem
-from chutefem.provenance import git_state, provenance
-from conftest import ROOT
+from chutefem.provenance import git_state, provenance, table_note
 
 
 def test_provenance_names_the_versions_the_command_and_the_start():
@@ -59,3 +59,12 @@ def test_commit_and_dirty_flag_only_for_a_checkout_holding_the_package(tmp_path)
     nested = pkg.parent / "venv" / "site" / "chutefem"  # installed inside another repository: not its commit
     nested.mkdir(parents=True)
     assert git_state(nested) == {"git_commit": None, "git_dirty": None}
+
+
+def test_table_note_names_the_command_without_machine_paths():
+    when = datetime(2026, 12, 1, 23, 30, tzinfo=timezone(timedelta(hours=-2)))
+    note = table_note([str(ROOT / "benchmarks" / "x.py"), "--case", str(ROOT / "cases" / "default.yaml"),
+                       "--ref", "/somewhere/else/ref_run", "--repeat", "3"], ROOT, when)
+    assert note.startswith("Written by `python benchmarks/x.py --case cases/default.yaml --ref .../ref_run "
+                           "--repeat 3` on 2026-12-02 (UTC), chutefem ")
+    assert str(ROOT) not in note and "/somewhere" not in note

@@ -3,9 +3,9 @@
 import json
 
 import yaml
+from conftest import CASES, run_cli
 
 from chutefem.sweep import load_sweep
-from conftest import CASES, run_cli
 
 
 def _sweep(tmp_path, grid: dict):

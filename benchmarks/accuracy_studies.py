@@ -1,0 +1,59 @@
+"""The convergence studies of docs/accuracy-and-cost.md, and their tables.
+
+Runs ``chutefem study`` on the default case twice (each resumable: finished levels are
+reused), and writes the Markdown table each prints to docs/results/study_<name>.md, which
+the page includes:
+
+- ``graded``: cells graded 10 towards the surface and 10 towards the inlet, FEM from
+  250 x 25 (box species scheme and logit Galerkin) and marching, 3 levels each (about 3 min);
+- ``uniform``: the case's own uniform cells, the default ladders (about 2 min).
+
+    python benchmarks/accuracy_studies.py [--only graded,uniform] [--force]
+"""
+
+from __future__ import annotations
+
+import argparse
+import subprocess
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+from chutefem.provenance import table_note
+
+STUDIES = {
+    "graded": ["--methods", "fem,fem-logit,marching", "--levels", "3", "--fem-coarse", "250x25",
+               "--set", "numerics.surface_grading=10", "--set", "numerics.inlet_grading=10"],
+    "uniform": ["--methods", "fem,fem-logit,marching"],
+}
+EXPLAINED = ("Errors are max over x against the study's marching reference (relative for h and v_avg, absolute "
+             "in d for y_com and Delta y_com; f at the stations 0.1 L .. L); observed orders in brackets; wall "
+             "time and peak memory of each level's own process.")
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--only", default=",".join(STUDIES))
+    ap.add_argument("--force", action="store_true", help="rerun every level")
+    a = ap.parse_args()
+    for name in a.only.split(","):
+        out = ROOT / "runs" / "rho2_theta25" / f"study_{name}"
+        cmd = [sys.executable, "-m", "chutefem", "study", "cases/default.yaml", *STUDIES[name], "--out", str(out)]
+        cmd += ["--force"] if a.force else []
+        print(" ".join(["chutefem", *cmd[3:]]), flush=True)
+        res = subprocess.run(cmd, capture_output=True, text=True, cwd=ROOT)
+        sys.stdout.write(res.stdout)
+        if res.returncode != 0:
+            raise SystemExit(f"study {name} failed (exit {res.returncode}):\n{res.stderr[-3000:]}")
+        table = [line for line in res.stdout.splitlines() if line.startswith("|")]
+        command = ["chutefem study cases/default.yaml", *STUDIES[name]]
+        note = table_note(sys.argv, ROOT) + f" It ran `{' '.join(command)}`. {EXPLAINED}"
+        target = ROOT / "docs" / "results" / f"study_{name}.md"
+        target.parent.mkdir(parents=True, exist_ok=True)
+        target.write_text(note + "\n\n" + "\n".join(table) + "\n")
+        print(f"wrote {target}")
+
+
+if __name__ == "__main__":
+    main()

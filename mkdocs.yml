@@ -1,0 +1,62 @@
+# The documentation site: `make docs` builds it into site/ with warnings as errors
+# (tests/test_docs.py builds it too). Theme: Material for MkDocs (navigation and search work
+# offline, tables and admonitions are styled); `font: false` keeps a built site free of web fonts.
+site_name: chutefem
+site_description: Steady 2D finite-element solver for dense binary granular chute flows
+docs_dir: docs
+site_dir: site
+strict: true
+use_directory_urls: false  # the site also works opened from disk (file://)
+
+theme:
+  name: material
+  font: false
+  features:
+    - navigation.sections
+    - content.code.copy
+
+validation:
+  nav:
+    omitted_files: warn
+    not_found: warn
+    absolute_links: warn
+  links:
+    not_found: warn
+    anchors: warn
+    absolute_links: warn
+    unrecognized_links: warn
+
+# docs/results/ holds the tables the scripts write; pages include them (snippets), so they are not
+# pages of their own. docs/figures is a link to postprocess/figures (the scripts write the PNGs there).
+exclude_docs: |
+  results/
+  figures/*.csv
+  figures/*.md
+
+markdown_extensions:
+  - tables
+  - admonition
+  - attr_list
+  - toc:
+      permalink: true
+  - pymdownx.snippets:
+      base_path: [docs]
+      check_paths: true
+  - pymdownx.superfences
+
+nav:
+  - Home: index.md
+  - Using chutefem:
+      - Commands and outputs: usage.md
+      - Case files: case-files.md
+      - Case-file reference: case-reference.md
+  - The model: model.md
+  - Numerics:
+      - The solvers: numerics.md
+      - The receding free surface: surface-closure.md
+  - Results:
+      - Verification: verification.md
+      - Accuracy and cost: accuracy-and-cost.md
+      - Benchmarks: benchmarks.md
+      - Stiff and extreme cases: stiff-cases.md
+      - The paper's figures: paper-figures.md
