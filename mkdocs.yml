@@ -1,6 +1,8 @@
 # The documentation site: `make docs` builds it into site/ with warnings as errors
-# (tests/test_docs.py builds it too). Theme: Material for MkDocs (navigation and search work
-# offline, tables and admonitions are styled); `font: false` keeps a built site free of web fonts.
+# (tests/test_docs.py builds it too). Theme: MkDocs' own readthedocs theme: a navigation sidebar
+# and offline search with no theme package to install or keep up with (Material for MkDocs
+# announces its end of life for 2027), and its assets ship with MkDocs, so a built site needs
+# no network.
 site_name: chutefem
 site_description: Steady 2D finite-element solver for dense binary granular chute flows
 docs_dir: docs
@@ -9,11 +11,9 @@ strict: true
 use_directory_urls: false  # the site also works opened from disk (file://)
 
 theme:
-  name: material
-  font: false
-  features:
-    - navigation.sections
-    - content.code.copy
+  name: readthedocs
+  navigation_depth: 3
+  highlightjs: false  # it would load highlight.js from a CDN; the code blocks here are shell and YAML
 
 validation:
   nav:

@@ -33,7 +33,7 @@ import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
-from chutefem.provenance import table_note  # noqa: E402
+from chutefem.provenance import table_note
 
 STATIONS = np.array([100.0, 250.0, 500.0, 1000.0])
 

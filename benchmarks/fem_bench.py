@@ -33,7 +33,7 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
-from chutefem.provenance import table_note  # noqa: E402
+from chutefem.provenance import table_note
 
 
 def run_once(nx: int, nxi: int, ranks: int, out: Path, src: Path = ROOT) -> dict:

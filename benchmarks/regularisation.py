@@ -25,7 +25,7 @@ import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
-from chutefem.provenance import table_note  # noqa: E402
+from chutefem.provenance import table_note
 
 QUANTITIES = ("h", "v_avg", "ycom_H", "ycom_L", "dycom")
 

@@ -29,7 +29,7 @@ HERE = Path(__file__).resolve().parent
 REPO = HERE.parent
 RESULTS = REPO / "docs" / "results"
 sys.path.insert(0, str(REPO))
-from chutefem.provenance import table_note  # noqa: E402
+from chutefem.provenance import table_note
 
 BASE = REPO / "cases" / "default.yaml"
 FLOW = REPO / "cases" / "flow.yaml"

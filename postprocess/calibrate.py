@@ -3,7 +3,7 @@
     python postprocess/calibrate.py [--a 0,0.2,0.4] [--c 0.1,0.15,...] [--jobs 2] [--out DIR]
     python postprocess/calibrate.py --table-only          # re-tabulate what has been run
 
-THIS IS A CALIBRATION, NOT A CHANGE OF THE DEFAULTS. The package defaults (MODEL.md:
+THIS IS A CALIBRATION, NOT A CHANGE OF THE DEFAULTS. The package defaults (docs/model.md:
 c = 3, Stokes drag; a = 0) stay as they are; this script only runs cases with
 ``--set material.a=... --set material.c=...`` and measures how well each (a, c) pair
 reproduces the paper's quantitative statements, all at the paper's idealised inlet
@@ -65,7 +65,6 @@ sys.path.insert(0, str(ROOT))
 CASES = ROOT / "cases"
 
 from chutefem.provenance import table_note
-
 
 # run name -> (base case, overrides, what is measured, c = 3 distance used to size the chute)
 RUNS = {

@@ -1,4 +1,4 @@
-"""model.transport = conservative in the FEM (MODEL.md, "Variant: mass-consistent transport").
+"""model.transport = conservative in the FEM (docs/model.md, "Transport: paper and conservative").
 
 The mapped vertical velocity W comes from continuity, the species equation is in divergence
 form with its x-term integrated by parts in the column rule (forms.conservative_transport), and

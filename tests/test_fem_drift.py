@@ -1,4 +1,4 @@
-"""The paper's model does not conserve the heavy flux (MODEL.md): the FEM must reproduce the
+"""The paper's model does not conserve the heavy flux (docs/model.md): the FEM must reproduce the
 drift the model predicts, i.e. the drift of a converged solution of the same model. The model's
 drift is taken from a fine marching solve (an independent discretisation: nxi 400 graded 10,
 rtol 1e-8; it converges at order ~1.9 in nxi, 2.2e-2 on the default case)."""

@@ -2,7 +2,7 @@
 
 (a) The flow scene reaches the Bagnold state far downstream (L = 10000).
 (b) The coupled scene reaches the fully developed coupled state of the OUTLET
-    heavy flux (the paper's model does not conserve the heavy flux, MODEL.md),
+    heavy flux (the paper's model does not conserve the heavy flux, docs/model.md),
     in a chute long enough for segregation to saturate (theta = 31, L = 40000).
 (c) The total mass flux is imposed at every column (flux_error at solver
     tolerance); f stays in [0, 1] for every shipped case file.
@@ -122,7 +122,7 @@ def test_coupled_reaches_fully_developed_state_of_outlet_heavy_flux(record_prope
     order = np.log2(abs(res[50]["h_defect"] / res[100]["h_defect"]))
     record_property("h_defect_order", float(order))
     assert 1.7 <= order <= 2.3, order
-    # the paper's model does not conserve the heavy flux (MODEL.md: -8 % .. +16 %):
+    # the paper's model does not conserve the heavy flux (docs/model.md: -8 % .. +16 %):
     # the far field is NOT the fully developed state of the inlet heavy flux
     assert 0.05 < r["heavy_flux_drift"] < 0.2, r
     assert abs(r["h_outlet"] - r["h_inf_inlet_flux"]) > 0.1, r

@@ -376,7 +376,7 @@ def test_mms_q2_along_stream_order_two_galerkin_transport(record_property):
 # -- the mapped weak forms ARE the physical equations ------------------------------
 #
 # A weak MMS cannot see a wrong equation (F(w_e) is subtracted whatever F is).
-# Here the forms are checked against the strong equations of MODEL.md written
+# Here the forms are checked against the strong equations of docs/model.md written
 # in PHYSICAL coordinates (x, y), differentiated by UFL with x and y as
 # independent variables (ufl.variable / ufl.diff), no mapping formula used:
 #   momentum     phi rho u du/dx|_y - phi rho sin(theta) - d tau/dy

@@ -1,4 +1,4 @@
-"""Marching solver, ``model.transport = conservative`` (MODEL.md, mass-consistent variant).
+"""Marching solver, ``model.transport = conservative`` (docs/model.md, mass-consistent variant).
 
 Every test can fail: conservation is asserted at every station, the far field
 against the exact fully developed state of the inlet fluxes (chutefem.limits),

@@ -1,7 +1,7 @@
 # fig:ycom_vavg_theory (b, d): y_com,H, y_com,L and v_avg along x for f_T = 0.3, 0.5, 0.7 at
 # r = 1.9, theta = 29 deg.
 # Differs from the paper: idealised inlet (linear velocity, mean 5, h0 = 25, well mixed), and
-# L = 20000 d (nx = 800) because with c = 3 segregation develops ~10x more slowly (MODEL.md).
+# L = 20000 d (nx = 800) because with c = 3 segregation develops ~10x more slowly (docs/model.md).
 name: ycom_vavg_fT
 base: ../default.yaml
 method: fem

@@ -2,7 +2,7 @@
 # f_T = 0.5, theta = 29 deg.
 # Differs from the paper: idealised inlet (linear velocity, mean 5, h0 = 25, well mixed), and
 # L = 20000 d (nx = 800, dx = 25 d) instead of the paper's few thousand d, because with c = 3
-# y_com saturates about ten times further downstream (MODEL.md).
+# y_com saturates about ten times further downstream (docs/model.md).
 name: ycom_vavg_rho
 base: ../default.yaml
 method: fem

@@ -1,7 +1,7 @@
 # CALIBRATION, NOT THE DEFAULT: material.c = 0.56 and material.a = 0 are the values that
 # best reproduce the paper's quantitative statements at its idealised inlet (h0 = 25, linear
 # velocity with mean 5, well mixed), found by postprocess/calibrate.py (table and misfit in
-# runs/calibration/calibration.md). The package defaults stay c = 3 (Stokes), a = 0 (MODEL.md).
+# runs/calibration/calibration.md). The package defaults stay c = 3 (Stokes), a = 0 (docs/model.md).
 # Marching solver, cells graded 30x towards the surface, as in the calibration.
 # fig:FDF_segregation (b) with the calibrated drag: L_seg vs inclination at r = 2 for
 # f_T = 0.3, 0.5, 0.7 (statement S3: L_seg >> L_flow at low theta, comparable at 31 deg;

@@ -1,7 +1,7 @@
 # CALIBRATION, NOT THE DEFAULT: material.c = 0.56 and material.a = 0 are the values that
 # best reproduce the paper's quantitative statements at its idealised inlet (h0 = 25, linear
 # velocity with mean 5, well mixed), found by postprocess/calibrate.py (table and misfit in
-# runs/calibration/calibration.md). The package defaults stay c = 3 (Stokes), a = 0 (MODEL.md).
+# runs/calibration/calibration.md). The package defaults stay c = 3 (Stokes), a = 0 (docs/model.md).
 # Marching solver, cells graded 30x towards the surface, as in the calibration.
 # fig:ycom_vavg_theory (a, c) with the calibrated drag: y_com,H, y_com,L, v_avg along x for
 # r = 1.1, 1.5, 2.7, f_T = 0.5, theta = 29 deg (statement S1: Delta y_com saturates near
