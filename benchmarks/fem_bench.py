@@ -43,7 +43,8 @@ def run_once(nx: int, nxi: int, ranks: int, out: Path, src: Path = ROOT) -> dict
         mpiexec = shutil.which("mpiexec", path=str(Path(sys.executable).parent)) or "mpiexec"
         cmd = [mpiexec, "-n", str(ranks)] + cmd
     t0 = time.perf_counter()
-    env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(src)] + [p for p in os.environ.get("PYTHONPATH", "").split(os.pathsep) if p and Path(p).resolve() != ROOT]))
+    others = [p for p in os.environ.get("PYTHONPATH", "").split(os.pathsep) if p and Path(p).resolve() != ROOT]
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(src), *others]))
     res = subprocess.run(cmd, capture_output=True, text=True, cwd=src, env=env)
     wall = time.perf_counter() - t0
     if res.returncode != 0:
@@ -67,7 +68,8 @@ def main() -> None:
     print(f"{'source':>24s} {'mesh':>9s} {'ranks':>5s} {'unknowns':>9s} {'newton':>6s} {'wall s (median)':>16s} "
           f"{'peak MB':>8s} {'h(L)':>18s} {'dycom(L)':>18s} {'flux_error':>10s}")
     medians = {}
-    rows = ["| source | mesh | ranks | unknowns | Newton its | wall s (median) | peak MB |", "|---|---|---|---|---|---|---|"]
+    rows = ["| source | mesh | ranks | unknowns | Newton its | wall s (median) | peak MB |",
+            "|---|---|---|---|---|---|---|"]
     for level in a.levels.split(","):
         nx, nxi = map(int, level.split("x"))
         for ranks in map(int, a.ranks.split(",")):

@@ -88,7 +88,7 @@ def main():
             print(f"{k:32s} {T[k]:8.3f}")
             rows.append(f"| {k.strip()} | {T[k]:.3f} |")
         table = a.table or ROOT / "docs" / "results" / f"fem_phases_{a.nx}x{a.nxi}_{comm.size}ranks.md"
-        note = table_note(sys.argv, ROOT) + f" The case {a.case} at {a.nx} x {a.nxi} on {comm.size} rank(s), in-process."
+        note = table_note(sys.argv, ROOT) + f" The case {a.case} at {a.nx} x {a.nxi} on {comm.size} rank(s)."
         table.parent.mkdir(parents=True, exist_ok=True)
         table.write_text(note + "\n\n" + "\n".join(rows) + "\n")
         print(f"wrote {table}")

@@ -75,8 +75,9 @@ def rows(root: Path, res: dict):
     for th in (20.36, 28.9, 37.45):
         out.append((f"flow_theta{th:g}", "theta (flow)", f"{th:g}", FLOW, [f"chute.theta_deg={th}"], both, None))
     plug = plug_table(root / "_tables" / "plug_u5_h25.csv")
+    plug_sets = ["inlet.velocity.profile=table", f"inlet.velocity.file={plug}", "inlet.velocity.mean=null"]
     out.append(("plug", "inlet", "near-plug table (u=5, 1 d sheared base)", BASE,
-                ["inlet.velocity.profile=table", f"inlet.velocity.file={plug}", "inlet.velocity.mean=null"], both, None))
+                [*plug_sets], both, None))
     for h0 in (5.0, 25.0, 100.0):
         out.append((f"bagnold_h{h0:g}", "inlet", f"bagnold h0={h0:g}", BASE,
                     ["inlet.velocity.profile=bagnold", f"inlet.height={h0}"], both, None))
@@ -96,7 +97,7 @@ def rows(root: Path, res: dict):
         ("probe_theta20.36_it300", "probe", "coupled theta 20.36, newton_max_it 300", BASE,
          ["chute.theta_deg=20.36", *it300], fem, None),
         ("probe_plug_it300", "probe", "near-plug, newton_max_it 300", BASE,
-         ["inlet.velocity.profile=table", f"inlet.velocity.file={plug}", "inlet.velocity.mean=null", *it300], fem, None),
+         [*plug_sets, *it300], fem, None),
         ("probe_bagnold_h5_it300", "probe", "bagnold h0=5, newton_max_it 300", BASE,
          ["inlet.velocity.profile=bagnold", "inlet.height=5.0", *it300], fem, None),
         ("probe_r10_it100", "probe", "r 10, newton_max_it 100", BASE,
@@ -123,7 +124,8 @@ def first_line(text: str) -> str:
     if text.startswith("error: "):
         text = text[len("error: "):]
     m = re.match(r"Newton did not converge for case '[^']*' at stage '([^']*)' on mesh (\S+) \(r = ([^;]+); "
-                 r"(?:SNES reason (-?\d+)|([^;]+)); last residuals: ([^;]+); largest residual: (.*?) \(\|R\| = ([^)]+)\)\)", text)
+                 r"(?:SNES reason (-?\d+)|([^;]+)); last residuals: ([^;]+); "
+                 r"largest residual: (.*?) \(\|R\| = ([^)]+)\)\)", text)
     if m:
         stage, mesh, r, code, why, hist, where, worst = m.groups()
         why = f"SNES {code} ({SNES_REASONS.get(int(code), '?')})" if code else why

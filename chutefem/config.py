@@ -66,12 +66,18 @@ class Material(_Block):
         None, ge=1.0, description="rho_H/rho_L, >= 1 (binary scenes; default 2.0)"
     )
     solids_fraction: float = Field(0.58, gt=0.0, le=PHI_MAX, description="solids fraction phi in (0, 0.74]")
-    mu_s: float = Field(MU_S_DEFAULT, gt=0.0, description="static friction mu_s of mu(I), below mu_m (default tan 20.16 deg)")
+    mu_s: float = Field(
+        MU_S_DEFAULT, gt=0.0, description="static friction mu_s of mu(I), below mu_m (default tan 20.16 deg)"
+    )
     mu_m: float = Field(MU_M_DEFAULT, gt=0.0, description="limiting friction mu_m of mu(I) (default tan 37.65 deg)")
     I0: float = Field(0.434, gt=0.0, description="rheology constant I0 of mu(I)")
-    a: float = Field(0.0, ge=0.0, lt=10.0, description="stress anisotropy a: P = sigma_yy (1 - a tan theta); needs a tan theta < 1")
+    a: float = Field(
+        0.0, ge=0.0, lt=10.0, description="stress anisotropy a: P = sigma_yy (1 - a tan theta); needs a tan theta < 1"
+    )
     b: float = Field(0.041, gt=0.0, description="diffusion constant b: D = b gd d^2")
-    c: float = Field(3.0, gt=0.0, description="drag coefficient c of the segregation velocity (Stokes: 3; the paper gives none)")
+    c: float = Field(
+        3.0, gt=0.0, description="drag coefficient c of the segregation velocity (Stokes: 3; the paper gives none)"
+    )
 
     @model_validator(mode="after")
     def _friction_order(self):
@@ -147,7 +153,8 @@ class ConcentrationInlet(_Block):
 
     profile: Literal["uniform", "table"] = Field("uniform", description="uniform | table")
     value: float | None = Field(
-        None, ge=0.0, le=1.0, description="inlet heavy fraction f_T (profile uniform; default 0.5), strictly inside (0, 1)"
+        None, ge=0.0, le=1.0,
+        description="inlet heavy fraction f_T (profile uniform; default 0.5), strictly inside (0, 1)",
     )
     file: Path | None = Field(None, strict=False, description="CSV of y,f (profile: table), relative to the case file")
 
@@ -233,7 +240,9 @@ class Numerics(_Block):
     nx: int = Field(250, ge=2, le=100_000, description="cells along the chute, >= 2")
     nxi: int = Field(25, ge=2, le=10_000, description="cells across the layer (FEM and marching), >= 2")
     degree: int = Field(1, ge=1, le=2, description="Lagrange degree of the FEM fields, 1 or 2")
-    supg: bool = Field(False, description="SUPG stabilisation of the x-transport (FEM; off by default, see docs/numerics.md)")
+    supg: bool = Field(
+        False, description="SUPG stabilisation of the x-transport (FEM; off by default, see docs/numerics.md)"
+    )
     species_scheme: Literal["auto", "box", "galerkin"] = Field(
         "auto",
         description="FEM species equation across the layer: box (vertex-centred finite volumes in xi, "
@@ -249,9 +258,12 @@ class Numerics(_Block):
     rtol: float = Field(1e-6, gt=0.0, lt=1.0, description="marching step-error tolerance (adaptive stepping)")
     dx: float | None = Field(None, gt=0.0, description="fixed marching step (unset: adaptive with rtol)")
     newton_rtol: float = Field(1e-10, gt=0.0, lt=1.0, description="Newton relative residual tolerance")
-    newton_max_it: int = Field(50, ge=1, le=1000, description="Newton iterations per stage (continuation step, mesh level)")
+    newton_max_it: int = Field(
+        50, ge=1, le=1000, description="Newton iterations per stage (continuation step, mesh level)"
+    )
     shear_rate_floor: float = Field(
-        DEFAULT_SHEAR_RATE_FLOOR, gt=0.0, le=1e-2, description="delta in |gd| -> sqrt(gd^2 + delta^2), the model's only regularisation"
+        DEFAULT_SHEAR_RATE_FLOOR, gt=0.0, le=1e-2,
+        description="delta in |gd| -> sqrt(gd^2 + delta^2), the model's only regularisation",
     )
 
 
@@ -309,7 +321,8 @@ class Case(_Block):
                 f"base.slip_velocity = {self.base.slip_velocity:g} must be below the inlet mean velocity "
                 f"{self.inlet.velocity.mean:g}"
             )
-        if self.flow is not None and self.flow.kind == "uniform_shear" and self.flow.slip_fraction and self.base.slip_velocity:
+        uniform_shear = self.flow is not None and self.flow.kind == "uniform_shear"
+        if uniform_shear and self.flow.slip_fraction and self.base.slip_velocity:
             raise ValueError(
                 "both flow.slip_fraction and base.slip_velocity are set: a uniform-shear flow takes its slip "
                 "from slip_fraction only; remove base.slip_velocity"
@@ -413,7 +426,8 @@ def _known_keys(model: type[BaseModel], loc: tuple) -> list[str]:
         if not (isinstance(cur, type) and issubclass(cur, BaseModel)) or key not in cur.model_fields:
             return []
         ann = cur.model_fields[key].annotation
-        cur = next((c for c in getattr(ann, "__args__", (ann,)) if isinstance(c, type) and issubclass(c, BaseModel)), None)
+        blocks = (c for c in getattr(ann, "__args__", (ann,)) if isinstance(c, type) and issubclass(c, BaseModel))
+        cur = next(blocks, None)
     return list(cur.model_fields) if cur is not None else []
 
 

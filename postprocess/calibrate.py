@@ -238,7 +238,7 @@ def _cell(m: dict, value=_OWN, nd=0) -> str:
 
 def table(results: dict) -> str:
     rows = []
-    for key, meas in results.items():
+    for meas in results.values():
         rows.append((meas["a"], meas["c"], meas, misfit(meas)))
     rows.sort(key=lambda r: (r[0], r[1]))
     hdr = ("| a | c | S1: L_seg r=1.5 (paper 2000 d) | S1: L_seg r=2.7 (1000 d) | S2: f=0.8 at 5 % slip (250 d) "
@@ -248,7 +248,7 @@ def table(results: dict) -> str:
     for a, c, meas, mf in rows:
         R = mf["ratios"]
         cells = [_cell(meas.get(k, {})) for k in TARGETS]
-        for key, (seg, flow, lo, hi) in BANDS.items():
+        for key, (seg, flow, _lo, _hi) in BANDS.items():
             ms = meas.get(seg, {})
             mflow = meas.get(flow, {})
             if mflow.get("status") == "no_flow":
@@ -318,7 +318,7 @@ def main(argv=None) -> int:
                     r = {"status": "failed", "reason": repr(exc)[:300]}
                 if c is None:
                     flows[(a, name)] = r
-                    for key, meas in results.items():
+                    for meas in results.values():
                         if math.isclose(meas["a"], a):
                             meas[name] = r
                 else:

@@ -207,20 +207,27 @@ def fig_mono(S, out, made, meas):
     fig, (a, b) = plt.subplots(1, 2, figsize=(10, 4))
     for xs, y, u in profiles_at(r29, [0, 100, 300, 600, 1000, 2000, 5000, 10000], "u"):
         a.plot(u, y, label=f"x = {xs:.0f}")
-    a.set_xlabel(r"$v_x / \sqrt{gd}$"); a.set_ylabel("y / d"); a.legend(fontsize=8)
+    a.set_xlabel(r"$v_x / \sqrt{gd}$")
+    a.set_ylabel("y / d")
+    a.legend(fontsize=8)
     a.set_title(r"(a) $\theta$ = 29$^\circ$, monodisperse")
     p = r29["prof"]
     b.plot(p["x"], p["v_avg"], "k-")
     b.axhline(r29["summary"]["v_inf"], color="0.6", ls="--", lw=0.8, label=r"$v_\infty$ (Bagnold)")
     if r29["summary"].get("L_flow"):
         b.axvline(r29["summary"]["L_flow"], color="r", ls=":", label=f"L_flow = {r29['summary']['L_flow']:.0f}")
-    b.set_xlabel("x / d"); b.set_ylabel(r"$v_{x,avg} / \sqrt{gd}$"); b.legend(fontsize=8); b.set_title("(b)")
+    b.set_xlabel("x / d")
+    b.set_ylabel(r"$v_{x,avg} / \sqrt{gd}$")
+    b.legend(fontsize=8)
+    b.set_title("(b)")
     fig.suptitle("fig:rho_1.0_theta_25 (model only; idealised linear inlet, mean 5, h0 = 25)", fontsize=9)
     fig.tight_layout()
     save(fig, out, "fig_rho_1.0_theta_25", made)
     # fig:long_chute_h_25d_v0_5 -- v_avg(x), h(x), L_flow(theta)
     fig = plt.figure(figsize=(12, 5))
-    a = fig.add_subplot(2, 2, 1); b = fig.add_subplot(2, 2, 3, sharex=a); c = fig.add_subplot(1, 2, 2)
+    a = fig.add_subplot(2, 2, 1)
+    b = fig.add_subplot(2, 2, 3, sharex=a)
+    c = fig.add_subplot(1, 2, 2)
     lf = {}
     for t in thetas:
         r = runs[t]
@@ -229,11 +236,17 @@ def fig_mono(S, out, made, meas):
         a.plot(r["prof"]["x"], r["prof"]["v_avg"], label=f"{t:g}$^\\circ$")
         b.plot(r["prof"]["x"], r["prof"]["h"])
         lf[t] = r["summary"].get("L_flow")
-    a.set_ylabel(r"$v_{x,avg}$"); a.legend(fontsize=7, ncol=4); a.set_title("(a)", loc="left")
-    b.set_ylabel("h / d"); b.set_xlabel("x / d"); b.set_title("(b)", loc="left")
+    a.set_ylabel(r"$v_{x,avg}$")
+    a.legend(fontsize=7, ncol=4)
+    a.set_title("(a)", loc="left")
+    b.set_ylabel("h / d")
+    b.set_xlabel("x / d")
+    b.set_title("(b)", loc="left")
     tt = [t for t in lf if lf[t] is not None]
     c.plot(tt, [lf[t] for t in tt], "ko-")
-    c.set_xlabel(r"$\theta$ (deg)"); c.set_ylabel(r"$L_{flow} / d$"); c.set_title("(c)", loc="left")
+    c.set_xlabel(r"$\theta$ (deg)")
+    c.set_ylabel(r"$L_{flow} / d$")
+    c.set_title("(c)", loc="left")
     fig.suptitle("fig:long_chute_h_25d_v0_5 (h0 = 25, linear inlet with mean 5)", fontsize=9)
     fig.tight_layout()
     save(fig, out, "fig_long_chute_h_25d_v0_5", made)
@@ -254,14 +267,20 @@ def fig_default(S, out, made, meas):
     for (xs, y, f), (_, _, u) in zip(profiles_at(r25, stations, "f"), profiles_at(r25, stations, "u")):
         a.plot(f, y, label=f"x = {xs:.0f}")
         b.plot(u, y, label=f"x = {xs:.0f}")
-    a.set_xlabel("$f_H$"); a.set_ylabel("y / d"); a.legend(fontsize=8); a.set_title("(a)", loc="left")
-    b.set_xlabel(r"$v_x / \sqrt{gd}$"); b.set_ylabel("y / d"); b.set_title("(b)", loc="left")
+    a.set_xlabel("$f_H$")
+    a.set_ylabel("y / d")
+    a.legend(fontsize=8)
+    a.set_title("(a)", loc="left")
+    b.set_xlabel(r"$v_x / \sqrt{gd}$")
+    b.set_ylabel("y / d")
+    b.set_title("(b)", loc="left")
     fig.suptitle(r"fig:rho_2_theta_25: r = 2, $f_T$ = 0.5 (well mixed), $\theta$ = 25$^\circ$ (model only)", fontsize=9)
     fig.tight_layout()
     save(fig, out, "fig_rho_2_theta_25", made)
 
     fig, ax = plt.subplots(figsize=(10, 3.2))
-    f_colormap(ax, r25["fields"], title=r"fig:colormaps_25 (b): continuum model, r = 2, $f_T$ = 0.5, $\theta$ = 25$^\circ$")
+    f_colormap(ax, r25["fields"],
+               title=r"fig:colormaps_25 (b): continuum model, r = 2, $f_T$ = 0.5, $\theta$ = 25$^\circ$")
     fig.tight_layout()
     save(fig, out, "fig_colormaps_25", made)
 
@@ -270,8 +289,10 @@ def fig_default(S, out, made, meas):
         p = r["prof"]
         ax.plot(p["x"], p["ycom_H"], color=GREEN, label="heavy")
         ax.plot(p["x"], p["ycom_L"], color=BLUE, label="light")
-        ax.set_xlabel("x / d"); ax.set_title(f"({'ab'[t == 29]}) $\\theta$ = {t}$^\\circ$", loc="left")
-    axes[0].set_ylabel("$y_{com} / d$"); axes[0].legend()
+        ax.set_xlabel("x / d")
+        ax.set_title(f"({'ab'[t == 29]}) $\\theta$ = {t}$^\\circ$", loc="left")
+    axes[0].set_ylabel("$y_{com} / d$")
+    axes[0].legend()
     fig.suptitle("fig:rho_2_theta_25_ycom: r = 2, f_T = 0.5 (model only)", fontsize=9)
     fig.tight_layout()
     save(fig, out, "fig_rho_2_theta_25_ycom", made)
@@ -358,16 +379,21 @@ def fig_ycom_vavg(S, out, made, meas):
                         "dycom_outlet": sm.get("dycom_outlet"), "dycom_inf": sm.get("dycom_inf")}
     axes[0, 0].set_title(r"(a) $f_T$ = 0.5, $\theta$ = 29$^\circ$", loc="left")
     axes[0, 1].set_title(r"(b) r = 1.9, $\theta$ = 29$^\circ$", loc="left")
-    axes[1, 0].set_title("(c)", loc="left"); axes[1, 1].set_title("(d)", loc="left")
+    axes[1, 0].set_title("(c)", loc="left")
+    axes[1, 1].set_title("(d)", loc="left")
     for ax in axes[0]:
-        ax.set_ylabel("$y_{com} / d$"); ax.legend(fontsize=7, ncol=2)
+        ax.set_ylabel("$y_{com} / d$")
+        ax.legend(fontsize=7, ncol=2)
     for ax in axes[1]:
-        ax.set_ylabel(r"$v_{x,avg} / \sqrt{gd}$"); ax.set_xlabel("x / d"); ax.legend(fontsize=8)
+        ax.set_ylabel(r"$v_{x,avg} / \sqrt{gd}$")
+        ax.set_xlabel("x / d")
+        ax.legend(fontsize=8)
     for k, r in ra.items():
         if r is not None and peaks[f"r{k:g}"]["interior_max"]:
             pk = peaks[f"r{k:g}"]
             axes[1, 0].plot(pk["x_max"], pk["v_max"], "ro", ms=4)
-    fig.suptitle("fig:ycom_vavg_theory (L = 20000 d: with c = 3 segregation develops ~10x more slowly than in the paper)",
+    fig.suptitle("fig:ycom_vavg_theory (L = 20000 d: with c = 3 segregation develops ~10x more slowly "
+                 "than in the paper)",
                  fontsize=9)
     fig.tight_layout()
     save(fig, out, "fig_ycom_vavg_theory", made)
@@ -375,10 +401,14 @@ def fig_ycom_vavg(S, out, made, meas):
     fig, ax = plt.subplots(figsize=(7, 4))
     for (k, r), style in zip(ra.items(), ls):
         if r is not None:
-            ax.plot(r["prof"]["x"], r["prof"]["v_avg"] - r["prof"]["v_avg"][-1], color="k", ls=style, label=f"r = {k:g}")
+            ax.plot(r["prof"]["x"], r["prof"]["v_avg"] - r["prof"]["v_avg"][-1], color="k", ls=style,
+                    label=f"r = {k:g}")
     ax.axhline(0, color="0.7", lw=0.6)
-    ax.set_xlim(0, 8000); ax.set_ylim(-0.6, 0.3)
-    ax.set_xlabel("x / d"); ax.set_ylabel(r"$v_{x,avg}(x) - v_{x,avg}(L)$"); ax.legend()
+    ax.set_xlim(0, 8000)
+    ax.set_ylim(-0.6, 0.3)
+    ax.set_xlabel("x / d")
+    ax.set_ylabel(r"$v_{x,avg}(x) - v_{x,avg}(L)$")
+    ax.legend()
     ax.set_title(r"fig:ycom_vavg_theory (c), zoom: the v_avg overshoot, $f_T$ = 0.5, $\theta$ = 29$^\circ$", fontsize=9)
     fig.tight_layout()
     save(fig, out, "fig_ycom_vavg_theory_vavg_zoom", made)
@@ -388,7 +418,8 @@ def fig_ycom_vavg(S, out, made, meas):
 
 def fig_fdf(S, out, made, meas):
     a_sw, mono = S["fdf_rho_theta29"], S["mono_theta_sweep"]
-    b_sws = {25.0: S["fdf_theta_rho2"], 27.0: S["fdf_theta_rho2"], 29.0: S["fdf_theta_rho2"], 31.0: S["fdf_theta31_rho2"]}
+    b_sws = {25.0: S["fdf_theta_rho2"], 27.0: S["fdf_theta_rho2"], 29.0: S["fdf_theta_rho2"],
+             31.0: S["fdf_theta31_rho2"]}
     rhos, fts, thetas = [1.1, 1.5, 1.9, 2.3, 2.7], [0.3, 0.5, 0.7], [25.0, 27.0, 29.0, 31.0]
     marks = {0.3: "s-", 0.5: "o-", 0.7: "^-"}
     fig, (a, b) = plt.subplots(1, 2, figsize=(11, 4.2))
@@ -403,16 +434,19 @@ def fig_fdf(S, out, made, meas):
             if sm and val is None:
                 reasons[reason_key(v)] = sm.get("L_seg_reason")
             if val is not None:
-                xs.append(v); ys.append(val)
+                xs.append(v)
+                ys.append(val)
                 if "estimate" in (sm.get("L_seg_basis") or ""):
                     est.append((v, val))
         return xs, ys
 
-    for f in fts:
-        a.plot(*series(rhos, lambda r: a_sw.summary(density_ratio=r, value=f), lambda r: f"r{r:g}_fT{f:g}",
-                       lambda r: f"theta29_r{r:g}_fT{f:g}", tab_a, est_a), marks[f], label=f"$f_T$ = {f:g}")
-        b.plot(*series(thetas, lambda t: b_sws[t].summary(theta_deg=t, value=f), lambda t: f"theta{t:g}_fT{f:g}",
-                       lambda t: f"r2_theta{t:g}_fT{f:g}", tab_b, est_b), marks[f], label=f"$f_T$ = {f:g}")
+    for f in fts:  # the lambdas bind f as a default: series() calls them while f is current anyway
+        a.plot(*series(rhos, lambda r, f=f: a_sw.summary(density_ratio=r, value=f),
+                       lambda r, f=f: f"r{r:g}_fT{f:g}", lambda r, f=f: f"theta29_r{r:g}_fT{f:g}", tab_a, est_a),
+               marks[f], label=f"$f_T$ = {f:g}")
+        b.plot(*series(thetas, lambda t, f=f: b_sws[t].summary(theta_deg=t, value=f),
+                       lambda t, f=f: f"theta{t:g}_fT{f:g}", lambda t, f=f: f"r2_theta{t:g}_fT{f:g}", tab_b, est_b),
+               marks[f], label=f"$f_T$ = {f:g}")
     for ax, est in ((a, est_a), (b, est_b)):
         if est:
             ax.plot(*zip(*est), "o", ms=11, mfc="none", mec="0.4", ls="none",
@@ -425,8 +459,14 @@ def fig_fdf(S, out, made, meas):
     if 29.0 in stars:
         a.plot([1.0], [stars[29.0]], "k*", ms=12, label="$L_{flow}$ (r = 1)")
     b.plot(list(stars), list(stars.values()), "k*", ms=12, ls="none", label="$L_{flow}$ (monodisperse)")
-    a.set_xlabel("r"); a.set_ylabel("$L_{seg} / d$"); a.set_title(r"(a) $\theta$ = 29$^\circ$", loc="left"); a.legend(fontsize=8)
-    b.set_xlabel(r"$\theta$ (deg)"); b.set_ylabel("$L_{seg} / d$"); b.set_title("(b) r = 2", loc="left"); b.legend(fontsize=8)
+    a.set_xlabel("r")
+    a.set_ylabel("$L_{seg} / d$")
+    a.set_title(r"(a) $\theta$ = 29$^\circ$", loc="left")
+    a.legend(fontsize=8)
+    b.set_xlabel(r"$\theta$ (deg)")
+    b.set_ylabel("$L_{seg} / d$")
+    b.set_title("(b) r = 2", loc="left")
+    b.legend(fontsize=8)
     for ax in (a, b):
         ax.set_ylim(bottom=0)
     fig.suptitle("fig:FDF_segregation (L = 40000 d chosen to saturate, nx = 400; c = 3, idealised inlet)", fontsize=9)
@@ -462,8 +502,10 @@ def fig_with_without(S, out, made, meas):
             if r is None:
                 ax.text(0.5, 0.5, "missing", transform=ax.transAxes)
                 continue
-            f_colormap(ax, r["fields"], title=f"{lab}; " + r"$\Delta y_{com}(L)$ = " + f"{r['summary']['dycom_outlet']:.2f} d")
-        fig.suptitle(f"{name.removeprefix('fig_')}: r = 2, $f_T$ = 0.5, $\\theta$ = {t:g}$^\\circ$, L = 1000 d", fontsize=9)
+            dycom = r["summary"]["dycom_outlet"]
+            f_colormap(ax, r["fields"], title=f"{lab}; " + r"$\Delta y_{com}(L)$ = " + f"{dycom:.2f} d")
+        fig.suptitle(f"{name.removeprefix('fig_')}: r = 2, $f_T$ = 0.5, $\\theta$ = {t:g}$^\\circ$, L = 1000 d",
+                     fontsize=9)
         fig.tight_layout()
         save(fig, out, name, made)
         res[f"{t:g}"] = {
@@ -495,7 +537,7 @@ def paraview_shot(S, out, made, meas):
         cmd = [exe, str(HERE / "paraview_screenshot.py"), str(folder), "--out", str(png), *extra]
         if not os.environ.get("DISPLAY") and shutil.which("xvfb-run"):
             cmd = ["xvfb-run", "-a", "-s", "-screen 0 1920x1080x24"] + cmd
-        for attempt in range(3):  # under xvfb-run ParaView 5.11 sometimes aborts creating its X window
+        for _attempt in range(3):  # under xvfb-run ParaView 5.11 sometimes aborts creating its X window
             res = subprocess.run(cmd, capture_output=True, text=True, timeout=600)
             if res.returncode == 0 and png.is_file():
                 break
@@ -518,8 +560,8 @@ def run_sweeps(jobs: int) -> dict:
     env = dict(os.environ, PYTHONPATH=os.pathsep.join(filter(None, [str(ROOT), os.environ.get("PYTHONPATH")])))
     for stem in SWEEPS:
         print(f"sweep {stem} (-j {jobs})", flush=True)
-        res = subprocess.run([sys.executable, "-m", "chutefem.cli", "sweep", str(PAPER / f"{stem}.yaml"), "-j", str(jobs)],
-                             cwd=ROOT, env=env)
+        sweep = [sys.executable, "-m", "chutefem.cli", "sweep", str(PAPER / f"{stem}.yaml"), "-j", str(jobs)]
+        res = subprocess.run(sweep, cwd=ROOT, env=env)
         status[stem] = res.returncode
         if res.returncode:
             print(f"  sweep {stem} exited {res.returncode}: some points failed (see its results.csv); continuing")

@@ -58,9 +58,11 @@ def plot_run(folder: Path, out: Path) -> Path:
     else:
         row = axes[0]
     row[0].plot(prof["x"], prof["h"], "k-")
-    row[0].set_xlabel("x / d"); row[0].set_ylabel("h / d")
+    row[0].set_xlabel("x / d")
+    row[0].set_ylabel("h / d")
     row[1].plot(prof["x"], prof["v_avg"], "k-", label="$v_{avg}$")
-    row[1].set_xlabel("x / d"); row[1].set_ylabel(r"$v_{avg} / \sqrt{gd}$")
+    row[1].set_xlabel("x / d")
+    row[1].set_ylabel(r"$v_{avg} / \sqrt{gd}$")
     if binary:
         ax2 = row[1].twinx()
         ax2.plot(prof["x"], prof["dycom"], "C0--", label=r"$\Delta y_{com}$")

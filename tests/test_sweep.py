@@ -10,7 +10,8 @@ from chutefem.sweep import load_sweep
 
 def _sweep(tmp_path, grid: dict):
     p = tmp_path / "s.yaml"
-    p.write_text(yaml.safe_dump({"name": "tiny", "base": str(CASES / "flow.yaml"), "method": "fem", "grid": grid}, sort_keys=False))
+    spec = {"name": "tiny", "base": str(CASES / "flow.yaml"), "method": "fem", "grid": grid}
+    p.write_text(yaml.safe_dump(spec, sort_keys=False))
     return p
 
 
