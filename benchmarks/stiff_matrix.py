@@ -292,7 +292,7 @@ def main(argv=None):
                 cells.append(fmt(v))
         lines.append("| " + " | ".join(cells) + " |")
     (RESULTS / f"stiff_matrix{suffix}.md").write_text(
-        table_note(sys.argv, REPO) + " "
+        table_note([sys.argv[0], *(sys.argv[1:] if argv is None else argv)], REPO) + " "
         "One axis at a time from cases/default.yaml (coupled r = 2, theta = 25, L = 1000, h0 = 25, "
         "linear inlet mean 5, f0 = 0.5; `theta (flow)` rows from cases/flow.yaml). "
         f"Resolution '{args.resolution}': {res_spec['text']}. "

@@ -360,7 +360,8 @@ def main(argv=None) -> int:
                  f"(the chosen calibration): {rbest[1]} (E = {rbest[0]:.4f})")
     (out / "calibration.md").write_text(text + "\n")
     args.table.parent.mkdir(parents=True, exist_ok=True)
-    args.table.write_text(table_note(sys.argv, ROOT) + " Marching solver, cells graded 30 towards the surface; "
+    command = [sys.argv[0], *(sys.argv[1:] if argv is None else argv)]
+    args.table.write_text(table_note(command, ROOT) + " Marching solver, cells graded 30 towards the surface; "
                        "distances in d.\n\n" + text + "\n")
     print(text)
     return 0

@@ -568,7 +568,7 @@ def run_sweeps(jobs: int) -> dict:
     return status
 
 
-def write_measurements(out: Path, meas: dict, table: Path):
+def write_measurements(out: Path, meas: dict, table: Path, command: list[str]):
     (out / "measurements.json").write_text(json.dumps(meas, indent=2, default=float))
     body = []
     for k, v in meas.items():
@@ -576,7 +576,7 @@ def write_measurements(out: Path, meas: dict, table: Path):
     (out / "measurements.md").write_text("\n".join(["# Measurements from the sweeps (default constants, c = 3)", "",
                                                     *body]))
     table.parent.mkdir(parents=True, exist_ok=True)
-    note = table_note(sys.argv, ROOT) + " The numbers the figures show (default constants, c = 3; distances in d)."
+    note = table_note(command, ROOT) + " The numbers the figures show (default constants, c = 3; distances in d)."
     table.write_text("\n".join([note, "", *body]))
 
 
@@ -606,7 +606,7 @@ def main(argv=None):
             skipped[key] = str(exc)
             print(f"  skipped: {exc}")
     meas["skipped"] = skipped
-    write_measurements(out, meas, a.table)
+    write_measurements(out, meas, a.table, [sys.argv[0], *(sys.argv[1:] if argv is None else argv)])
     print(f"{len(made)} figures in {out}; measurements in {out / 'measurements.md'}")
     return 0 if not skipped else 3
 

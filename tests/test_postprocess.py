@@ -40,8 +40,9 @@ def test_make_figures_colour_maps_from_sweep_folders(tiny_run, tmp_path):
     runs = tmp_path / "runs"
     for sweep in ("with_without_coupled", "with_without_segregation"):
         shutil.copytree(tiny_run, runs / "sweeps" / sweep / "theta_deg-25")
-    rc = make_figures.main(["--no-run", "--runs", str(runs), "--only", "with_without"])
-    assert rc == 0
+    table = tmp_path / "paper_measurements.md"  # not docs/results/: a test writes nothing into the repository
+    rc = make_figures.main(["--no-run", "--runs", str(runs), "--only", "with_without", "--table", str(table)])
+    assert rc == 0 and "### with_without" in table.read_text()
     png = runs / "figures" / "fig_with_without_evolution_theta25.png"
     assert _is_png(png)
     meas = json.loads((runs / "figures" / "measurements.json").read_text())
