@@ -57,3 +57,15 @@ def test_output_path_that_is_a_file(tmp_path):
 def test_unknown_method_is_an_input_error(tmp_path):
     res = run_cli("run", CASES / "flow.yaml", "--method", "magic", "--out", tmp_path / "x")
     assert res.returncode == 2 and "magic" in res.stderr and "Traceback" not in res.stderr
+
+
+def test_python_dash_m_and_version():
+    import subprocess
+    import sys
+
+    import chutefem
+
+    res = subprocess.run([sys.executable, "-m", "chutefem", "--version"], capture_output=True, text=True, timeout=120)
+    assert res.returncode == 0 and res.stdout.strip() == f"chutefem {chutefem.__version__}"
+    res = run_cli("--help")
+    assert res.returncode == 0 and "validate" in res.stdout
