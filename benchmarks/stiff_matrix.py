@@ -35,7 +35,7 @@ BASE = REPO / "cases" / "default.yaml"
 FLOW = REPO / "cases" / "flow.yaml"
 
 # FEM mesh of most rows, of the L = 20000 and L = 10 rows, and the marching cells, per resolution.
-# "paper": at least as accurate as the paper's 1000 x 100 on the default case (README, Accuracy and cost).
+# "paper": at least as accurate as the paper's 1000 x 100 on the default case (docs/accuracy-and-cost.md).
 RESOLUTIONS = {
     "paper": {"fem": ["numerics.nx=250", "numerics.nxi=50", "numerics.surface_grading=10", "numerics.inlet_grading=10"],
               "L20000": ["numerics.nx=500", "numerics.nxi=50", "numerics.surface_grading=10",

@@ -11,7 +11,7 @@ from conftest import CASES, run_cli
 SCENES = {
     "flow": (CASES / "flow.yaml", []),
     "segregation": (CASES / "segregation.yaml", []),
-    # binary cases need cells graded towards the surface (README, "Accuracy and cost")
+    # binary cases need cells graded towards the surface (docs/accuracy-and-cost.md)
     "coupled": (CASES / "default.yaml", ["numerics.nxi=50", "numerics.surface_grading=10",
                                          "numerics.inlet_grading=10"]),
 }
