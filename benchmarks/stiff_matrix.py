@@ -2,15 +2,15 @@
 
 Runs every row through the CLI (one case at a time, each run capped by a
 timeout), records converged / the named cause of failure, and writes
-benchmarks/stiff_matrix_results.{md,csv} (``--resolution paper``, the default:
-meshes as accurate as the paper's 1000 x 100, see README "Accuracy and cost")
-or stiff_matrix_results_coarse.{md,csv} (``--resolution coarse``: the CI-sized
-meshes of tests/test_stiff.py). Resumable: a row whose
+docs/results/stiff_matrix.{md,csv} (``--resolution paper``, the default:
+meshes as accurate as the paper's 1000 x 100, see docs/accuracy-and-cost.md)
+or docs/results/stiff_matrix_coarse.{md,csv} (``--resolution coarse``: the
+CI-sized meshes of tests/test_stiff.py); docs/stiff-cases.md includes them. Resumable: a row whose
 ``summary.json`` exists (or whose failure record ``failure.json`` exists) is
 not run again; pass ``--rerun-failed`` to retry failures, ``--only SUBSTR`` to
 restrict the rows.
 
-    PYTHONPATH=. python benchmarks/stiff_matrix.py [--resolution paper|coarse] [--timeout 300]
+    python benchmarks/stiff_matrix.py [--resolution paper|coarse] [--timeout 300]
 """
 
 from __future__ import annotations
@@ -27,11 +27,15 @@ from pathlib import Path
 
 HERE = Path(__file__).resolve().parent
 REPO = HERE.parent
+RESULTS = REPO / "docs" / "results"
+sys.path.insert(0, str(REPO))
+from chutefem.provenance import table_note
+
 BASE = REPO / "cases" / "default.yaml"
 FLOW = REPO / "cases" / "flow.yaml"
 
 # FEM mesh of most rows, of the L = 20000 and L = 10 rows, and the marching cells, per resolution.
-# "paper": at least as accurate as the paper's 1000 x 100 on the default case (README, Accuracy and cost).
+# "paper": at least as accurate as the paper's 1000 x 100 on the default case (docs/accuracy-and-cost.md).
 RESOLUTIONS = {
     "paper": {"fem": ["numerics.nx=250", "numerics.nxi=50", "numerics.surface_grading=10", "numerics.inlet_grading=10"],
               "L20000": ["numerics.nx=500", "numerics.nxi=50", "numerics.surface_grading=10",
@@ -71,8 +75,9 @@ def rows(root: Path, res: dict):
     for th in (20.36, 28.9, 37.45):
         out.append((f"flow_theta{th:g}", "theta (flow)", f"{th:g}", FLOW, [f"chute.theta_deg={th}"], both, None))
     plug = plug_table(root / "_tables" / "plug_u5_h25.csv")
+    plug_sets = ["inlet.velocity.profile=table", f"inlet.velocity.file={plug}", "inlet.velocity.mean=null"]
     out.append(("plug", "inlet", "near-plug table (u=5, 1 d sheared base)", BASE,
-                ["inlet.velocity.profile=table", f"inlet.velocity.file={plug}", "inlet.velocity.mean=null"], both, None))
+                [*plug_sets], both, None))
     for h0 in (5.0, 25.0, 100.0):
         out.append((f"bagnold_h{h0:g}", "inlet", f"bagnold h0={h0:g}", BASE,
                     ["inlet.velocity.profile=bagnold", f"inlet.height={h0}"], both, None))
@@ -92,7 +97,7 @@ def rows(root: Path, res: dict):
         ("probe_theta20.36_it300", "probe", "coupled theta 20.36, newton_max_it 300", BASE,
          ["chute.theta_deg=20.36", *it300], fem, None),
         ("probe_plug_it300", "probe", "near-plug, newton_max_it 300", BASE,
-         ["inlet.velocity.profile=table", f"inlet.velocity.file={plug}", "inlet.velocity.mean=null", *it300], fem, None),
+         [*plug_sets, *it300], fem, None),
         ("probe_bagnold_h5_it300", "probe", "bagnold h0=5, newton_max_it 300", BASE,
          ["inlet.velocity.profile=bagnold", "inlet.height=5.0", *it300], fem, None),
         ("probe_r10_it100", "probe", "r 10, newton_max_it 100", BASE,
@@ -115,11 +120,12 @@ SNES_REASONS = {-1: "function domain", -2: "function count", -3: "linear solve f
 
 def first_line(text: str) -> str:
     """The named cause: the message's first sentence, Newton failures condensed to stage / r / reason / worst."""
-    text = " ".join(text.split())
+    text = " ".join(text.split()).replace(f"{REPO}/", "")  # a committed table carries no machine path
     if text.startswith("error: "):
         text = text[len("error: "):]
     m = re.match(r"Newton did not converge for case '[^']*' at stage '([^']*)' on mesh (\S+) \(r = ([^;]+); "
-                 r"(?:SNES reason (-?\d+)|([^;]+)); last residuals: ([^;]+); largest residual: (.*?) \(\|R\| = ([^)]+)\)\)", text)
+                 r"(?:SNES reason (-?\d+)|([^;]+)); last residuals: ([^;]+); "
+                 r"largest residual: (.*?) \(\|R\| = ([^)]+)\)\)", text)
     if m:
         stage, mesh, r, code, why, hist, where, worst = m.groups()
         why = f"SNES {code} ({SNES_REASONS.get(int(code), '?')})" if code else why
@@ -149,7 +155,9 @@ def run_one(row, method, root, timeout, python, rerun_failed, res):
             rec["_status"] = first_line(rec["_stderr"])
         return rec
     mesh_sets = mesh if (mesh and method == "fem") else res[method]
-    cmd = [python, "-m", "chutefem.cli", "run", str(case), "--method", method, "--out", str(out), "--force"]
+    # the case relative to the repository (the cwd): its path appears in messages that reach the table
+    cmd = [python, "-m", "chutefem.cli", "run", str(case.relative_to(REPO)), "--method", method, "--out", str(out),
+           "--force"]
     for s in [*sets, *mesh_sets]:
         cmd += ["--set", s]
     env = dict(os.environ, PYTHONPATH=str(REPO) + os.pathsep + os.environ.get("PYTHONPATH", ""))
@@ -264,7 +272,8 @@ def main(argv=None):
                 "dh_rel (fem-march)": dh, "ddycom_abs (fem-march)": ddy,
             })
 
-    with open(HERE / f"stiff_matrix_results{suffix}.csv", "w", newline="") as fh:
+    RESULTS.mkdir(parents=True, exist_ok=True)
+    with open(RESULTS / f"stiff_matrix{suffix}.csv", "w", newline="") as fh:
         w = csv.DictWriter(fh, fieldnames=COLS)
         w.writeheader()
         w.writerows(table)
@@ -282,14 +291,14 @@ def main(argv=None):
             else:
                 cells.append(fmt(v))
         lines.append("| " + " | ".join(cells) + " |")
-    (HERE / f"stiff_matrix_results{suffix}.md").write_text(
-        "# Stiff / extreme case matrix\n\n"
+    (RESULTS / f"stiff_matrix{suffix}.md").write_text(
+        table_note([sys.argv[0], *(sys.argv[1:] if argv is None else argv)], REPO) + " "
         "One axis at a time from cases/default.yaml (coupled r = 2, theta = 25, L = 1000, h0 = 25, "
         "linear inlet mean 5, f0 = 0.5; `theta (flow)` rows from cases/flow.yaml). "
         f"Resolution '{args.resolution}': {res_spec['text']}. "
-        f"Timeout {args.timeout:g} s per run. Generated by benchmarks/stiff_matrix.py.\n\n"
+        f"Timeout {args.timeout:g} s per run.\n\n"
         + "\n".join(lines) + "\n")
-    print(f"wrote {HERE / f'stiff_matrix_results{suffix}.md'} ({len(table)} rows)")
+    print(f"wrote {RESULTS / f'stiff_matrix{suffix}.md'} ({len(table)} rows)")
 
 
 if __name__ == "__main__":

@@ -20,7 +20,7 @@ import signal
 import sys
 import textwrap
 from pathlib import Path
-from typing import Annotated, Optional
+from typing import Annotated
 
 import typer
 from rich.console import Console
@@ -36,16 +36,35 @@ app = typer.Typer(
 out = Console(highlight=False, soft_wrap=True)
 err = Console(stderr=True, highlight=False, soft_wrap=True)
 
-CaseArg = Annotated[Optional[Path], typer.Argument(help="case file (YAML); omitted: the built-in default case")]
+CaseArg = Annotated[Path | None, typer.Argument(help="case file (YAML); omitted: the built-in default case")]
 SetOpt = Annotated[
-    Optional[list[str]], typer.Option("--set", help="override a field: key.path=value (repeatable)")
+    list[str] | None, typer.Option("--set", help="override a field: key.path=value (repeatable)")
 ]
-OutOpt = Annotated[Optional[Path], typer.Option("--out", help="output folder (default runs/<name>/<method>/)")]
+OutOpt = Annotated[Path | None, typer.Option("--out", help="output folder (default runs/<name>/<method>/)")]
 ForceOpt = Annotated[bool, typer.Option("--force", help="replace an existing output folder")]
 
 
+def _print_version(value: bool) -> None:
+    if value:
+        from . import __version__
+
+        out.print(f"chutefem {__version__}")
+        raise typer.Exit()
+
+
+@app.callback()
+def _options(
+    version: Annotated[
+        bool, typer.Option("--version", callback=_print_version, is_eager=True, help="print the version and exit")
+    ] = False,
+) -> None:
+    """chutefem: steady 2D dense binary granular chute flows (mu(I) rheology + segregation)."""
+
+
 def _fail(message: str, code: int) -> None:
-    err.print(textwrap.fill(message, width=100, break_long_words=False, break_on_hyphens=False), style="red")
+    # markup=False: messages quote the schema's descriptions in [brackets], which rich would take for style tags
+    err.print(textwrap.fill(message, width=100, break_long_words=False, break_on_hyphens=False), style="red",
+              markup=False)
     raise typer.Exit(code)
 
 
@@ -112,7 +131,8 @@ def validate(
         notes = []
         if case.scene == "flow":
             notes.append("material.b and material.c are not used by scene 'flow'")
-        out.print(f"{path}: valid ({case.scene} scene '{case.name}')" + (f"; note: {'; '.join(notes)}" if notes else ""))
+        note = f"; note: {'; '.join(notes)}" if notes else ""
+        out.print(f"{path}: valid ({case.scene} scene '{case.name}')" + note)
 
 
 @app.command()
@@ -152,9 +172,10 @@ def run(
 def compare(
     case_file: CaseArg = None,
     set_: SetOpt = None,
-    reuse: Annotated[bool, typer.Option("--reuse", help="reuse runs/<name>/{fem,marching} when they hold this very case (else solve)")] = False,
-    tol_rel: Annotated[Optional[float], typer.Option("--tol-rel", help="max relative difference in h, v_avg")] = None,
-    tol_abs: Annotated[Optional[float], typer.Option("--tol-abs", help="max absolute difference in y_com, fields")] = None,
+    reuse: Annotated[bool, typer.Option(
+        "--reuse", help="reuse runs/<name>/{fem,marching} when they hold this very case (else solve)")] = False,
+    tol_rel: Annotated[float | None, typer.Option("--tol-rel", help="max relative difference in h, v_avg")] = None,
+    tol_abs: Annotated[float | None, typer.Option("--tol-abs", help="max absolute difference in y_com, fields")] = None,
 ) -> None:
     """Solve with FEM and marching and tabulate their differences (exit 1 beyond tolerance)."""
     from .config import load_case
@@ -179,7 +200,7 @@ def compare(
 @guarded
 def sweep(
     sweep_file: Annotated[Path, typer.Argument(help="sweep file (YAML: name, base, method, grid)")],
-    out_dir: Annotated[Optional[Path], typer.Option("--out", help="output folder (default runs/sweeps/<name>/)")] = None,
+    out_dir: Annotated[Path | None, typer.Option("--out", help="output folder (default runs/sweeps/<name>/)")] = None,
     jobs: Annotated[int, typer.Option("--jobs", "-j", min=1, help="parallel processes on this machine")] = 1,
 ) -> None:
     """Run a parameter sweep, resumably; under mpiexec the points spread over ranks."""
@@ -196,16 +217,26 @@ def sweep(
 @guarded
 def study(
     case_file: CaseArg = None,
-    out_dir: Annotated[Optional[Path], typer.Option("--out", help="output folder (default runs/<name>/study/)")] = None,
-    levels: Annotated[Optional[int], typer.Option("--levels", min=2, help="levels per series (default: fem 3, marching 4)")] = None,
-    methods: Annotated[str, typer.Option("--methods", help="comma list of series: fem, fem-p2, fem-supg, fem-galerkin, fem-logit, marching, marching-dx")] = "fem,marching",
-    reference: Annotated[str, typer.Option("--reference", help="marching (a finer marching solve) | richardson | a run folder")] = "marching",
-    reference_nxi: Annotated[Optional[int], typer.Option("--reference-nxi", min=2, help="nxi of the marching reference (default 4 x the finest marching level)")] = None,
-    richardson_order: Annotated[float, typer.Option("--richardson-order", help="order assumed by --reference richardson")] = 2.0,
-    fem_coarse: Annotated[Optional[str], typer.Option("--fem-coarse", help="coarsest FEM mesh NXxNXI (default: the case's mesh / 2)")] = None,
-    marching_coarse: Annotated[Optional[int], typer.Option("--marching-coarse", min=2, help="coarsest marching nxi (default: the case's nxi)")] = None,
-    marching_grading: Annotated[Optional[float], typer.Option("--marching-grading", min=1.0, help="surface grading of marching runs (default: 30 for binary scenes on uniform case cells)")] = None,
-    marching_dx0: Annotated[Optional[float], typer.Option("--marching-dx0", min=0.0, help="coarsest fixed step of the marching-dx series (default h0/10)")] = None,
+    out_dir: Annotated[Path | None, typer.Option("--out", help="output folder (default runs/<name>/study/)")] = None,
+    levels: Annotated[int | None, typer.Option("--levels", min=2,
+        help="levels per series (default: fem 3, marching 4)")] = None,
+    methods: Annotated[str, typer.Option("--methods",
+        help="comma list of series: fem, fem-p2, fem-supg, fem-galerkin, fem-logit, marching, "
+             "marching-dx")] = "fem,marching",
+    reference: Annotated[str, typer.Option("--reference",
+        help="marching (a finer marching solve) | richardson | a run folder")] = "marching",
+    reference_nxi: Annotated[int | None, typer.Option("--reference-nxi", min=2,
+        help="nxi of the marching reference (default 4 x the finest marching level)")] = None,
+    richardson_order: Annotated[float, typer.Option("--richardson-order",
+        help="order assumed by --reference richardson")] = 2.0,
+    fem_coarse: Annotated[str | None, typer.Option("--fem-coarse",
+        help="coarsest FEM mesh NXxNXI (default: the case's mesh / 2)")] = None,
+    marching_coarse: Annotated[int | None, typer.Option("--marching-coarse", min=2,
+        help="coarsest marching nxi (default: the case's nxi)")] = None,
+    marching_grading: Annotated[float | None, typer.Option("--marching-grading", min=1.0,
+        help="surface grading of marching runs (default: 30 for binary scenes on uniform case cells)")] = None,
+    marching_dx0: Annotated[float | None, typer.Option("--marching-dx0", min=0.0,
+        help="coarsest fixed step of the marching-dx series (default h0/10)")] = None,
     set_: SetOpt = None,
     force: Annotated[bool, typer.Option("--force", help="rerun every level (default: reuse finished ones)")] = False,
 ) -> None:
@@ -225,7 +256,8 @@ def study(
     out.print(markdown_table(result), markup=False)
     out.print(f"study written to {result.out}/ (study.csv, study.json, work_precision.png, error_vs_resolution.png)")
     if result.failed:
-        _fail(f"{len(result.failed)} level(s) failed: {', '.join(result.failed)} (their logs are beside their folders); "
+        _fail(f"{len(result.failed)} level(s) failed: {', '.join(result.failed)} "
+              "(their logs are beside their folders); "
               "the table has the others. Rerun the same command to retry them.", 1)
 
 

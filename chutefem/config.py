@@ -2,8 +2,13 @@
 
 A case is data, checked up front: every block is a frozen pydantic model that
 forbids unknown keys, so a misspelt option fails at once with its key path.
-Defaults are those of MODEL.md. Scene rules (which blocks a scene uses) are
-checked here too, so a solver never sees a case it cannot honour.
+Types are strict (a quoted "25" is not a number, a number is not a name; an
+integer is accepted where a float is meant) and numbers finite; the YAML is
+read by ``yaml_strict`` (duplicate keys and non-finite numbers refused with
+their line). Defaults and their sources are in docs/model.md; every field's
+description is what docs/case-reference.md shows (``python -m chutefem.casedoc``
+writes that page from this schema). Scene rules (which blocks a scene uses)
+are checked here too, so a solver never sees a case it cannot honour.
 """
 
 from __future__ import annotations
@@ -25,6 +30,7 @@ from pydantic import (
     model_validator,
 )
 
+from . import yaml_strict
 from .errors import InputError, NoSteadyFlowError
 from .model.physics import DEFAULT_SHEAR_RATE_FLOOR, Laws, Rheology, flowing_window_deg
 
@@ -36,25 +42,42 @@ Scene = Literal["flow", "segregation", "coupled"]
 
 
 class _Block(BaseModel):
-    model_config = ConfigDict(extra="forbid", frozen=True, validate_default=True)
+    # strict: no string-to-number (or number-to-string, or 1-to-true) coercion; an int for a float stays
+    # accepted (pydantic's strict mode allows it). allow_inf_nan: the Python API gets the same finiteness
+    # rule that yaml_strict applies to files.
+    model_config = ConfigDict(extra="forbid", frozen=True, validate_default=True, strict=True, allow_inf_nan=False)
 
 
 class Chute(_Block):
-    theta_deg: float = Field(25.0, gt=0.0, lt=90.0, description="inclination in degrees, in (0, 90)")
+    """The incline (lengths in grain diameters d)."""
+
+    theta_deg: float = Field(
+        25.0, gt=0.0, lt=90.0,
+        description="inclination theta in degrees; a steady flow needs it inside the flowing window set by "
+        "mu_s, mu_m and a (20.16-37.65 deg for the defaults)",
+    )
     length: float = Field(1000.0, gt=0.0, description="chute length L in grain diameters, > 0")
 
 
 class Material(_Block):
+    """The grains: mu(I) rheology, diffusion and drag (sources of the defaults: docs/model.md)."""
+
     density_ratio: float | None = Field(
         None, ge=1.0, description="rho_H/rho_L, >= 1 (binary scenes; default 2.0)"
     )
     solids_fraction: float = Field(0.58, gt=0.0, le=PHI_MAX, description="solids fraction phi in (0, 0.74]")
-    mu_s: float = Field(MU_S_DEFAULT, gt=0.0, description="static friction mu_s > 0, below mu_m")
-    mu_m: float = Field(MU_M_DEFAULT, gt=0.0, description="limiting friction mu_m > mu_s")
-    I0: float = Field(0.434, gt=0.0, description="rheology constant I0 > 0")
-    a: float = Field(0.0, ge=0.0, lt=10.0, description="stress anisotropy a in [0, 10), with a tan(theta) < 1")
-    b: float = Field(0.041, gt=0.0, description="diffusion constant b > 0 (D = b gd d^2)")
-    c: float = Field(3.0, gt=0.0, description="drag coefficient c > 0 (Stokes: 3)")
+    mu_s: float = Field(
+        MU_S_DEFAULT, gt=0.0, description="static friction mu_s of mu(I), below mu_m (default tan 20.16 deg)"
+    )
+    mu_m: float = Field(MU_M_DEFAULT, gt=0.0, description="limiting friction mu_m of mu(I) (default tan 37.65 deg)")
+    I0: float = Field(0.434, gt=0.0, description="rheology constant I0 of mu(I)")
+    a: float = Field(
+        0.0, ge=0.0, lt=10.0, description="stress anisotropy a: P = sigma_yy (1 - a tan theta); needs a tan theta < 1"
+    )
+    b: float = Field(0.041, gt=0.0, description="diffusion constant b: D = b gd d^2")
+    c: float = Field(
+        3.0, gt=0.0, description="drag coefficient c of the segregation velocity (Stokes: 3; the paper gives none)"
+    )
 
     @model_validator(mode="after")
     def _friction_order(self):
@@ -96,9 +119,12 @@ def read_table(path: Path, value_name: str, lo: float, hi: float) -> np.ndarray:
 
 
 class VelocityInlet(_Block):
+    """Inlet velocity u0(y): linear u_b + 2 (U - u_b) y/h0, Bagnold-shaped with mean U, or a table
+    (CSV of y,u; a monotone PCHIP interpolant through it)."""
+
     profile: Literal["linear", "bagnold", "table"] = Field("linear", description="linear | bagnold | table")
     mean: float | None = Field(None, gt=0.0, description="mean inlet velocity U > 0 (linear, bagnold; default 5)")
-    file: Path | None = Field(None, description="CSV of y,u (profile: table)")
+    file: Path | None = Field(None, strict=False, description="CSV of y,u (profile: table), relative to the case file")
 
     _absolute_file = field_validator("file")(lambda cls, v, info: _resolve(v, info) if v is not None else v)
 
@@ -123,11 +149,14 @@ class VelocityInlet(_Block):
 
 
 class ConcentrationInlet(_Block):
+    """Inlet heavy fraction f0(y), binary scenes only: uniform f_T or a table (CSV of y,f)."""
+
     profile: Literal["uniform", "table"] = Field("uniform", description="uniform | table")
     value: float | None = Field(
-        None, ge=0.0, le=1.0, description="heavy fraction f_T in [0, 1], strictly inside for a mixture"
+        None, ge=0.0, le=1.0,
+        description="inlet heavy fraction f_T (profile uniform; default 0.5), strictly inside (0, 1)",
     )
-    file: Path | None = Field(None, description="CSV of y,f (profile: table)")
+    file: Path | None = Field(None, strict=False, description="CSV of y,f (profile: table), relative to the case file")
 
     _absolute_file = field_validator("file")(lambda cls, v, info: _resolve(v, info) if v is not None else v)
 
@@ -158,17 +187,21 @@ class ConcentrationInlet(_Block):
 
 
 class Inlet(_Block):
+    """The inflow at x = 0: layer height h0, velocity and (binary scenes) heavy fraction."""
+
     height: float = Field(25.0, gt=0.0, description="inlet layer height h0 > 0 (grain diameters)")
     velocity: VelocityInlet = VelocityInlet()
     concentration: ConcentrationInlet | None = None
 
 
 class Base(_Block):
+    """The base y = 0."""
+
     slip_velocity: float = Field(0.0, ge=0.0, description="basal slip velocity u_b >= 0")
 
 
 class PrescribedFlow(_Block):
-    """Kinematics of a segregation scene (MODEL.md, Scenes)."""
+    """Kinematics of a segregation scene (docs/model.md, Scenes)."""
 
     kind: Literal["fully_developed", "uniform_shear"] = Field(
         "fully_developed", description="fully_developed | uniform_shear"
@@ -191,18 +224,25 @@ class PrescribedFlow(_Block):
 
 
 class ModelOptions(_Block):
+    """Which form of the model is solved (docs/model.md, Transport)."""
+
     transport: Literal["paper", "conservative"] = Field(
         "paper",
-        description="paper (v_y neglected, non-conservative species equation, as in MODEL.md) | "
+        description="paper (v_y neglected, non-conservative species equation, as in the paper) | "
         "conservative (v_y from continuity, conservative species equation, h from the volume flux)",
     )
 
 
 class Numerics(_Block):
+    """Discretisation and solver settings (docs/numerics.md). nx, degree, supg, species_scheme and
+    inlet_grading are the FEM's; rtol and dx the marching solver's; the rest are shared."""
+
     nx: int = Field(250, ge=2, le=100_000, description="cells along the chute, >= 2")
     nxi: int = Field(25, ge=2, le=10_000, description="cells across the layer (FEM and marching), >= 2")
     degree: int = Field(1, ge=1, le=2, description="Lagrange degree of the FEM fields, 1 or 2")
-    supg: bool = Field(False, description="SUPG stabilisation of the x-transport (FEM; off: see fem/forms.py)")
+    supg: bool = Field(
+        False, description="SUPG stabilisation of the x-transport (FEM; off by default, see docs/numerics.md)"
+    )
     species_scheme: Literal["auto", "box", "galerkin"] = Field(
         "auto",
         description="FEM species equation across the layer: box (vertex-centred finite volumes in xi, "
@@ -218,9 +258,12 @@ class Numerics(_Block):
     rtol: float = Field(1e-6, gt=0.0, lt=1.0, description="marching step-error tolerance (adaptive stepping)")
     dx: float | None = Field(None, gt=0.0, description="fixed marching step (unset: adaptive with rtol)")
     newton_rtol: float = Field(1e-10, gt=0.0, lt=1.0, description="Newton relative residual tolerance")
-    newton_max_it: int = Field(50, ge=1, le=1000, description="Newton iterations per stage (continuation step, mesh level)")
+    newton_max_it: int = Field(
+        50, ge=1, le=1000, description="Newton iterations per stage (continuation step, mesh level)"
+    )
     shear_rate_floor: float = Field(
-        DEFAULT_SHEAR_RATE_FLOOR, gt=0.0, le=1e-2, description="regularisation delta of |gd| (physics.py)"
+        DEFAULT_SHEAR_RATE_FLOOR, gt=0.0, le=1e-2,
+        description="delta in |gd| -> sqrt(gd^2 + delta^2), the model's only regularisation",
     )
 
 
@@ -229,12 +272,14 @@ class Case(_Block):
         "rho2_theta25", pattern=r"^[A-Za-z0-9][A-Za-z0-9_.+-]*$", max_length=120,
         description="case name, used for the output folder (letters, digits, _ . + -)",
     )
-    scene: Scene = Field("coupled", description="flow | segregation | coupled")
+    scene: Scene = Field(
+        "coupled", description="flow (monodisperse: u, h) | segregation (f on a prescribed flow) | coupled (u, f, h)"
+    )
     chute: Chute = Chute()
     material: Material = Material()
     inlet: Inlet = Inlet()
     base: Base = Base()
-    flow: PrescribedFlow | None = Field(None, description="prescribed kinematics (segregation scene only)")
+    flow: PrescribedFlow | None = Field(None, description="prescribed kinematics (scene segregation only)")
     model: ModelOptions = ModelOptions()
     numerics: Numerics = Numerics()
 
@@ -276,7 +321,8 @@ class Case(_Block):
                 f"base.slip_velocity = {self.base.slip_velocity:g} must be below the inlet mean velocity "
                 f"{self.inlet.velocity.mean:g}"
             )
-        if self.flow is not None and self.flow.kind == "uniform_shear" and self.flow.slip_fraction and self.base.slip_velocity:
+        uniform_shear = self.flow is not None and self.flow.kind == "uniform_shear"
+        if uniform_shear and self.flow.slip_fraction and self.base.slip_velocity:
             raise ValueError(
                 "both flow.slip_fraction and base.slip_velocity are set: a uniform-shear flow takes its slip "
                 "from slip_fraction only; remove base.slip_velocity"
@@ -380,8 +426,40 @@ def _known_keys(model: type[BaseModel], loc: tuple) -> list[str]:
         if not (isinstance(cur, type) and issubclass(cur, BaseModel)) or key not in cur.model_fields:
             return []
         ann = cur.model_fields[key].annotation
-        cur = next((c for c in getattr(ann, "__args__", (ann,)) if isinstance(c, type) and issubclass(c, BaseModel)), None)
+        blocks = (c for c in getattr(ann, "__args__", (ann,)) if isinstance(c, type) and issubclass(c, BaseModel))
+        cur = next(blocks, None)
     return list(cur.model_fields) if cur is not None else []
+
+
+def _given(value: Any) -> str:
+    """What was given, in the user's terms (YAML reads yes/no/on/off as booleans)."""
+    kind = {bool: "a boolean", int: "an integer", float: "a decimal number", str: "a string"}.get(type(value))
+    if isinstance(value, dict):
+        kind = "a block"
+    elif isinstance(value, list):
+        kind = "a list"
+    return f" ({kind})" if kind else ""
+
+
+def _type_hint(kind: str, value: Any) -> str:
+    """Say how to write what was meant, for the errors strict types raise."""
+    if kind in ("float_type", "int_type") and isinstance(value, str):
+        return "; write the number without quotes"
+    if kind == "int_type" and isinstance(value, float):
+        return "; write a whole number without a decimal point"
+    if kind in ("float_type", "int_type") and isinstance(value, bool):
+        return "; YAML reads yes/no/on/off/true/false as booleans: give a number"
+    if kind == "string_type" and isinstance(value, bool):
+        return "; YAML reads yes/no/on/off/true/false as booleans: quote the text"
+    if kind == "string_type" and isinstance(value, (int, float)):
+        return "; quote it to use it as text"
+    if kind == "bool_type":
+        return "; write true or false"
+    if kind == "finite_number":
+        return " (.inf and .nan are refused)"
+    if kind in ("model_type", "model_attributes_type", "dict_type") and value is None:
+        return "; the block is empty: give its keys or remove it"
+    return ""
 
 
 def format_validation_error(err: ValidationError, source: str) -> str:
@@ -398,15 +476,15 @@ def format_validation_error(err: ValidationError, source: str) -> str:
         else:
             text = e["msg"].removeprefix("Value error, ")
             shown = e.get("input")
-            value = f" = {shown!r}" if shown is not None and not isinstance(shown, dict) else ""
+            value = f" = {shown!r}{_given(shown)}" if shown is not None and not isinstance(shown, dict) else ""
             desc = _field_description(Case, loc)
-            msg = f"{path}{value}: {text}" + (f" [{desc}]" if desc else "")
+            msg = f"{path}{value}: {text}{_type_hint(e['type'], shown)}" + (f" [{desc}]" if desc else "")
         lines.append(msg)
     return f"invalid case {source}: " + "; ".join(lines) + ". Fix the case file (or the --set override) and retry."
 
 
 def apply_overrides(data: dict, overrides: list[str]) -> dict:
-    """Apply ``key.path=value`` strings (value parsed as YAML) to a nested dict."""
+    """Apply ``key.path=value`` strings (value parsed as YAML, strictly) to a nested dict."""
     data = _deepcopy(data)
     for item in overrides:
         if "=" not in item:
@@ -416,8 +494,8 @@ def apply_overrides(data: dict, overrides: list[str]) -> dict:
         if not parts:
             raise InputError(f"--set {item!r}: empty key path")
         try:
-            value = yaml.safe_load(raw) if raw.strip() else None
-        except yaml.YAMLError:
+            value = yaml_strict.parse(raw, f"--set {item!r}", tuple(parts), lines=False) if raw.strip() else None
+        except yaml.YAMLError:  # not YAML (e.g. an unbalanced bracket): the text itself, for the schema to judge
             value = raw
         node = data
         for i, p in enumerate(parts[:-1]):
@@ -448,6 +526,7 @@ def case_from_dict(data: Any, source: str = "<dict>", base_dir: Path | None = No
 
 
 def read_case_dict(path: Path) -> dict:
+    """The YAML document of a case (or sweep) file, read strictly (yaml_strict); never empty."""
     path = Path(path)
     if path.is_dir():
         raise InputError(f"case path {path} is a folder; give a YAML case file")
@@ -458,13 +537,17 @@ def read_case_dict(path: Path) -> dict:
     except (OSError, UnicodeDecodeError) as exc:
         raise InputError(f"case file {path} cannot be read: {exc}") from None
     try:
-        data = yaml.safe_load(text)
+        data = yaml_strict.parse(text, f"case file {path}")
     except yaml.YAMLError as exc:
-        mark = getattr(exc, "problem_mark", None)
-        where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark else ""
-        problem = getattr(exc, "problem", None) or str(exc).splitlines()[0]
-        raise InputError(f"case file {path} is not valid YAML{where}: {problem}. Fix the syntax and retry.") from None
-    return {} if data is None else data
+        where = yaml_strict.syntax_message(exc)
+        raise InputError(f"case file {path} is not valid YAML{where}. Fix the syntax and retry.") from None
+    if data is None:
+        raise InputError(
+            f"case file {path} is empty (or holds only comments). An empty file is not taken as the default "
+            "case: give at least a name (e.g. 'name: my_case'; every other key has a default), or omit the "
+            "case argument to run the built-in default case."
+        )
+    return data
 
 
 def load_case(path: Path | None = None, overrides: list[str] | None = None) -> Case:

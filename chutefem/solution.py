@@ -11,9 +11,9 @@ in the layer above them, fem/ and marching/ would import runs/.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Callable
 
 import numpy as np
 
@@ -39,7 +39,7 @@ class Profiles:
     ycom_L: np.ndarray | None = None
 
     @classmethod
-    def from_integrals(cls, x, h, U, q, q_H=None, f_mean=None, xif_mean=None) -> "Profiles":
+    def from_integrals(cls, x, h, U, q, q_H=None, f_mean=None, xif_mean=None) -> Profiles:
         """From the column integrals U, q, q_H, f_mean = int_0^1 f dxi, xif_mean = int_0^1 xi f dxi."""
         if f_mean is None:
             return cls(x=x, h=h, v_avg=U, q=q)

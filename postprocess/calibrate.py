@@ -3,7 +3,7 @@
     python postprocess/calibrate.py [--a 0,0.2,0.4] [--c 0.1,0.15,...] [--jobs 2] [--out DIR]
     python postprocess/calibrate.py --table-only          # re-tabulate what has been run
 
-THIS IS A CALIBRATION, NOT A CHANGE OF THE DEFAULTS. The package defaults (MODEL.md:
+THIS IS A CALIBRATION, NOT A CHANGE OF THE DEFAULTS. The package defaults (docs/model.md:
 c = 3, Stokes drag; a = 0) stay as they are; this script only runs cases with
 ``--set material.a=... --set material.c=...`` and measures how well each (a, c) pair
 reproduces the paper's quantitative statements, all at the paper's idealised inlet
@@ -40,7 +40,8 @@ collapses to one species) is degenerate and not counted, >= 90 % is counted but 
 c from the c = 3 distance (L ~ c) and doubled until the
 distance is reached. Runs go to <out>/a<a>_c<c>/<run>/ (default
 runs/calibration/), finished runs are skipped (resumable), and the measured numbers are
-collected in <out>/results.json and tabulated (markdown) in <out>/calibration.md.
+collected in <out>/results.json and tabulated (markdown) in <out>/calibration.md and in
+docs/results/calibration.md (``--table FILE`` elsewhere), which docs/paper-figures.md includes.
 """
 
 from __future__ import annotations
@@ -56,13 +57,14 @@ from pathlib import Path
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
-import numpy as np  # noqa: E402
+import numpy as np
 
 HERE = Path(__file__).resolve().parent
 ROOT = HERE.parent
 sys.path.insert(0, str(ROOT))
 CASES = ROOT / "cases"
 
+from chutefem.provenance import table_note
 
 # run name -> (base case, overrides, what is measured, c = 3 distance used to size the chute)
 RUNS = {
@@ -238,7 +240,7 @@ def _cell(m: dict, value=_OWN, nd=0) -> str:
 
 def table(results: dict) -> str:
     rows = []
-    for key, meas in results.items():
+    for meas in results.values():
         rows.append((meas["a"], meas["c"], meas, misfit(meas)))
     rows.sort(key=lambda r: (r[0], r[1]))
     hdr = ("| a | c | S1: L_seg r=1.5 (paper 2000 d) | S1: L_seg r=2.7 (1000 d) | S2: f=0.8 at 5 % slip (250 d) "
@@ -248,7 +250,7 @@ def table(results: dict) -> str:
     for a, c, meas, mf in rows:
         R = mf["ratios"]
         cells = [_cell(meas.get(k, {})) for k in TARGETS]
-        for key, (seg, flow, lo, hi) in BANDS.items():
+        for key, (seg, flow, _lo, _hi) in BANDS.items():
             ms = meas.get(seg, {})
             mflow = meas.get(flow, {})
             if mflow.get("status") == "no_flow":
@@ -278,6 +280,7 @@ def main(argv=None) -> int:
                     help="cells across the layer for the S2 (uniform-shear) runs: the f = 0.8 onset sits in the "
                          "sub-surface shock and converges only slowly (nxi 50/100/200/400: 161/96/72/61 d at c = 0.4)")
     ap.add_argument("--table-only", action="store_true")
+    ap.add_argument("--table", type=Path, default=ROOT / "docs" / "results" / "calibration.md")
     args = ap.parse_args(argv)
     numerics = [f"numerics.nxi={args.nxi}", "numerics.surface_grading=30"]
     numerics_slip = [f"numerics.nxi={args.nxi_slip}", "numerics.surface_grading=30"]
@@ -313,11 +316,11 @@ def main(argv=None) -> int:
                 a, c, name = futs[fut]
                 try:
                     r = fut.result()
-                except Exception as exc:  # noqa: BLE001 - report, keep going
+                except Exception as exc:
                     r = {"status": "failed", "reason": repr(exc)[:300]}
                 if c is None:
                     flows[(a, name)] = r
-                    for key, meas in results.items():
+                    for meas in results.values():
                         if math.isclose(meas["a"], a):
                             meas[name] = r
                 else:
@@ -358,6 +361,10 @@ def main(argv=None) -> int:
         text += (f"\nlowest E among points with no run losing >= {100 * LOSS_FLAG:.0f} % of a species "
                  f"(the chosen calibration): {rbest[1]} (E = {rbest[0]:.4f})")
     (out / "calibration.md").write_text(text + "\n")
+    args.table.parent.mkdir(parents=True, exist_ok=True)
+    command = [sys.argv[0], *(sys.argv[1:] if argv is None else argv)]
+    args.table.write_text(table_note(command, ROOT) + " Marching solver, cells graded 30 towards the surface; "
+                       "distances in d.\n\n" + text + "\n")
     print(text)
     return 0
 

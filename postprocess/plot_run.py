@@ -13,10 +13,10 @@ from pathlib import Path
 import matplotlib
 
 matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
+import matplotlib.pyplot as plt
+import numpy as np
 
-from chutefem.runs.folder import read_run  # noqa: E402
+from chutefem.runs.folder import read_run
 
 CONTOURS = {0.2: "black", 0.4: "0.35", 0.6: "0.75", 0.8: "white"}
 
@@ -61,9 +61,11 @@ def plot_run(folder: Path, out: Path) -> Path:
     else:
         row = axes[0]
     row[0].plot(prof["x"], prof["h"], "k-")
-    row[0].set_xlabel("x / d"); row[0].set_ylabel("h / d")
+    row[0].set_xlabel("x / d")
+    row[0].set_ylabel("h / d")
     row[1].plot(prof["x"], prof["v_avg"], "k-", label="$v_{avg}$")
-    row[1].set_xlabel("x / d"); row[1].set_ylabel(r"$v_{avg} / \sqrt{gd}$")
+    row[1].set_xlabel("x / d")
+    row[1].set_ylabel(r"$v_{avg} / \sqrt{gd}$")
     if binary:
         ax2 = row[1].twinx()
         ax2.plot(prof["x"], prof["dycom"], "C0--", label=r"$\Delta y_{com}$")

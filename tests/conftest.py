@@ -22,3 +22,16 @@ def run_cli(*args, cwd=None, timeout=600):
 @pytest.fixture
 def cli():
     return run_cli
+
+
+def solve_fem(case, comm=None):
+    """The FEM strategy on ``case`` with the marching start, quietly: (problem, report)."""
+    from mpi4py import MPI
+
+    from chutefem.fem import strategy
+    from chutefem.runs.dispatch import marching_start
+
+    def quiet(*a, **k):
+        return None
+
+    return strategy.solve(case, comm or MPI.COMM_SELF, log=quiet, start=marching_start(case, quiet))

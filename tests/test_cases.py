@@ -11,7 +11,6 @@ import json
 import math
 
 import pytest
-
 from conftest import CASES, run_cli
 
 CASE_FILES = sorted(CASES.glob("*.yaml"))

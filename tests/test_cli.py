@@ -4,7 +4,6 @@ import json
 import math
 
 import pytest
-
 from conftest import CASES, run_cli
 
 
@@ -63,3 +62,15 @@ def test_method_paper_is_refused_with_a_hint(tmp_path):
     res = run_cli("run", CASES / "flow.yaml", "--method", "paper", "--out", tmp_path / "x")
     assert res.returncode == 2 and "--method baseline" in res.stderr and "Traceback" not in res.stderr
     assert len(" ".join(res.stderr.split())) < 200 and not (tmp_path / "x").exists()
+
+
+def test_python_dash_m_and_version():
+    import subprocess
+    import sys
+
+    import chutefem
+
+    res = subprocess.run([sys.executable, "-m", "chutefem", "--version"], capture_output=True, text=True, timeout=120)
+    assert res.returncode == 0 and res.stdout.strip() == f"chutefem {chutefem.__version__}"
+    res = run_cli("--help")
+    assert res.returncode == 0 and "validate" in res.stdout

@@ -5,13 +5,12 @@ and the command gates on its tolerance (exit 1 beyond it, with the table written
 import json
 
 import pytest
-
 from conftest import CASES, run_cli
 
 SCENES = {
     "flow": (CASES / "flow.yaml", []),
     "segregation": (CASES / "segregation.yaml", []),
-    # binary cases need cells graded towards the surface (README, "Accuracy and cost")
+    # binary cases need cells graded towards the surface (docs/accuracy-and-cost.md)
     "coupled": (CASES / "default.yaml", ["numerics.nxi=50", "numerics.surface_grading=10",
                                          "numerics.inlet_grading=10"]),
 }

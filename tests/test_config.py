@@ -4,9 +4,9 @@ import textwrap
 
 import pytest
 import yaml
+from conftest import CASES, run_cli
 
 from chutefem.config import Case, load_case
-from conftest import CASES, run_cli
 
 GOOD = textwrap.dedent("""\
     name: t
@@ -48,43 +48,71 @@ def test_set_overrides_any_field(tmp_path):
 
 # (description, yaml edit, words the message must contain)
 BAD = [
-    ("yaml syntax", GOOD.replace("chute: {theta_deg: 25.0, length: 1000.0}", "chute: {theta_deg: 25.0, length"), ["not valid YAML", "line"]),
+    ("yaml syntax", GOOD.replace("chute: {theta_deg: 25.0, length: 1000.0}", "chute: {theta_deg: 25.0, length"),
+     ["not valid YAML", "line"]),
     ("yaml tabs", GOOD.replace("  height", "\theight"), ["not valid YAML"]),
     ("not a mapping", "- 1\n- 2\n", ["YAML mapping"]),
     ("unknown top key", GOOD + "solver: {x: 1}\n", ["unknown key 'solver'"]),
-    ("unknown nested key", GOOD.replace("theta_deg: 25.0", "thta_deg: 25.0"), ["chute.thta_deg", "did you mean 'theta_deg'"]),
-    ("misspelt scene", GOOD.replace("scene: coupled", "scene: coupld"), ["scene", "'flow', 'segregation' or 'coupled'"]),
+    ("unknown nested key", GOOD.replace("theta_deg: 25.0", "thta_deg: 25.0"),
+     ["chute.thta_deg", "did you mean 'theta_deg'"]),
+    ("misspelt scene", GOOD.replace("scene: coupled", "scene: coupld"),
+     ["scene", "'flow', 'segregation' or 'coupled'"]),
     ("wrong type theta", GOOD.replace("theta_deg: 25.0", "theta_deg: steep"), ["chute.theta_deg", "valid number"]),
     ("wrong type block", GOOD.replace("chute: {theta_deg: 25.0, length: 1000.0}", "chute: 25"), ["chute"]),
     ("wrong type nx", GOOD.replace("nx: 10", "nx: 10.5"), ["numerics.nx", "integer"]),
     ("theta zero", GOOD.replace("theta_deg: 25.0", "theta_deg: 0"), ["chute.theta_deg", "greater than 0"]),
     ("theta 90", GOOD.replace("theta_deg: 25.0", "theta_deg: 90"), ["chute.theta_deg", "less than 90"]),
     ("theta outside window", GOOD.replace("theta_deg: 25.0", "theta_deg: 19"), ["flowing window", "20.16"]),
-    ("phi zero", GOOD.replace("material: {density_ratio: 2.0}", "material: {density_ratio: 2.0, solids_fraction: 0}"), ["material.solids_fraction", "greater than 0"]),
-    ("phi too large", GOOD.replace("material: {density_ratio: 2.0}", "material: {density_ratio: 2.0, solids_fraction: 0.8}"), ["material.solids_fraction", "0.74"]),
-    ("density ratio below one", GOOD.replace("density_ratio: 2.0", "density_ratio: 0.5"), ["material.density_ratio", "greater than or equal to 1"]),
-    ("f negative", GOOD.replace("value: 0.5", "value: -0.1"), ["inlet.concentration.value", "greater than or equal to 0"]),
+    ("phi zero", GOOD.replace("material: {density_ratio: 2.0}", "material: {density_ratio: 2.0, solids_fraction: 0}"),
+     ["material.solids_fraction", "greater than 0"]),
+    ("phi too large",
+     GOOD.replace("material: {density_ratio: 2.0}", "material: {density_ratio: 2.0, solids_fraction: 0.8}"),
+     ["material.solids_fraction", "0.74"]),
+    ("density ratio below one", GOOD.replace("density_ratio: 2.0", "density_ratio: 0.5"),
+     ["material.density_ratio", "greater than or equal to 1"]),
+    ("f negative", GOOD.replace("value: 0.5", "value: -0.1"),
+     ["inlet.concentration.value", "greater than or equal to 0"]),
     ("f above one", GOOD.replace("value: 0.5", "value: 1.2"), ["inlet.concentration.value", "less than or equal to 1"]),
     ("f pure species", GOOD.replace("value: 0.5", "value: 1.0"), ["inlet.concentration", "single species"]),
     ("height zero", GOOD.replace("height: 25.0", "height: 0"), ["inlet.height", "greater than 0"]),
     ("length negative", GOOD.replace("length: 1000.0", "length: -5"), ["chute.length", "greater than 0"]),
     ("mean velocity zero", GOOD.replace("mean: 5.0", "mean: 0"), ["inlet.velocity.mean", "greater than 0"]),
-    ("mu_s above mu_m", GOOD.replace("material: {density_ratio: 2.0}", "material: {density_ratio: 2.0, mu_s: 0.9, mu_m: 0.8}"), ["material", "mu_s", "smaller than mu_m"]),
-    ("I0 negative", GOOD.replace("material: {density_ratio: 2.0}", "material: {density_ratio: 2.0, I0: -1}"), ["material.I0"]),
-    ("anisotropy too large", GOOD.replace("material: {density_ratio: 2.0}", "material: {density_ratio: 2.0, a: 3.0}"), ["material.a", "1 - a tan(theta)"]),
-    ("flow scene with concentration", GOOD.replace("scene: coupled", "scene: flow").replace("material: {density_ratio: 2.0}\n", ""), ["scene 'flow'", "inlet.concentration"]),
-    ("flow scene with density ratio", GOOD.replace("scene: coupled", "scene: flow").replace("  concentration: {profile: uniform, value: 0.5}\n", ""), ["density_ratio", "monodisperse"]),
+    ("mu_s above mu_m",
+     GOOD.replace("material: {density_ratio: 2.0}", "material: {density_ratio: 2.0, mu_s: 0.9, mu_m: 0.8}"),
+     ["material", "mu_s", "smaller than mu_m"]),
+    ("I0 negative", GOOD.replace("material: {density_ratio: 2.0}", "material: {density_ratio: 2.0, I0: -1}"),
+     ["material.I0"]),
+    ("anisotropy too large", GOOD.replace("material: {density_ratio: 2.0}", "material: {density_ratio: 2.0, a: 3.0}"),
+     ["material.a", "1 - a tan(theta)"]),
+    ("flow scene with concentration",
+     GOOD.replace("scene: coupled", "scene: flow").replace("material: {density_ratio: 2.0}\n", ""),
+     ["scene 'flow'", "inlet.concentration"]),
+    ("flow scene with density ratio",
+     GOOD.replace("scene: coupled", "scene: flow").replace("  concentration: {profile: uniform, value: 0.5}\n", ""),
+     ["density_ratio", "monodisperse"]),
     ("flow block in coupled scene", GOOD + "flow: {kind: fully_developed}\n", ["block 'flow'", "segregation"]),
-    ("bad prescribed kind", GOOD.replace("scene: coupled", "scene: segregation") + "flow: {kind: plug}\n", ["flow.kind", "fully_developed"]),
-    ("shear rate on fully developed", GOOD.replace("scene: coupled", "scene: segregation") + "flow: {kind: fully_developed, shear_rate: 0.3}\n", ["flow", "uniform_shear"]),
-    ("slip fraction out of range", GOOD.replace("scene: coupled", "scene: segregation") + "flow: {kind: uniform_shear, slip_fraction: 1.5}\n", ["flow.slip_fraction", "less than 1"]),
-    ("slip twice", GOOD.replace("scene: coupled", "scene: segregation") + "base: {slip_velocity: 1.0}\nflow: {kind: uniform_shear, slip_fraction: 0.1}\n", ["slip_fraction", "base.slip_velocity"]),
+    ("bad prescribed kind", GOOD.replace("scene: coupled", "scene: segregation") + "flow: {kind: plug}\n",
+     ["flow.kind", "fully_developed"]),
+    ("shear rate on fully developed",
+     GOOD.replace("scene: coupled", "scene: segregation") + "flow: {kind: fully_developed, shear_rate: 0.3}\n",
+     ["flow", "uniform_shear"]),
+    ("slip fraction out of range",
+     GOOD.replace("scene: coupled", "scene: segregation") + "flow: {kind: uniform_shear, slip_fraction: 1.5}\n",
+     ["flow.slip_fraction", "less than 1"]),
+    ("slip twice",
+     GOOD.replace("scene: coupled", "scene: segregation")
+     + "base: {slip_velocity: 1.0}\nflow: {kind: uniform_shear, slip_fraction: 0.1}\n",
+     ["slip_fraction", "base.slip_velocity"]),
     ("slip faster than mean", GOOD + "base: {slip_velocity: 6.0}\n", ["base.slip_velocity", "inlet mean velocity"]),
-    ("unknown profile", GOOD.replace("profile: linear", "profile: parabolic"), ["inlet.velocity.profile", "'linear', 'bagnold' or 'table'"]),
-    ("table without file", GOOD.replace("profile: linear, mean: 5.0", "profile: table"), ["inlet.velocity", "needs 'file"]),
-    ("table file missing", GOOD.replace("profile: linear, mean: 5.0", "profile: table, file: nowhere.csv"), ["inlet.velocity", "nowhere.csv", "does not exist"]),
+    ("unknown profile", GOOD.replace("profile: linear", "profile: parabolic"),
+     ["inlet.velocity.profile", "'linear', 'bagnold' or 'table'"]),
+    ("table without file", GOOD.replace("profile: linear, mean: 5.0", "profile: table"),
+     ["inlet.velocity", "needs 'file"]),
+    ("table file missing", GOOD.replace("profile: linear, mean: 5.0", "profile: table, file: nowhere.csv"),
+     ["inlet.velocity", "nowhere.csv", "does not exist"]),
     ("bad name", GOOD.replace("name: t", "name: 'a/b'"), ["name", "pattern"]),
-    ("grading below one", GOOD.replace("nx: 10, nxi: 5", "nx: 10, nxi: 5, surface_grading: 0.5"), ["numerics.surface_grading"]),
+    ("grading below one", GOOD.replace("nx: 10, nxi: 5", "nx: 10, nxi: 5, surface_grading: 0.5"),
+     ["numerics.surface_grading"]),
 ]
 
 
@@ -139,3 +167,81 @@ def test_bad_override_is_an_input_error(tmp_path):
 def test_missing_case_file():
     res = run_cli("validate", "no/such/case.yaml")
     assert res.returncode == 2 and "does not exist" in res.stderr
+
+
+# Malformed values that the schema alone let through (issue #17): each must stop `validate` and `run` with
+# exit 2 and the key path before any solve. (description, case text, words the message must contain)
+STRICT = [
+    ("length inf", GOOD.replace("length: 1000.0", "length: .inf"), ["chute.length", "not a finite number", "line 3"]),
+    ("height inf", GOOD.replace("height: 25.0", "height: .inf"), ["inlet.height", "not a finite number"]),
+    ("mean velocity inf", GOOD.replace("mean: 5.0", "mean: .inf"), ["inlet.velocity.mean", "not a finite number"]),
+    ("mu_m inf", GOOD.replace("material: {density_ratio: 2.0}", "material: {density_ratio: 2.0, mu_m: .inf}"),
+     ["material.mu_m", "not a finite number"]),
+    ("c nan", GOOD.replace("material: {density_ratio: 2.0}", "material: {density_ratio: 2.0, c: .nan}"),
+     ["material.c", "not a finite number"]),
+    ("theta minus inf", GOOD.replace("theta_deg: 25.0", "theta_deg: -.inf"),
+     ["chute.theta_deg", "not a finite number"]),
+    ("overflow to inf", GOOD.replace("nx: 10, nxi: 5", "nx: 10, nxi: 5, rtol: 1e400"),
+     ["numerics.rtol", "not a finite"]),
+    ("top key twice", GOOD + "chute: {theta_deg: 26.0}\n", ["key 'chute' is given twice", "lines 3 and 10"]),
+    ("nested key twice", GOOD.replace("height: 25.0", "height: 25.0\n  height: 20.0"),
+     ["key 'inlet.height' is given twice", "lines 6 and 7"]),
+    ("key twice in a flow mapping", GOOD.replace("theta_deg: 25.0,", "theta_deg: 25.0, theta_deg: 26.0,"),
+     ["key 'chute.theta_deg' is given twice"]),
+    ("string for a number", GOOD.replace("theta_deg: 25.0", 'theta_deg: "25"'),
+     ["chute.theta_deg = '25' (a string)", "valid number", "without quotes"]),
+    ("string for an integer", GOOD.replace("nx: 10", "nx: '10'"), ["numerics.nx = '10' (a string)", "valid integer"]),
+    ("number for a string", GOOD.replace("name: t", "name: 2025"),
+     ["name = 2025 (an integer)", "valid string", "quote"]),
+    ("boolean for a string", GOOD.replace("name: t", "name: yes"), ["name = True (a boolean)", "quote"]),
+    ("string for a boolean", GOOD.replace("nx: 10", "nx: 10, supg: 'false'"), ["numerics.supg = 'false' (a string)",
+                                                                              "true or false"]),
+    ("number for a boolean", GOOD.replace("nx: 10", "nx: 10, supg: 1"), ["numerics.supg = 1 (an integer)", "boolean"]),
+    ("number for a choice", GOOD.replace("scene: coupled", "scene: 3"), ["scene = 3 (an integer)", "'coupled'"]),
+    ("decimal for an integer", GOOD.replace("nx: 10", "nx: 10.0"), ["numerics.nx = 10.0", "whole number"]),
+    ("empty file", "", ["is empty", "not taken as the default case"]),
+    ("only comments", "# a case\n", ["is empty"]),
+    ("empty block", GOOD.replace("chute: {theta_deg: 25.0, length: 1000.0}", "chute:"), ["chute", "block is empty"]),
+]
+
+
+@pytest.mark.parametrize("command", ["validate", "run"])
+@pytest.mark.parametrize("label,text,words", STRICT, ids=[s[0] for s in STRICT])
+def test_malformed_value_stops_before_any_solve(tmp_path, command, label, text, words):
+    out = tmp_path / "out"
+    extra = ["--out", out] if command == "run" else []
+    res = run_cli(command, _write(tmp_path, text), *extra)
+    assert res.returncode == 2, (res.stdout, res.stderr)
+    assert "Traceback" not in res.stderr + res.stdout and not out.exists()
+    msg = " ".join(res.stderr.split())
+    for w in words:
+        assert w in msg, f"{w!r} not in: {msg}"
+
+
+@pytest.mark.parametrize("override,words", [
+    ("chute.length=.inf", ["--set 'chute.length=.inf'", "chute.length = .inf", "not a finite number"]),
+    ("inlet.height=.nan", ["inlet.height = .nan", "not a finite number"]),
+    ("chute={theta_deg: 25, theta_deg: 26}", ["key 'chute.theta_deg' is given twice"]),
+    ("chute.theta_deg='25'", ["chute.theta_deg = '25' (a string)"]),
+    ("name=123", ["name = 123 (an integer)", "quote"]),
+])
+@pytest.mark.parametrize("command", ["validate", "run"])
+def test_malformed_override_stops_before_any_solve(tmp_path, command, override, words):
+    out = tmp_path / "out"
+    extra = ["--out", out] if command == "run" else []
+    res = run_cli(command, _write(tmp_path, GOOD), "--set", override, *extra)
+    assert res.returncode == 2, (res.stdout, res.stderr)
+    assert "Traceback" not in res.stderr and not out.exists()
+    msg = " ".join(res.stderr.split())
+    for w in words:
+        assert w in msg, f"{w!r} not in: {msg}"
+
+
+def test_strict_types_keep_what_is_well_formed(tmp_path):
+    """An integer for a float, exponent floats without a dot (YAML 1.2: 1e-7 is a number, PyYAML's 1.1
+    reads a string) and an explicit empty mapping stay valid."""
+    text = GOOD.replace("theta_deg: 25.0", "theta_deg: 25").replace("nx: 10", "nx: 10, rtol: 1e-7, newton_rtol: 2E-11")
+    case = load_case(_write(tmp_path, text), ["chute.length=5e2"])
+    assert case.chute.theta_deg == 25.0 and isinstance(case.chute.theta_deg, float)
+    assert case.numerics.rtol == 1e-7 and case.numerics.newton_rtol == 2e-11 and case.chute.length == 500.0
+    assert load_case(_write(tmp_path, "{}\n", "empty_mapping.yaml")) == Case()

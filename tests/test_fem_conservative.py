@@ -1,4 +1,4 @@
-"""model.transport = conservative in the FEM (MODEL.md, "Variant: mass-consistent transport").
+"""model.transport = conservative in the FEM (docs/model.md, "Transport: paper and conservative").
 
 The mapped vertical velocity W comes from continuity, the species equation is in divergence
 form with its x-term integrated by parts in the column rule (forms.conservative_transport), and
@@ -12,11 +12,9 @@ from __future__ import annotations
 import dolfinx_solver  # noqa: F401  (before dolfinx / petsc4py)
 import numpy as np
 import pytest
-from mpi4py import MPI
+from conftest import solve_fem
 
 from chutefem.config import load_case
-from chutefem.fem import strategy
-from chutefem.runs.dispatch import marching_start
 from chutefem.model.limits import fully_developed
 from chutefem.model.physics import expit
 
@@ -25,7 +23,7 @@ COARSE = ["numerics.nx=125", "numerics.nxi=13"]
 
 def _solve(overrides):
     case = load_case(None, overrides)
-    pb, report = strategy.solve(case, MPI.COMM_SELF, log=lambda *a, **k: None, start=marching_start(case, lambda *a, **k: None))
+    pb, report = solve_fem(case)
     return case, pb, report
 
 

@@ -1,4 +1,4 @@
-"""The paper's model does not conserve the heavy flux (MODEL.md): the FEM must reproduce the
+"""The paper's model does not conserve the heavy flux (docs/model.md): the FEM must reproduce the
 drift the model predicts, i.e. the drift of a converged solution of the same model. The model's
 drift is taken from a fine marching solve (an independent discretisation: nxi 400 graded 10,
 rtol 1e-8; it converges at order ~1.9 in nxi, 2.2e-2 on the default case)."""
@@ -8,11 +8,9 @@ from __future__ import annotations
 import dolfinx_solver  # noqa: F401  (before dolfinx / petsc4py)
 import numpy as np
 import pytest
-from mpi4py import MPI
+from conftest import solve_fem
 
 from chutefem.config import load_case
-from chutefem.fem import strategy
-from chutefem.runs.dispatch import marching_start
 from chutefem.marching.solve import column_profiles, march
 
 
@@ -27,7 +25,7 @@ def test_species_flux_drift_equals_model_prediction(record_property):
     model = _drift(column_profiles(mpb.column, res.x, res.z).q_H)
     case = load_case(None, ["numerics.nx=250", "numerics.nxi=200", "numerics.surface_grading=10",
                             "numerics.inlet_grading=10"])
-    pb, _ = strategy.solve(case, MPI.COMM_SELF, log=lambda *a, **k: None, start=marching_start(case, lambda *a, **k: None))
+    pb, _ = solve_fem(case)
     fem = _drift(pb.column_integrals()["q_H"])
     record_property("drift", {"model (marching 400)": model, "fem 250x200": fem})
     assert 0.01 < model < 0.05  # the paper's model drifts by percents here

@@ -1,9 +1,9 @@
 """The mapped-domain mesh: columns aligned, grading as asked, write and read back."""
 
+import dolfinx_solver  # noqa: F401
 import numpy as np
 import pytest
 
-import dolfinx_solver  # noqa: F401
 from chutefem.fem.mesh import MeshSpec, create_mesh, read_mesh, write_mesh, xi_nodes
 
 

@@ -5,7 +5,7 @@ where S ~ 1/P is infinite: a packed heavy layer thinner than any cell forms on t
 depleted one, and the mass-flux constraint turns any error in the heavy content of that
 fastest layer into an h error. The box scheme (fem/box.py, the default) must converge
 there faster than first order; the logit Galerkin form is kept as a numerics option and
-measured, not asserted (README, "Accuracy and cost": order ~0.8).
+measured, not asserted (docs/accuracy-and-cost.md: order ~0.8).
 
 Reference: the marching solver (an independent finite-volume discretisation with its own
 surface closure) at nxi 400 graded 10, rtol 1e-8 (its own h error ~1e-5 here).
@@ -16,11 +16,9 @@ from __future__ import annotations
 import dolfinx_solver  # noqa: F401  (before dolfinx / petsc4py)
 import numpy as np
 import pytest
-from mpi4py import MPI
+from conftest import solve_fem
 
 from chutefem.config import load_case
-from chutefem.fem import strategy
-from chutefem.runs.dispatch import marching_start
 from chutefem.marching.solve import column_profiles, march
 
 STATIONS = np.array([100.0, 250.0, 500.0, 1000.0])  # 0.1 L .. L, as chutefem compare
@@ -41,7 +39,7 @@ def test_box_scheme_converges_in_nxi_under_a_receding_surface(record_property):
     for nxi in (50, 100, 200):
         case = load_case(None, MESH + [f"numerics.nxi={nxi}"])
         assert case.species_scheme == "box"
-        pb, _ = strategy.solve(case, MPI.COMM_SELF, log=lambda *a, **k: None, start=marching_start(case, lambda *a, **k: None))
+        pb, _ = solve_fem(case)
         lo, hi = pb.f_range()
         assert -1e-6 <= lo and hi <= 1.0 + 1e-6
         errors[nxi] = float(np.max(np.abs(_h_at_stations(pb.red.xcol, pb.heights()) / h_ref - 1.0)))

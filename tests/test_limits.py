@@ -8,8 +8,8 @@ from scipy.integrate import quad, solve_ivp
 
 from chutefem.config import load_case
 from chutefem.errors import NoSteadyFlowError
-from chutefem.model.inlet import inlet_fluxes
 from chutefem.model.bagnold import bagnold_flux, bagnold_height, bagnold_velocity
+from chutefem.model.inlet import inlet_fluxes
 from chutefem.model.limits import binary_state, fully_developed, monodisperse_state
 
 
@@ -58,7 +58,7 @@ def _shoot_in_y(laws, f_base, M, slip=0.0):
         return [-rho, -B / (laws.sin * laws.phi * max(m, 1e-300)), gd,
                 laws.phi * rho * u, laws.phi * laws.r * f * u]
 
-    surface = lambda y, z: z[0] - 1e-11 * M  # noqa: E731
+    surface = lambda y, z: z[0] - 1e-11 * M
     surface.terminal = True
     g0 = math.log(f_base / (1 - f_base))
     sol = solve_ivp(rhs, (0, 10 * M), [M, g0, slip, 0, 0], method="Radau", rtol=1e-11, atol=1e-13, events=surface)

@@ -1,7 +1,7 @@
 """Verification of the marching solver (chutefem.marching): orders, limits, invariants, outputs.
 
 Every test can fail: rates are asserted from log2 of error ratios, limits
-against the exact fully developed states of chutefem.limits.
+against the exact fully developed states of chutefem.model.limits.
 """
 
 from __future__ import annotations
@@ -13,15 +13,15 @@ import pytest
 
 from chutefem.config import load_case
 from chutefem.errors import SolverError
+from chutefem.marching.jacobian import ColouredJacobian
+from chutefem.marching.problem import build_problem
+from chutefem.marching.solve import column_profiles, march
+from chutefem.model.closures import bernoulli, exclusion_flux
 from chutefem.model.kinematics import prescribed_flow
 from chutefem.model.limits import binary_state, fully_developed, segregation_limit
-from chutefem.model.closures import bernoulli, exclusion_flux
-from chutefem.marching.jacobian import ColouredJacobian
-from chutefem.marching.solve import column_profiles, march
 from chutefem.runs.dispatch import run_case
-from chutefem.marching.problem import build_problem
 
-QUIET = lambda *a: None  # noqa: E731
+QUIET = lambda *a: None
 
 
 def _outlet(case, **kw):

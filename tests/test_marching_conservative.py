@@ -1,7 +1,7 @@
-"""Marching solver, ``model.transport = conservative`` (MODEL.md, mass-consistent variant).
+"""Marching solver, ``model.transport = conservative`` (docs/model.md, mass-consistent variant).
 
 Every test can fail: conservation is asserted at every station, the far field
-against the exact fully developed state of the inlet fluxes (chutefem.limits),
+against the exact fully developed state of the inlet fluxes (chutefem.model.limits),
 orders from log2 of error ratios, the Jacobian against central differences.
 Tolerances are set from the errors measured at the resolution used (given in
 each docstring), not loosened to pass.
@@ -16,14 +16,14 @@ import pytest
 
 from chutefem.config import load_case
 from chutefem.errors import InputError
-from chutefem.model.limits import fully_developed
 from chutefem.marching.jacobian import ColouredJacobian
-from chutefem.marching.solve import column_profiles, march
-from chutefem.runs.dispatch import run_case
 from chutefem.marching.problem import build_problem
+from chutefem.marching.solve import column_profiles, march
 from chutefem.marching.stepper import Marcher, MarchSettings
+from chutefem.model.limits import fully_developed
+from chutefem.runs.dispatch import run_case
 
-QUIET = lambda *a: None  # noqa: E731
+QUIET = lambda *a: None
 CONS = "model.transport=conservative"
 
 
@@ -105,7 +105,7 @@ def test_segregation_scene_paper_and_conservative_forms_coincide():
 def test_far_field_is_fully_developed_state_of_inlet_fluxes():
     """Default case on a long chute (L = 10^5 ~ 3.5 L_seg), cells graded 10:1, nxi = 25 and 50.
 
-    Measured differences to chutefem.limits.fully_developed (inlet Q, Q_H):
+    Measured differences to chutefem.model.limits.fully_developed (inlet Q, Q_H):
     nxi = 25: h 4.2e-4, Delta y_com 1.7e-3, max|f - f_inf| 2.7e-3;
     nxi = 50: h 1.0e-4, Delta y_com 4.2e-4, max|f - f_inf| 6.4e-4 (order 2 in nxi;
     the remaining approach to the limit at x = L is ~1e-5, below both).

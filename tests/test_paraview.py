@@ -5,9 +5,7 @@ import os
 import shutil
 import subprocess
 
-import numpy as np
 import pytest
-
 from conftest import ROOT, run_cli
 
 PV = shutil.which("pvpython") or shutil.which("pvbatch")

@@ -9,7 +9,6 @@ required to converge: the test pins down how it ends, not that it is easy.
 import json
 
 import pytest
-
 from conftest import CASES, run_cli
 
 FEM = ["--method", "fem", "--set", "numerics.nx=100", "--set", "numerics.nxi=20"]

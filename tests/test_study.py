@@ -3,9 +3,10 @@
 import csv
 import json
 
+from conftest import CASES, run_cli
+
 from chutefem.config import load_case
 from chutefem.runs.study import Richardson, StudySpec, build_ladder, error_keys, observed_order, reference_level
-from conftest import CASES, run_cli
 
 
 def test_default_ladder_and_reference():
@@ -53,7 +54,8 @@ def test_study_marching_flow_converges_and_resumes(tmp_path):
         rows = list(csv.DictReader(fh))
     cols = rows[0].keys()
     for c in ("series", "method", "label", "unknowns", "newton_iterations", "wall_time_s", "peak_memory_mb",
-              "reference", "err_h", "err_v_avg", "err_u", "err_u_L1", "err_u@0.1L", "err_u@1L", "order_h", "order_v_avg"):
+              "reference", "err_h", "err_v_avg", "err_u", "err_u_L1", "err_u@0.1L", "err_u@1L", "order_h",
+              "order_v_avg"):
         assert c in cols, c
     assert "err_f" not in cols and "err_dycom" not in cols  # a flow scene has neither
     assert [r["label"] for r in rows] == ["nxi8", "nxi16", "nxi32"]

@@ -3,14 +3,15 @@
 import json
 
 import yaml
+from conftest import CASES, run_cli
 
 from chutefem.runs.sweep import load_sweep
-from conftest import CASES, run_cli
 
 
 def _sweep(tmp_path, grid: dict):
     p = tmp_path / "s.yaml"
-    p.write_text(yaml.safe_dump({"name": "tiny", "base": str(CASES / "flow.yaml"), "method": "fem", "grid": grid}, sort_keys=False))
+    spec = {"name": "tiny", "base": str(CASES / "flow.yaml"), "method": "fem", "grid": grid}
+    p.write_text(yaml.safe_dump(spec, sort_keys=False))
     return p
 
 
@@ -132,3 +133,17 @@ def test_the_old_method_name_is_refused_with_the_new_one(tmp_path):
     res = run_cli("sweep", s, "--out", tmp_path / "o")
     assert res.returncode == 2 and "baseline" in res.stderr and "Traceback" not in res.stderr
     assert not (tmp_path / "o").exists()
+
+
+def test_sweep_name_defaults_to_the_file_stem_and_grid_values_are_checked(tmp_path):
+    p = tmp_path / "theta_scan.yaml"
+    p.write_text(f"base: {CASES / 'flow.yaml'}\nmethod: fem\ngrid:\n  chute.theta_deg: [25, 26]\n")
+    spec, _, _, points = load_sweep(p)
+    assert spec.name == "theta_scan" and len(points) == 2
+    p.write_text(f"base: {CASES / 'flow.yaml'}\ngrid:\n  chute.length: [100, .inf]\n")
+    res = run_cli("validate", p)
+    assert res.returncode == 2 and "grid.chute.length[1] = .inf" in " ".join(res.stderr.split())
+    bad = tmp_path / "no good.yaml"
+    bad.write_text(f"base: {CASES / 'flow.yaml'}\ngrid:\n  chute.theta_deg: [25]\n")
+    res = run_cli("validate", bad)
+    assert res.returncode == 2 and "has no 'name:'" in " ".join(res.stderr.split())

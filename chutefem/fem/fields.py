@@ -2,7 +2,7 @@
 
 VTX (.bp, ADIOS2) carries the fields at the solver's degree; XDMF (+ HDF5)
 carries them on Q1 (dolfinx writes XDMF functions only at the mesh degree).
-Field names say their units (the scales of MODEL.md: velocity sqrt(g d),
+Field names say their units (the scales of docs/model.md: velocity sqrt(g d),
 stress rho_L g d, shear rate sqrt(g/d)). At the free surface P = 0, where I
 and the segregation velocity are infinite, the output (only) evaluates them
 with P + 1e-12. ``nodal_fields`` gives the structured nodal arrays (x, xi, u, f)

@@ -266,7 +266,7 @@ class Discretisation:
     supg: bool = False
 
     @classmethod
-    def of_case(cls, case) -> "Discretisation":
+    def of_case(cls, case) -> Discretisation:
         return cls(case.scene, case.model.transport, case.species_scheme, case.numerics.degree, case.numerics.supg)
 
 

@@ -39,7 +39,7 @@ class MeshSpec:
     surface_grading: float = 1.0
     inlet_grading: float = 1.0
 
-    def coarsened(self, k: int) -> "MeshSpec":
+    def coarsened(self, k: int) -> MeshSpec:
         """The mesh with 2^k times fewer cells per direction (mesh sequencing), same gradings."""
         return MeshSpec(self.length, max(2, -(-self.nx // 2**k)), max(2, -(-self.nxi // 2**k)),
                         self.surface_grading, self.inlet_grading)

@@ -36,11 +36,10 @@ import dolfinx_solver  # noqa: F401
 import numpy as np
 import ufl
 import ufl.algorithms
-from mpi4py import MPI
-from petsc4py import PETSc
-
 from dolfinx import fem
 from dolfinx.fem import petsc as fpetsc
+from mpi4py import MPI
+from petsc4py import PETSc
 
 LAG_CONTRACTION = 1e-2  # lag the LU only after a Newton step that cut |F| by 100x
 LAG_MAX_KSP_ITS = 8     # ... and while GMRES needs at most this many iterations

@@ -282,7 +282,8 @@ class ChuteProblem:
                 where = f"{comps[c]} equation at x = {x:.4g}, xi = {xi:.3g}"
             else:
                 where = f"flux constraint (h) at x = {red.xcol[red.cstart + i - red.nnon]:.4g}"
-            best = (val if np.isfinite(val) else np.inf, where + (f" (|R| = {val:.2e})" if np.isfinite(val) else " (NaN/Inf)"))
+            finite = np.isfinite(val)
+            best = (val if finite else np.inf, where + (f" (|R| = {val:.2e})" if finite else " (NaN/Inf)"))
         allbest = self.comm.allgather(best)
         return max(allbest, key=lambda b: b[0])[1]
 

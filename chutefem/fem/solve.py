@@ -9,7 +9,7 @@ the dolfinx mesh. A failed solve carries its last state as ``exc.last_state``.
 from __future__ import annotations
 
 import time
-from typing import Callable
+from collections.abc import Callable
 
 import dolfinx_solver  # noqa: F401  (before dolfinx)
 from mpi4py import MPI
@@ -30,7 +30,7 @@ def solve(case: Case, comm=None, log: Callable = print, start: strategy.StartPro
     n = case.numerics
     log(f"chutefem fem: case '{case.name}' ({case.scene}), mesh {n.nx} x {n.nxi}, "
         f"degree {n.degree}, {comm.size} rank(s)")
-    monitor = lambda it, r: log(f"    newton {it:2d}  |F| = {r:.3e}")  # noqa: E731
+    monitor = lambda it, r: log(f"    newton {it:2d}  |F| = {r:.3e}")
     try:
         pb, report = strategy.solve(case, comm, log=log, monitor=monitor, start=start)
     except SolverError as exc:

@@ -20,8 +20,8 @@ The user never tunes this; what was done is reported (stages, iterations).
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Callable
 
 import numpy as np
 
@@ -119,7 +119,7 @@ def solve(case: Case, comm, log=print, monitor=None, start: StartProvider | None
     return pb, report
 
 
-def _solve_level(pb: ChuteProblem, snap: dict | None, starts: "StartCache", report: SolveReport, log) -> bool:
+def _solve_level(pb: ChuteProblem, snap: dict | None, starts: StartCache, report: SolveReport, log) -> bool:
     """One mesh level: from the coarser level's snapshot, else directly (flow, segregation) or
     from the marching start (coupled), then continuation in r, then the marching start as the
     last resort."""
@@ -229,7 +229,7 @@ def _advice(case: Case, last: dict, reason: int, steady_found: bool) -> str:
     if steady_found:
         return ("The marching solver did find a steady state for this case (it was the start of the last stage), "
                 "so the case is physical and the FEM did not converge on it (strong segregation and inlets far "
-                "from equilibrium are its known limits, README 'Stiff and extreme cases'): run the case with "
+                "from equilibrium are its known limits, docs/stiff-cases.md): run the case with "
                 "--method marching, or try another FEM mesh (numerics.nx, numerics.nxi, "
                 "numerics.surface_grading) or a larger numerics.newton_max_it.")
     return ("Check that the case has a steady flowing state (inclination well inside the flowing window, inlet "

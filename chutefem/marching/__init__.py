@@ -1,7 +1,7 @@
 """Marching solver: x is time-like, a finite-volume column in xi = y/h(x) per station.
 
 An independent cross-check of the FEM solver (a different discretisation of the
-same model, MODEL.md): it imports the model layer (chutefem/model/), never fem/.
+same model, docs/model.md): it imports the model layer (chutefem/model/), never fem/.
 Layers, from the bottom up:
 
 - ``grid``      the xi cells (optionally graded toward the free surface) and their

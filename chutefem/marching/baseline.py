@@ -29,7 +29,7 @@ performance/accuracy reference for ``--method marching``:
   cannot reach the tolerance). Each trial re-solves the implicit step.
   Tolerance: |q/Q - 1| < 1e-6 on the TOTAL mass flux. The paper's epsilon
   compares each species' flux with the previous station; the model does not
-  conserve the heavy flux (MODEL.md), so that criterion cannot be met and the
+  conserve the heavy flux (docs/model.md), so that criterion cannot be met and the
   total mass flux, the only imposed one, is used instead.
 
 Consequences, by construction: first order in dx, a lag error O(dx) in the
@@ -40,9 +40,9 @@ from __future__ import annotations
 
 import math
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Callable
 
 import numpy as np
 from scipy.sparse.linalg import splu
@@ -246,7 +246,7 @@ class BaselineMarcher:
                 u_new, f_new = self.solve_step(h, y, u, f)
             else:
                 ht, dh, last_sign = h, DH0, 0.0
-                for trial in range(MAX_TRIALS):
+                for _ in range(MAX_TRIALS):
                     self.trials += 1
                     u_new, f_new = self.solve_step(ht, y, u, f)
                     err = self.flux(ht, u_new, f_new) / self.Q - 1.0

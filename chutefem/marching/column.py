@@ -31,7 +31,7 @@ Peclet integral is in fluxes.py. Every function here
 accepts a leading batch axis (z of shape (..., n)) and complex values, so the
 Jacobian can be assembled from a handful of batched complex-step residuals.
 
-Conservative transport (``transport = "conservative"``, MODEL.md variant): the
+Conservative transport (``transport = "conservative"``, docs/model.md variant): the
 mapped vertical velocity W = v - xi h' u is kept, from discrete continuity
 (W at the upper face of each cell, ``w_j`` = W_{j+1/2}, an auxiliary unknown
 like m so the Jacobian stays banded)::
@@ -337,7 +337,7 @@ class Column:
 
         With conservative transport the heavy flux is conserved by the species
         equations, so imposing the volume flux conserves the mass flux too; the
-        paper's model conserves neither, so it imposes the mass flux (MODEL.md).
+        paper's model conserves neither, so it imposes the mass flux (docs/model.md).
         """
         if self.conservative:
             return h * np.sum(u * self.grid.dxi, axis=-1) / self.QV - 1.0

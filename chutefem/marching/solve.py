@@ -9,7 +9,7 @@ values (no value is invented at xi = 0 or 1); the ParaView file is fields.vts
 
 from __future__ import annotations
 
-from typing import Callable
+from collections.abc import Callable
 
 import numpy as np
 

@@ -180,7 +180,7 @@ class MarchSettings:
     dx_max: float | None = None
 
     @classmethod
-    def of_case(cls, case, dx="case", rtol: float | None = None) -> "MarchSettings":
+    def of_case(cls, case, dx="case", rtol: float | None = None) -> MarchSettings:
         """The case's numerics; ``dx`` (None: adaptive) and ``rtol`` override them (studies)."""
         num = case.numerics
         return cls(dx=num.dx if dx == "case" else dx, rtol=num.rtol if rtol is None else rtol,

@@ -15,8 +15,8 @@ high-order quadrature of the profiles themselves.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Callable
 
 import numpy as np
 from scipy.interpolate import PchipInterpolator
@@ -72,10 +72,10 @@ def inlet_state(case: Case) -> InletState:
     vel = case.inlet.velocity
     if vel.profile == "linear":
         U = vel.mean
-        u = lambda y: ub + 2.0 * (U - ub) * np.asarray(y, float) / h0  # noqa: E731
+        u = lambda y: ub + 2.0 * (U - ub) * np.asarray(y, float) / h0
     elif vel.profile == "bagnold":
         U = vel.mean
-        u = lambda y: ub + (U - ub) * (5.0 / 3.0) * (1.0 - (1.0 - np.clip(np.asarray(y, float) / h0, 0, 1)) ** 1.5)  # noqa: E731
+        u = lambda y: ub + (U - ub) * (5.0 / 3.0) * (1.0 - (1.0 - np.clip(np.asarray(y, float) / h0, 0, 1)) ** 1.5)
     else:
         u = _table_profile(vel.file, 0.0, np.inf)
     f = None
@@ -83,7 +83,7 @@ def inlet_state(case: Case) -> InletState:
     if conc is not None:
         if conc.profile == "uniform":
             fv = conc.value
-            f = lambda y: np.full_like(np.asarray(y, float), fv)  # noqa: E731
+            f = lambda y: np.full_like(np.asarray(y, float), fv)
         else:
             f = _table_profile(conc.file, 0.0, 1.0)
     return InletState(h0=h0, u=u, f=f, slip=ub)

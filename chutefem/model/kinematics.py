@@ -1,4 +1,4 @@
-"""Prescribed kinematics of a segregation scene (MODEL.md, Scenes).
+"""Prescribed kinematics of a segregation scene (docs/model.md, Scenes).
 
 The flow is frozen: u, gd, P and eta come from the prescribed flow at the
 well-mixed density rho(f_T) (f_T: depth average of the inlet heavy fraction),
@@ -97,7 +97,7 @@ def frozen_flow(laws: Laws, st: InletState, spec: PrescribedFlow, slip: float) -
         ub = (spec.slip_fraction or 0.0) * u_top
         kin = dict(h=h0, slip=ub, gd0=gd0, Q=laws.phi * rho_T * (ub * h0 + 0.5 * gd0 * h0 * h0))
     h = kin["h"]
-    f_in = lambda y: st.f(np.asarray(y, float) * h0 / h)  # noqa: E731
+    f_in = lambda y: st.f(np.asarray(y, float) * h0 / h)
     pk = PrescribedKinematics(spec.kind, laws, rho_T=rho_T, f_inlet=f_in, **kin)
     ys = np.linspace(0.0, h, 4001)
     qh = float(simpson(pk.u(ys) * f_in(ys), x=ys))

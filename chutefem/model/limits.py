@@ -1,7 +1,7 @@
 r"""Fully developed states: what every solver must reach far downstream.
 
 Far downstream all x-derivatives vanish, tau/P = mu* = tan(theta)/(1 - a tan(theta))
-at every depth and I = I* with mu(I*) = mu* (MODEL.md).
+at every depth and I = I* with mu(I*) = mu* (docs/model.md).
 
 * Monodisperse (Bagnold), closed form (bagnold.py), at uniform density rho_c:
   u(y) = u_b + (2/3) I* sqrt(K phi) [h^1.5 - (h - y)^1.5],

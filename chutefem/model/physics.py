@@ -5,7 +5,7 @@ need an elementary function take the module that provides it (``mod=numpy`` or
 ``mod=ufl``), the dolfinx-tutorial ``u_ex(mod)`` pattern. No solver or mesh
 code lives here.
 
-Scales (MODEL.md): length d, velocity sqrt(g d), time sqrt(d/g), density
+Scales (docs/model.md): length d, velocity sqrt(g d), time sqrt(d/g), density
 rho_L, stress rho_L g d. Every quantity below is nondimensional.
 
     rho(f)  = 1 + (r - 1) f                           mixture density

@@ -25,10 +25,10 @@ import signal
 import subprocess
 import sys
 import time
+from collections.abc import Callable
 from concurrent.futures import Future, ProcessPoolExecutor, as_completed
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Callable
 
 import yaml
 
@@ -126,7 +126,7 @@ def run_here(job: Job, replace: bool) -> dict:
         return {"status": "ok"}
     except ChutefemError as exc:
         return {"status": "failed", "error": str(exc)}
-    except Exception as exc:  # noqa: BLE001 - one broken job must not end the batch
+    except Exception as exc:
         return {"status": "failed", "error": f"internal error ({type(exc).__name__}: {exc})"}
 
 
@@ -188,7 +188,7 @@ class _Serial:
         fut: Future = Future()
         try:
             fut.set_result(fn(*args))
-        except BaseException as exc:  # noqa: BLE001 - re-raised by result()
+        except BaseException as exc:
             fut.set_exception(exc)
         return fut
 
@@ -198,11 +198,10 @@ def _executor(parallel: int):
     from mpi4py import MPI
 
     if MPI.COMM_WORLD.size > 1:
-        from mpi4py.futures import MPICommExecutor
-
         # PetscInitialize (and dolfinx's start-up) are collective over COMM_WORLD:
         # do them on every rank now, or the first worker to solve waits forever
         import dolfinx  # noqa: F401
+        from mpi4py.futures import MPICommExecutor
         from petsc4py import PETSc  # noqa: F401
 
         return MPICommExecutor(MPI.COMM_WORLD, root=0)

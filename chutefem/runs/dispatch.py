@@ -9,14 +9,22 @@ never import each other: the cross-check stays independent.
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 from pathlib import Path
-from typing import Callable
 
 from ..config import Case
 from ..errors import ChutefemError, InputError, SolverError
 from ..model.limits import FullyDevelopedState, fully_developed
 from ..solution import Solution
-from .folder import atomic_run_dir, check_target, default_run_dir, write_columns_csv, write_failed, write_json, write_run
+from .folder import (
+    atomic_run_dir,
+    check_target,
+    default_run_dir,
+    write_columns_csv,
+    write_failed,
+    write_json,
+    write_run,
+)
 
 METHODS = ("fem", "marching", "baseline")
 RENAMED = {"paper": "baseline"}  # old spelling -> new: refused with a hint

@@ -14,7 +14,8 @@ failed solve may keep its last state for inspection under ``<target>.FAILED``, a
 no reader takes for a result. Single files beside run folders (tables, figures) go
 through ``atomic_file``, the same rename-into-place for one file.
 
-summary.json carries ``resume_key``, a hash of the validated case (table files by
+summary.json carries ``provenance`` (chutefem/provenance.py: versions, commit, command line,
+start time) and ``resume_key``, a hash of the validated case (table files by
 content) and the method: the identity of the result, by which runs/batch.py tells a
 finished point from one computed for another case.
 """
@@ -29,12 +30,14 @@ import math
 import os
 import shutil
 import time
+from datetime import UTC, datetime, timedelta
 from pathlib import Path
 
 import numpy as np
 
 from ..config import Case
 from ..errors import InputError
+from ..provenance import provenance
 from ..solution import PROFILE_COLUMNS, Profiles, Solution
 from .summary import summary_of
 
@@ -215,6 +218,13 @@ def resume_key(case: Case, method: str) -> str:
 
 # -- writing and reading a Solution ---------------------------------------------------
 
+def _utc_start(started: float | None) -> datetime | None:
+    """The UTC wall-clock time of a perf_counter() reading (the run's start)."""
+    if started is None:
+        return None
+    return datetime.now(UTC) - timedelta(seconds=time.perf_counter() - started)
+
+
 def write_run(sol: Solution, target: Path, force: bool = False, comm=None, started: float | None = None) -> dict:
     """Write ``sol`` (a converged solve) into the run folder ``target``; returns its summary.
 
@@ -222,6 +232,7 @@ def write_run(sol: Solution, target: Path, force: bool = False, comm=None, start
     ``started``: perf_counter() at the start of the run, for ``wall_time_total_s``."""
     summary = summary_of(sol)  # on every rank: a non-finite result fails on all of them
     summary["resume_key"] = resume_key(sol.case, sol.method)
+    summary["provenance"] = provenance(comm.size if comm is not None else 1, started=_utc_start(started))
     with collective_run_dir(Path(target), force, comm) as tmp:
         files = sol.paraview(tmp) if sol.paraview is not None else []
         if comm is None or comm.rank == 0:
@@ -244,7 +255,8 @@ def write_failed(sol: Solution, target: Path, error: Exception, comm=None) -> Pa
         if comm is None or comm.rank == 0:
             _write_arrays(sol, tmp)
             write_json(tmp / SUMMARY, {"converged": False, "error": str(error), "scene": sol.scene,
-                                       "method": sol.method, **sol.stats})
+                                       "method": sol.method, **sol.stats,
+                                       "provenance": provenance(comm.size if comm is not None else 1)})
     return failed
 
 

@@ -26,7 +26,7 @@ marching-dx  the same nxi, fixed steps dx = dx_0 / 2^k (dx_0 = h0 / 10 or
 
 Binary marching series (and the marching reference) use cells graded toward the
 free surface (``surface_grading`` 30 when the case has uniform cells: the
-README's condition for second order in nxi); ``--marching-grading`` overrides.
+condition for second order (docs/accuracy-and-cost.md) in nxi); ``--marching-grading`` overrides.
 
 References (``--reference``):
 
@@ -69,10 +69,10 @@ import csv
 import io
 import json
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from functools import partial
 from pathlib import Path
-from typing import Callable
 
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
@@ -139,7 +139,7 @@ class StudySpec(BaseModel):
         return self
 
     @classmethod
-    def from_options(cls, **options) -> "StudySpec":
+    def from_options(cls, **options) -> StudySpec:
         """From the command's options (None: the default); a bad one is an InputError naming it."""
         try:
             return cls(**{k: v for k, v in options.items() if v is not None})

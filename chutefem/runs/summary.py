@@ -1,11 +1,11 @@
-"""Derived quantities every solver reports (MODEL.md), from its per-station profiles.
+"""Derived quantities every solver reports (docs/model.md), from its per-station profiles.
 
 A solver hands over, for each station x_j, integrals over its own column computed
 with the quadrature consistent with its discretisation (so that the flux it imposes
 is the flux measured here): h(x), v_avg = int_0^1 u dxi, q = int_0^h phi rho u dy
 and, for binary scenes, q_H = int_0^h phi r f u dy and the centres of mass
 (solution.Profiles). From those: Delta y_com = y_com,L - y_com,H, the flux errors and
-the development lengths L_flow and L_seg, with the rules of MODEL.md (null plus a
+the development lengths L_flow and L_seg, with the rules of docs/model.md (null plus a
 reason when the domain is too short; the reference far-field value and how it was
 obtained are reported next to each length).
 """
@@ -78,8 +78,8 @@ def inlet_warnings(err: float) -> list[str]:
         return []
     side = "below" if err < 0 else "above"
     return [f"the mesh's inlet column carries a mass flux {100 * abs(err):.2f} % {side} the inlet profile's "
-            f"(tolerance {100 * INLET_FLUX_TOLERANCE:g} %): the cells across the layer do not resolve the inlet velocity "
-            "profile, so this run solves a different inlet. Refine numerics.nxi (or move the grading to where "
+            f"(tolerance {100 * INLET_FLUX_TOLERANCE:g} %): the cells across the layer do not resolve the inlet "
+            "velocity profile, so this run solves a different inlet. Refine numerics.nxi (or move the grading to where "
             "the inlet shears), or compare with --method marching, which rescales its inlet column to the "
             "profile's flux."]
 

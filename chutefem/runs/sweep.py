@@ -2,7 +2,7 @@
 
 A sweep file is YAML::
 
-    name: theta29_rho_fT            # output folder runs/sweeps/<name>/
+    name: theta29_rho_fT            # output folder runs/sweeps/<name>/ (default: the file's stem)
     base: ../default.yaml           # a case file (relative to this file) or an inline case
     method: fem                     # fem | marching | baseline
     grid:                           # key path -> list of values; points = product
@@ -24,8 +24,10 @@ import csv
 import io
 import itertools
 import json
+import re
+from collections.abc import Callable
 from pathlib import Path
-from typing import Any, Callable, Literal
+from typing import Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
 
@@ -35,11 +37,13 @@ from .batch import Job, run_here, run_jobs
 from .dispatch import METHODS, RENAMED
 from .folder import SUMMARY, write_json, write_text
 
+NAME_PATTERN = r"^[A-Za-z0-9][A-Za-z0-9_.+-]*$"
+
 
 class SweepSpec(BaseModel):
     model_config = ConfigDict(extra="forbid", frozen=True)
 
-    name: str = Field(pattern=r"^[A-Za-z0-9][A-Za-z0-9_.+-]*$", description="sweep name (output folder)")
+    name: str = Field(pattern=NAME_PATTERN, description="sweep name (output folder; default: the file's stem)")
     base: str | dict = Field(description="a case file path (relative to the sweep file) or an inline case")
     method: Literal[METHODS] = "fem"
     grid: dict[str, list[Any]] = Field(description="key path -> list of values")
@@ -74,6 +78,13 @@ def load_sweep(path: Path):
     """Return (spec, base case dict, base dir, list of (point name, assignment, case))."""
     path = Path(path)
     raw = read_case_dict(path)
+    if isinstance(raw, dict) and "name" not in raw:
+        if not re.fullmatch(NAME_PATTERN, path.stem):
+            raise InputError(
+                f"invalid sweep {path}: it has no 'name:' and its file name '{path.stem}' cannot stand in for one "
+                "(a name is letters, digits, _ . + -, the output folder's name): add 'name: <name>' or rename the file"
+            )
+        raw = {"name": path.stem, **raw}
     try:
         spec = SweepSpec.model_validate(raw)
     except ValidationError as err:
