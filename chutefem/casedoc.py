@@ -10,6 +10,7 @@ rewrites it).
 
 from __future__ import annotations
 
+import argparse
 import sys
 import types
 import typing
@@ -124,10 +125,13 @@ def case_reference() -> str:
 
 
 def main(argv: list[str] | None = None) -> None:
-    args = sys.argv[1:] if argv is None else argv
+    parser = argparse.ArgumentParser(prog="python -m chutefem.casedoc",
+                                     description="Write the case-file reference generated from the schema.")
+    parser.add_argument("out", nargs="?", type=Path, help="the Markdown file to write (default: standard output)")
+    args = parser.parse_args(argv)
     text = case_reference()
-    if args:
-        Path(args[0]).write_text(text)
+    if args.out is not None:
+        args.out.write_text(text)
     else:
         sys.stdout.write(text)
 
