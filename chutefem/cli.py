@@ -5,7 +5,8 @@
 - ``chutefem limit CASE``: the fully developed state the case tends to;
 - ``chutefem compare CASE``: FEM against marching, station by station;
 - ``chutefem sweep SWEEP``: a base case times a grid of overrides, resumable;
-- ``chutefem study CASE``: a convergence study, error against wall time, resumable.
+- ``chutefem study CASE``: a convergence study, error against wall time, resumable;
+- ``chutefem mesh CASE``: the mesh a case is solved on, as a gmsh file (``numerics.mesh`` reads one).
 
 Every command turns a :class:`~chutefem.errors.ChutefemError` into a
 one-paragraph message on stderr and its exit code (2: input, 1: solver);
@@ -147,6 +148,24 @@ def limit(case_file: CaseArg = None, out_dir: OutOpt = None, set_: SetOpt = None
     for k, v in state.summary().items():
         out.print(f"  {k:12s} = {v:.10g}")
     out.print(f"fully developed state written to {target}/ (summary.json, profiles.csv)")
+
+
+@app.command()
+@guarded
+def mesh(
+    case_file: CaseArg = None,
+    out_path: Annotated[Path | None, typer.Option("--out", help="the .msh file (default meshes/<name>.msh)")] = None,
+    set_: SetOpt = None,
+    force: Annotated[bool, typer.Option("--force", help="replace an existing mesh file")] = False,
+) -> None:
+    """Write the mesh a case is solved on as a gmsh file (run a case on it with numerics.mesh)."""
+    from .config import load_case
+    from .runs.dispatch import write_case_mesh
+
+    case = load_case(case_file, set_ or [])
+    target, grid = write_case_mesh(case, out_path, force)
+    out.print(f"mesh {grid.label} (nx x nxi) of [0, {grid.length:g}] x [0, 1] written to {target}; "
+              f"solve on it with --set numerics.mesh={target}")
 
 
 @app.command()

@@ -265,6 +265,33 @@ class Numerics(_Block):
         DEFAULT_SHEAR_RATE_FLOOR, gt=0.0, le=1e-2,
         description="delta in |gd| -> sqrt(gd^2 + delta^2), the model's only regularisation",
     )
+    mesh: Path | None = Field(
+        None, strict=False,
+        description="a gmsh file (.msh) with the grid to solve on, cells aligned in columns (meshes/README.md), "
+        "relative to the case file; it sets nx, nxi and the gradings, which may then only repeat the file's values",
+    )
+
+    _absolute_mesh = field_validator("mesh")(lambda cls, v, info: _resolve(v, info) if v is not None else v)
+
+    @model_validator(mode="before")
+    @classmethod
+    def _grid_of_mesh_file(cls, data: Any, info: ValidationInfo):
+        """With a mesh file, nx, nxi and the gradings are the file's: given values must agree."""
+        if not isinstance(data, dict) or data.get("mesh") is None or not isinstance(data["mesh"], str | Path):
+            return data
+        from .grids import read_msh
+
+        grid = read_msh(_resolve(Path(data["mesh"]), info))
+        found = {"nx": grid.nx, "nxi": grid.nxi, "surface_grading": grid.surface_grading,
+                 "inlet_grading": grid.inlet_grading}
+        for key, value in found.items():
+            given = data.get(key)
+            if isinstance(given, int | float) and not math.isclose(given, value, rel_tol=1e-6):
+                raise ValueError(
+                    f"numerics.{key} = {given!r} but the mesh file {data['mesh']} has {key} = {value:.6g}: the file "
+                    f"decides the grid; remove numerics.{key} (or give the file's value)"
+                )
+        return {**data, **found}
 
 
 class Case(_Block):
@@ -333,6 +360,15 @@ class Case(_Block):
                 f"finite-volume scheme on the Q1 nodes); this case has scene {self.scene}, model.transport = "
                 f"{self.model.transport}, numerics.degree = {self.numerics.degree}: use species_scheme auto"
             )
+        if self.numerics.mesh is not None:
+            from .grids import read_msh
+
+            span = read_msh(self.numerics.mesh).length
+            if not math.isclose(span, self.chute.length, rel_tol=1e-9):
+                raise ValueError(
+                    f"the mesh file {self.numerics.mesh.name} spans x in [0, {span:g}] but chute.length = "
+                    f"{self.chute.length:g}: make the mesh for this chute (chutefem mesh CASE) or set chute.length"
+                )
         if self.material.a * math.tan(math.radians(self.chute.theta_deg)) >= 1.0:
             raise ValueError(
                 f"material.a = {self.material.a:g} with theta = {self.chute.theta_deg:g} deg gives "
@@ -559,5 +595,21 @@ def load_case(path: Path | None = None, overrides: list[str] | None = None) -> C
     if overrides:
         if not isinstance(data, dict):
             raise InputError(f"invalid case {source}: the file must be a YAML mapping")
-        data = apply_overrides(data, overrides)
+        data = _paths_from_here(apply_overrides(data, overrides), overrides)
     return case_from_dict(data, source, base)
+
+
+def _paths_from_here(data: dict, overrides: list[str]) -> dict:
+    """A file path given with --set (a table's ``file``, ``numerics.mesh``) is relative to the current
+    folder, as on any command line; a path written in the case file stays relative to the case file."""
+    for item in overrides:
+        key = item.split("=", 1)[0].strip()
+        if not (key.endswith(".file") or key == "numerics.mesh"):
+            continue
+        node = data
+        *parents, last = [p for p in key.split(".") if p]
+        for p in parents:
+            node = node.get(p) if isinstance(node, dict) else None
+        if isinstance(node, dict) and isinstance(node.get(last), str) and not Path(node[last]).is_absolute():
+            node[last] = str(Path.cwd() / node[last])
+    return data

@@ -122,7 +122,7 @@ def test_a_changed_table_file_is_recomputed(tmp_path):
     before = _results(out)["theta_deg-29"]["h_outlet"]
     table.write_text("y,u\n0,1\n25,9\n")  # same path, another inlet
     res = run_cli("sweep", s, "--out", out)
-    assert res.returncode == 0 and "recomputed" in res.stdout and "table file" in res.stdout
+    assert res.returncode == 0 and "recomputed" in res.stdout and "an inlet table" in res.stdout
     assert _results(out)["theta_deg-29"]["h_outlet"] != before
 
 

@@ -1,142 +1,56 @@
-"""The fixed mapped domain [0, L] x [0, 1] in (x, xi = y/h(x)), meshed by gmsh.
+"""The fixed mapped domain [0, L] x [0, 1] in (x, xi = y/h(x)) as a dolfinx mesh.
 
-Structured transfinite quadrilaterals, cells aligned in columns, so that a
-function of x alone is exact on the mesh (h(x) lives on the columns). The xi
-direction may be graded geometrically towards the free surface, where the
-segregation coefficient S ~ 1/P is singular and f develops its power-law
-boundary layer: ``surface_grading`` is the ratio of the base-most to the
-surface-most cell height. The x direction may be graded geometrically towards
-the inlet, where the inlet profiles adjust in a layer much shorter than a
-uniform cell (the marching solver resolves it with steps of ~1e-4 d):
-``inlet_grading`` is the ratio of the outlet-most to the inlet-most cell length.
-
-dolfinx 0.11: ``dolfinx.io.gmsh.model_to_mesh(model, comm, rank, gdim=2)``
-returns a MeshData tuple; gdim must be 2 (the default 3 gives 3-component
-coordinates).
+A grid (chutefem/grids.py: the built-in MeshSpec of a case, or a NodeGrid read from a
+gmsh file) is a tensor product of node vectors in x and xi; its cells are aligned in
+columns, so that a function of x alone is exact on the mesh (h(x) lives on the columns).
+The mesh is built from those node vectors directly, every node exactly on its column and
+row, and every cell's vertices given in the tensor order (x first), which dolfinx keeps:
+the reference axes of every cell are (x, xi), as the custom quadrature rules and the
+box scheme's cell height (fem/quadrature.py, fem/box.py) assume (checked by
+tests/test_fem_mms.py::test_mesh_reference_axes_align_with_x_and_xi;
+dolfinx.mesh.create_rectangle does not have that property). Boundaries carry the tags
+TAGS (the physical groups of the gmsh files that grids.write_msh writes).
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-from pathlib import Path
-
+import basix.ufl
 import dolfinx_solver  # noqa: F401  (before dolfinx)
-import gmsh
 import numpy as np
-from dolfinx.io import gmsh as gmshio
+from dolfinx import mesh as dmesh
 from mpi4py import MPI
 
-from ..model.grading import geometric_sizes, progression_ratio
+from ..grids import TAGS, MeshSpec, NodeGrid, case_grid, tensor_cells
 
-TAGS = {"base": 2, "outlet": 3, "surface": 4, "inlet": 1}
+Grid = MeshSpec | NodeGrid
 
-
-@dataclass(frozen=True)
-class MeshSpec:
-    length: float
-    nx: int
-    nxi: int
-    surface_grading: float = 1.0
-    inlet_grading: float = 1.0
-
-    def coarsened(self, k: int) -> MeshSpec:
-        """The mesh with 2^k times fewer cells per direction (mesh sequencing), same gradings."""
-        return MeshSpec(self.length, max(2, -(-self.nx // 2**k)), max(2, -(-self.nxi // 2**k)),
-                        self.surface_grading, self.inlet_grading)
-
-    @property
-    def label(self) -> str:
-        return f"{self.nx}x{self.nxi}"
+__all__ = ["TAGS", "Grid", "MeshSpec", "NodeGrid", "case_grid", "create_mesh"]
 
 
-def _build_model(spec: MeshSpec, name: str = "chute"):
-    gmsh.model.add(name)
-    geo = gmsh.model.geo
-    p0 = geo.addPoint(0.0, 0.0, 0.0)
-    p1 = geo.addPoint(spec.length, 0.0, 0.0)
-    p2 = geo.addPoint(spec.length, 1.0, 0.0)
-    p3 = geo.addPoint(0.0, 1.0, 0.0)
-    base, outlet, surface, inlet = geo.addLine(p0, p1), geo.addLine(p1, p2), geo.addLine(p2, p3), geo.addLine(p3, p0)
-    surf = geo.addPlaneSurface([geo.addCurveLoop([base, outlet, surface, inlet])])
-    geo.synchronize()
-    m = gmsh.model.mesh
-    if spec.inlet_grading == 1.0:
-        m.setTransfiniteCurve(base, spec.nx + 1)
-        m.setTransfiniteCurve(surface, spec.nx + 1)
-    else:
-        # cells grow by p per cell from the inlet, p^(nx-1) = inlet_grading; the base runs
-        # downstream, the surface curve upstream: opposite ratios (columns stay aligned)
-        p = progression_ratio(spec.nx, spec.inlet_grading, shrinking=False)
-        m.setTransfiniteCurve(base, spec.nx + 1, "Progression", p)
-        m.setTransfiniteCurve(surface, spec.nx + 1, "Progression", 1.0 / p)
-    g = spec.surface_grading
-    if g == 1.0:
-        m.setTransfiniteCurve(outlet, spec.nxi + 1)
-        m.setTransfiniteCurve(inlet, spec.nxi + 1)
-    else:
-        # geometric progression with ratio q per cell, q^(nxi-1) = 1/g; the outlet
-        # curve runs up (xi increasing), the inlet curve down: opposite ratios
-        q = progression_ratio(spec.nxi, g)
-        m.setTransfiniteCurve(outlet, spec.nxi + 1, "Progression", q)
-        m.setTransfiniteCurve(inlet, spec.nxi + 1, "Progression", 1.0 / q)
-    m.setTransfiniteSurface(surf, cornerTags=[p0, p1, p2, p3])
-    m.setRecombine(2, surf)
-    gmsh.model.addPhysicalGroup(2, [surf], 1, name="domain")
-    for key, line in (("base", base), ("outlet", outlet), ("surface", surface), ("inlet", inlet)):
-        gmsh.model.addPhysicalGroup(1, [line], TAGS[key], name=key)
-    m.generate(2)
+def _tag_boundaries(msh, length: float):
+    fdim = msh.topology.dim - 1
+    tx, txi = 1e-9 * length, 1e-9  # the nodes are exactly on their columns and rows
+    sides = {"inlet": lambda p: np.abs(p[0]) < tx, "outlet": lambda p: np.abs(p[0] - length) < tx,
+             "base": lambda p: np.abs(p[1]) < txi, "surface": lambda p: np.abs(p[1] - 1.0) < txi}
+    facets, values = [], []
+    for name, where in sides.items():
+        f = dmesh.locate_entities_boundary(msh, fdim, where)
+        facets.append(f)
+        values.append(np.full(f.size, TAGS[name], dtype=np.int32))
+    facets, values = np.concatenate(facets), np.concatenate(values)
+    order = np.argsort(facets, kind="stable")  # a corner facet belongs to one side only: none here
+    return dmesh.meshtags(msh, fdim, facets[order], values[order])
 
 
-def create_mesh(spec: MeshSpec, comm=MPI.COMM_WORLD):
-    """(mesh, facet_tags) on ``comm``; coordinates are (x, xi)."""
-    init_here = not gmsh.isInitialized()
-    if init_here:
-        gmsh.initialize(interruptible=False)
-    gmsh.option.setNumber("General.Terminal", 0)
-    try:
-        if comm.rank == 0:
-            _build_model(spec)
-        data = gmshio.model_to_mesh(gmsh.model if comm.rank == 0 else None, comm, 0, gdim=2)
-        if comm.rank == 0:
-            gmsh.model.remove()
-    finally:
-        if init_here:
-            gmsh.finalize()
-    msh = data.mesh
+def create_mesh(grid: Grid, comm=MPI.COMM_WORLD):
+    """(mesh, facet_tags) of ``grid`` on ``comm``; coordinates are (x, xi)."""
+    x, xi = grid.x_nodes(), grid.xi_nodes()
+    if comm.rank == 0:
+        X, XI = np.meshgrid(x, xi, indexing="ij")
+        points, cells = np.column_stack([X.ravel(), XI.ravel()]), tensor_cells(x.size - 1, xi.size - 1)
+    else:  # rank 0 hands the whole grid to dolfinx, which partitions it
+        points, cells = np.zeros((0, 2)), np.zeros((0, 4), dtype=np.int64)
+    element = basix.ufl.element("Lagrange", "quadrilateral", 1, shape=(2,))
+    msh = dmesh.create_mesh(comm, cells, element, points)
     msh.topology.create_connectivity(1, 2)
-    return msh, data.facet_tags
-
-
-def write_mesh(spec: MeshSpec, path: Path) -> Path:
-    """Write the gmsh mesh (.msh) to ``path`` and a VTU copy beside it (meshio, for viewing)."""
-    import meshio
-
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    gmsh.initialize(interruptible=False)
-    try:
-        gmsh.option.setNumber("General.Terminal", 0)
-        _build_model(spec)
-        gmsh.write(str(path.with_suffix(".msh")))
-    finally:
-        gmsh.finalize()
-    m = meshio.read(path.with_suffix(".msh"))
-    quads = [c for c in m.cells if c.type == "quad"]
-    meshio.write(path.with_suffix(".vtu"), meshio.Mesh(m.points, quads))
-    return path.with_suffix(".msh")
-
-
-def read_mesh(path: Path, comm=MPI.COMM_WORLD):
-    """Read a mesh written by :func:`write_mesh` back into dolfinx."""
-    data = gmshio.read_from_msh(str(Path(path).with_suffix(".msh")), comm, 0, gdim=2)
-    msh = data.mesh
-    msh.topology.create_connectivity(1, 2)
-    return msh, data.facet_tags
-
-
-def xi_nodes(spec: MeshSpec) -> np.ndarray:
-    """Node coordinates in xi of the mesh (for tests and diagnostics)."""
-    if spec.surface_grading == 1.0:
-        return np.linspace(0.0, 1.0, spec.nxi + 1)
-    sizes = geometric_sizes(spec.nxi, spec.surface_grading)
-    return np.concatenate([[0.0], np.cumsum(sizes) / sizes.sum()])
+    return msh, _tag_boundaries(msh, float(x[-1]))

@@ -25,7 +25,7 @@ from ..model.kinematics import prescribed_flow
 from ..model.physics import expit, logit, mixture_density
 from . import forms
 from .columns import Reduction, cluster_centres, nearest
-from .mesh import MeshSpec, create_mesh, xi_nodes
+from .mesh import Grid, create_mesh
 from .newton import Constraints, ReducedNewton, by_rule
 
 F_CLIP = 1e-12  # inlet f is clipped to [F_CLIP, 1 - F_CLIP] for its logit
@@ -44,7 +44,7 @@ def clipped_logit(f):
 class ChuteProblem:
     """The discrete problem of ``case`` on ``spec``; ``r`` may be continued."""
 
-    def __init__(self, case: Case, spec: MeshSpec, comm=MPI.COMM_WORLD, prefix: str = "chute_", monitor=None):
+    def __init__(self, case: Case, spec: Grid, comm=MPI.COMM_WORLD, prefix: str = "chute_", monitor=None):
         self.case, self.spec, self.comm = case, spec, comm
         self.scene = case.scene
         self.degree = case.numerics.degree
@@ -81,7 +81,7 @@ class ChuteProblem:
         carry is the one the inlet column carries: Q_vol = phi h0 int u_I, Q_f = phi h0 int f_I u_I.
         (A tabulated profile's interpolant differs from the profile by ~1e-4 in flux.)"""
         h0 = self.inlet.h0
-        edges = xi_nodes(self.spec)
+        edges = self.spec.xi_nodes()
         gy, wy = forms.column_xi_rule(self.degree)
         fy, fw = forms.species_xi_rule(self.degree, self.scheme)  # the heavy part, as forms.flux_constraint
         ref = np.linspace(0.0, 1.0, self.degree + 1)  # equispaced Lagrange nodes per cell

@@ -29,7 +29,7 @@ from ..config import Case
 from ..errors import SolverError
 from ..model.closures import from_top
 from ..solution import Solution
-from .mesh import MeshSpec
+from .mesh import Grid, case_grid
 from .problem import ChuteProblem, clipped_logit
 
 MAX_COARSE_CELLS = 8000
@@ -54,7 +54,7 @@ class SolveReport:
         return sum(1 for s in self.stages if s["kind"] == "continuation" and s["converged"])
 
 
-def sequencing_levels(target: MeshSpec) -> list[MeshSpec]:
+def sequencing_levels(target: Grid) -> list[Grid]:
     k = 0
     while (target.coarsened(k).nx * target.coarsened(k).nxi > MAX_COARSE_CELLS
            and target.coarsened(k + 1).nxi >= MIN_COARSE_NXI):
@@ -100,8 +100,7 @@ def solve(case: Case, comm, log=print, monitor=None, start: StartProvider | None
           ) -> tuple[ChuteProblem, SolveReport]:
     """Solve ``case`` on ``comm``; ``start``: nxi -> a Solution (the marching solution, from the
     layer above) to start the coupled scene from, and the last resort of a failed level."""
-    n = case.numerics
-    target = MeshSpec(case.chute.length, n.nx, n.nxi, n.surface_grading, n.inlet_grading)
+    target = case_grid(case)
     report, starts, snap, pb = SolveReport(), StartCache(start, comm, log), None, None
     try:
         for level, spec in enumerate(sequencing_levels(target)):

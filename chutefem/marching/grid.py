@@ -65,9 +65,7 @@ class XiGrid:
 
 
 def make_grid(n: int, grading: float = 1.0) -> XiGrid:
-    if n < 3:
-        raise InputError(f"numerics.nxi = {n}: the marching solver needs at least 3 cells across the layer "
-                         "(its three-point differences); use nxi >= 3")
+    """N = n cells graded towards the surface by ``grading`` (largest over smallest)."""
     if grading == 1.0:
         dxi = np.full(n, 1.0 / n)
     else:
@@ -75,6 +73,18 @@ def make_grid(n: int, grading: float = 1.0) -> XiGrid:
         dxi /= dxi.sum()
     faces = np.concatenate([[0.0], np.cumsum(dxi)])
     faces[-1] = 1.0
+    return grid_of_faces(faces, dxi)
+
+
+def grid_of_faces(faces: np.ndarray, dxi: np.ndarray | None = None) -> XiGrid:
+    """The cells between the given faces 0 = xi_{1/2} < ... < xi_{N+1/2} = 1 (e.g. a mesh file's rows);
+    ``dxi``: their widths, when known more exactly than the differences of the faces."""
+    faces = np.asarray(faces, float)
+    n = faces.size - 1
+    if n < 3:
+        raise InputError(f"numerics.nxi = {n}: the marching solver needs at least 3 cells across the layer "
+                         "(its three-point differences); use nxi >= 3")
+    dxi = np.diff(faces) if dxi is None else dxi
     xi = 0.5 * (faces[:-1] + faces[1:])
     # u: nodes [0 (base), xi_1, ..., xi_N]; index k into that extended array
     xnodes_u = np.concatenate([[0.0], xi])

@@ -16,12 +16,13 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..config import Case
+from ..grids import read_msh
 from ..model import quadrature
 from ..model.closures import peclet
 from ..model.inlet import inlet_fluxes, inlet_state
 from .column import Column, Frozen
 from .fluxes import overburden_log_integral
-from .grid import XiGrid, make_grid
+from .grid import XiGrid, grid_of_faces, make_grid
 
 
 @dataclass
@@ -41,7 +42,10 @@ def cell_averages(fn, grid: XiGrid, h: float, npts: int = 4) -> np.ndarray:
 def build_problem(case: Case, n: int | None = None, grading: float | None = None) -> Problem:
     laws = case.laws()
     num = case.numerics
-    grid = make_grid(num.nxi if n is None else n, num.surface_grading if grading is None else grading)
+    if num.mesh is not None and n is None and grading is None:
+        grid = grid_of_faces(read_msh(num.mesh).xi_nodes())  # the mesh file's rows are the cell faces
+    else:
+        grid = make_grid(num.nxi if n is None else n, num.surface_grading if grading is None else grading)
     scene = case.scene
     if scene == "segregation":
         return _segregation_problem(case, grid)

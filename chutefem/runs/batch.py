@@ -65,7 +65,7 @@ def describe_change(stored: dict, job: Job) -> str:
         return "a result without a resume key (written before chutefem stored one)"
     changes = _dict_changes(stored.get("case") or {}, job.case.model_dump(mode="json"))
     return ", ".join(changes[:4]) + (f" and {len(changes) - 4} more" if len(changes) > 4 else "") if changes \
-        else "the content of a table file"
+        else "the content of a file the case reads (an inlet table or the mesh)"
 
 
 def _dict_changes(old: dict, new: dict, prefix: str = "") -> list[str]:

@@ -131,3 +131,24 @@ def write_limit(case: Case, out_dir: Path | None = None, force: bool = False) ->
         })
         write_columns_csv(tmp / "profiles.csv", state.profiles)
     return target, state
+
+
+def write_case_mesh(case: Case, out: Path | None = None, force: bool = False) -> tuple[Path, object]:
+    """Write the grid ``case`` is solved on as a gmsh file (default meshes/<name>.msh); refuses to
+    replace an existing file unless ``force``. Returns (path, grid)."""
+    from ..grids import case_grid, write_msh
+    from .folder import atomic_file
+
+    target = Path(out) if out is not None else Path("meshes") / f"{case.name}.msh"
+    if target.suffix != ".msh":
+        raise InputError(f"--out {target}: a gmsh mesh file ends in .msh")
+    if target.exists() and not force:
+        raise InputError(f"mesh file {target} already exists. Pass --force to replace it, or choose another --out.")
+    grid = case_grid(case)
+    try:
+        target.parent.mkdir(parents=True, exist_ok=True)
+        with atomic_file(target) as tmp:
+            write_msh(grid, tmp)
+    except OSError as exc:
+        raise InputError(f"cannot write the mesh file {target}: {exc.strerror or exc}. Choose another --out.") from None
+    return target, grid

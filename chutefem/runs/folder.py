@@ -207,9 +207,9 @@ def read_columns_csv(path: Path) -> dict[str, np.ndarray | None]:
 def resume_key(case: Case, method: str) -> str:
     """Hash of the validated case, the content of its table files and the method: two runs
     with the same key are the same computation."""
-    tables = {}
-    for block in (case.inlet.velocity, case.inlet.concentration):
-        path = getattr(block, "file", None)
+    tables = {}  # the files a case reads (inlet tables, a mesh file), by content
+    for path in (getattr(case.inlet.velocity, "file", None), getattr(case.inlet.concentration, "file", None),
+                 case.numerics.mesh):
         if path is not None:
             tables[str(path)] = hashlib.sha256(Path(path).read_bytes()).hexdigest()
     text = json.dumps({"case": case.model_dump(mode="json"), "tables": tables, "method": method}, sort_keys=True)
