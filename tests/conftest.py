@@ -1,4 +1,5 @@
 import os
+import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -7,6 +8,30 @@ import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 CASES = ROOT / "cases"
+
+
+def in_ci() -> bool:
+    """CI=true (GitHub Actions, GitLab, .ci/run): a test that cannot run there is a failure, not a skip."""
+    return os.environ.get("CI", "").strip().lower() in ("true", "1", "yes")
+
+
+def require(found, what: str, hint: str):
+    """``found`` if it is not None; else skip the test locally, and fail it under CI=true, where a
+    skip would leave a whole verification row unexercised behind a green run."""
+    if found is not None:
+        return found
+    message = f"{what} not found ({hint})"
+    if in_ci():
+        pytest.fail(f"{message}; CI=true: a missing tool is a failure here, not a skip", pytrace=False)
+    pytest.skip(message)
+
+
+def mpiexec() -> str:
+    """The mpiexec of the Python environment (the mpich wheel puts it next to the interpreter), else
+    the one on PATH; skips the test (fails it under CI=true) when there is none."""
+    here = Path(sys.executable).parent / "mpiexec"
+    found = str(here) if here.exists() else shutil.which("mpiexec")
+    return require(found, "mpiexec", "next to the Python executable or on PATH")
 
 
 def run_cli(*args, cwd=None, timeout=600):

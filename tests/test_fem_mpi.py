@@ -1,7 +1,7 @@
 """The FEM solve gives the same result on 1 and 2 MPI ranks.
 
 ``mpiexec -n N python -m chutefem.cli run CASE --out DIR`` as a user runs it;
-h(x), v_avg(x) and dycom(x) of profiles.csv must agree to 1e-8. With 2 ranks
+h(x), v_avg(x) and dycom(x) of profiles.csv must agree to TOL. With 2 ranks
 the mesh is partitioned by dolfinx, so columns are split across ranks: this
 exercises the distributed column reduction T (global column indices), the
 ghost updates and the gathered diagnostics.
@@ -11,29 +11,20 @@ from __future__ import annotations
 
 import json
 import os
-import shutil
 import subprocess
 import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import CASES, ROOT, mpiexec
 
-ROOT = Path(__file__).resolve().parents[1]
-CASES = ROOT / "cases"
-TOL = 1e-8
+# measured: <= 3.6e-14 (absolute, in d or sqrt(g d)) on every run below. The partition changes the
+# order of the sums and of the factorisation, so Newton stops at another point within its tolerance;
+# 1e-12 leaves 30x for that, and is still 1e-13 relative to h
+TOL = 1e-12
 
-
-def _mpiexec():
-    here = Path(sys.executable).parent / "mpiexec"
-    return str(here) if here.exists() else shutil.which("mpiexec")
-
-
-MPIEXEC = _mpiexec()
-pytestmark = [
-    pytest.mark.mpi,
-    pytest.mark.skipif(MPIEXEC is None, reason="mpiexec not found (next to the Python executable or on PATH)"),
-]
+pytestmark = pytest.mark.mpi
 
 RUNS = {
     "default": (None, ["numerics.nx=100", "numerics.nxi=10"]),
@@ -45,7 +36,7 @@ RUNS = {
 
 
 def run_mpi(n: int, case, overrides, out: Path) -> dict:
-    cmd = [MPIEXEC, "-n", str(n), sys.executable, "-m", "chutefem.cli", "run"]
+    cmd = [mpiexec(), "-n", str(n), sys.executable, "-m", "chutefem.cli", "run"]
     cmd += [str(case)] if case is not None else []
     cmd += ["--out", str(out)]
     for o in overrides:
@@ -80,6 +71,7 @@ def test_one_and_two_ranks_agree(name, tmp_path, record_property):
         assert diffs[key] <= TOL, (key, diffs[key])
     record_property("max_abs_diff", diffs)
     s1, s2 = one["summary"], two["summary"]
-    for key in ("h_outlet", "v_avg_outlet", "flux_error", "unknowns"):
+    assert s2["unknowns"] == s1["unknowns"]
+    for key in ("h_outlet", "v_avg_outlet", "flux_error"):
         assert s2[key] == pytest.approx(s1[key], rel=0, abs=TOL), key
-    assert s1["flux_error"] <= (1e-10 if name != "segregation" else 1e-4)
+    assert s1["flux_error"] <= (1e-11 if name != "segregation" else 1e-4)

@@ -1,4 +1,7 @@
-"""ParaView (Debian's pvpython / pvbatch) renders a run's fields.xdmf: skipped when not installed."""
+"""ParaView (Debian's pvpython / pvbatch) renders a run's fields.xdmf.
+
+Without ParaView, or without a display and xvfb-run for its on-screen build, the test skips
+locally and fails under CI=true (.ci/run installs Debian's paraview and xvfb)."""
 
 import json
 import os
@@ -6,22 +9,22 @@ import shutil
 import subprocess
 
 import pytest
-from conftest import ROOT, run_cli
-
-PV = shutil.which("pvpython") or shutil.which("pvbatch")
-pytestmark = pytest.mark.skipif(PV is None, reason="ParaView (pvpython/pvbatch) not installed")
+from conftest import ROOT, require, run_cli
 
 
 def _command(script_args):
-    cmd = [PV, str(ROOT / "postprocess" / "paraview_screenshot.py"), *map(str, script_args)]
+    pv = require(shutil.which("pvpython") or shutil.which("pvbatch"), "ParaView (pvpython/pvbatch)",
+                 "apt-get install paraview")
+    cmd = [pv, str(ROOT / "postprocess" / "paraview_screenshot.py"), *map(str, script_args)]
     if not os.environ.get("DISPLAY"):
-        if shutil.which("xvfb-run") is None:
-            pytest.skip("no display and no xvfb-run for ParaView's on-screen build")
-        cmd = ["xvfb-run", "-a", "-s", "-screen 0 1920x1080x24", *cmd]
+        xvfb = require(shutil.which("xvfb-run"), "a display (DISPLAY) or xvfb-run for ParaView's on-screen build",
+                       "apt-get install xvfb")
+        cmd = [xvfb, "-a", "-s", "-screen 0 1920x1080x24", *cmd]
     return cmd
 
 
 def test_paraview_screenshot_of_f(tmp_path):
+    _command([])  # the tools first: no solve when they are missing
     run = tmp_path / "run"
     res = run_cli("run", ROOT / "cases" / "default.yaml", "--out", run, "--set", "chute.length=1000",
                   "--set", "numerics.nx=40", "--set", "numerics.nxi=8", timeout=300)

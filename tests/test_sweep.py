@@ -2,8 +2,9 @@
 
 import json
 
+import pytest
 import yaml
-from conftest import CASES, run_cli
+from conftest import CASES, mpiexec, run_cli
 
 from chutefem.runs.sweep import load_sweep
 
@@ -45,21 +46,15 @@ def test_sweep_runs_and_resumes(tmp_path):
     assert json.loads((second / "summary.json").read_text())["converged"] is True
 
 
+@pytest.mark.mpi
 def test_sweep_under_mpiexec_spreads_points_over_ranks(tmp_path):
-    import shutil
     import subprocess
     import sys
-    from pathlib import Path
 
-    import pytest
-
-    mpiexec = shutil.which("mpiexec", path=str(Path(sys.executable).parent))
-    if mpiexec is None:
-        pytest.skip("no mpiexec next to the interpreter")
     s = _sweep(tmp_path, {"numerics.nx": [20], "numerics.nxi": [6], "chute.length": [200.0],
                           "chute.theta_deg": [26, 27, 28]})
     out = tmp_path / "o"
-    res = subprocess.run([mpiexec, "-n", "3", sys.executable, "-m", "chutefem.cli", "sweep", str(s), "--out", str(out)],
+    res = subprocess.run([mpiexec(), "-n", "3", sys.executable, "-m", "chutefem.cli", "sweep", str(s), "--out", str(out)],
                          capture_output=True, text=True, timeout=300)
     assert res.returncode == 0, res.stderr
     rows = (out / "results.csv").read_text().splitlines()
