@@ -14,6 +14,7 @@ T = blockdiag(I, E) of h(x), the exact Jacobian and the reduced Newton).
 Scenes covered:
 * momentum with h(x) prescribed (u unknown),
 * segregation with u, h prescribed (g = logit f unknown),
+* continuity with u, h prescribed (W unknown; conservative transport),
 * flow with h FREE: forms.residual('flow') on (u, H), h from the flux constraint
   int phi u h lam = int phi u_e h_e lam, h(0) = h_e(0),
 * coupled with h FREE: forms.residual('coupled') on (u, g, m, H).
@@ -54,8 +55,14 @@ from chutefem.fem.newton import Constraints, ReducedNewton
 from chutefem.model.physics import expit, logit
 
 L_MMS = 20.0
-TOL_ORDER = 0.15
-COMPONENTS = {"momentum": ("u",), "segregation": ("g",), "flow": ("u", "h"), "coupled": ("u", "g", "m", "h")}
+TOL_ORDER = 0.15  # observed orders against theory: the pre-asymptotic drift on 8x4 .. 64x32, not round-off
+
+
+class MMSNewtonFailure(RuntimeError):
+    """The discrete MMS problem did not converge: a broken solve, never an expected (xfail) order defect."""
+COMPONENTS = {"momentum": ("u",), "segregation": ("g",), "continuity": ("om",), "flow": ("u", "h"),
+              "coupled": ("u", "g", "m", "h")}
+SOLO = ("momentum", "segregation", "continuity")  # one operator on prescribed fields
 
 
 # -- manufactured state --------------------------------------------------------
@@ -98,7 +105,7 @@ def mms_solve(scene: str, nx: int, nxi: int, degree: int = 1, m_top: float = 0.0
     msh, tags = create_mesh(MeshSpec(L_MMS, nx, nxi), MPI.COMM_SELF)
     ds_out = forms.outlet_measure(msh, tags, TAGS["outlet"], degree)
     ex = manufactured(msh, m_top, thickening, kinematic=transport == "conservative")
-    comps = COMPONENTS[scene] if scene in ("momentum", "segregation") else forms.components(scene, transport)
+    comps = COMPONENTS[scene] if scene in SOLO else forms.components(scene, transport)
     shape = (len(comps),) if len(comps) > 1 else ()
     V = fem.functionspace(msh, ("Lagrange", degree, shape))
     w = fem.Function(V)
@@ -119,6 +126,12 @@ def mms_solve(scene: str, nx: int, nxi: int, degree: int = 1, m_top: float = 0.0
         else:
             ms = forms.Measures(dx)
             F = forms.segregation(fw, v, laws, ms, supg, degree) - forms.segregation(fe, v, laws, ms, supg, degree)
+    elif scene == "continuity":
+        # W alone from the EXACT u and h: what the continuity projection does by itself
+        v = ufl.TestFunction(V)
+        fw = forms.Fields(u=ex["u"], h=ex["h"], rho=fe.rho, P=fe.P, gd=fe.gd, xi=ex["xi"], om=w, conservative=True,
+                          mesh=msh)
+        F = forms.continuity(fw, v, dx) - forms.continuity(fe, v, dx)
     else:
         # the package's full residual of the scene, minus the same pieces at the exact state
         Q = 1.0
@@ -177,7 +190,8 @@ def mms_solve(scene: str, nx: int, nxi: int, degree: int = 1, m_top: float = 0.0
                            prefix=f"mms_{scene}_{degree}_{nx}x{nxi}_{int(1000 * m_top)}_{scheme}_",
                            options={"snes_rtol": 1e-11, "snes_atol": 1e-12, "snes_max_it": 20})
     its, reason = newton.solve(xr)
-    assert reason > 0, f"MMS Newton failed ({scene}, {nx}x{nxi}, degree {degree}): reason {reason}"
+    if reason <= 0:
+        raise MMSNewtonFailure(f"MMS Newton failed ({scene}, {nx}x{nxi}, degree {degree}): reason {reason}")
 
     dxe = ufl.Measure("dx", domain=msh, metadata={"quadrature_degree": 2 * degree + 6})
 
@@ -195,6 +209,7 @@ def mms_solve(scene: str, nx: int, nxi: int, degree: int = 1, m_top: float = 0.0
         fh = expit(part("g"), ufl)
         out["f_L2"] = norm(fh - ex["f"])
         out["f_H1"] = norm(ufl.grad(fh - ex["f"]))
+        out.update(nodal_f_errors(msh, fh, ex["f"]))
     if "m" in comps:
         out["m_L2"] = norm(part("m") - ex["m"])
     if "om" in comps:
@@ -205,6 +220,22 @@ def mms_solve(scene: str, nx: int, nxi: int, degree: int = 1, m_top: float = 0.0
         s = np.pi * red.xcol / L_MMS
         out["h_max"] = float(np.max(np.abs(xr_h - 10.0 * (1.0 + (-0.15 if thickening else 0.15) * np.cos(s)))))
     return out
+
+
+def nodal_f_errors(msh, fh, fe) -> dict:
+    """Max |f_h - f_e| over the nodes below the surface and over the surface nodes (inlet nodes,
+    Dirichlet, left out): the box scheme's two node kinds converge at different orders."""
+    V1 = fem.functionspace(msh, ("Lagrange", 1))
+    vals = []
+    for expr in (fh, fe):
+        fn = fem.Function(V1)
+        fn.interpolate(fem.Expression(expr, V1.element.interpolation_points))
+        vals.append(fn.x.array)
+    X = V1.tabulate_dof_coordinates()
+    err = np.abs(vals[0] - vals[1])
+    free = np.abs(X[:, 0]) > 1e-10
+    top = np.abs(X[:, 1] - 1.0) < 1e-10
+    return {"f_node_below": float(err[free & ~top].max()), "f_node_surface": float(err[free & top].max())}
 
 
 def slope(errs, key):
@@ -221,11 +252,12 @@ def study(scene, meshes, degree=1, m_top=0.0, supg=False, thickening=False, tran
     return errs, orders
 
 
-def check_orders(orders, expected: dict, record, label):
+def check_orders(orders, expected: dict, record, label, start: int = 0):
+    """Every successive order from refinement ``start`` on within TOL_ORDER of its expected value."""
     record(label, {k: [round(float(o), 3) for o in v] for k, v in orders.items()})
     for key, theory in expected.items():
-        obs = orders[key]
-        assert np.all(np.abs(obs - theory) <= TOL_ORDER), f"{label}: {key} orders {np.round(obs, 3)} vs {theory}"
+        obs = orders[key][start:]
+        assert np.all(np.abs(obs - theory) <= TOL_ORDER), f"{label}: {key} orders {np.round(orders[key], 3)} vs {theory}"
 
 
 Q1_MESHES = [(8, 4), (16, 8), (32, 16), (64, 32)]
@@ -262,28 +294,71 @@ def test_mms_coupled_h_free_q1_lifted_surface(record_property):
                  record_property, "orders")
 
 
-@pytest.mark.parametrize("scene,m_top", [("segregation", 0.0), ("coupled", 0.0), ("coupled", 0.3)])
-def test_mms_box_species_q1(scene, m_top, record_property):
-    """numerics.species_scheme = box (fem/box.py), h free in the coupled scene, with the physical
-    free surface m(1) = 0 (where the logit Galerkin f does not converge, see the xfail below).
+# -- the box species scheme (fem/box.py) ----------------------------------------
+#
+# Theory for these vertex-centred finite volumes with Q1 in x: order 2 at the nodes, L2 2, H1 1.
+# What the scheme gives (measured at commit 8f16d34, asserted below): 2 at every node below the
+# surface, but 1 at the surface nodes, hence L2 1 + 1/2 = 1.5 (a first-order error over a top cell
+# of width dxi) and H1 1/2, approached from above (H1 0.62-0.79 on these meshes). The cause is the
+# packed-top surface closure, G_s = -h' f_N^p (model/closures.surface_trace): it is built for the
+# paper's surface, where S ~ 1/P is infinite and f(1) = 0 unless the top is packed, so it lets no
+# heavy grains out for f_N < 0.7; at a surface where S is bounded (every manufactured state here,
+# m_top = 0.3 too) the top control volume then balances its upwind mesh-motion inflow by its own
+# O(dxi) transport only. Shown by test_mms_box_species_regular_surface_trace: the same scheme with
+# the trace f(1) = f_N (the outflow of a surface with bounded S) is second order everywhere. The
+# donor-cell mesh-motion flux is not the cause (it is kept there), and with h' = 0 (no mesh
+# motion, no closure term) the box f is second order at every node too (measured 2.00 / 1.98).
 
-    u, m, h keep orders 2 / 1. f: the nodes below the surface converge at 2 (max nodal error
-    1.7e-3, 5.0e-4, 1.5e-4 on 16x8 .. 64x32), the surface node at ~1 (1.25e-2, 6.8e-3, 3.6e-3; it
-    depends on dx as much as on dxi: in its row the x-transport has the weight dxi/2 against
-    O(1/dxi) fluxes), which over a top cell of width dxi is L2 order 1.5 and H1 order 0.5.
-    Measured (not theory): f_L2 1.58-1.64 (segregation), 1.49-1.58 (coupled) on the last two
-    refinements; asserted at 1.55 +- 0.15, and f_H1 at 0.5 +- 0.3 (it falls from 0.8 to 0.5)."""
-    errs, orders = study(scene, Q1_MESHES, m_top=m_top, scheme="box")
+BOX_SEG_MESHES = Q1_MESHES + [(128, 64)]
+BOX_COUPLED_MESHES = Q1_MESHES[1:] + [(128, 64)]
+
+
+def _box_study(scene, m_top):
+    return study(scene, BOX_SEG_MESHES if scene == "segregation" else BOX_COUPLED_MESHES, m_top=m_top, scheme="box")
+
+
+@pytest.mark.parametrize("scene,m_top", [("segregation", 0.0), ("segregation", 0.3), ("coupled", 0.3)])
+def test_mms_box_species_q1(scene, m_top, record_property):
+    """numerics.species_scheme = box, h free in the coupled scene; the segregation scene on
+    8x4 .. 128x64, the coupled one on 16x8 .. 128x64 (its 8x4 level is pre-asymptotic).
+
+    Asserted from the second refinement on, within 0.15: u, m, h at theory (2 / 1); f at the
+    nodes below the surface at theory (2); the named defect of the surface closure (see above):
+    surface nodes at order 1, f L2 at 1.5; and f H1 at 0.5 on the last refinement."""
+    errs, orders = _box_study(scene, m_top)
     record_property("errors", errs)
-    record_property("orders", {k: [round(float(o), 3) for o in v] for k, v in orders.items()})
-    last = {k: v[1:] for k, v in orders.items()}  # the first refinement (8x4) is pre-asymptotic
-    keys = {"f_L2": 1.55}
+    expected = {"f_node_below": 2.0, "f_node_surface": 1.0, "f_L2": 1.5}
     if scene == "coupled":
-        keys.update({"u_L2": 2.0, "u_H1": 1.0, "m_L2": 2.0, "h_L2": 2.0, "h_max": 2.0})
-    for key, theory in keys.items():
-        assert np.all(np.abs(last[key] - theory) <= TOL_ORDER), f"{key} orders {np.round(orders[key], 3)} vs {theory}"
-    assert np.all(np.abs(last["f_H1"] - 0.5) <= 0.3), orders["f_H1"]
-    assert errs[-1]["f_L2"] < 4e-3
+        expected.update({"u_L2": 2.0, "u_H1": 1.0, "m_L2": 2.0, "h_L2": 2.0, "h_max": 2.0})
+    check_orders(orders, expected, record_property, "orders", start=1)
+    assert abs(orders["f_H1"][-1] - 0.5) <= TOL_ORDER, orders["f_H1"]
+    assert errs[-1]["f_L2"] < 1e-3
+
+
+@pytest.mark.parametrize("scene", ["segregation", "coupled"])
+def test_mms_box_species_regular_surface_trace(scene, monkeypatch, record_property):
+    """The cause of the box scheme's order 1 at the surface: the packed-top closure. With the surface
+    trace f(1) = f_N (monkeypatched into fem/box.py: the outflow of a surface where S is bounded),
+    on the regular surface m_top = 0.3 the same scheme converges at theory from the second refinement
+    on: f L2 2, H1 1, the nodes below the surface 2, and the segregation scene's surface nodes reach 2
+    on the last (the coupled surface nodes: 1.48, 1.72 rising, not asserted)."""
+    monkeypatch.setattr(box, "surface_trace", lambda f_top: f_top)
+    errs, orders = _box_study(scene, 0.3)
+    record_property("errors", errs)
+    check_orders(orders, {"f_L2": 2.0, "f_H1": 1.0, "f_node_below": 2.0}, record_property, "orders", start=1)
+    if scene == "segregation":  # 1.38, 1.62, 1.83, 1.93: second order reached on the last refinement
+        assert abs(orders["f_node_surface"][-1] - 2.0) <= TOL_ORDER, orders["f_node_surface"]
+
+
+@pytest.mark.xfail(strict=True, raises=AssertionError, reason=(
+    "known discretisation defect of the box scheme, coupled with the physical free surface m(1) = 0: f "
+    "converges to 64x32 (nodes below the surface at 2.03) and then stalls, the error below the surface "
+    "rising from 4.5e-4 to 1.3e-3 at 128x64. Like the logit-Galerkin xfail below, consistent with the "
+    "discrete S = |gd_h| / (mu P_h) of the top cell, unbounded as P_h -> 0 where the manufactured S is "
+    "bounded: the segregation scene (exact P and gd prescribed) and m_top = 0.3 converge"))
+def test_mms_box_species_q1_coupled_free_surface():
+    errs, orders = _box_study("coupled", 0.0)
+    check_orders(orders, {"f_node_below": 2.0, "f_node_surface": 1.0, "f_L2": 1.5}, lambda *a: None, "orders", start=1)
 
 
 @pytest.mark.parametrize("scene", ["flow", "coupled"])
@@ -292,19 +367,31 @@ def test_mms_conservative_transport_q1(scene, record_property):
     equation in divergence form (x-term by parts with the column rule), h from the volume flux.
 
     The manufactured flow has a constant volume flux (W(1) = 0, the kinematic condition). u, h, m
-    keep orders 2 / 1. W = -int_0^xi (h u_h)_x carries the x-derivative of the Galerkin u_h, whose
-    error is not smooth in x (no x-diffusion): W converges at 1.5 in L2 (measured 1.49-1.53, the
-    same with Gauss or Gauss-Lobatto x-rules), and f, transported by W, inherits L2 order 1.5
-    (H1 0.5). These are asserted as the measured rates of this formulation, not as theory."""
+    at theory (2 / 1). W below theory: 1.5 (1.49-1.50), because W = -int_0^xi (h u_h)_x dxi carries
+    the x-derivative of the Galerkin u_h (its L2 error is first order; the column integral gains a
+    half): test_mms_continuity_alone_q1 gives the same continuity form with the exact u at 2.
+    f, transported by W, converges at least at W's order (L2 1.35, 1.42, 1.49 on these meshes, still
+    rising: 1.55, 1.60 on 128x64, 256x128; its max nodal error is first order): asserted >= 1.5 -
+    0.15 on the last two refinements."""
     errs, orders = study(scene, Q1_MESHES, m_top=0.3 if scene == "coupled" else 0.0, transport="conservative")
     record_property("errors", errs)
     keys = {"u_L2": 2.0, "u_H1": 1.0, "h_L2": 2.0, "om_L2": 1.5}
     if scene == "coupled":
-        keys.update({"f_L2": 1.45, "m_L2": 2.0})
+        keys["m_L2"] = 2.0
     check_orders(orders, keys, record_property, "orders")
+    if scene == "coupled":
+        assert np.all(orders["f_L2"][1:] >= 1.5 - TOL_ORDER), orders["f_L2"]
 
 
-@pytest.mark.xfail(strict=True, reason=(
+def test_mms_continuity_alone_q1(record_property):
+    """forms.continuity with u and h exact: W at theory (L2 2), so the order 1.5 of W in the coupled
+    conservative MMS comes from the x-derivative of u_h, not from the continuity projection."""
+    errs, orders = study("continuity", Q1_MESHES, transport="conservative")
+    record_property("errors", errs)
+    check_orders(orders, {"om_L2": 2.0}, record_property, "orders")
+
+
+@pytest.mark.xfail(strict=True, raises=AssertionError, reason=(
     "known discretisation defect: with m = 0 at the free surface the discrete S = |gd_h|/(mu P_h) is "
     "unbounded in the top cell (Q1: u_h,xi is constant across the cell while P_h -> 0 linearly), "
     "even though the manufactured S is bounded; f does not converge there (orders ~2, 0.3, 0)"))
@@ -313,7 +400,7 @@ def test_mms_coupled_h_free_q1_free_surface():
     assert np.all(np.abs(orders["f_L2"] - 2.0) <= TOL_ORDER)
 
 
-@pytest.mark.xfail(strict=True, reason=(
+@pytest.mark.xfail(strict=True, raises=AssertionError, reason=(
     "model property, not a coding error: where the layer thickens (h' > 0) the mapped transport "
     "velocity (h u, -xi h' u) enters the domain through xi = 1, where D = b|gd| -> 0; the free "
     "surface is then an inflow boundary carrying only the natural zero-flux condition and the "
@@ -442,5 +529,7 @@ def test_weak_forms_are_the_mapped_physical_equations(operator, record_property)
     rel = np.linalg.norm(weak - strong) / np.linalg.norm(strong)
     rel_mutant = np.linalg.norm(mutant - strong) / np.linalg.norm(strong)
     record_property("relative_mismatch", (float(rel), float(rel_mutant)))
-    assert rel < 1e-9, rel
+    # measured 1.6e-12 (momentum) and 4.1e-11 (segregation): the error of the degree-12 rule on these
+    # non-polynomial integrands; the bounds add 3x for round-off and the platform's libm
+    assert rel < (5e-12 if operator == "momentum" else 1.2e-10), rel
     assert rel_mutant > 1e-3, rel_mutant  # the check is able to fail
