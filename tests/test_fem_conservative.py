@@ -19,6 +19,9 @@ from chutefem.model.limits import fully_developed
 from chutefem.model.physics import expit
 
 COARSE = ["numerics.nx=125", "numerics.nxi=13"]
+# every flux at every column: Newton's last residual (newton_rtol 1e-10) sets the drift, not round-off
+# (measured <= 4.2e-13 on 125 x 13, 4.8e-13 on the far-field mesh 250 x 50); 1e-11 asserted
+FLUX_TOL = 1e-11
 
 
 def _solve(overrides):
@@ -42,7 +45,7 @@ def test_every_flux_conserved_at_every_column(scene, record_property):
     _, pb, _ = _solve(COARSE + extra + ["model.transport=conservative"])
     d = _drifts(pb)
     record_property("drifts", d)
-    assert d["mass"] <= 1e-8 and d["heavy"] <= 1e-8 and d["volume"] <= 1e-8, d
+    assert d["mass"] <= FLUX_TOL and d["heavy"] <= FLUX_TOL and d["volume"] <= FLUX_TOL, d
     f = expit(pb.red.gather_component(pb.newton.xr, pb.comps.index("g"))[:, 2])
     assert f.min() >= 0.0 and f.max() <= 1.0
 
@@ -52,17 +55,23 @@ def test_paper_model_drifts_where_conservative_does_not(record_property):
     _, pb, _ = _solve(COARSE)
     d = _drifts(pb)
     record_property("paper_drifts", d)
-    assert d["mass"] <= 1e-8
-    assert d["heavy"] > 1e-3 and d["volume"] > 1e-3, d
+    assert d["mass"] <= FLUX_TOL
+    assert d["heavy"] > 1e-3 and d["volume"] > 1e-3, d  # measured 3.5e-2, 1.7e-2
+
+
+# h(L) - h_inf and max |f - f_inf| at the outlet, measured at commit 8f16d34 (the same to 8 digits
+# on 125 x nxi and 500 x nxi: an error of the xi-discretisation alone); pinned within 1 %
+FAR_FIELD = {25: {"h_defect": 5.529e-3, "f_defect": 1.475e-3}, 50: {"h_defect": 1.392e-3, "f_defect": 3.891e-4}}
 
 
 @pytest.mark.slow
 def test_far_field_is_fully_developed_state_of_inlet_fluxes(record_property):
-    """theta = 31, L = 40000: h and f(xi) at the outlet against limits.fully_developed(case),
-    the binary state of the INLET Q and Q_H (exact for conservative transport)."""
+    """theta = 31, L = 40000, 250 x 25 and 250 x 50: h and f(xi) at the outlet against
+    limits.fully_developed(case), the binary state of the INLET Q and Q_H (exact for conservative
+    transport): the defects at FAR_FIELD within 1 %, both at order 2 in nxi within 0.15 (1.99, 1.92)."""
     res = {}
-    for nxi in (25, 50):
-        case, pb, _ = _solve(["chute.theta_deg=31", "chute.length=40000", "numerics.nx=500",
+    for nxi in FAR_FIELD:
+        case, pb, _ = _solve(["chute.theta_deg=31", "chute.length=40000", "numerics.nx=250",
                               "numerics.newton_max_it=150", "model.transport=conservative", f"numerics.nxi={nxi}"])
         fd = fully_developed(case)
         h = pb.heights()
@@ -72,10 +81,13 @@ def test_far_field_is_fully_developed_state_of_inlet_fluxes(record_property):
         res[nxi] = {"h_defect": float(h[-1] - fd.h_inf), "f_defect": float(np.max(np.abs(f - f_fd))),
                     "heavy_drift": _drifts(pb)["heavy"]}
     record_property("far_field", res)
-    assert res[50]["heavy_drift"] <= 1e-8
-    # measured: h 1.4e-3, f 3.9e-4 at nxi 50 (h/h_inf ~ 1e-4); a discretisation error: order >= 1.6 in nxi
-    assert abs(res[50]["h_defect"]) < 2e-3 and res[50]["f_defect"] < 1e-3, res
-    assert abs(res[25]["h_defect"]) > 3.0 * abs(res[50]["h_defect"]), res
+    assert res[50]["heavy_drift"] <= FLUX_TOL, res
+    for nxi, stated in FAR_FIELD.items():
+        for key, value in stated.items():
+            assert res[nxi][key] == pytest.approx(value, rel=0.01), (nxi, key, res)
+    orders = {k: float(np.log2(res[25][k] / res[50][k])) for k in ("h_defect", "f_defect")}
+    record_property("orders", orders)
+    assert all(abs(o - 2.0) <= 0.15 for o in orders.values()), orders
 
 
 def test_output_fields_read_the_conservative_components():

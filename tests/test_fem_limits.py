@@ -57,22 +57,33 @@ def column_at(pb, frac: float) -> int:
 FLOW_LONG = ["chute.length=10000", "numerics.nx=250", "numerics.newton_max_it=80"]
 
 
+# measured at commit 8f16d34: h(L) - h_inf at nxi = 25 / 50 / 100 (docs/verification.md); deterministic
+# discretisation errors, pinned within 1 % (the printed figures' rounding and Newton's tolerance)
+FLOW_DEFECTS = {25: 5.44e-4, 50: 1.426e-4, 100: 3.838e-5}
+PIN = 0.01
+# the imposed mass flux at every column: Newton's last residual (newton_rtol 1e-10) sets it, not
+# round-off: measured 5.7e-14 .. 6.1e-13 on the CI-size cases below, 3.0e-12 on 125 x 100
+FLUX_TOL = 1e-11
+
+
 @pytest.mark.slow
 def test_flow_reaches_bagnold_state_far_downstream(record_property):
-    """L = 10000, 250 x 100: outlet h within 1e-4 of h_inf; the defect falls at ~2nd order in nxi."""
+    """L = 10000, 250 x nxi: outlet h - h_inf at the figures of FLOW_DEFECTS (orders 1.93, 1.89:
+    theory 2 within 0.15); the outlet u is Bagnold's, v_avg = v_inf to 1e-4."""
     defects = {}
-    for nxi in (25, 50, 100):
+    for nxi in FLOW_DEFECTS:
         case, pb, report = solve(CASES / "flow.yaml", FLOW_LONG + [f"numerics.nxi={nxi}"])
         fd = fully_developed(case)
         h = pb.heights()
-        defects[nxi] = h[-1] - fd.h_inf
+        defects[nxi] = float(h[-1] - fd.h_inf)
         # the outlet is in the far field (e-folding length ~ 720 d): flat over the last 10 %
         assert abs(h[column_at(pb, 0.9)] - h[-1]) < 2e-5
     record_property("h_outlet_minus_h_inf", defects)
-    assert abs(defects[100]) < 1e-4, defects
-    orders = np.log2(abs(defects[25] / defects[50])), np.log2(abs(defects[50] / defects[100]))
+    for nxi, stated in FLOW_DEFECTS.items():
+        assert defects[nxi] == pytest.approx(stated, rel=PIN), (nxi, defects)
+    orders = np.log2(defects[25] / defects[50]), np.log2(defects[50] / defects[100])
     record_property("orders", orders)
-    assert all(1.7 <= o <= 2.3 for o in orders), orders
+    assert all(abs(o - 2.0) <= 0.15 for o in orders), orders
     # the outlet velocity profile is Bagnold's
     xi, u, _ = outlet_profile(pb, 0)
     u_b = bagnold_velocity(xi * fd.h_inf, fd.h_inf, case.laws())
@@ -87,8 +98,8 @@ def test_flow_reaches_bagnold_state_far_downstream(record_property):
 COUPLED_LONG = ["chute.theta_deg=31", "chute.length=40000", "numerics.nx=125", "numerics.newton_max_it=150"]
 
 
-def _coupled_far_field(nxi):
-    case, pb, report = solve(None, COUPLED_LONG + [f"numerics.nxi={nxi}"])
+def _coupled_far_field(nxi, scheme="box"):
+    case, pb, report = solve(None, COUPLED_LONG + [f"numerics.nxi={nxi}", f"numerics.species_scheme={scheme}"])
     laws = case.laws()
     cols = pb.column_integrals()
     Q = pb.flux(pb.r)
@@ -109,24 +120,47 @@ def _coupled_far_field(nxi):
     }
 
 
+# Measured at commit 8f16d34 (docs/verification.md). The box scheme (the default) is being changed
+# (issue #14): its figures are upper bounds (5 % above today's), its order theory; the logit
+# Galerkin figures are pinned within 1 %.
+BOX_FAR = {"h_defect": 4.2e-4, "f_defect": 6.4e-5}  # today 3.95e-4, 6.05e-5 at nxi = 100
+LOGIT_FAR = {25: {"h_defect": 4.809e-3, "f_defect": 2.601e-3}, 50: {"h_defect": 1.2085e-3, "f_defect": 7.362e-4}}
+
+
 @pytest.mark.slow
 def test_coupled_reaches_fully_developed_state_of_outlet_heavy_flux(record_property):
-    """theta = 31, L = 40000, 125 x 100: h and f(xi) at the outlet within 1e-3 of binary_state(Q, Q_H,out)."""
+    """theta = 31, L = 40000, 125 x 50 and 125 x 100, box scheme: h and f(xi) at the outlet against
+    binary_state(Q, Q_H,out) within BOX_FAR at nxi = 100, both defects at order 2 in nxi (within 0.15)."""
     res = {nxi: _coupled_far_field(nxi) for nxi in (50, 100)}
     record_property("far_field", res)
     r = res[100]
     assert r["sat_h"] < 1e-6 and r["sat_f"] < 1e-6, r  # saturated inside the domain
-    assert abs(r["h_defect"]) < 1e-3, r
-    assert r["f_defect"] < 1e-3, r
-    assert r["flux_error"] < 1e-10, r
+    assert abs(r["h_defect"]) <= BOX_FAR["h_defect"], r
+    assert r["f_defect"] <= BOX_FAR["f_defect"], r
+    assert r["flux_error"] <= FLUX_TOL, r
     # the defect is a discretisation error: second order in nxi
-    order = np.log2(abs(res[50]["h_defect"] / res[100]["h_defect"]))
-    record_property("h_defect_order", float(order))
-    assert 1.7 <= order <= 2.3, order
+    orders = {k: float(np.log2(abs(res[50][k] / res[100][k]))) for k in ("h_defect", "f_defect")}
+    record_property("orders", orders)
+    assert all(abs(o - 2.0) <= 0.15 for o in orders.values()), orders
     # the paper's model does not conserve the heavy flux (docs/model.md: -8 % .. +16 %):
     # the far field is NOT the fully developed state of the inlet heavy flux
     assert 0.05 < r["heavy_flux_drift"] < 0.2, r
     assert abs(r["h_outlet"] - r["h_inf_inlet_flux"]) > 0.1, r
+
+
+@pytest.mark.slow
+def test_coupled_far_field_logit_galerkin(record_property):
+    """The same far field with numerics.species_scheme = galerkin on 125 x 25 and 125 x 50 (nxi = 100
+    costs 170 s of Newton iterations): the defects pinned at LOGIT_FAR within 1 %, h at order 2
+    (1.99; f 1.82 here, 1.94 from 50 to 100, not asserted)."""
+    res = {nxi: _coupled_far_field(nxi, "galerkin") for nxi in LOGIT_FAR}
+    record_property("far_field", res)
+    for nxi, stated in LOGIT_FAR.items():
+        assert res[nxi]["sat_h"] < 1e-6 and res[nxi]["sat_f"] < 1e-6, res[nxi]
+        for key, value in stated.items():
+            assert res[nxi][key] == pytest.approx(value, rel=PIN), (nxi, key, res[nxi])
+    order = float(np.log2(res[25]["h_defect"] / res[50]["h_defect"]))
+    assert abs(order - 2.0) <= 0.15, order
 
 
 # -- (c) mass flux at every column, bounds of f --------------------------------------
@@ -165,19 +199,23 @@ def test_f_in_unit_interval_every_case(case_runs, name, record_property):
 @pytest.mark.slow
 def test_mass_flux_every_column_default_case(case_runs):
     summary, _ = case_runs["default"]
-    assert summary["flux_error"] <= 1e-10, summary["flux_error"]
+    assert summary["flux_error"] <= FLUX_TOL, summary["flux_error"]
     assert summary["h_outlet"] != summary["h_inlet"]  # h really is free
 
 
-def test_mass_flux_every_column_default_case_coarse():
-    """The constraint itself, column by column, on the default case (125 x 13)."""
-    case, pb, _ = solve(None, ["numerics.nx=125", "numerics.nxi=13"])
+@pytest.mark.parametrize("path,overrides", [
+    (None, ["numerics.nx=125", "numerics.nxi=13"]),
+    (CASES / "flow.yaml", ["numerics.nx=125", "numerics.nxi=13"]),
+], ids=["default_125x13", "flow_125x13"])
+def test_mass_flux_every_column_coarse(path, overrides):
+    """The constraint itself, column by column (coupled and flow scenes)."""
+    case, pb, _ = solve(path, overrides)
     q = pb.column_integrals()["q"]
-    assert np.max(np.abs(q / pb.flux(pb.r) - 1.0)) <= 1e-10
+    assert np.max(np.abs(q / pb.flux(pb.r) - 1.0)) <= FLUX_TOL
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason=(
+@pytest.mark.xfail(strict=True, raises=AssertionError, reason=(
     "package: in the segregation scene the non-conservative transport term tested with column functions "
     "conserves int u f only in a Galerkin-weighted sense along x (f = expit(g) is not polynomial in x), "
     "not at each node column: flux_error ~1e-7 with the column rule matching the volume rule"))
@@ -198,12 +236,13 @@ def test_segregation_scene_flux_drift_is_a_discretisation_error(record_property)
     record_property("flux_error_vs_nx", errs)
     assert errs[250] < 1e-6
     orders = [np.log2(errs[250] / errs[500]), np.log2(errs[500] / errs[1000])]
-    assert min(orders) > 1.7, (errs, orders)
+    record_property("orders", orders)
+    assert all(abs(o - 2.0) <= 0.15 for o in orders), (errs, orders)  # measured 2.00, 2.00
 
 
 def test_mass_flux_every_column_table_inlet():
     case, pb, _ = solve(CASES / "coupled_table_inlet.yaml", [])
     q = pb.column_integrals()["q"]
     err = np.abs(q / pb.flux(pb.r) - 1.0)
-    assert np.max(err[1:]) <= 1e-10  # downstream of the inlet: exact (this part holds)
-    assert err[0] <= 1e-10, err[0]
+    assert np.max(err[1:]) <= FLUX_TOL  # downstream of the inlet
+    assert err[0] <= FLUX_TOL, err[0]
