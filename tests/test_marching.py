@@ -22,6 +22,21 @@ from chutefem.model.limits import binary_state, fully_developed, segregation_lim
 from chutefem.runs.dispatch import run_case
 
 QUIET = lambda *a: None
+TOL_ORDER = 0.15  # observed orders against theory (the suite's MMS convention)
+PIN = 0.01  # deterministic discretisation errors pinned at the figures of docs/verification.md
+
+
+def successive_orders(values):
+    """Orders log2(d_k / d_{k+1}) of the successive differences d_k = |v_{k+1} - v_k| of a ladder that
+    halves the cell size (rows: levels; columns: quantities)."""
+    d = np.abs(np.diff(np.asarray(values), axis=0))
+    return np.log2(d[:-1] / d[1:])
+
+
+def fitted_order(values):
+    """Least-squares order of a ladder: minus the slope of log2 d_k against the level."""
+    d = np.log2(np.abs(np.diff(np.asarray(values), axis=0)))
+    return -np.polyfit(np.arange(d.shape[0]), d, 1)[0]
 
 
 def _outlet(case, **kw):
@@ -71,46 +86,49 @@ def test_order_in_dx_is_two_flow_scene():
         c = _outlet(case, n=30, dx=dx)[2]
         errs.append([abs(c.h[-1] - ref.h[-1]), abs(c.v_avg[-1] - ref.v_avg[-1])])
     orders = np.log2(np.array(errs[:-1]) / np.array(errs[1:]))
-    assert np.all(np.abs(orders - 2.0) < 0.15), orders
+    assert np.all(np.abs(orders - 2.0) <= TOL_ORDER), orders
 
 
 def test_order_in_nxi_is_two_flow_scene():
-    """Finite volumes in xi: h and v_avg at x = L, N = 25, 50, 100 (adaptive x, rtol 1e-8)."""
+    """Finite volumes in xi: h and v_avg at x = L, N = 25 .. 200 (adaptive x, rtol 1e-8): every
+    successive order at 2 within 0.15 (measured 2.00)."""
     case = load_case(None, ["scene=flow", "chute.length=1000"])
-    vals = np.array([[c.h[-1], c.v_avg[-1]] for c in (_outlet(case, n=n, rtol=1e-8)[2] for n in (25, 50, 100, 200))])
-    d = np.abs(np.diff(vals, axis=0))
-    orders = np.log2(d[:-1] / d[1:])
-    assert np.all(np.abs(orders - 2.0) < 0.15), orders
+    vals = [[c.h[-1], c.v_avg[-1]] for c in (_outlet(case, n=n, rtol=1e-8)[2] for n in (25, 50, 100, 200))]
+    orders = successive_orders(vals)
+    assert np.all(np.abs(orders - 2.0) <= TOL_ORDER), orders
 
 
 def test_order_in_nxi_segregation_scene():
-    """Species transport on the frozen fully developed flow: Delta y_com at x = L."""
+    """Species transport on the frozen fully developed flow: Delta y_com at x = L, N = 50 .. 400:
+    every successive order at 2 within 0.15 (measured 2.13, 2.09)."""
     case = load_case(None, ["scene=segregation", "chute.length=1000"])
-    dy = np.array([_outlet(case, n=n, rtol=1e-8)[2].dycom[-1] for n in (50, 100, 200, 400)])
-    d = np.abs(np.diff(dy))
-    orders = np.log2(d[:-1] / d[1:])
-    assert np.all(orders > 1.8), orders
+    orders = successive_orders([_outlet(case, n=n, rtol=1e-8)[2].dycom[-1] for n in (50, 100, 200, 400)])
+    assert np.all(np.abs(orders - 2.0) <= TOL_ORDER), orders
 
 
 # -- far-field limits -------------------------------------------------------------
 
 def test_flow_tends_to_bagnold_state():
+    """29 deg, L = 20000, nxi = 50: h(L) / h_inf - 1 = -4.855e-5 (the xi-discretisation error,
+    pinned within 1 %), saturated."""
     case = load_case(None, ["scene=flow", "chute.length=20000", "numerics.nxi=50"])
     c = _outlet(case)[2]
     h_inf = fully_developed(case).h_inf
-    assert abs(c.h[-1] / h_inf - 1) < 1e-4
+    assert c.h[-1] / h_inf - 1 == pytest.approx(-4.855e-5, rel=PIN)
     assert abs(c.h[-1] - c.h[-20]) < 1e-8 * h_inf  # saturated, not passing through
 
 
 def test_coupled_tends_to_fully_developed_state_of_the_outlet_heavy_flux():
+    """29 deg, L = 1e5, nxi = 50, against the fully developed state of the outlet heavy flux: h
+    relative -5.65e-5, max |f - f_inf| 8.71e-5, Delta y_com relative -2.86e-4, pinned within 1 %."""
     case = load_case(None, ["chute.theta_deg=29", "chute.length=100000", "numerics.nxi=50"])
     pb, res, c = _outlet(case)
     fd = binary_state(case.laws(), pb.column.Q, float(c.q_H[-1]))
     f = pb.column.split(res.z[-1])[0]["f"]
     f_exact = np.interp(pb.column.grid.xi, fd.profiles["xi"], fd.profiles["f"])
-    assert abs(c.h[-1] / fd.h_inf - 1) < 1e-3
-    assert np.abs(f - f_exact).max() < 1e-3
-    assert abs(c.dycom[-1] - fd.dycom_inf) < 1e-3 * fd.dycom_inf
+    assert c.h[-1] / fd.h_inf - 1 == pytest.approx(-5.65e-5, rel=PIN)
+    assert np.abs(f - f_exact).max() == pytest.approx(8.71e-5, rel=PIN)
+    assert c.dycom[-1] / fd.dycom_inf - 1 == pytest.approx(-2.86e-4, rel=PIN)
 
 
 def test_segregation_conserves_heavy_flux_and_tends_to_equilibrium():
@@ -170,15 +188,17 @@ def test_baseline_runs_and_is_labelled(tmp_path):
     assert (out / "profiles.csv").exists() and (out / "fields.vts").exists()
 
 
+@pytest.mark.slow
 def test_order_in_nxi_coupled_scene_with_surface_grading():
-    """Coupled r = 2, 25 deg, L = 1000 on cells graded 30:1 toward the surface.
+    """Coupled r = 2, 25 deg, L = 1000 on cells graded 30:1 toward the surface, N = 50 .. 400.
 
-    Measured (N = 25..400): orders 1.85-1.96 in h and Delta y_com, ~2.5 in v_avg.
-    On uniform cells the surface boundary layer under the receding inlet surface
-    (thickness ~ C/(u |h'|) ~ 0.1 d) is unresolved and the order is only ~1.2.
+    Measured successive orders: h 1.85, 1.96; Delta y_com 1.92, 2.06 (from N = 25: 1.87 first); v_avg
+    2.70, 2.67 (superconvergent). Asserted: the least-squares order of h and Delta y_com at 2 within
+    0.15, every v_avg order at least 2 - 0.15. On uniform cells the surface boundary layer under the
+    receding inlet surface (thickness ~ C/(u |h'|) ~ 0.1 d) is unresolved and the order is only ~1.2.
     """
     case = load_case(None, ["numerics.surface_grading=30"])
-    vals = np.array([[c.h[-1], c.dycom[-1]] for c in (_outlet(case, n=n, rtol=1e-8)[2] for n in (25, 50, 100))])
-    d = np.abs(np.diff(vals, axis=0))
-    orders = np.log2(d[0] / d[1])
-    assert np.all(orders > 1.7), orders
+    vals = [[c.h[-1], c.dycom[-1], c.v_avg[-1]] for c in (_outlet(case, n=n, rtol=1e-8)[2] for n in (50, 100, 200, 400))]
+    fit = fitted_order(vals)
+    assert np.all(np.abs(fit[:2] - 2.0) <= TOL_ORDER), (fit, successive_orders(vals))
+    assert np.all(successive_orders(vals)[:, 2] >= 2.0 - TOL_ORDER), successive_orders(vals)

@@ -25,6 +25,9 @@ from chutefem.runs.dispatch import run_case
 
 QUIET = lambda *a: None
 CONS = "model.transport=conservative"
+# every flux at every station: the per-station Newton tolerance, accumulated along x, sets the drift
+# (measured on the default case: volume 7.5e-12, mass 6.7e-11, heavy 2.0e-10); 1e-9 asserted
+FLUX_TOL = 1e-9
 
 
 def _outlet(case, **kw):
@@ -55,20 +58,20 @@ def test_coloured_jacobian_with_vertical_velocity_matches_finite_differences(sce
 
 
 def test_default_case_conserves_volume_mass_and_heavy_flux_at_every_station(tmp_path):
-    """Default case (coupled r = 2, 25 deg, L = 1000, nxi = 25). Measured: every flux to
-    < 3e-10 (the paper's model: heavy flux drifts by 3.5 %, volume flux by 1.8 %)."""
+    """Default case (coupled r = 2, 25 deg, L = 1000, nxi = 25): every flux within FLUX_TOL (the
+    paper's model: heavy flux drifts by 3.5 %, volume flux by 1.8 %)."""
     case = load_case(None, [CONS])
     out = run_case(case, "marching", tmp_path / "run", False, QUIET)
     s = json.loads((out / "summary.json").read_text())
     assert s["transport"] == "conservative" and s["converged"]
-    assert s["species_flux_drift"] <= 1e-8 and s["flux_error"] <= 1e-8 and s["volume_flux_error"] <= 1e-8
+    assert max(s["species_flux_drift"], s["flux_error"], s["volume_flux_error"]) <= FLUX_TOL, s
     assert 0.0 <= s["f_min"] and s["f_max"] <= 1.0
     # the same from the profiles of every station, in the solver's quadrature
     pb, res, c = _outlet(case)
     laws = case.laws()
     qV = c.h * c.v_avg
     for q in (qV, c.q, c.q_H):
-        assert np.abs(q / q[0] - 1).max() <= 1e-8
+        assert np.abs(q / q[0] - 1).max() <= FLUX_TOL
     # mass = phi (volume + (r - 1) heavy volume): conserved because both parts are
     assert np.abs(c.q - (laws.phi * qV + (laws.r - 1) / laws.r * c.q_H)).max() < 1e-12 * c.q[0]
     F = pb.column.split(res.z)[0]["f"]
@@ -85,7 +88,7 @@ def test_flow_scene_conserves_and_tends_to_bagnold_state():
     """Monodisperse 29 deg, L = 20000, nxi = 50: h(L) / h_inf - 1 measured 1e-6 (paper form: < 1e-4 asserted)."""
     case = load_case(None, ["scene=flow", "chute.length=20000", "numerics.nxi=50", "chute.theta_deg=29", CONS])
     c = _outlet(case)[2]
-    assert np.abs(c.h * c.v_avg / (c.h[0] * c.v_avg[0]) - 1).max() <= 1e-8
+    assert np.abs(c.h * c.v_avg / (c.h[0] * c.v_avg[0]) - 1).max() <= FLUX_TOL
     h_inf = fully_developed(case).h_inf
     assert abs(c.h[-1] / h_inf - 1) < 1e-4
 
@@ -102,36 +105,38 @@ def test_segregation_scene_paper_and_conservative_forms_coincide():
     assert np.abs(zs[0] - zs[1]).max() < 1e-12
 
 
-def test_far_field_is_fully_developed_state_of_inlet_fluxes():
-    """Default case on a long chute (L = 10^5 ~ 3.5 L_seg), cells graded 10:1, nxi = 25 and 50.
+# relative h and Delta y_com defects and max |f - f_inf| at x = L, measured at commit 8f16d34
+FAR_FIELD = {25: [-4.209e-4, -1.700e-3, 2.661e-3], 50: [-1.030e-4, -4.201e-4, 6.382e-4]}
 
-    Measured differences to chutefem.model.limits.fully_developed (inlet Q, Q_H):
-    nxi = 25: h 4.2e-4, Delta y_com 1.7e-3, max|f - f_inf| 2.7e-3;
-    nxi = 50: h 1.0e-4, Delta y_com 4.2e-4, max|f - f_inf| 6.4e-4 (order 2 in nxi;
-    the remaining approach to the limit at x = L is ~1e-5, below both).
-    """
-    errs = []
-    for n in (25, 50):
+
+def test_far_field_is_fully_developed_state_of_inlet_fluxes():
+    """Default case on a long chute (L = 10^5 ~ 3.5 L_seg), cells graded 10:1, nxi = 25 and 50,
+    against chutefem.model.limits.fully_developed (inlet Q, Q_H): h / h_inf - 1, Delta y_com /
+    Delta y_com,inf - 1 and max |f - f_inf| at FAR_FIELD within 1 % (the remaining approach to the
+    limit at x = L is ~1e-5, below both), at order 2 in nxi within 0.15 (2.03, 2.02, 2.06)."""
+    errs = {}
+    for n in FAR_FIELD:
         case = load_case(None, ["chute.length=100000", f"numerics.nxi={n}", "numerics.surface_grading=10", CONS])
         pb, res, c = _outlet(case)
-        assert np.abs(c.q_H / c.q_H[0] - 1).max() <= 1e-8
+        assert np.abs(c.q_H / c.q_H[0] - 1).max() <= FLUX_TOL
         fd = fully_developed(case)
         f = pb.column.split(res.z[-1])[0]["f"]
         f_exact = np.interp(pb.column.grid.xi, fd.profiles["xi"], fd.profiles["f"])
-        errs.append([abs(c.h[-1] / fd.h_inf - 1), abs(c.dycom[-1] / fd.dycom_inf - 1), np.abs(f - f_exact).max()])
-    errs = np.array(errs)
-    assert np.all(errs[1] < [2e-4, 8e-4, 1.2e-3]), errs
-    assert np.all(errs[0] / errs[1] > 3.0), errs
+        errs[n] = np.array([c.h[-1] / fd.h_inf - 1, c.dycom[-1] / fd.dycom_inf - 1, np.abs(f - f_exact).max()])
+    for n, stated in FAR_FIELD.items():
+        assert errs[n] == pytest.approx(np.array(stated), rel=0.01), errs
+    orders = np.log2(errs[25] / errs[50])
+    assert np.all(np.abs(orders - 2.0) <= 0.15), orders
 
 
 def test_order_in_nxi_coupled_conservative_graded():
-    """L = 500, cells graded 10:1, N = 25, 50, 100: successive differences of h(L) and
-    Delta y_com(L). Measured 2.03 / 2.08 (and 2.03-2.08 against N = 800 up to N = 200)."""
+    """L = 500, cells graded 10:1, N = 25 .. 200: successive differences of h(L) and Delta y_com(L),
+    every successive order at 2 within 0.15 (measured h 2.03, 2.01; Delta y_com 2.08, 2.03)."""
     case = load_case(None, ["chute.length=500", "numerics.surface_grading=10", CONS])
-    vals = np.array([[c.h[-1], c.dycom[-1]] for c in (_outlet(case, n=n, rtol=1e-8)[2] for n in (25, 50, 100))])
+    vals = np.array([[c.h[-1], c.dycom[-1]] for c in (_outlet(case, n=n, rtol=1e-8)[2] for n in (25, 50, 100, 200))])
     d = np.abs(np.diff(vals, axis=0))
-    orders = np.log2(d[0] / d[1])
-    assert np.all(orders > 1.8), orders
+    orders = np.log2(d[:-1] / d[1:])
+    assert np.all(np.abs(orders - 2.0) <= 0.15), orders
 
 
 def test_order_in_dx_from_a_developed_station():
