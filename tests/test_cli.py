@@ -16,7 +16,7 @@ def test_limit_theta29_r1_h_inf_matches_closed_form(tmp_path):
     mu_s, mu_m = math.tan(math.radians(20.16)), math.tan(math.radians(37.65))
     I = 0.434 * (math.tan(th) - mu_s) / (mu_m - math.tan(th))
     h_closed = (0.58 * 5 * 25 / (0.4 * 0.58 * I * math.sqrt(math.cos(th) * 0.58))) ** 0.4
-    assert abs(s["h_inf"] - h_closed) < 1e-6
+    assert s["h_inf"] == pytest.approx(h_closed, rel=1e-12)  # measured: identical (the CLI rounds nothing)
     for key in ("I_star", "h_inf", "v_inf", "u_surface"):
         assert key in s
     assert (out / "profiles.csv").read_text().startswith("y,xi,u,P,gd")

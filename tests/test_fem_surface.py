@@ -9,7 +9,15 @@ measured, not asserted (docs/accuracy-and-cost.md: order ~0.8).
 
 Reference: the marching solver (an independent finite-volume discretisation with its own
 surface closure) at nxi 400 graded 10, rtol 1e-8 (its own h error ~1e-5 here).
+
+Measured at commit 8f16d34: max h error over the stations 4.54e-4 / 2.01e-4 / 6.74e-5 at nxi =
+50 / 100 / 200, orders 1.17 and 1.58. Below the theory of the interior (2): the packed heavy
+sublayer at the receding surface is thinner than a cell on these meshes, so the order is still
+rising. The box scheme is being changed (issue #14): the errors are bounded 5 % above today's,
+the orders from below (each above 1, their mean above 1.2).
 """
+
+H_ERROR_BOUND = {50: 4.77e-4, 100: 2.12e-4, 200: 7.1e-5}
 
 from __future__ import annotations
 
@@ -48,4 +56,4 @@ def test_box_scheme_converges_in_nxi_under_a_receding_surface(record_property):
     record_property("orders", orders)
     # issue #3: the finite-volume marcher of the feasibility study converged at 0.45-1 here
     assert min(orders) > 1.0 and np.mean(orders) > 1.2, (errors, orders)
-    assert errors[200] < 2e-4, errors
+    assert all(errors[n] <= bound for n, bound in H_ERROR_BOUND.items()), errors
