@@ -257,7 +257,7 @@ def check_orders(orders, expected: dict, record, label, start: int = 0):
     record(label, {k: [round(float(o), 3) for o in v] for k, v in orders.items()})
     for key, theory in expected.items():
         obs = orders[key][start:]
-        assert np.all(np.abs(obs - theory) <= TOL_ORDER), f"{label}: {key} orders {np.round(orders[key], 3)} vs {theory}"
+        assert np.all(np.abs(obs - theory) <= TOL_ORDER), (label, key, np.round(orders[key], 3), theory)
 
 
 Q1_MESHES = [(8, 4), (16, 8), (32, 16), (64, 32)]

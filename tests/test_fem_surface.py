@@ -17,8 +17,6 @@ rising. The box scheme is being changed (issue #14): the errors are bounded 5 % 
 the orders from below (each above 1, their mean above 1.2).
 """
 
-H_ERROR_BOUND = {50: 4.77e-4, 100: 2.12e-4, 200: 7.1e-5}
-
 from __future__ import annotations
 
 import dolfinx_solver  # noqa: F401  (before dolfinx / petsc4py)
@@ -30,6 +28,7 @@ from chutefem.config import load_case
 from chutefem.marching.solve import column_profiles, march
 
 STATIONS = np.array([100.0, 250.0, 500.0, 1000.0])  # 0.1 L .. L, as chutefem compare
+H_ERROR_BOUND = {50: 4.77e-4, 100: 2.12e-4, 200: 7.1e-5}
 MESH = ["numerics.nx=125", "numerics.surface_grading=10", "numerics.inlet_grading=10"]
 
 

@@ -198,7 +198,8 @@ def test_order_in_nxi_coupled_scene_with_surface_grading():
     receding inlet surface (thickness ~ C/(u |h'|) ~ 0.1 d) is unresolved and the order is only ~1.2.
     """
     case = load_case(None, ["numerics.surface_grading=30"])
-    vals = [[c.h[-1], c.dycom[-1], c.v_avg[-1]] for c in (_outlet(case, n=n, rtol=1e-8)[2] for n in (50, 100, 200, 400))]
+    runs = (_outlet(case, n=n, rtol=1e-8)[2] for n in (50, 100, 200, 400))
+    vals = [[c.h[-1], c.dycom[-1], c.v_avg[-1]] for c in runs]
     fit = fitted_order(vals)
     assert np.all(np.abs(fit[:2] - 2.0) <= TOL_ORDER), (fit, successive_orders(vals))
     assert np.all(successive_orders(vals)[:, 2] >= 2.0 - TOL_ORDER), successive_orders(vals)

@@ -54,8 +54,8 @@ def test_sweep_under_mpiexec_spreads_points_over_ranks(tmp_path):
     s = _sweep(tmp_path, {"numerics.nx": [20], "numerics.nxi": [6], "chute.length": [200.0],
                           "chute.theta_deg": [26, 27, 28]})
     out = tmp_path / "o"
-    res = subprocess.run([mpiexec(), "-n", "3", sys.executable, "-m", "chutefem.cli", "sweep", str(s), "--out", str(out)],
-                         capture_output=True, text=True, timeout=300)
+    cmd = [mpiexec(), "-n", "3", sys.executable, "-m", "chutefem.cli", "sweep", str(s), "--out", str(out)]
+    res = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
     assert res.returncode == 0, res.stderr
     rows = (out / "results.csv").read_text().splitlines()
     assert len(rows) == 4 and all(",ok," in r for r in rows[1:])
