@@ -7,6 +7,8 @@
 - ``chutefem sweep SWEEP``: a base case times a grid of overrides, resumable;
 - ``chutefem study CASE``: a convergence study, error against wall time, resumable;
 - ``chutefem mesh CASE``: the mesh a case is solved on, as a gmsh file (``numerics.mesh`` reads one).
+- ``chutefem sensitivity CASE --wrt KEY``: exact derivatives of the profiles (FEM);
+- ``chutefem calibrate CASE --data FILE --fit KEY``: a least-squares fit of parameters to profiles.
 
 Every command turns a :class:`~chutefem.errors.ChutefemError` into a
 one-paragraph message on stderr and its exit code (2: input, 1: solver);
@@ -278,6 +280,47 @@ def study(
         _fail(f"{len(result.failed)} level(s) failed: {', '.join(result.failed)} "
               "(their logs are beside their folders); "
               "the table has the others. Rerun the same command to retry them.", 1)
+
+
+WrtOpt = Annotated[list[str] | None, typer.Option(
+    "--wrt", help="a parameter to differentiate with respect to (repeatable): material.*, chute.theta_deg, "
+    "inlet.height, inlet.velocity.mean, inlet.concentration.value, base.slip_velocity")]
+
+
+@app.command()
+@guarded
+def sensitivity(
+    case_file: CaseArg = None,
+    wrt: WrtOpt = None,
+    out_dir: Annotated[Path | None, typer.Option(
+        "--out", help="output folder (default runs/<name>/sensitivity/)")] = None,
+    mode: Annotated[str, typer.Option(
+        help="auto (fewer linear solves) | forward (one solve per parameter) | adjoint (one per output)")] = "auto",
+    set_: SetOpt = None,
+    force: ForceOpt = False,
+) -> None:
+    """Exact derivatives of h, v_avg, y_com at x = 0.1 L, 0.25 L, 0.5 L, L with respect to case parameters (FEM)."""
+    from .config import load_case
+    from .runs.sensitivity import run_sensitivity
+
+    case = load_case(case_file, set_ or [])
+    root = _is_root()
+    target, result = run_sensitivity(case, wrt or [], out_dir, force, mode, log=out.print if root else _silent)
+    if root:
+        cost = result["cost"]
+        d = cost["derivatives"]
+        out.print(f"{len(result['parameters'])} parameter(s), {result['mode']} mode: {d['solves']} solve(s), "
+                  f"{d['transposed_solves']} transposed, {d['krylov_iterations']} GMRES iterations, "
+                  f"{d['factorisations']} factorisation(s), {d['wall_s']:.2f} s "
+                  f"(the solve: {cost['solve']['wall_s']:.2f} s; form compilation {d['compile_s']:.2f} s)")
+        outlet = [r for r in result["rows"] if r["x"] == case.chute.length]
+        for r in outlet:
+            out.print(f"  d {r['quantity']:7s}(L) / d {r['parameter']:26s} = {r['derivative']: .6e}")
+        out.print(f"written to {target}/ (sensitivity.csv, sensitivity.json)")
+
+
+def _silent(*args, **kwargs) -> None:
+    """The log of ranks other than 0."""
 
 
 def _is_root() -> bool:

@@ -325,12 +325,16 @@ def column_forms(fl: Fields, laws: Laws, lam, dxq, dxq_f) -> dict:
     if fl.f is None:
         out["q"] = laws.phi * fl.rho * fl.u * fl.h * lam * dxq
         return out
-    heavy = laws.phi * fl.f * fl.u * fl.h * lam * dxq_f
-    out.update({"q": laws.phi * fl.u * fl.h * lam * dxq + (laws.r - 1.0) * heavy, "q_H": laws.r * heavy,
+    heavy = laws.phi * fl.f * fl.u * fl.h * lam  # the factors in the integrand: r may be a field
+    out.update({"q": laws.phi * fl.u * fl.h * lam * dxq + (laws.r - 1.0) * heavy * dxq_f, "q_H": laws.r * heavy * dxq_f,
                 "f_mean": fl.f * lam * dxq_f, "xif_mean": fl.xi * fl.f * lam * dxq_f})
     return out
 
 
-def with_parameters(laws: Laws, **consts) -> Laws:
-    """A copy of the laws whose named parameters are dolfinx Constants (continuation)."""
-    return dataclasses.replace(laws, **consts)
+def with_parameters(laws: Laws, **values) -> Laws:
+    """A copy of the laws whose named parameters are dolfinx Constants (continuation) or DG0
+    Functions (differentiation, fem/parameters.py): Laws fields, or mu_s, mu_m, I0 of its rheology."""
+    rheology = {k: values.pop(k) for k in ("mu_s", "mu_m", "I0") if k in values}
+    if rheology:
+        values["rheology"] = dataclasses.replace(laws.rheology, **rheology)
+    return dataclasses.replace(laws, **values)

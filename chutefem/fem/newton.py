@@ -271,6 +271,19 @@ class ReducedNewton:
         ya[self.bc_idx] = x.getArray(readonly=True)[self.bc_idx]
         del ya
 
+    def multTranspose(self, mat, x, y):
+        """y = J_r^T x. J_r = Z (T^T J T) + E (Z zeroes the Dirichlet rows, E puts 1 on their
+        diagonal), so J_r^T x = T^T J^T T (Z x) + E x (the adjoint solves, fem/sensitivity.py)."""
+        xz = x.copy()
+        xz.getArray()[self.bc_idx] = 0.0
+        self.red.T.mult(xz, self._wf)
+        self.A.multTranspose(self._wf, self._yf)
+        self.red.T.multTranspose(self._yf, y)
+        ya = y.getArray()
+        ya[self.bc_idx] += x.getArray(readonly=True)[self.bc_idx]
+        del ya
+        xz.destroy()
+
     def _restart_snes(self):
         last = self.xr.duplicate()
         self.xr.copy(last)  # reading a read-locked vector is allowed

@@ -20,15 +20,18 @@ from petsc4py import PETSc
 from scipy.interpolate import RegularGridInterpolator
 
 from ..config import Case
-from ..model.inlet import inlet_state
+from ..model.inlet import InletTangent, inlet_state, inlet_tangent
 from ..model.kinematics import prescribed_flow
+from ..model.parameters import PARAMETERS, law_names
 from ..model.physics import expit, logit, mixture_density
 from . import forms
 from .columns import Reduction, cluster_centres, nearest
 from .mesh import Grid, create_mesh
 from .newton import Constraints, ReducedNewton, by_rule
+from .parameters import ParameterFields
 
 F_CLIP = 1e-12  # inlet f is clipped to [F_CLIP, 1 - F_CLIP] for its logit
+
 
 def newton_options(case: Case) -> dict:
     """The case's overrides of newton.PETSC_OPTIONS (a numerics.petsc_options would merge here)."""
@@ -41,11 +44,42 @@ def clipped_logit(f):
     return logit(np.clip(f, F_CLIP, 1.0 - F_CLIP))
 
 
+def clipped_logit_derivative(f):
+    """d clipped_logit / df: 1/(f (1 - f)) inside the clip, 0 where f is clipped."""
+    f = np.asarray(f, float)
+    inside = (f > F_CLIP) & (f < 1.0 - F_CLIP)
+    return np.where(inside, 1.0 / np.where(inside, f * (1.0 - f), 1.0), 0.0)
+
+
+def _assign(c, value: float) -> None:
+    """Set a Constant or a (DG0 parameter) Function to ``value``."""
+    if isinstance(c, fem.Function):
+        c.x.array[:] = value
+    else:
+        c.value = value
+
+
+def _changed_keys(a: Case, b: Case) -> set[str]:
+    """Dotted keys whose values differ between two cases (leaves of their dumps)."""
+    def leaves(d, pre=""):
+        out = {}
+        for k, v in d.items():
+            out.update(leaves(v, f"{pre}{k}.") if isinstance(v, dict) else {f"{pre}{k}": v})
+        return out
+
+    la, lb = leaves(a.model_dump(mode="json")), leaves(b.model_dump(mode="json"))
+    return {k for k in la.keys() | lb.keys() if la.get(k) != lb.get(k)}
+
+
 class ChuteProblem:
     """The discrete problem of ``case`` on ``spec``; ``r`` may be continued."""
 
-    def __init__(self, case: Case, spec: Grid, comm=MPI.COMM_WORLD, prefix: str = "chute_", monitor=None):
+    def __init__(self, case: Case, spec: Grid, comm=MPI.COMM_WORLD, prefix: str = "chute_", monitor=None,
+                 parameters: tuple[str, ...] = ()):
+        """``parameters``: case keys (model/parameters.py) held as fields, so that the problem can be
+        differentiated in them (fem/sensitivity.py) and updated to new values of them (``update``)."""
         self.case, self.spec, self.comm = case, spec, comm
+        self.parameters = tuple(parameters)
         self.scene = case.scene
         self.degree = case.numerics.degree
         self.scheme = case.species_scheme  # "box" | "galerkin" (auto resolved by the case)
@@ -63,14 +97,20 @@ class ChuteProblem:
         # continuation parameter (density ratio) and the flux it implies
         base_laws = case.laws()
         self.r_target = base_laws.r
-        self.r_c = fem.Constant(self.mesh, PETSc.ScalarType(base_laws.r))
-        self.Q_c = fem.Constant(self.mesh, PETSc.ScalarType(0.0))
-        self.laws = forms.with_parameters(base_laws, r=self.r_c) if self.scene == "coupled" else base_laws
+        # fields (differentiable) for the parameters asked for, numbers and Constants otherwise
+        self.fields = ParameterFields(self.mesh, law_names(parameters) + ("Q",)) if parameters else None
+        fields = self.fields.fields if self.fields else {}
+        self.r_c = fields["r"] if "r" in fields else fem.Constant(self.mesh, PETSc.ScalarType(base_laws.r))
+        self.Q_c = fields["Q"] if "Q" in fields else fem.Constant(self.mesh, PETSc.ScalarType(0.0))
+        laws = self.fields.laws(base_laws) if self.fields else base_laws
+        self.laws = forms.with_parameters(laws, r=self.r_c) if self.scene == "coupled" else laws
         self._fluxes_per_r()
         self.set_r(self.r_target)
-        F = forms.residual(self.w, self.laws, self.Q_c, forms.Discretisation.of_case(case), self.facet_tags, self.kin)
+        self.F_ufl = forms.residual(self.w, self.laws, self.Q_c, forms.Discretisation.of_case(case), self.facet_tags,
+                                    self.kin)
         bc_idx, bc_val = self._dirichlet()
-        self.newton = ReducedNewton(self.w, F, self.red, Constraints(bc_idx, bc_val, self._positive_unknowns()),
+        self.newton = ReducedNewton(self.w, self.F_ufl, self.red,
+                                    Constraints(bc_idx, bc_val, self._positive_unknowns()),
                                     prefix=prefix, options=newton_options(case), monitor=monitor)
         self._column_forms()
 
@@ -81,9 +121,20 @@ class ChuteProblem:
         carry is the one the inlet column carries: Q_vol = phi h0 int u_I, Q_f = phi h0 int f_I u_I.
         (A tabulated profile's interpolant differs from the profile by ~1e-4 in flux.)"""
         h0 = self.inlet.h0
+        f = self.inlet.f
+        qv, qf = self._inlet_column(lambda xi: self.inlet.u(xi * h0),
+                                    None if f is None else lambda xi: clipped_logit(f(xi * h0)))
+        phi = self.case.material.solids_fraction
+        self._Q_vol, self._Q_f = phi * h0 * qv, phi * h0 * qf
+
+    def _inlet_column(self, u_at, g_at=None) -> tuple:
+        """(int_0^1 u_I dxi, int_0^1 f_I u_I dxi) of the inlet column whose nodal u and g = logit f
+        are ``u_at(xi)``, ``g_at(xi)``: Lagrange interpolants per cell, the constraint's rules in xi
+        (the heavy part the species rule, as forms.flux_constraint). Complex-safe: a complex step
+        of the nodal data differentiates it exactly (``flux_derivative``)."""
         edges = self.spec.xi_nodes()
         gy, wy = forms.column_xi_rule(self.degree)
-        fy, fw = forms.species_xi_rule(self.degree, self.scheme)  # the heavy part, as forms.flux_constraint
+        fy, fw = forms.species_xi_rule(self.degree, self.scheme)
         ref = np.linspace(0.0, 1.0, self.degree + 1)  # equispaced Lagrange nodes per cell
 
         def lagrange(pts):  # (nodes, points)
@@ -94,15 +145,39 @@ class ChuteProblem:
         qv = qf = 0.0
         for a, b in zip(edges[:-1], edges[1:]):
             xn = a + (b - a) * ref
-            u_i = self.inlet.u(xn * h0) @ basis
-            w = (b - a) * wy
-            qv += np.dot(w, u_i)
+            u_n = u_at(xn)
+            qv += np.dot((b - a) * wy, u_n @ basis)
+            if g_at is not None:
+                qf += np.dot((b - a) * fw, expit(g_at(xn) @ fbasis) * (u_n @ fbasis))
+        return qv, qf
+
+    def flux_derivative(self, key: str) -> float:
+        """dQ/d(key) of the flux the constraint imposes (``flux``): Q = phi h0 (q_v + (r - 1) q_f)
+        (paper; phi h0 q_v conservative) differentiated exactly, the inlet column's integrals
+        q_v, q_f by a complex step of their nodal data (the inlet tangent, model/inlet.py)."""
+        p = PARAMETERS[key]
+        phi, h0, r = self.case.material.solids_fraction, self.inlet.h0, self.r
+        qv, qf = self._Q_vol / (phi * h0), self._Q_f / (phi * h0)
+        dqv = dqf = 0.0
+        if p.inlet:
+            t = inlet_tangent(self.case, key)
+            step = 1e-30  # complex step: the derivative to round-off, no cancellation
+            u_at = lambda xi: self.inlet.u(xi * h0) + 1j * step * t.u(xi)
+            g_at = None
             if self.inlet.f is not None:
-                uf = self.inlet.u(xn * h0) @ fbasis
-                f_i = expit(clipped_logit(self.inlet.f(xn * h0)) @ fbasis)
-                qf += np.dot((b - a) * fw, f_i * uf)
-        phi = self.case.material.solids_fraction
-        self._Q_vol, self._Q_f = phi * h0 * qv, phi * h0 * qf
+                g_at = lambda xi: (clipped_logit(self.inlet.f(xi * h0))
+                                   + 1j * step * clipped_logit_derivative(self.inlet.f(xi * h0)) * t.f(xi))
+            cv, cf = self._inlet_column(u_at, g_at)
+            dqv, dqf = np.imag(cv) / step, np.imag(cf) / step
+            dh0 = t.h0
+        else:
+            dh0 = 0.0
+        dphi = 1.0 if p.law == "phi" else 0.0
+        if self.transport == "conservative":
+            return dphi * h0 * qv + phi * dh0 * qv + phi * h0 * dqv
+        dr = 1.0 if p.law == "r" else 0.0
+        q = qv + (r - 1.0) * qf
+        return dphi * h0 * q + phi * dh0 * q + phi * h0 * (dqv + (r - 1.0) * dqf + dr * qf)
 
     def flux(self, r: float) -> float:
         """The flux the constraint imposes: mass flux (paper), volume flux (conservative)."""
@@ -112,10 +187,29 @@ class ChuteProblem:
 
     def set_r(self, r: float) -> None:
         self.r = float(r)
-        self.r_c.value = self.r
-        self.Q_c.value = self.flux(self.r)
+        _assign(self.r_c, self.r)
+        _assign(self.Q_c, self.flux(self.r))
 
-    def _dirichlet(self, tol: float = 1e-10):
+    def update(self, case: Case) -> None:
+        """Take the values of ``case``, which may differ from this problem's case in its parameters
+        only (a calibration's next point): the parameter fields, the inlet data, the flux Q and the
+        Dirichlet values change; mesh, forms and solver stay (no recompilation)."""
+        changed = _changed_keys(self.case, case)
+        if not changed <= set(self.parameters):
+            raise ValueError(f"update: {sorted(changed - set(self.parameters))} are not parameters of this problem")
+        self.case, self.inlet = case, inlet_state(case)
+        laws = case.laws()
+        if self.fields is not None:
+            self.fields.set_laws(laws)
+        self.r_target = laws.r
+        self._fluxes_per_r()
+        self.set_r(self.r_target)
+        self.newton.bc_val[:] = self._dirichlet()[1]
+
+    def _dirichlet(self, tol: float = 1e-10, tangent: InletTangent | None = None):
+        """(local reduced indices, values) of the Dirichlet rows; with ``tangent`` (the inlet data's
+        derivative, model/inlet.py) the values' derivative instead (the data are linear in u0,
+        the slip, h0 and g = logit f0)."""
         red = self.red
         X = red.coords_own
         inlet = np.flatnonzero(np.abs(X[:, 0]) < tol)
@@ -124,17 +218,18 @@ class ChuteProblem:
         idx, val = [], []
         h0 = self.inlet.h0
         comps = self.comps
+        t = tangent
         if "u" in comps:
             idx += list(red.red_local(inlet, 0))
-            val += list(self.inlet.u(X[inlet, 1] * h0))
+            val += list(self.inlet.u(X[inlet, 1] * h0) if t is None else t.u(X[inlet, 1]))
             nb = np.setdiff1d(base, inlet)
             idx += list(red.red_local(nb, 0))
-            val += [self.case.base.slip_velocity] * nb.size
+            val += [self.case.base.slip_velocity if t is None else t.slip] * nb.size
         if "g" in comps:
             c = comps.index("g")
             f_in = self.kin.f_inlet(X[inlet, 1] * self.kin.h) if self.kin else self.inlet.f(X[inlet, 1] * h0)
             idx += list(red.red_local(inlet, c))
-            val += list(clipped_logit(f_in))
+            val += list(clipped_logit(f_in) if t is None else clipped_logit_derivative(f_in) * t.f(X[inlet, 1]))
         if "m" in comps:
             idx += list(red.red_local(surf, comps.index("m")))
             val += [0.0] * surf.size
@@ -144,8 +239,12 @@ class ChuteProblem:
         if self.has_h:
             hi = red.h_local([0])
             idx += list(hi)
-            val += [h0] * hi.size
+            val += [h0 if t is None else t.h0] * hi.size
         return np.array(idx, dtype=np.int32), np.array(val, dtype=float)
+
+    def dirichlet_derivative(self, key: str) -> np.ndarray:
+        """d/d(key) of the Dirichlet values (aligned with newton.bc_idx)."""
+        return self._dirichlet(tangent=inlet_tangent(self.case, key))[1]
 
     def _positive_unknowns(self) -> np.ndarray:
         """Local reduced indices of h and of the overburden m below the surface: the residual
@@ -231,27 +330,35 @@ class ChuteProblem:
 
         V1 = fem.functionspace(self.mesh, ("Lagrange", self.degree))
         self._colsum = Reduction(V1, has_h=True)
-        lam = ufl.TestFunction(V1)
-        dxq, dxq_f = forms.column_measures(self.mesh, self.degree, self.scheme)
-        fl = forms.split(self.w, self.scene, self.laws, self.kin, self.transport)
+        self.V1 = V1
         # one form per quadrature rule (newton.by_rule: FFCx mixes custom rules up)
         self._col_forms = {k: [fem.form(p) for p in by_rule(F)]
-                           for k, F in forms.column_forms(fl, self.laws, lam, dxq, dxq_f).items()}
-        self._V1 = V1
+                           for k, F in self.column_forms_ufl(ufl.TestFunction(V1)).items()}
+
+    def column_forms_ufl(self, lam) -> dict:
+        """The UFL column integrals (forms.column_forms) of the state, tested by ``lam`` (a test
+        function of the scalar space, or a Function of it: a weighted sum over the columns)."""
+        dxq, dxq_f = forms.column_measures(self.mesh, self.degree, self.scheme)
+        fl = forms.split(self.w, self.scene, self.laws, self.kin, self.transport)
+        return forms.column_forms(fl, self.laws, lam, dxq, dxq_f)
+
+    def column_sums(self, parts) -> np.ndarray:
+        """Per-column sums T^T b of the vector b of the compiled forms ``parts`` (tested by the
+        scalar space's test function): one value per column, gathered (all ranks)."""
+        b = fpetsc.create_vector(self.V1)
+        br = self._colsum.create_reduced_vector()
+        for f in parts:
+            fpetsc.assemble_vector(b, f)
+        b.ghostUpdate(addv=PETSc.InsertMode.ADD, mode=PETSc.ScatterMode.REVERSE)
+        self._colsum.restrict(b, br)
+        out = self._colsum.gather_columns(br)
+        b.destroy()
+        br.destroy()
+        return out
 
     def column_integrals(self) -> dict:
         """name -> per-column int_0^1 (.) dxi, gathered (all ranks)."""
-        b = fpetsc.create_vector(self._V1)
-        br = self._colsum.create_reduced_vector()
-        out = {}
-        for k, parts in self._col_forms.items():
-            with b.localForm() as bl:
-                bl.set(0.0)
-            for f in parts:
-                fpetsc.assemble_vector(b, f)
-            b.ghostUpdate(addv=PETSc.InsertMode.ADD, mode=PETSc.ScatterMode.REVERSE)
-            self._colsum.restrict(b, br)
-            out[k] = self._colsum.gather_columns(br)
+        out = {k: self.column_sums(parts) for k, parts in self._col_forms.items()}
         wgt = out.pop("weight")
         return {k: v / wgt for k, v in out.items()}
 

@@ -25,21 +25,28 @@ from .problem import ChuteProblem
 def solve(case: Case, comm=None, log: Callable = print, start: strategy.StartProvider | None = None) -> Solution:
     """Solve ``case`` on ``comm`` (default COMM_WORLD); ``start``: nxi -> a Solution to start
     a coupled case from (the marching solution, see runs/dispatch.marching_start)."""
-    comm = comm if comm is not None else MPI.COMM_WORLD
     t0 = time.perf_counter()
+    pb, report = solve_problem(case, comm, log, start)
+    sol = solution_of(pb, report, time.perf_counter() - t0)
+    pb.release()
+    return sol
+
+
+def solve_problem(case: Case, comm=None, log: Callable = print, start: strategy.StartProvider | None = None,
+                  parameters: tuple[str, ...] = ()) -> tuple[ChuteProblem, strategy.SolveReport]:
+    """The converged problem of ``case`` (its solver alive, for derivatives or further solves:
+    call ``release``), ``parameters`` held as fields (fem/parameters.py)."""
+    comm = comm if comm is not None else MPI.COMM_WORLD
     n = case.numerics
     log(f"chutefem fem: case '{case.name}' ({case.scene}), mesh {n.nx} x {n.nxi}, "
         f"degree {n.degree}, {comm.size} rank(s)")
     monitor = lambda it, r: log(f"    newton {it:2d}  |F| = {r:.3e}")
     try:
-        pb, report = strategy.solve(case, comm, log=log, monitor=monitor, start=start)
+        return strategy.solve(case, comm, log=log, monitor=monitor, start=start, parameters=parameters)
     except SolverError as exc:
         if getattr(exc, "problem", None) is not None:
             exc.last_state = last_state(exc.problem, exc.report)
         raise
-    sol = solution_of(pb, report, time.perf_counter() - t0)
-    pb.release()
-    return sol
 
 
 def solution_of(pb: ChuteProblem, report: strategy.SolveReport, wall: float) -> Solution:

@@ -96,17 +96,18 @@ def continuation(pb: ChuteProblem, report: SolveReport, log, start=None) -> bool
     return True
 
 
-def solve(case: Case, comm, log=print, monitor=None, start: StartProvider | None = None
-          ) -> tuple[ChuteProblem, SolveReport]:
+def solve(case: Case, comm, log=print, monitor=None, start: StartProvider | None = None,
+          parameters: tuple[str, ...] = ()) -> tuple[ChuteProblem, SolveReport]:
     """Solve ``case`` on ``comm``; ``start``: nxi -> a Solution (the marching solution, from the
-    layer above) to start the coupled scene from, and the last resort of a failed level."""
+    layer above) to start the coupled scene from, and the last resort of a failed level;
+    ``parameters``: case keys the problem holds as fields (ChuteProblem), for sensitivities."""
     target = case_grid(case)
     report, starts, snap, pb = SolveReport(), StartCache(start, comm, log), None, None
     try:
         for level, spec in enumerate(sequencing_levels(target)):
             if pb is not None:
                 pb.release()  # the coarser level's factors and matrices: ~15 % of the peak memory
-            pb = ChuteProblem(case, spec, comm, prefix=f"chute{level}_", monitor=monitor)
+            pb = ChuteProblem(case, spec, comm, prefix=f"chute{level}_", monitor=monitor, parameters=parameters)
             if not _solve_level(pb, snap, starts, report, log):
                 # a marching solution existed: the case has a steady state, the FEM missed it
                 raise newton_failure(case, pb, report, starts.found_any)

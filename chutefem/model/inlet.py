@@ -28,17 +28,28 @@ from .physics import Laws
 Profile = Callable[[np.ndarray], np.ndarray]
 
 
-def _table_profile(path, lo, hi) -> Profile:
-    data = read_table(path, "value", lo, hi)
-    interp = PchipInterpolator(data[:, 0], data[:, 1], extrapolate=False)
-    y0, y1, v0, v1 = data[0, 0], data[-1, 0], data[0, 1], data[-1, 1]
+class _TableProfile:
+    """The PCHIP interpolant of a table, constant beyond its range; callable on y, with its derivative."""
 
-    def profile(y):
+    def __init__(self, path, lo, hi):
+        data = read_table(path, "value", lo, hi)
+        self._interp = PchipInterpolator(data[:, 0], data[:, 1], extrapolate=False)
+        self._y0, self._y1, self._v0, self._v1 = data[0, 0], data[-1, 0], data[0, 1], data[-1, 1]
+
+    def __call__(self, y):
         y = np.asarray(y, dtype=float)
-        out = interp(np.clip(y, y0, y1))
-        return np.where(y < y0, v0, np.where(y > y1, v1, out))
+        out = self._interp(np.clip(y, self._y0, self._y1))
+        return np.where(y < self._y0, self._v0, np.where(y > self._y1, self._v1, out))
 
-    return profile
+    def derivative(self, y):
+        """d/dy of the profile (0 beyond the table's range, where it is constant)."""
+        y = np.asarray(y, dtype=float)
+        inside = (y >= self._y0) & (y <= self._y1)
+        return np.where(inside, self._interp.derivative()(np.clip(y, self._y0, self._y1)), 0.0)
+
+
+def _table_profile(path, lo, hi) -> Profile:
+    return _TableProfile(path, lo, hi)
 
 
 @dataclass(frozen=True)
@@ -92,3 +103,48 @@ def inlet_state(case: Case) -> InletState:
 def inlet_fluxes(case: Case, n: int = 400) -> tuple[float, float | None]:
     """(Q, Q_H) of the case's inlet (InletState.fluxes)."""
     return inlet_state(case).fluxes(case.laws(), n)
+
+
+@dataclass(frozen=True)
+class InletTangent:
+    """The derivative of the inlet data with respect to one parameter, at fixed xi = y/h0 (the
+    FEM imposes u0(xi h0), f0(xi h0) at the inlet nodes xi): dh0, the base slip's, and those of
+    u0 and f0 as functions of xi (f None for a monodisperse flow)."""
+
+    h0: float
+    slip: float
+    u: Profile
+    f: Profile | None
+
+
+def _bagnold_shape(xi):
+    return (5.0 / 3.0) * (1.0 - (1.0 - np.clip(np.asarray(xi, float), 0.0, 1.0)) ** 1.5)
+
+
+def inlet_tangent(case: Case, key: str) -> InletTangent:
+    """d/d(key) of the inlet data of ``case`` (zero for a key that is not inlet or base data).
+
+    The linear and Bagnold profiles are functions of y/h0: at fixed xi they do not move with h0;
+    a table is a function of y, so it moves by xi u0'(xi h0) per unit h0."""
+    zero = lambda xi: np.zeros_like(np.asarray(xi, float))
+    st = inlet_state(case)
+    h0, vel, conc = st.h0, case.inlet.velocity, case.inlet.concentration
+    binary = st.f is not None
+    du, df, dh0, dslip = zero, zero if binary else None, 0.0, 0.0
+    if key == "inlet.height":
+        dh0 = 1.0
+        if vel.profile == "table":
+            du = lambda xi: np.asarray(xi, float) * st.u.derivative(np.asarray(xi, float) * h0)
+        if binary and conc.profile == "table":
+            df = lambda xi: np.asarray(xi, float) * st.f.derivative(np.asarray(xi, float) * h0)
+    elif key == "inlet.velocity.mean":  # u0 = u_b + (U - u_b) shape(xi)
+        du = (lambda xi: 2.0 * np.asarray(xi, float)) if vel.profile == "linear" else _bagnold_shape
+    elif key == "base.slip_velocity":
+        dslip = 1.0
+        if vel.profile == "linear":
+            du = lambda xi: 1.0 - 2.0 * np.asarray(xi, float)
+        elif vel.profile == "bagnold":
+            du = lambda xi: 1.0 - _bagnold_shape(xi)
+    elif key == "inlet.concentration.value":
+        df = lambda xi: np.ones_like(np.asarray(xi, float))
+    return InletTangent(h0=dh0, slip=dslip, u=du, f=df)

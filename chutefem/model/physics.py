@@ -34,6 +34,7 @@ and is handled by the discretisations (logit unknown, integrable quadrature).
 from __future__ import annotations
 
 import math
+import numbers
 from dataclasses import dataclass
 
 import numpy as np
@@ -78,27 +79,30 @@ class Laws:
     delta: float = DEFAULT_SHEAR_RATE_FLOOR
 
     # -- geometry of gravity -------------------------------------------------
+    # theta is a float (math: every numpy result as before, to the bit) or, when the FEM
+    # differentiates with respect to it, a UFL field (ufl.sin, ...): see _elementary
     @property
-    def sin(self) -> float:
-        return math.sin(self.theta)
+    def sin(self):
+        return _elementary(self.theta).sin(self.theta)
 
     @property
-    def cos(self) -> float:
-        return math.cos(self.theta)
+    def cos(self):
+        return _elementary(self.theta).cos(self.theta)
 
     @property
-    def K(self) -> float:
+    def K(self):
         """P = K * phi * overburden: cos(theta) (1 - a tan(theta))."""
-        return math.cos(self.theta) * (1.0 - self.a * math.tan(self.theta))
+        m = _elementary(self.theta)
+        return m.cos(self.theta) * (1.0 - self.a * m.tan(self.theta))
 
     @property
-    def mu_star(self) -> float:
+    def mu_star(self):
         """tau/P in any fully developed state: tan(theta) / (1 - a tan(theta))."""
-        t = math.tan(self.theta)
+        t = _elementary(self.theta).tan(self.theta)
         return t / (1.0 - self.a * t)
 
     @property
-    def B(self) -> float:
+    def B(self):
         """S/D = B/tau: the ratio segregation/diffusion, B = cos(theta)(r-1)/(6 c b)."""
         return self.cos * (self.r - 1.0) / (6.0 * self.c * self.b)
 
@@ -152,6 +156,16 @@ class Laws:
         return self.b * self.abs_shear_rate(gd, mod)
 
 
+def _elementary(theta):
+    """The module of sin, cos, tan for theta: math for a number, ufl for a UFL expression
+    (a parameter held as a field, so that the FEM can differentiate with respect to it)."""
+    if isinstance(theta, numbers.Real):
+        return math
+    import ufl  # only a UFL theta gets here: the numpy users never import it
+
+    return ufl
+
+
 def mixture_density(f, r):
     """1 + (r - 1) f, for a density ratio r that is not (yet) the laws' (continuation in r)."""
     return 1.0 + (r - 1.0) * f
@@ -170,5 +184,8 @@ def logit(f, mod=np):
 
 
 def expit(g, mod=np):
-    """Inverse of logit, f = 1 / (1 + exp(-g)) in (0, 1) (overflow-safe on numpy)."""
-    return _np_expit(g) if mod is np else 1.0 / (1.0 + mod.exp(-g))
+    """Inverse of logit, f = 1 / (1 + exp(-g)) in (0, 1) (overflow-safe on real numpy data;
+    complex data, a complex step, take the formula itself)."""
+    if mod is not np:
+        return 1.0 / (1.0 + mod.exp(-g))
+    return 1.0 / (1.0 + np.exp(-g)) if np.iscomplexobj(g) else _np_expit(g)
