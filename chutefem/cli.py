@@ -319,6 +319,45 @@ def sensitivity(
         out.print(f"written to {target}/ (sensitivity.csv, sensitivity.json)")
 
 
+@app.command()
+@guarded
+def calibrate(
+    case_file: CaseArg = None,
+    data: Annotated[Path | None, typer.Option(
+        "--data", help="CSV with the columns quantity,x,value[,sigma] (quantity: h, v_avg, ycom_H, ycom_L, dycom)")] = None,
+    fit: Annotated[list[str] | None, typer.Option(
+        "--fit", help="a parameter to fit (repeatable), e.g. --fit material.a --fit material.c")] = None,
+    out_dir: Annotated[Path | None, typer.Option(
+        "--out", help="output folder (default runs/<name>/calibration/)")] = None,
+    max_evaluations: Annotated[int | None, typer.Option(
+        "--max-evaluations", min=1, help="solves least_squares may ask for (default 100 per parameter)")] = None,
+    set_: SetOpt = None,
+    force: ForceOpt = False,
+) -> None:
+    """Fit case parameters to measured profiles: bounded least squares with the exact Jacobian (FEM)."""
+    from .config import load_case
+    from .errors import InputError
+    from .runs.calibration import run_calibration
+
+    if data is None:
+        raise InputError("calibrate needs --data FILE.csv (columns quantity,x,value and optionally sigma)")
+    case = load_case(case_file, set_ or [])
+    root = _is_root()
+    target, result = run_calibration(case, data, fit or [], out_dir, force, log=out.print if root else _silent,
+                                     comm=None, max_nfev=max_evaluations)
+    if root:
+        for k, v in result["fitted"].items():
+            se = result["stderr"][k]
+            out.print(f"  {k:26s} {result['initial'][k]:.6g} -> {v:.10g}"
+                      + (f" +- {se:.3g}" if se is not None else " (standard error undefined)"))
+        out.print(f"cost {result['initial_cost']:.4g} -> {result['cost']:.4g} in {result['iterations']} iterations, "
+                  f"{result['solves']} solves ({len(result['failed_solves'])} failed), "
+                  f"{result['wall_time_s']:.1f} s; converged: {result['converged']} ({result['message']})")
+        out.print(f"written to {target}/ (calibration.json, {result['figure']}, {result['run']}/)")
+        if not result["converged"]:
+            _fail("the fit did not converge (see calibration.json: message, failed_solves); the best point is kept.", 1)
+
+
 def _silent(*args, **kwargs) -> None:
     """The log of ranks other than 0."""
 

@@ -197,12 +197,15 @@ class Sensitivity:
 
     # -- outputs ----------------------------------------------------------------------------
     def columns(self) -> dict:
-        """Per-column h, U = int u dxi, f_mean, xif_mean of the state (cached)."""
-        if self._columns is None:
-            ci = self.pb.column_integrals()
-            self._columns = {"h": self.pb.heights(), "U": ci["U"],
-                             **{k: ci[k] for k in ("f_mean", "xif_mean") if k in ci}}
-        return self._columns
+        """Per-column h, U = int u dxi, f_mean, xif_mean of the current state (kept within
+        ``at_state``, where the state cannot change)."""
+        if self._columns is not None:
+            return self._columns
+        ci = self.pb.column_integrals()
+        cols = {"h": self.pb.heights(), "U": ci["U"], **{k: ci[k] for k in ("f_mean", "xif_mean") if k in ci}}
+        if self._solver is not None:
+            self._columns = cols
+        return cols
 
     def column_derivative(self, dx) -> dict:
         """The per-column data's derivative along the state direction dx (reduced vector)."""

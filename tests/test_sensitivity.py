@@ -1,0 +1,178 @@
+"""Exact sensitivities (fem/sensitivity.py) against central differences of converged solves.
+
+For each scene one CI-sized case, and for each class of parameter that applies to it (material,
+inclination, inlet, slip), every quantity's derivative at the four stations is compared with the
+central difference (o(p + e) - o(p - e)) / 2e of two independent solves of the perturbed case
+(runs/dispatch.solve, as ``chutefem run``; its profiles are the ones profiles.csv holds).
+
+The step: e = E_REL |p|. The difference has a truncation error ~ e^2 |o'''| / 6 and a noise
+~ delta |o| / e, delta the relative accuracy of a converged solve (Newton stops at |F| ~ 1e-10
+after a quadratic step, so delta ~ 1e-12). Measured on these cases the error falls as e^2 down
+to e = 1e-5 |p| (2e-5 -> 1e-7 relative for theta and mu_s from e = 1e-4 |p| to 1e-5 |p|), where
+both terms are ~1e-7, two decades below the 1e-5 the derivatives are held to.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from mpi4py import MPI
+
+from chutefem.config import load_case
+from chutefem.errors import InputError
+from chutefem.model import parameters as params
+from chutefem.runs.dispatch import quiet
+from chutefem.runs.dispatch import solve as solve_case
+from chutefem.runs.sensitivity import sensitivity, station_requests
+
+E_REL = 1e-5
+TOL = 1e-5  # |derivative - difference| / max over the stations of |difference|, per quantity and parameter
+
+SMALL = ["numerics.nx=30", "numerics.nxi=6", "chute.length=200"]
+SCENES = {
+    # coupled: every class; slip 0.5 so that a central difference in it stays in the schema (u_b >= 0)
+    "coupled": ("cases/default.yaml", SMALL + ["base.slip_velocity=0.5", "material.a=0.05"],
+                ("material.c", "material.density_ratio", "material.a", "chute.theta_deg", "inlet.height",
+                 "inlet.velocity.mean", "inlet.concentration.value", "base.slip_velocity")),
+    "flow": ("cases/flow.yaml", SMALL + ["base.slip_velocity=0.5"],
+             ("material.mu_s", "chute.theta_deg", "inlet.height", "base.slip_velocity")),
+    # segregation: the prescribed flow is frozen data, only b and c enter (the others are refused, below)
+    "segregation": ("cases/segregation.yaml", SMALL, ("material.b", "material.c")),
+}
+
+
+def _profiles(case, requests):
+    sol = solve_case(case, "fem", log=quiet, comm=MPI.COMM_SELF)
+    return np.array([sol.profile(q, np.array([x]))[0] for q, x in requests])
+
+
+@pytest.fixture(scope="module", params=list(SCENES))
+def scene_result(request):
+    path, sets, keys = SCENES[request.param]
+    case = load_case(path, sets)
+    res = sensitivity(case, keys, "forward", MPI.COMM_SELF, quiet)
+    return request.param, case, keys, res
+
+
+def _table(res, keys, requests):
+    rows = {(r["quantity"], r["x"], r["parameter"]): r for r in res["rows"]}
+    D = np.array([[rows[(q, x, k)]["derivative"] for k in keys] for q, x in requests])
+    V = np.array([rows[(q, x, keys[0])]["value"] for q, x in requests])
+    return V, D
+
+
+@pytest.mark.slow
+def test_derivatives_match_central_differences(scene_result, record_property):
+    scene, case, keys, res = scene_result
+    requests = station_requests(case)
+    values, D = _table(res, keys, requests)
+    np.testing.assert_allclose(values, _profiles(case, requests), rtol=1e-10, atol=1e-12)  # the same solution
+    worst = {}
+    for j, key in enumerate(keys):
+        p = params.value(case, key)
+        e = E_REL * abs(p)
+        fd = (_profiles(params.with_values(case, {key: p + e}), requests)
+              - _profiles(params.with_values(case, {key: p - e}), requests)) / (2 * e)
+        for q in params.quantities(case.scene):
+            sel = np.array([r[0] == q for r in requests])
+            scale = np.max(np.abs(fd[sel]))
+            if scene == "segregation" and q in ("h", "v_avg"):  # the prescribed flow: exactly independent
+                assert scale == 0.0 and np.all(D[sel, j] == 0.0), (key, q)
+                continue
+            assert scale > 0.0, (key, q)
+            err = np.max(np.abs(D[sel, j] - fd[sel])) / scale
+            worst[f"{key}:{q}"] = float(err)
+            assert err <= TOL, (key, q, D[sel, j], fd[sel])
+    record_property("max_relative_difference", worst)
+
+
+def test_forward_and_adjoint_agree_to_round_off():
+    path, sets, keys = SCENES["coupled"]
+    case = load_case(path, sets)
+    fwd = sensitivity(case, keys, "forward", MPI.COMM_SELF, quiet)
+    adj = sensitivity(case, keys, "adjoint", MPI.COMM_SELF, quiet)
+    assert fwd["mode"] == "forward" and adj["mode"] == "adjoint"
+    assert fwd["cost"]["derivatives"]["solves"] == len(keys)
+    assert adj["cost"]["derivatives"]["transposed_solves"] == len(station_requests(case))
+    requests = station_requests(case)
+    _, Df = _table(fwd, keys, requests)
+    _, Da = _table(adj, keys, requests)
+    scale = np.max(np.abs(Df), axis=0)
+    assert np.max(np.abs(Df - Da) / scale) < 1e-11
+
+
+def test_auto_mode_takes_fewer_solves():
+    case = load_case("cases/flow.yaml", SMALL)
+    few = sensitivity(case, ("material.mu_s",), "auto", MPI.COMM_SELF, quiet)
+    many_keys = ("material.mu_s", "material.mu_m", "material.I0", "material.a", "material.solids_fraction",
+                 "chute.theta_deg", "inlet.height", "inlet.velocity.mean", "base.slip_velocity")
+    many = sensitivity(case, many_keys, "auto", MPI.COMM_SELF, quiet)
+    assert few["mode"] == "forward" and few["cost"]["derivatives"]["solves"] == 1
+    # flow: 2 quantities x 4 stations = 8 outputs < 9 parameters
+    assert many["mode"] == "adjoint" and many["cost"]["derivatives"]["transposed_solves"] == 8
+
+
+@pytest.mark.parametrize("path, sets, key, words", [
+    ("cases/segregation.yaml", [], "chute.theta_deg", "prescribed flow"),
+    ("cases/segregation.yaml", [], "inlet.height", "prescribed flow"),
+    ("cases/flow.yaml", [], "material.c", "monodisperse"),
+    ("cases/flow.yaml", [], "material.density_ratio", "monodisperse"),
+    ("cases/coupled_table_inlet.yaml", [], "inlet.velocity.mean", "table"),
+    ("cases/default.yaml", [], "chute.length", "mesh"),
+    ("cases/default.yaml", [], "numerics.nx", "numerical"),
+    ("cases/default.yaml", [], "material.cc", "did you mean material.c"),
+])
+def test_keys_that_do_not_apply_are_refused(path, sets, key, words):
+    case = load_case(path, sets)
+    with pytest.raises(InputError) as exc:
+        params.check(case, key)
+    assert key in str(exc.value) and words in str(exc.value)
+
+
+def test_bounds_come_from_the_schema():
+    assert params.bounds("material.c") == (0.0, np.inf, True, False)
+    assert params.bounds("material.a") == (0.0, 10.0, False, True)
+    assert params.bounds("chute.theta_deg") == (0.0, 90.0, True, True)
+    assert params.bounds("inlet.concentration.value") == (0.0, 1.0, False, False)
+
+
+def test_update_equals_a_fresh_solve():
+    """The calibration's warm start: ChuteProblem.update (fields, Dirichlet data, Q) then Newton
+    gives the solution a new problem of the new case gives."""
+    from chutefem.fem.solve import solve_problem
+
+    keys = ("material.c", "inlet.velocity.mean", "base.slip_velocity", "inlet.height")
+    case = load_case("cases/default.yaml", SMALL + ["base.slip_velocity=0.5"])
+    pb, _ = solve_problem(case, MPI.COMM_SELF, quiet, parameters=keys)
+    new = params.with_values(case, {"material.c": 2.0, "inlet.velocity.mean": 5.5, "base.slip_velocity": 0.7,
+                                    "inlet.height": 24.0})
+    pb.update(new)
+    _, reason = pb.solve(pb.newton.xr.copy())
+    assert reason > 0
+    cols = pb.column_integrals()
+    h = pb.heights()
+    pb.release()
+    ref = solve_case(new, "fem", log=quiet, comm=MPI.COMM_SELF)
+    np.testing.assert_allclose(h, ref.h, rtol=1e-9)
+    np.testing.assert_allclose(cols["U"], ref.profiles.v_avg, rtol=1e-9)
+    np.testing.assert_allclose(cols["q"], ref.profiles.q, rtol=1e-9)
+
+
+def test_command_writes_csv_and_json(cli, tmp_path):
+    import json
+
+    out = tmp_path / "sens"
+    proc = cli("sensitivity", "cases/default.yaml", "--wrt", "material.c", "--wrt", "material.density_ratio",
+               "--wrt", "chute.theta_deg", "--set", "numerics.nx=30", "--set", "numerics.nxi=6",
+               "--out", out)
+    assert proc.returncode == 0, proc.stderr
+    lines = (out / "sensitivity.csv").read_text().splitlines()
+    assert lines[0] == "quantity,x,parameter,value,derivative"
+    assert len(lines) == 1 + 5 * 4 * 3
+    assert {line.split(",")[1] for line in lines[1:]} == {"100.0", "250.0", "500.0", "1000.0"}
+    js = json.loads((out / "sensitivity.json").read_text())
+    assert js["mode"] == "forward" and js["cost"]["derivatives"]["solves"] == 3
+    assert js["units"]["chute.theta_deg"] == "per degree"
+    bad = cli("sensitivity", "cases/segregation.yaml", "--wrt", "chute.theta_deg", "--out", tmp_path / "bad")
+    assert bad.returncode == 2 and "chute.theta_deg" in bad.stderr and "Traceback" not in bad.stderr
+    assert not (tmp_path / "bad").exists()
