@@ -83,3 +83,51 @@ def test_one_and_two_ranks_agree(name, tmp_path, record_property):
     for key in ("h_outlet", "v_avg_outlet", "flux_error", "unknowns"):
         assert s2[key] == pytest.approx(s1[key], rel=0, abs=TOL), key
     assert s1["flux_error"] <= (1e-10 if name != "segregation" else 1e-4)
+
+
+def run_mpi_command(n: int, args: list, out: Path) -> None:
+    cmd = [MPIEXEC, "-n", str(n), sys.executable, "-m", "chutefem.cli", *map(str, args), "--out", str(out)]
+    env = dict(os.environ)
+    env.pop("CHUTEFEM_DEBUG", None)
+    env["PYTHONPATH"] = os.pathsep.join(filter(None, [str(ROOT), env.get("PYTHONPATH")]))
+    proc = subprocess.run(cmd, capture_output=True, text=True, cwd=ROOT, env=env, timeout=300)
+    assert proc.returncode == 0, f"{' '.join(cmd)} failed:\n{proc.stdout[-2000:]}\n{proc.stderr[-2000:]}"
+
+
+SENSITIVITY = {  # the 2-rank partition splits columns; forward and adjoint both run distributed
+    "coupled_forward": (None, ["numerics.nx=40", "numerics.nxi=8"],
+                        ["material.c", "material.density_ratio", "chute.theta_deg", "inlet.velocity.mean"], "forward"),
+    "coupled_adjoint": (None, ["numerics.nx=20", "numerics.nxi=40"], ["material.b", "inlet.height"], "adjoint"),
+}
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", list(SENSITIVITY))
+def test_sensitivity_one_and_two_ranks_agree(name, tmp_path, record_property):
+    """``chutefem sensitivity`` under mpiexec -n 1 and -n 2: the same values and derivatives, up to
+    the solves' own differences (the partition changes the order of the sums: ~1e-12 relative in
+    the state, amplified by no more than the conditioning of J_r)."""
+    case, overrides, keys, mode = SENSITIVITY[name]
+    args = ["sensitivity", *([case] if case else []), "--mode", mode]
+    for k in keys:
+        args += ["--wrt", k]
+    for o in overrides:
+        args += ["--set", o]
+    tables = []
+    for n in (1, 2):
+        run_mpi_command(n, args, tmp_path / f"np{n}")
+        tables.append(np.genfromtxt(tmp_path / f"np{n}" / "sensitivity.csv", delimiter=",", names=True,
+                                    dtype=None, encoding=None))
+        js = json.loads((tmp_path / f"np{n}" / "sensitivity.json").read_text())
+        assert js["provenance"]["mpi_ranks"] == n and js["mode"] == mode
+    a, b = tables
+    assert list(a["quantity"]) == list(b["quantity"]) and list(a["parameter"]) == list(b["parameter"])
+    np.testing.assert_allclose(b["x"], a["x"], rtol=0, atol=1e-9)
+    np.testing.assert_allclose(b["value"], a["value"], rtol=1e-9)
+    worst = 0.0
+    for k in keys:  # relative to each parameter's largest derivative (some derivatives cross zero)
+        sel = a["parameter"] == k
+        scale = np.max(np.abs(a["derivative"][sel]))
+        worst = max(worst, float(np.max(np.abs(b["derivative"][sel] - a["derivative"][sel])) / scale))
+    record_property("max_relative_difference", worst)
+    assert worst <= 1e-10
