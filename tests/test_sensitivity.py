@@ -118,6 +118,7 @@ def test_auto_mode_takes_fewer_solves():
     ("cases/flow.yaml", [], "material.c", "monodisperse"),
     ("cases/flow.yaml", [], "material.density_ratio", "monodisperse"),
     ("cases/coupled_table_inlet.yaml", [], "inlet.velocity.mean", "table"),
+    ("cases/coupled_table_inlet.yaml", [], "inlet.height", "not differentiable in h0"),
     ("cases/default.yaml", [], "chute.length", "mesh"),
     ("cases/default.yaml", [], "numerics.nx", "numerical"),
     ("cases/default.yaml", [], "material.cc", "did you mean material.c"),
@@ -176,3 +177,23 @@ def test_command_writes_csv_and_json(cli, tmp_path):
     bad = cli("sensitivity", "cases/segregation.yaml", "--wrt", "chute.theta_deg", "--out", tmp_path / "bad")
     assert bad.returncode == 2 and "chute.theta_deg" in bad.stderr and "Traceback" not in bad.stderr
     assert not (tmp_path / "bad").exists()
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("variant", ["model.transport=conservative", "numerics.species_scheme=galerkin",
+                                     "numerics.degree=2"])
+def test_other_discretisations_differentiate_exactly_too(variant):
+    """The derivatives go through the forms, whatever the species scheme, transport or degree."""
+    keys = ("material.c", "inlet.velocity.mean")
+    case = load_case("cases/default.yaml", SMALL + [variant])
+    res = sensitivity(case, keys, "forward", MPI.COMM_SELF, quiet)
+    requests = station_requests(case)
+    _, D = _table(res, keys, requests)
+    for j, key in enumerate(keys):
+        p = params.value(case, key)
+        e = E_REL * abs(p)
+        fd = (_profiles(params.with_values(case, {key: p + e}), requests)
+              - _profiles(params.with_values(case, {key: p - e}), requests)) / (2 * e)
+        for q in params.quantities(case.scene):
+            sel = np.array([r[0] == q for r in requests])
+            assert np.max(np.abs(D[sel, j] - fd[sel])) <= TOL * np.max(np.abs(fd[sel])), (variant, key, q)

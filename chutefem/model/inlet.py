@@ -125,7 +125,8 @@ def inlet_tangent(case: Case, key: str) -> InletTangent:
     """d/d(key) of the inlet data of ``case`` (zero for a key that is not inlet or base data).
 
     The linear and Bagnold profiles are functions of y/h0: at fixed xi they do not move with h0;
-    a table is a function of y, so it moves by xi u0'(xi h0) per unit h0."""
+    a table is a function of y, so it moves by xi u0'(xi h0) per unit h0 (model/parameters.py
+    refuses inlet.height when a table ends at y = h0, where that derivative jumps)."""
     zero = lambda xi: np.zeros_like(np.asarray(xi, float))
     st = inlet_state(case)
     h0, vel, conc = st.h0, case.inlet.velocity, case.inlet.concentration

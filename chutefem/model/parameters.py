@@ -26,7 +26,7 @@ import difflib
 import math
 from dataclasses import dataclass
 
-from ..config import Case, case_from_dict
+from ..config import Case, case_from_dict, read_table
 from ..errors import InputError
 
 BOTH = ("flow", "coupled")
@@ -94,10 +94,28 @@ def check(case: Case, key: str) -> Parameter:
     if key == "inlet.velocity.mean" and case.inlet.velocity.profile == "table":
         raise InputError(f"--wrt/--fit {key}: the inlet velocity of case '{case.name}' is a table (no mean enters "
                          "the equations); differentiate with respect to inlet.height or base.slip_velocity instead.")
+    if key == "inlet.height":
+        _check_tables_end_away_from(case)
     if key == "inlet.concentration.value" and case.inlet.concentration.profile == "table":
         raise InputError(f"--wrt/--fit {key}: the inlet concentration of case '{case.name}' is a table (no value "
                          "enters the equations).")
     return p
+
+
+def _check_tables_end_away_from(case: Case) -> None:
+    """A table profile continues constant beyond its last point: if that point is the inlet surface
+    y = h0, the data at the surface node have a kink in h0 (left and right derivatives differ)."""
+    h0 = case.inlet.height
+    for name, block in (("velocity", case.inlet.velocity), ("concentration", case.inlet.concentration)):
+        if block is None or block.profile != "table":
+            continue
+        y_last = float(read_table(block.file, name, -math.inf, math.inf)[-1, 0])
+        if abs(y_last - h0) <= 1e-12 * h0:
+            raise InputError(
+                f"--wrt/--fit inlet.height: the inlet {name} table of case '{case.name}' ends at y = {y_last:g} = h0, "
+                "beyond which the profile continues constant, so the inlet data are not differentiable in h0 there "
+                "(the derivatives from below and above differ). Extend the table beyond h0 (one more point "
+                "suffices) to differentiate with respect to inlet.height.")
 
 
 def check_all(case: Case, keys) -> tuple[str, ...]:
