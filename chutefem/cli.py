@@ -324,7 +324,8 @@ def sensitivity(
 def calibrate(
     case_file: CaseArg = None,
     data: Annotated[Path | None, typer.Option(
-        "--data", help="CSV with the columns quantity,x,value[,sigma] (quantity: h, v_avg, ycom_H, ycom_L, dycom)")] = None,
+        "--data", help="CSV with the columns quantity,x,value[,sigma] (quantity: h, v_avg, ycom_H, ycom_L, dycom)",
+    )] = None,
     fit: Annotated[list[str] | None, typer.Option(
         "--fit", help="a parameter to fit (repeatable), e.g. --fit material.a --fit material.c")] = None,
     out_dir: Annotated[Path | None, typer.Option(

@@ -86,7 +86,7 @@ def part_sensitivities(args, argv) -> None:
     requests = [(q, L) for q in OUTLET_QUANTITIES]
     all_requests = [(q, f * L) for q in params.quantities(case.scene) for f in (0.1, 0.25, 0.5, 1.0)]
     solve_walls, fwd_walls, adj_walls, first = [], [], [], None
-    for rep in range(args.repeats):
+    for _ in range(args.repeats):
         pb, report, wall = solve_for_derivatives(case, SIX, comm_self(), quiet)
         solve_walls.append(wall)
         sens = Sensitivity(pb)
@@ -106,7 +106,8 @@ def part_sensitivities(args, argv) -> None:
     lines = [note(argv) + f" Case {CASE.relative_to(ROOT)} (coupled, r = 2, θ = 25°, 250 x 25 cells), "
              "derivatives at the outlet x = L = 1000 d, per unit of the parameter as the case writes it "
              "(θ per degree); the last column is the change per 1 % of the parameter (a: per 0.01).", "",
-             "| parameter | value | ∂h/∂p | ∂v_avg/∂p | ∂Δy_com/∂p | Δh, Δv_avg, Δy_com per 1 % |", "|---|---|---|---|---|---|"]
+             "| parameter | value | ∂h/∂p | ∂v_avg/∂p | ∂Δy_com/∂p | Δh, Δv_avg, Δy_com per 1 % |",
+             "|---|---|---|---|---|---|"]
     dp = np.where(p != 0.0, 0.01 * np.abs(p), 0.01)
     for j, k in enumerate(SIX):
         per = ", ".join(f"{D[i, j] * dp[j]:+.3g}" for i in range(3))
@@ -259,14 +260,17 @@ def part_calibration(args, argv) -> None:
     lines = [note(argv) + f" Case {CASE.relative_to(ROOT)} (250 x 25 cells); data: h, v_avg and Δy_com at 20 stations "
              f"each, from a solve at (a, c) = ({a_true:g}, {c_true:g}); start (a, c) = (0, 3). Wall times on a shared "
              "machine (indicative); the solve counts are exact.", "",
-             "| method | solves | wall time (s) | fitted a | fitted c | relative error a, c |", "|---|---|---|---|---|---|",
+             "| method | solves | wall time (s) | fitted a | fitted c | relative error a, c | misfit (cost) |",
+             "|---|---|---|---|---|---|---|",
              f"| `chutefem calibrate` (least squares, exact Jacobian) | {fit['solves']} ({fit['newton_iterations']} "
              f"Newton steps, {fit['iterations']} iterations) | {fit_wall:.1f} | {fa:.10g} | {fc:.10g} | "
-             f"{abs(fa / a_true - 1):.1e}, {abs(fc / c_true - 1):.1e} |"]
+             f"{abs(fa / a_true - 1):.1e}, {abs(fc / c_true - 1):.1e} | {fit['cost']:.1e} |"]
     if best is not None:
         lines.append(f"| scan of calibrate.py's grid ({len(SCAN_A)} x {len(SCAN_C)}) | {n_scan} ({len(failed)} failed) "
                      f"| {scan_wall:.1f} | {best[0]:g} | {best[1]:g} | {abs(best[0] / a_true - 1):.1e}, "
-                     f"{abs(best[1] / c_true - 1):.1e} |")
+                     f"{abs(best[1] / c_true - 1):.1e} | {best[2]:.3g} |")
+        lines += ["", f"Grid: a in {{{', '.join(f'{v:g}' for v in SCAN_A)}}}, c in "
+                  f"{{{', '.join(f'{v:g}' for v in SCAN_C)}}}. The initial misfit is {fit['initial_cost']:.3g}."]
     na, nc = nfit["fitted"]["material.a"], nfit["fitted"]["material.c"]
     sa, sc = nfit["stderr"]["material.a"], nfit["stderr"]["material.c"]
     lines += ["", f"With noise (σ = {NOISE:g} on every value, the sigma column given): a = {na:.5f} ± {sa:.5f}, "

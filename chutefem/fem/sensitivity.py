@@ -303,11 +303,11 @@ class _StateSolver:
 
     def __init__(self, newton, cost: Cost):
         self.nw, self.cost = newton, cost
-        newton._update(newton.xr)      # noqa: SLF001 - the full Jacobian at the state: the operator
-        newton._assemble_full()        # noqa: SLF001
+        newton._update(newton.xr)
+        newton._assemble_full()
         self.ksp = newton.snes.getKSP()
         self._saved = self.ksp.getTolerances()
-        newton._set_krylov(self.ksp, lagged=True)  # noqa: SLF001 - GMRES on the exact operator
+        newton._set_krylov(self.ksp, lagged=True)
         self.ksp.setTolerances(rtol=SOLVE_RTOL, atol=0.0, max_it=SOLVE_MAX_IT)
 
     def solve(self, b, transpose: bool = False):
@@ -319,7 +319,7 @@ class _StateSolver:
             if self.ksp.getConvergedReason() > 0:
                 break
             if attempt == 0:  # the factors are too far from the state: factorise J_r there
-                self.nw._reduce()  # noqa: SLF001 - J_r's state changes: the PC refactors
+                self.nw._reduce()
                 self.cost.factorisations += 1
         else:
             raise RuntimeError(f"tangent solve did not converge (KSP reason {self.ksp.getConvergedReason()})")
