@@ -6,7 +6,7 @@
 - ``chutefem compare CASE``: FEM against marching, station by station;
 - ``chutefem sweep SWEEP``: a base case times a grid of overrides, resumable;
 - ``chutefem study CASE``: a convergence study, error against wall time, resumable;
-- ``chutefem mesh CASE``: the mesh a case is solved on, as a gmsh file (``numerics.mesh`` reads one).
+- ``chutefem mesh CASE``: the mesh a case is solved on, as a gmsh file (``numerics.mesh`` reads one);
 - ``chutefem sensitivity CASE --wrt KEY``: exact derivatives of the profiles (FEM);
 - ``chutefem calibrate CASE --data FILE --fit KEY``: a least-squares fit of parameters to profiles.
 
