@@ -235,7 +235,7 @@ class ModelOptions(_Block):
 
 class Numerics(_Block):
     """Discretisation and solver settings (docs/numerics.md). nx, degree, supg, species_scheme and
-    inlet_grading are the FEM's; rtol and dx the marching solver's; the rest are shared."""
+    inlet_grading are the FEM's; rtol, dx and surface_closure the marching solver's; the rest are shared."""
 
     nx: int = Field(250, ge=2, le=100_000, description="cells along the chute, >= 2")
     nxi: int = Field(25, ge=2, le=10_000, description="cells across the layer (FEM and marching), >= 2")
@@ -247,6 +247,13 @@ class Numerics(_Block):
         "auto",
         description="FEM species equation across the layer: box (vertex-centred finite volumes in xi, "
         "fem/box.py; paper transport, degree 1) | galerkin (logit Galerkin) | auto (box where it applies)",
+    )
+    surface_closure: Literal["trace", "zero_flux"] = Field(
+        "trace",
+        description="marching, coupled scene, paper transport: how grains leave a receding free surface "
+        "(docs/surface-closure.md): trace (conservative mesh motion, heavy grains leave from a packed top "
+        "cell) | zero_flux (non-conservative upwind mesh motion, grains leave with the top cell's value); "
+        "both converge to the same solution",
     )
     surface_grading: float = Field(
         1.0, ge=1.0, le=100.0, description="ratio of the base-most to the surface-most cell height in xi, >= 1"
@@ -333,6 +340,12 @@ class Case(_Block):
                 f"finite-volume scheme on the Q1 nodes); this case has scene {self.scene}, model.transport = "
                 f"{self.model.transport}, numerics.degree = {self.numerics.degree}: use species_scheme auto"
             )
+        if self.numerics.surface_closure != "trace" and (s != "coupled" or self.model.transport != "paper"):
+            raise ValueError(
+                f"numerics.surface_closure = {self.numerics.surface_closure} only applies to scene coupled with "
+                f"model.transport = paper (grains crossing a moving free surface); this case has scene {s}, "
+                f"model.transport = {self.model.transport}, where nothing crosses the surface: remove the key"
+            )
         if self.material.a * math.tan(math.radians(self.chute.theta_deg)) >= 1.0:
             raise ValueError(
                 f"material.a = {self.material.a:g} with theta = {self.chute.theta_deg:g} deg gives "
@@ -351,6 +364,12 @@ class Case(_Block):
         if chosen == "auto":
             return "box" if self._box_applies() else "galerkin"
         return chosen
+
+    @property
+    def surface_closure(self) -> str | None:
+        """``numerics.surface_closure`` where grains cross the free surface (coupled scene, paper
+        transport: the mesh motion of a moving h), else None (nothing crosses it)."""
+        return self.numerics.surface_closure if self.scene == "coupled" and self.model.transport == "paper" else None
 
     def inlet_mean_velocity_or_inf(self) -> float:
         m = self.inlet.velocity.mean

@@ -57,6 +57,9 @@ def solution_of(pb: ChuteProblem, report: strategy.SolveReport, wall: float) -> 
         "continuation_steps": report.continuation_steps,
         "stages": [{k: v for k, v in s.items() if k != "residuals"} for s in report.stages],
         "wall_time_s": wall, "peak_memory_mb": pb.peak_memory_mb(), "mpi_ranks": pb.comm.size,
+        # how grains leave a moving surface (docs/surface-closure.md): the box scheme's packed-top
+        # trace, or the logit-Galerkin form's own surface node (non-conservative, no surface term)
+        "surface_closure": case.surface_closure and ("trace" if case.species_scheme == "box" else "nodal"),
     }
     return Solution(method="fem", scene=case.scene, x=x, xi=xi, h=h, fields=fields, profiles=profiles,
                     stats=stats, case=case, paraview=lambda folder: write_paraview(pb, h, folder))

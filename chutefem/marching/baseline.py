@@ -323,6 +323,8 @@ def solve(case: Case, log: Callable = print) -> Solution:
         "unknowns": N_Y * (2 if case.scene == "coupled" else 1),
         "newton_iterations": pm.newton_iterations, "h_trials": pm.trials, "continuation_steps": 0,
         "wall_time_s": pm.wall,
+        # no mesh motion: the profiles are re-interpolated, extrapolated beyond the old surface
+        "surface_closure": case.surface_closure and "extrapolation",
     }
     log(f"done: {len(xs) - 1} stations, {pm.trials} h trials, {pm.newton_iterations} Newton iterations, "
         f"h(L) = {H[-1]:.6g}, {pm.wall:.1f} s")

@@ -20,6 +20,8 @@ species   (u_j/h) [d(h f)_j + (G_{j+1/2} - G_{j-1/2})/dxi_j] = -(Phi_{j+1/2} - P
           G = -xi h' f the mesh-motion flux (donor cell; G = 0 at the base, at the
           surface f = f_N^20 ~ 0 unless the top is packed, model/closures.surface_trace),
           Phi_{1/2} = Phi_{N+1/2} = 0 (no total flux through base or surface);
+          with ``surface_closure = "zero_flux"`` the bracket is instead
+          h [d(f)_j - xi_j (h'/h) (f_xi)_j], f_xi upwinded (_mesh_motion_transport);
 overburden m_j - m_{j+1} = rho_j dxi_j, m_{N+1} = 0;
 constraint phi h sum_j rho_j u_j dxi_j = Q   (the row that determines h).
 
@@ -65,6 +67,7 @@ from .grid import XiGrid
 
 FIELDS = {"flow": ("u",), "coupled": ("u", "f", "m"), "segregation": ("f",)}
 TRANSPORTS = ("paper", "conservative")
+SURFACE_CLOSURES = ("trace", "zero_flux")  # see Column._mesh_motion_transport
 
 
 # -- conservative transport: the mapped vertical velocity W and its fluxes ----------
@@ -149,11 +152,14 @@ class Column:
     stencil_radius: int = 2
     transport: str = "paper"
     QV: float | None = None  # volume flux of the inlet column (conservative transport)
+    surface_closure: str = "trace"  # paper transport with a free h only (mesh motion through xi = 1)
     names: tuple = field(init=False)
 
     def __post_init__(self):
         if self.transport not in TRANSPORTS:
             raise ValueError(f"transport {self.transport!r}: use one of {TRANSPORTS}")
+        if self.surface_closure not in SURFACE_CLOSURES:
+            raise ValueError(f"surface_closure {self.surface_closure!r}: use one of {SURFACE_CLOSURES}")
         # W is an unknown only where the flow is solved: a segregation scene's prescribed
         # flow is x-independent, so continuity gives W = 0 there exactly
         w = ("w",) if self.conservative and self.scene != "segregation" else ()
@@ -251,30 +257,7 @@ class Column:
                 Wf = vertical_species_flux(W, f)
                 transport_f = (huf_dot + np.diff(Wf, axis=-1) / g.dxi) / hscale
             elif self.has_h:
-                # Mesh motion in conservative (geometric-conservation) form:
-                #   h f_x|_y = (h f)_x|_xi + d/dxi (c f),  c = -xi h',
-                # so moving the grid alone never changes int f dy, and a uniform f stays
-                # uniform exactly (discrete GCL: h' is the same BDF formula). The
-                # xi-flux c f vanishes at the base (xi = 0); at every face it takes the
-                # upwind (donor) value: monotone, bounded in [0, 1]. (The
-                # non-conservative three-point form xi h'/h f_xi does not converge in N:
-                # at the unresolved depletion front its product with f_xi ~ 1/dxi
-                # changes the heavy content by O(1) per refinement.)
-                c = -(dh[..., None] * g.faces[1:])  # interior faces and the surface
-                # Surface face: c f(1), with f(1) = 0 unless the top is packed with heavy
-                # grains (_surface_trace). This is what makes the coupled scene converge
-                # in N: upwinding f_N there (or extrapolating a trace) removes, at an
-                # unresolved surface boundary layer of thickness ~ C/(u |h'|), heavy
-                # grains the continuum keeps. Interior faces: donor cell.
-                trace = self._surface_trace(f)
-                upper = np.concatenate([f[..., 1:], trace[..., None]], axis=-1)
-                lower = np.concatenate([f[..., :-1], trace[..., None]], axis=-1)
-                donor = np.where(c.real > 0, lower, upper)
-                G = c * donor
-                zG = np.zeros_like(G[..., :1])
-                dG = G - np.concatenate([zG, G[..., :-1]], axis=-1)
-                hf_dot = a0 * h[..., None] * f + hist_x["hf"]
-                transport_f = u * ((hf_dot + dG / g.dxi) / h[..., None])
+                transport_f = u * self._mesh_motion_transport(f, h, dh, a0, hist_f["f"], hist_x["hf"])
             else:
                 transport_f = u * (a0 * f + hist_f["f"])
             out["f"] = (transport_f + dPhi / (hscale * g.dxi)) / self.u_scale
@@ -343,6 +326,50 @@ class Column:
             return h * np.sum(u * self.grid.dxi, axis=-1) / self.QV - 1.0
         q = self.laws.phi * h * np.sum(rho * u * self.grid.dxi, axis=-1)
         return q / self.Q - 1.0
+
+    def _mesh_motion_transport(self, f, h, dh, a0, hist_f, hist_hf):
+        """f_x|_y at the centres, written by ``surface_closure`` (the one place it is decided).
+
+        ``trace`` (default): the mesh motion in conservative (geometric-conservation) form,
+            h f_x|_y = (h f)_x|_xi + d/dxi (c f),  c = -xi h',
+        so moving the grid alone never changes int f dy, and a uniform f stays uniform
+        exactly (discrete GCL: h' is the same BDF formula). The xi-flux c f vanishes at
+        the base (xi = 0); at every interior face it takes the upwind (donor) value:
+        monotone, bounded in [0, 1]. (The non-conservative three-point form
+        xi h'/h f_xi does not converge in N: at the unresolved depletion front its
+        product with f_xi ~ 1/dxi changes the heavy content by O(1) per refinement.)
+        At the surface face c t(f_N), t = _surface_trace: heavy grains leave at the rate
+        -h' t(f_N). Under a receding surface the converged profile packs,
+        1 - f ~ (1 - xi)^(1/2), and the layer itself fixes the fraction phi of the
+        arriving heavy grains that leave; the top cell is a slave whose value makes
+        t(f_N) = phi, so every t onto [0, 1] converges to the same solution
+        (docs/surface-closure.md). Where the surface rises, f_N -> 0 and t does not matter.
+
+        ``zero_flux``: the paper's non-conservative form f_x|_xi - xi (h'/h) f_xi with
+        f_xi a first-order upwind difference between centres and no surface value at
+        all: only the segregation-diffusion flux is closed at xi = 1 (zero). Where
+        the surface recedes (h' < 0) it is an outflow boundary and the grains leave
+        with the top cell's value; where it rises, and at the base, the difference
+        toward the missing neighbour is zero (f_xi = 0 in that cell). Equivalent to
+        the conservative form with t(f_N) = f_N, up to first-order differences of the
+        interior forms. The BDF history of h f is then unused.
+        """
+        g = self.grid
+        if self.surface_closure == "zero_flux":
+            a = -(dh / h)[..., None] * g.xi  # advection speed in xi, > 0 where h' < 0
+            step = np.diff(f, axis=-1) / g.dface
+            zero = np.zeros_like(step[..., :1])
+            from_below = np.concatenate([zero, step], axis=-1)
+            from_above = np.concatenate([step, zero], axis=-1)
+            fxi = np.where(a.real > 0, from_below, from_above)
+            return a0 * f + hist_f + a * fxi
+        c = -(dh[..., None] * g.faces[1:])  # interior faces and the surface
+        trace = self._surface_trace(f)
+        upper = np.concatenate([f[..., 1:], trace[..., None]], axis=-1)
+        lower = np.concatenate([f[..., :-1], trace[..., None]], axis=-1)
+        G = c * np.where(c.real > 0, lower, upper)
+        dG = G - np.concatenate([np.zeros_like(G[..., :1]), G[..., :-1]], axis=-1)
+        return (a0 * h[..., None] * f + hist_hf + dG / g.dxi) / h[..., None]
 
     def _surface_trace(self, f):
         """f at the free surface, as seen by the mesh-motion flux (model.closures.surface_trace)."""

@@ -59,7 +59,8 @@ def build_problem(case: Case, n: int | None = None, grading: float | None = None
     u_scale = case.inlet.velocity.mean or Q / (laws.phi * h0 * float(grid.integrate(rho)))
     # Q_V: the inlet column's volume flux in the cells' midpoint rule, so that station 0
     # satisfies the conservative constraint exactly (as it does the mass flux Q)
-    col = Column(scene, grid, laws, Q, ub, u_scale, transport=case.model.transport, QV=float(h0 * grid.integrate(u)))
+    col = Column(scene, grid, laws, Q, ub, u_scale, transport=case.model.transport, QV=float(h0 * grid.integrate(u)),
+                 surface_closure=case.numerics.surface_closure)
     fields = {"u": u}
     if scene == "coupled":
         fields["f"] = f

@@ -74,4 +74,5 @@ def _stats(case: Case, pb, res: MarchResult) -> dict:
         "unknowns": int(col.size), "newton_iterations": int(res.newton_iterations),
         "rejected_steps": int(res.rejected_steps), "continuation_steps": 0,
         "wall_time_s": float(res.wall_time_s), "inlet_flux_rescale": pb.inlet_flux_rescale,
+        "surface_closure": case.surface_closure,  # docs/surface-closure.md
     }

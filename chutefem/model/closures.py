@@ -71,14 +71,14 @@ def peclet(laws: Laws, mu, log_integral):
 def surface_trace(f_top):
     r"""f at the free surface as the mesh-motion flux sees it: f_N ** p (numpy or UFL).
 
-    Zero-flux equilibrium over the top half cell gives
-    logit f(1) = logit f_N - int_{xi_N}^1 S h/D dxi = -infinity (S/D ~ 1/P), so
-    f(1) = 0 for any f_N < 1: a receding surface pushes the heavy grains it uncovers
-    down instead of removing them, and a rising one takes in pure light grains. Only
-    a packed top (f_N -> 1, exclusion blocks the segregation flux) lets heavy grains
-    leave. f_N ** p (p = SURFACE_BLOCKING_EXPONENT) is that switch made smooth:
-    < 1e-3 for f_N < 0.7, -> 1 as f_N -> 1, so f_N <= 1 holds and a uniform f = 1
-    stays uniform (discrete GCL).
+    S/D ~ 1/P makes the surface value 0 (depleted, f ~ (1 - xi)^A) or 1 (packed):
+    heavy grains leave only from a packed top, at the fraction phi of their arrival
+    that the layer below fixes (docs/surface-closure.md). The limit does not depend
+    on p (marching: p = 1 .. 80 measured): the top cell, or control volume, settles
+    at f_N = phi^(1/p). p = SURFACE_BLOCKING_EXPONENT = 20 keeps it near the packed
+    profile (f_N ~ 0.89 against ~0.09 for p = 1), a small O(dxi) content error: order
+    ~1.5 in nxi against 1. t(0) = 0 and t(1) = 1, so f stays in [0, 1] and a uniform
+    f = 1 stays uniform (discrete GCL); constant traces 0 or 1 have no bounded solution.
     """
     return f_top**SURFACE_BLOCKING_EXPONENT
 

@@ -30,6 +30,8 @@ METHODS = ("fem", "marching", "baseline")
 RENAMED = {"paper": "baseline"}  # old spelling -> new: refused with a hint
 # methods that implement model.transport = conservative (the baseline is the paper's model only)
 CONSERVATIVE_METHODS: tuple[str, ...] = ("fem", "marching")
+# methods that implement numerics.surface_closure = zero_flux (docs/surface-closure.md)
+ZERO_FLUX_METHODS: tuple[str, ...] = ("marching",)
 
 
 def quiet(*args, **kwargs) -> None:
@@ -37,7 +39,8 @@ def quiet(*args, **kwargs) -> None:
 
 
 def check_method(method: str, case: Case | None = None, option: str = "--method") -> None:
-    """An InputError unless ``method`` is known (and, given ``case``, implements its transport)."""
+    """An InputError unless ``method`` is known (and, given ``case``, implements its transport and
+    surface closure)."""
     if method in RENAMED:
         raise InputError(f"{option} {method!r} is now called {RENAMED[method]!r} (the paper's Algorithm 1, "
                          f"re-implemented as a baseline): use {option} {RENAMED[method]}")
@@ -47,6 +50,12 @@ def check_method(method: str, case: Case | None = None, option: str = "--method"
         raise InputError(
             f"model.transport = '{case.model.transport}' is not available with {option} {method}: "
             f"use {option} {' or '.join(CONSERVATIVE_METHODS)}, or transport 'paper'"
+        )
+    if case is not None and case.numerics.surface_closure != "trace" and method not in ZERO_FLUX_METHODS:
+        raise InputError(
+            f"numerics.surface_closure = '{case.numerics.surface_closure}' is not available with {option} {method}: "
+            f"use {option} {' or '.join(ZERO_FLUX_METHODS)}, or remove the key (closure 'trace', the default). "
+            "Both closures converge to the same solution (docs/surface-closure.md); zero_flux is a cross-check"
         )
 
 
