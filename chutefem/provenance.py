@@ -2,7 +2,7 @@
 
 One function, :func:`provenance`, returns a JSON-ready dict: the chutefem
 version and, when chutefem is imported from a git checkout, its commit and
-whether the checkout had uncommitted changes; the versions of the libraries
+whether the checkout had uncommitted changes (to anything but the tables and figures the scripts regenerate); the versions of the libraries
 that decide the numbers (dolfinx, PETSc, numpy, scipy) and of Python; the
 number of MPI ranks; the command line; the UTC start time. With it a figure
 in a paper can be traced to the code and the command that made it.
@@ -71,6 +71,9 @@ def library_versions() -> dict[str, str | None]:
     return versions
 
 
+GENERATED = ("docs/results", "postprocess/figures")  # written by the benchmark and postprocess scripts
+
+
 def _git(args: list[str], cwd: Path) -> str | None:
     try:
         res = subprocess.run(["git", *args], cwd=cwd, capture_output=True, text=True, timeout=10)
@@ -91,7 +94,10 @@ def git_state(package_dir: Path | None = None) -> dict[str, str | bool | None]:
     if top is None or Path(top).resolve() != package_dir.parent.resolve():
         return {"git_commit": None, "git_dirty": None}
     commit = _git(["rev-parse", "HEAD"], package_dir)
-    status = _git(["status", "--porcelain", "--untracked-files=no"], package_dir)
+    # the outputs that scripts regenerate are not the code that made them: a script that has
+    # already written one of its tables must not call the next one "uncommitted"
+    generated = [f":(exclude){g}" for g in GENERATED]
+    status = _git(["status", "--porcelain", "--untracked-files=no", "--", ".", *generated], Path(top))
     return {"git_commit": commit, "git_dirty": None if status is None else bool(status)}
 
 

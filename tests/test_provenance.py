@@ -56,6 +56,15 @@ def test_commit_and_dirty_flag_only_for_a_checkout_holding_the_package(tmp_path)
     assert git_state(pkg) == {"git_commit": head, "git_dirty": False}
     (pkg / "x.py").write_text("a = 2\n")
     assert git_state(pkg) == {"git_commit": head, "git_dirty": True}
+    subprocess.run([*git, "checkout", "-q", "--", "."], cwd=pkg.parent, check=True)
+    tables = pkg.parent / "docs" / "results"
+    tables.mkdir(parents=True)
+    (tables / "t.md").write_text("1\n")
+    subprocess.run([*git, "add", "."], cwd=pkg.parent, check=True)
+    subprocess.run([*git, "commit", "-qm", "t"], cwd=pkg.parent, check=True)
+    (tables / "t.md").write_text("2\n")  # a script's own output, rewritten: not a change of the code
+    head = subprocess.run(["git", "rev-parse", "HEAD"], cwd=pkg.parent, capture_output=True, text=True).stdout.strip()
+    assert git_state(pkg) == {"git_commit": head, "git_dirty": False}
     nested = pkg.parent / "venv" / "site" / "chutefem"  # installed inside another repository: not its commit
     nested.mkdir(parents=True)
     assert git_state(nested) == {"git_commit": None, "git_dirty": None}
