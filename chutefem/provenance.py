@@ -2,8 +2,9 @@
 
 One function, :func:`provenance`, returns a JSON-ready dict: the chutefem
 version and, when chutefem is imported from a git checkout, its commit and
-whether the checkout had uncommitted changes (to anything but the tables and figures the scripts regenerate); the versions of the libraries
-that decide the numbers (dolfinx, PETSc, numpy, scipy) and of Python; the
+whether the checkout had uncommitted changes (to anything but the tables and
+figures the scripts regenerate); the versions of the libraries that decide
+the numbers (dolfinx, PETSc, numpy, scipy) and of Python; the
 number of MPI ranks; the command line; the UTC start time. With it a figure
 in a paper can be traced to the code and the command that made it.
 
