@@ -200,7 +200,8 @@ def compare(
 ) -> None:
     """Solve with FEM and marching and tabulate their differences (exit 1 beyond tolerance)."""
     from .config import load_case
-    from .runs.compare import RELATIVE, compare_case
+    from .runs.compare import compare_case
+    from .runs.difference import RELATIVE
 
     case = load_case(case_file, set_ or [])
     report, ok = compare_case(case, reuse, tol_rel, tol_abs, log=out.print)

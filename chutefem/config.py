@@ -255,12 +255,24 @@ class Numerics(_Block):
         "cell) | zero_flux (non-conservative upwind mesh motion, grains leave with the top cell's value); "
         "both converge to the same solution",
     )
+    species_x: Literal["euler", "galerkin"] = Field(
+        "galerkin",
+        description="FEM box scheme along x: euler (backward Euler: node column i's species equation from its "
+        "upstream cell, at x_i; monotone, first order in x) | galerkin (central, second order, not monotone)",
+    )
+    species_unknown: Literal["fraction", "logit"] = Field(
+        "logit", description="FEM box scheme, the nodal species unknown: fraction (f itself) | logit (g = logit f)",
+    )
     surface_grading: float = Field(
         1.0, ge=1.0, le=100.0, description="ratio of the base-most to the surface-most cell height in xi, >= 1"
     )
     inlet_grading: float = Field(
         1.0, ge=1.0, le=10_000.0,
         description="FEM: ratio of the outlet-most to the inlet-most cell length along x, >= 1",
+    )
+    resolve_inlet: bool = Field(
+        True, description="FEM: move cells across the layer to where the inlet profile bends when the "
+        "graded cells miss its mass flux by more than 1e-4 (fem/inlet_grid.py; linear inlets: no change)",
     )
     rtol: float = Field(1e-6, gt=0.0, lt=1.0, description="marching step-error tolerance (adaptive stepping)")
     dx: float | None = Field(None, gt=0.0, description="fixed marching step (unset: adaptive with rtol)")

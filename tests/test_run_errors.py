@@ -83,19 +83,27 @@ def test_failure_advice_follows_what_the_failure_looked_like():
 
 
 def test_an_inlet_profile_the_mesh_does_not_resolve_is_named(tmp_path):
-    """A near-plug inlet (1 d sheared base layer) on 5 cells across 25 d: the FEM's discrete inlet
-    column carries ~8 % less flux than the profile. The run is consistent, but it is a different
-    inlet, and the user must be told (stdout and summary.json)."""
+    """A near-plug inlet (1 d sheared base layer) on 5 graded cells across 25 d (numerics.resolve_inlet
+    off): the FEM's discrete inlet column carries ~8 % less flux than the profile. The run is
+    consistent, but it is a different inlet, and the user must be told (stdout and summary.json).
+    With the cells moved to the profile's bend (the default) the same 5 cells carry it to ~1e-4."""
     table = tmp_path / "plug.csv"
     table.write_text("y,u\n0,0\n0.25,1.25\n0.5,2.5\n0.75,3.75\n1,5\n2,5\n25,5\n")
+    plug = ["--set", "inlet.velocity.profile=table", "--set", f"inlet.velocity.file={table}",
+            "--set", "inlet.velocity.mean=null"]
     out = tmp_path / "run"
-    res = run_cli("run", CASES / "flow.yaml", *TINY, "--set", "inlet.velocity.profile=table",
-                  "--set", f"inlet.velocity.file={table}", "--set", "inlet.velocity.mean=null", "--out", out)
+    res = run_cli("run", CASES / "flow.yaml", *TINY, *plug, "--set", "numerics.resolve_inlet=false", "--out", out)
     assert res.returncode == 0, res.stderr
     s = json.loads((out / "summary.json").read_text())
+    assert s["mesh"]["xi_cells"] == "graded"
     assert s["inlet_flux_representation_error"] < -0.05
     assert len(s["warnings"]) == 1 and "below the inlet profile" in s["warnings"][0]
     assert "warning: the mesh's inlet column" in res.stdout
+    res = run_cli("run", CASES / "flow.yaml", *TINY, *plug, "--out", tmp_path / "adapted")
+    assert res.returncode == 0, res.stderr
+    s = json.loads((tmp_path / "adapted" / "summary.json").read_text())
+    assert s["mesh"]["xi_cells"] == "adapted to the inlet profile"
+    assert abs(s["inlet_flux_representation_error"]) < 2e-4 and s["warnings"] == []
     # a resolved (linear) inlet: no warning
     res = run_cli("run", CASES / "flow.yaml", *TINY, "--out", tmp_path / "linear")
     assert res.returncode == 0 and json.loads((tmp_path / "linear" / "summary.json").read_text())["warnings"] == []

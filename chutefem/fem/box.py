@@ -45,29 +45,52 @@ from .quadrature import measure
 NX_GAUSS = 3  # Gauss points in x of the box rules (the transport terms are cubic there)
 
 
-def measures(mesh):
-    """(dx_node: Gauss in x, the nodes in xi: control-volume integrals;
-        dx_edge: Gauss in x, the cell midpoint in xi: the fluxes between a cell's two nodes)."""
-    gx = rules.gauss(NX_GAUSS)
+def measures(mesh, x_scheme: str = "galerkin"):
+    """(dx_node: the nodes in xi, control-volume integrals; dx_edge: the cell midpoint in xi, the
+    fluxes between a cell's two nodes), in x Gauss (galerkin) or the cell's downstream end (euler)."""
+    gx = rules.DOWNSTREAM if x_scheme == "euler" else rules.gauss(NX_GAUSS)
     return measure(mesh, gx, rules.LOBATTO2), measure(mesh, gx, rules.MIDPOINT)
 
 
-def species(fl, w, laws: Laws, mesh, ds_top):
+def upstream(v, mesh):
+    """At the downstream end of a cell in x, the value of the Q1 function ``v`` at its upstream
+    end (v is linear in x along a cell)."""
+    return v - ufl.Jacobian(mesh)[0, 0] * v.dx(0)
+
+
+def species(fl, w, laws: Laws, mesh, ds_top, x_scheme: str = "galerkin"):
     """The paper's species equation, tested with w (``fl``: forms.Fields with g = logit f,
-    and m the overburden, or the frozen flow's P/(K phi h) in a segregation scene)."""
-    dx_node, dx_edge = measures(mesh)
+    and m the overburden, or the frozen flow's P/(K phi h) in a segregation scene).
+
+    ``x_scheme``: galerkin (Gauss in x) or euler: backward Euler in x, every term of node
+    column i evaluated at x_i in its upstream cell [x_{i-1}, x_i] (quadrature at the cell's
+    downstream end), the transport the difference ((h f)_i - (h f)_{i-1}) / dx and h' the same
+    one-sided difference, so the mesh motion keeps f = 1 uniform (the discrete GCL)."""
+    dx_node, dx_edge = measures(mesh, x_scheme)
     dxi = ufl.Jacobian(mesh)[1, 1]  # columns are aligned: the cell height in xi
-    half = 0.5 * dxi * fl.g.dx(1)
-    f_b, f_t = expit(fl.g - half, ufl), expit(fl.g + half, ufl)  # the two nodes (g is linear in xi)
+    # the two nodes of the cell (the unknown, g = logit f or f itself, is linear in xi)
+    v = fl.g if fl.g is not None else fl.f
+    to_f = (lambda s: expit(s, ufl)) if fl.g is not None else (lambda s: s)
+    half = 0.5 * dxi * v.dx(1)
+    f_b, f_t = to_f(v - half), to_f(v + half)
     top = ufl.gt(fl.xi + 0.5 * dxi, 1.0 - 1e-9)
     a = ufl.conditional(top, 0.75 * dxi, dxi)
     # transport (lumped in xi) and mesh motion (donor cell; surface: packed-top closure)
     c = -fl.xi * fl.hp
     G = c * ufl.conditional(ufl.gt(c, 0.0), f_b, f_t)
     uw = fl.u * w
-    F = fl.u * (fl.h * fl.f).dx(0) * w * dx_node - G * uw.dx(1) * dx_edge
-    if ds_top is not None and not isinstance(fl.hp, float):
-        F += -fl.hp * surface_trace(fl.f) * uw * ds_top
+    receding = ds_top is not None and not isinstance(fl.hp, float)
+    if x_scheme == "euler":
+        h_up = fl.h if isinstance(fl.h, (int, float)) else upstream(fl.h, mesh)  # a frozen flow's h: fixed
+        hf_up = h_up * to_f(upstream(v, mesh))
+        F = fl.u * (fl.h * fl.f - hf_up) / ufl.Jacobian(mesh)[0, 0] * w * dx_node - G * uw.dx(1) * dx_edge
+        if receding:  # at the surface node of column i (the node rule's weight there is dxi / 2)
+            at_top = ufl.gt(fl.xi, 1.0 - 1e-9)
+            F += ufl.conditional(at_top, -2.0 / dxi * fl.hp * surface_trace(fl.f) * uw, 0.0) * dx_node
+    else:
+        F = fl.u * (fl.h * fl.f).dx(0) * w * dx_node - G * uw.dx(1) * dx_edge
+        if receding:
+            F += -fl.hp * surface_trace(fl.f) * uw * ds_top
     # segregation-diffusion: int dxi/m from node b to b + a, m linear in the cell
     m_xi = fl.m.dx(1)
     m_b = fl.m - 0.5 * dxi * m_xi

@@ -17,7 +17,6 @@ import numpy as np
 import ufl
 from dolfinx import fem, io
 
-from ..model.physics import expit
 from . import forms
 from .problem import ChuteProblem
 
@@ -31,7 +30,7 @@ UNITS = {
 
 def _expressions(pb: ChuteProblem) -> dict:
     laws = pb.laws
-    fl = forms.split(pb.w, pb.scene, laws, pb.kin, pb.transport)
+    fl = forms.split(pb.w, pb.scene, laws, pb.kin, pb.transport, pb.species)
     Pf = fl.P + P_OUTPUT_FLOOR
     out = {"u": fl.u, "P": fl.P, "gd": fl.gd,
            "I": laws.inertial_number(fl.gd, Pf, fl.rho_stress, ufl),
@@ -85,6 +84,6 @@ def nodal_fields(pb: ChuteProblem) -> tuple[np.ndarray, np.ndarray, dict[str, np
         fields = {"u": snap["comps"][comps.index("u")]}
     else:
         fields = {"u": pb.kin.u(np.outer(np.ones_like(snap["x"]), snap["xi"]) * pb.kin.h)}
-    if "g" in comps:
-        fields["f"] = expit(snap["comps"][comps.index("g")])
+    if pb.species in comps:
+        fields["f"] = forms.fraction_of(snap["comps"][comps.index(pb.species)], pb.species)
     return snap["x"], snap["xi"], fields

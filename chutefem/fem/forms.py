@@ -36,10 +36,11 @@ from __future__ import annotations
 import dataclasses
 from dataclasses import dataclass
 
+import numpy as np
 import ufl
 
 from ..model import quadrature as rules
-from ..model.physics import Laws, expit
+from ..model.physics import Laws, expit, logit
 from . import box
 from .mesh import TAGS
 from .quadrature import measure
@@ -73,20 +74,49 @@ class Fields:
         return self.h.dx(0) if not isinstance(self.h, (int, float)) else 0.0
 
 
-def components(scene: str, transport: str = "paper") -> tuple[str, ...]:
+F_CLIP = 1e-12  # data f is clipped to [F_CLIP, 1 - F_CLIP] for its logit
+
+
+def clipped_logit(f):
+    """logit f with f clipped to [F_CLIP, 1 - F_CLIP]: the FEM unknown g of data f in [0, 1]."""
+    return logit(np.clip(f, F_CLIP, 1.0 - F_CLIP))
+
+
+def species_values(f, species: str):
+    """Nodal values of the species unknown (``species``: g = logit f, or f itself) for data f."""
+    return clipped_logit(f) if species == "g" else np.asarray(f, dtype=float)
+
+
+def species_derivative(f, species: str):
+    """d species_values / df: 1/(f (1 - f)) inside the clip (0 where f is clipped), or 1."""
+    f = np.asarray(f, float)
+    if species != "g":
+        return np.ones_like(f)
+    inside = (f > F_CLIP) & (f < 1.0 - F_CLIP)
+    return np.where(inside, 1.0 / np.where(inside, f * (1.0 - f), 1.0), 0.0)
+
+
+def fraction_of(values, species: str):
+    """f from nodal values of the species unknown (numpy; complex-safe: a complex step passes)."""
+    return expit(values) if species == "g" else np.asarray(values)
+
+
+def components(scene: str, transport: str = "paper", species: str = "g") -> tuple[str, ...]:
     """Names of the blocked unknown's components; conservative transport adds om = W as a field
-    (a segregation scene's prescribed flow is x-independent: W = 0, no field)."""
-    base = {"flow": ("u", "h"), "coupled": ("u", "g", "m", "h"), "segregation": ("g",)}[scene]
+    (a segregation scene's prescribed flow is x-independent: W = 0, no field). ``species``: the
+    species unknown, g = logit f (the default) or f itself (Discretisation.species_unknown)."""
+    base = {"flow": ("u", "h"), "coupled": ("u", species, "m", "h"), "segregation": (species,)}[scene]
     if transport == "conservative" and scene != "segregation":
         return base[:-1] + ("om", "h")
     return base
 
 
-def split(w, scene: str, laws: Laws, kin=None, transport: str = "paper") -> Fields:
-    """Components of the blocked unknown w, named by ``components(scene, transport)``."""
+def split(w, scene: str, laws: Laws, kin=None, transport: str = "paper", species: str = "g") -> Fields:
+    """Components of the blocked unknown w, named by ``components(scene, transport, species)``
+    (``species`` f: Fields.g is None)."""
     mesh = w.ufl_function_space().mesh
     xi = ufl.SpatialCoordinate(mesh)[1]
-    names = components(scene, transport)
+    names = components(scene, transport, species)
     c = {n: (w[i] if w.ufl_shape else w) for i, n in enumerate(names)}
     cons = transport == "conservative"
     if scene == "flow":
@@ -96,14 +126,14 @@ def split(w, scene: str, laws: Laws, kin=None, transport: str = "paper") -> Fiel
         return Fields(u=u, h=h, rho=1.0, P=P, gd=u.dx(1) / h, xi=xi, m=m, rho_stress=1.0, mesh=mesh,
                       om=c.get("om"), conservative=cons)
     if scene == "coupled":
-        u, g, m, h = c["u"], c["g"], c["m"], c["h"]
-        f = expit(g, ufl)
+        u, g, m, h = c["u"], c.get("g"), c["m"], c["h"]
+        f = expit(g, ufl) if g is not None else c["f"]
         rho = laws.rho(f)
         return Fields(u=u, h=h, rho=rho, P=laws.pressure(h * m), gd=u.dx(1) / h, xi=xi, g=g, f=f, m=m,
                       rho_stress=rho, mesh=mesh, om=c.get("om"), conservative=cons)
     # segregation: only g; the flow is prescribed on the fixed height kin.h (x-independent: W = 0)
-    g = c["g"]
-    f = expit(g, ufl)
+    g = c.get("g")
+    f = expit(g, ufl) if g is not None else c["f"]
     y = kin.h * xi
     return Fields(u=kin.u(y, ufl), h=kin.h, rho=laws.rho(f), P=kin.P(y, ufl), gd=kin.gd(y, ufl), xi=xi,
                   g=g, f=f, rho_stress=kin.rho_T, mesh=mesh, om=0.0 * xi if cons else None, conservative=cons)
@@ -264,10 +294,16 @@ class Discretisation:
     scheme: str = "galerkin"
     degree: int = 1
     supg: bool = False
+    species_x: str = "galerkin"  # the box scheme along x: euler | galerkin (box.species)
+    species_unknown: str = "g"  # g = logit f | f itself (the box scheme's default)
 
     @classmethod
     def of_case(cls, case) -> Discretisation:
-        return cls(case.scene, case.model.transport, case.species_scheme, case.numerics.degree, case.numerics.supg)
+        n = case.numerics
+        box_ = case.species_scheme == "box"
+        unknown = "f" if box_ and n.species_unknown == "fraction" else "g"
+        return cls(case.scene, case.model.transport, case.species_scheme, n.degree, n.supg,
+                   n.species_x if box_ else "galerkin", unknown)
 
 
 @dataclass(frozen=True)
@@ -298,16 +334,17 @@ def residual(w, laws: Laws, Q, disc: Discretisation, facet_tags, kin=None):
     ms = problem_measures(V.mesh, facet_tags, disc)
     scene = disc.scene
     t = ufl.TestFunction(V)
-    names = components(scene, disc.transport)
+    names = components(scene, disc.transport, disc.species_unknown)
     test = {n: (t[i] if t.ufl_shape else t) for i, n in enumerate(names)}
-    fl = split(w, scene, laws, kin, disc.transport)
+    fl = split(w, scene, laws, kin, disc.transport, disc.species_unknown)
+    sp = disc.species_unknown
     species = None
-    if "g" in test and disc.scheme == "box":
+    if sp in test and disc.scheme == "box":
         if scene == "segregation":  # the frozen flow's overburden, for the Peclet integral
             fl = dataclasses.replace(fl, m=fl.P / (laws.K * laws.phi * fl.h))
-        species = box.species(fl, test["g"], laws, V.mesh, ms.ds_top)
-    elif "g" in test:
-        species = segregation(fl, test["g"], laws, ms, disc.supg, disc.degree)
+        species = box.species(fl, test[sp], laws, V.mesh, ms.ds_top, disc.species_x)
+    elif sp in test:
+        species = segregation(fl, test[sp], laws, ms, disc.supg, disc.degree)
     if scene == "segregation":
         return species
     F = momentum(fl, test["u"], laws, ms.dx, disc.supg, disc.degree)

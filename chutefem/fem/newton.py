@@ -41,12 +41,15 @@ from dolfinx.fem import petsc as fpetsc
 from mpi4py import MPI
 from petsc4py import PETSc
 
+from . import stopping
+
 LAG_CONTRACTION = 1e-2  # lag the LU only after a Newton step that cut |F| by 100x
 LAG_MAX_KSP_ITS = 8     # ... and while GMRES needs at most this many iterations
 KSP_RTOL = 1e-9         # relative (true) linear residual of every Newton step
 
 
 FRACTION_TO_BOUNDARY = 0.9  # a Newton step may take at most 90 % of a positive unknown
+LOGIT_FLOOR = -100.0        # no Newton step takes g = logit f below this (f = 3.7e-44), see _precheck
 
 LINEAR_SOLVER_FAILURE = -100  # our reason code: PETSc raised inside SNESSolve
 
@@ -94,13 +97,18 @@ PETSC_OPTIONS = {
 
 @dataclass(frozen=True)
 class Constraints:
-    """What the iteration must respect: Dirichlet rows (local reduced indices, values) and the
-    unknowns whose residual needs them > 0 (local reduced indices: h, the overburden m, as
-    P = K phi h m is under a square root; see ReducedNewton._keep_positive)."""
+    """What the iteration must respect: Dirichlet rows (local reduced indices, values), the
+    unknowns whose residual needs them above a bound (``positive``, local reduced indices, each
+    above ``lower``, default 0: h and the overburden m, as P = K phi h m is under a square
+    root; a nodal f above -1/(r - 1), where the mixture density vanishes; see
+    ReducedNewton._keep_positive), and the local reduced indices of each named field
+    (``fields``: the stopping test's physical step and the logit floor on g)."""
 
     bc_idx: np.ndarray
     bc_val: np.ndarray
     positive: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
+    fields: dict = field(default_factory=dict)
+    lower: np.ndarray | None = None
 
 
 class ReducedNewton:
@@ -111,6 +119,11 @@ class ReducedNewton:
         V = w.function_space
         self.w, self.red = w, red
         self.positive = np.asarray(constraints.positive, dtype=np.int64)
+        self.lower = (np.zeros(self.positive.size) if constraints.lower is None
+                      else np.asarray(constraints.lower, dtype=float))
+        self.fields = {k: np.asarray(v, dtype=np.int64) for k, v in constraints.fields.items()}
+        self.history = []
+        self.test = stopping.StageTest(lambda: self.history, self.fields, red.comm)
         self._forms(F_ufl, V)
         self.b = fpetsc.create_vector(V)                 # 0.11: takes a FunctionSpace
         self.A = fpetsc.create_matrix(self.Jf[0])  # the first part is a cell integral: the full pattern
@@ -128,7 +141,6 @@ class ReducedNewton:
         self._prebuilt = False
         self.prefix, self.options = prefix, {**PETSC_OPTIONS, **(options or {})}
         self.snes = self._create_snes(V.mesh.comm)
-        self.history = []
         self.snes.setMonitor(self._monitor)
         self._set_callbacks()
 
@@ -165,19 +177,42 @@ class ReducedNewton:
     def _set_callbacks(self):
         """Residual, step limiter and (once J_r exists) Jacobian: set again after an SNES reset."""
         self.snes.setFunction(self._F, self.Fr)
-        self.snes.setLineSearchPreCheck(self._keep_positive)
+        self.snes.setLineSearchPreCheck(self._precheck)
+        self.snes.setConvergenceTest(self.test)
         if self.red.Jr is not None:
             self.snes.setJacobian(self._J, self._operator(), self.red.Jr)
 
+    def _precheck(self, x, y):
+        """The Newton step y at x (SNES takes x - lambda y): its physical size for the stopping test,
+        then the logit floor, then the fraction-to-the-boundary rule.
+
+        Logit floor: where the free surface is depleted the discrete f_N tends to 0 (g to -inf);
+        a step that took g below ~-700 made f and its Jacobian columns underflow, and MUMPS
+        failed on the near-zero pivots (INFOG(1) = -9, measured at r = 4.34 on 125 x 25). No
+        state below LOGIT_FLOOR carries any heavy grains that a result could see."""
+        self.test.record_step(x, y)
+        self.floor_logit(x, y)
+        self._keep_positive(x, y)
+
+    def floor_logit(self, x, y):
+        """Shorten the step y of x -> x - y in g so that no g goes below LOGIT_FLOOR."""
+        g = self.fields.get("g")
+        if g is not None and g.size:
+            xa = x.getArray(readonly=True)[g]
+            ya = y.getArray()
+            ya[g] = np.minimum(ya[g], xa - LOGIT_FLOOR)
+            del ya
+
     def _keep_positive(self, x, y):
         """Fraction-to-the-boundary rule: shorten the Newton step x - y so that no unknown of
-        ``positive`` loses more than FRACTION_TO_BOUNDARY of its value. Without it a full step
+        ``positive`` loses more than FRACTION_TO_BOUNDARY of its distance to its lower bound
+        (0, or ``lower``). Without it a full step
         can make m < 0 below the surface (or h < 0), the residual is NaN at the first trial
         point and the line search gives up at once (measured: the r continuation of r = 5 on a
         graded 125 x 25 mesh failed in 0 iterations at every step size after r = 4)."""
         s = 1.0
         if self.positive.size:
-            xa = x.getArray(readonly=True)[self.positive]
+            xa = x.getArray(readonly=True)[self.positive] - self.lower  # distance to the bound
             ya = y.getArray(readonly=True)[self.positive]
             shrink = (ya > 0) & (xa > 0)
             if shrink.any():

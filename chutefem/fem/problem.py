@@ -23,32 +23,18 @@ from ..config import Case
 from ..model.inlet import InletTangent, inlet_state, inlet_tangent
 from ..model.kinematics import prescribed_flow
 from ..model.parameters import PARAMETERS, law_names
-from ..model.physics import expit, logit, mixture_density
-from . import forms
+from ..model.physics import mixture_density
+from . import forms, inlet_grid
 from .columns import Reduction, cluster_centres, nearest
 from .mesh import Grid, create_mesh
 from .newton import Constraints, ReducedNewton, by_rule
 from .parameters import ParameterFields
-
-F_CLIP = 1e-12  # inlet f is clipped to [F_CLIP, 1 - F_CLIP] for its logit
 
 
 def newton_options(case: Case) -> dict:
     """The case's overrides of newton.PETSC_OPTIONS (a numerics.petsc_options would merge here)."""
     n = case.numerics
     return {"snes_rtol": n.newton_rtol, "snes_max_it": n.newton_max_it}
-
-
-def clipped_logit(f):
-    """logit f with f clipped to [F_CLIP, 1 - F_CLIP]: the FEM unknown g of data f in [0, 1]."""
-    return logit(np.clip(f, F_CLIP, 1.0 - F_CLIP))
-
-
-def clipped_logit_derivative(f):
-    """d clipped_logit / df: 1/(f (1 - f)) inside the clip, 0 where f is clipped."""
-    f = np.asarray(f, float)
-    inside = (f > F_CLIP) & (f < 1.0 - F_CLIP)
-    return np.where(inside, 1.0 / np.where(inside, f * (1.0 - f), 1.0), 0.0)
 
 
 def _assign(c, value: float) -> None:
@@ -85,7 +71,9 @@ class ChuteProblem:
         self.scheme = case.species_scheme  # "box" | "galerkin" (auto resolved by the case)
         self.mesh, self.facet_tags = create_mesh(spec, comm)
         self.transport = case.model.transport
-        self.comps = forms.components(self.scene, self.transport)
+        self.disc = forms.Discretisation.of_case(case)
+        self.species = self.disc.species_unknown  # "g" (logit f) | "f"
+        self.comps = forms.components(self.scene, self.transport, self.species)
         ncomp = len(self.comps)
         shape = (ncomp,) if ncomp > 1 else ()
         self.V = fem.functionspace(self.mesh, ("Lagrange", self.degree, shape))  # the blocked space
@@ -103,14 +91,18 @@ class ChuteProblem:
         self.r_c = fields["r"] if "r" in fields else fem.Constant(self.mesh, PETSc.ScalarType(base_laws.r))
         self.Q_c = fields["Q"] if "Q" in fields else fem.Constant(self.mesh, PETSc.ScalarType(0.0))
         laws = self.fields.laws(base_laws) if self.fields else base_laws
-        self.laws = forms.with_parameters(laws, r=self.r_c) if self.scene == "coupled" else laws
+        # the shear-rate floor of the regularisation, continued by strategy.regularisation_continuation
+        self.delta_target = base_laws.delta
+        self.delta_c = fem.Constant(self.mesh, PETSc.ScalarType(base_laws.delta))
+        params = {"delta": self.delta_c, **({"r": self.r_c} if self.scene == "coupled" else {})}
+        self.laws = forms.with_parameters(laws, **params)
         self._fluxes_per_r()
         self.set_r(self.r_target)
-        self.F_ufl = forms.residual(self.w, self.laws, self.Q_c, forms.Discretisation.of_case(case), self.facet_tags,
-                                    self.kin)
+        self.F_ufl = forms.residual(self.w, self.laws, self.Q_c, self.disc, self.facet_tags, self.kin)
         bc_idx, bc_val = self._dirichlet()
+        positive, lower = self._bounded_unknowns()
         self.newton = ReducedNewton(self.w, self.F_ufl, self.red,
-                                    Constraints(bc_idx, bc_val, self._positive_unknowns()),
+                                    Constraints(bc_idx, bc_val, positive, self._field_unknowns(), lower),
                                     prefix=prefix, options=newton_options(case), monitor=monitor)
         self._column_forms()
 
@@ -123,33 +115,14 @@ class ChuteProblem:
         h0 = self.inlet.h0
         f = self.inlet.f
         qv, qf = self._inlet_column(lambda xi: self.inlet.u(xi * h0),
-                                    None if f is None else lambda xi: clipped_logit(f(xi * h0)))
+                                    None if f is None else lambda xi: forms.species_values(f(xi * h0), self.species))
         phi = self.case.material.solids_fraction
         self._Q_vol, self._Q_f = phi * h0 * qv, phi * h0 * qf
 
-    def _inlet_column(self, u_at, g_at=None) -> tuple:
-        """(int_0^1 u_I dxi, int_0^1 f_I u_I dxi) of the inlet column whose nodal u and g = logit f
-        are ``u_at(xi)``, ``g_at(xi)``: Lagrange interpolants per cell, the constraint's rules in xi
-        (the heavy part the species rule, as forms.flux_constraint). Complex-safe: a complex step
-        of the nodal data differentiates it exactly (``flux_derivative``)."""
-        edges = self.spec.xi_nodes()
-        gy, wy = forms.column_xi_rule(self.degree)
-        fy, fw = forms.species_xi_rule(self.degree, self.scheme)
-        ref = np.linspace(0.0, 1.0, self.degree + 1)  # equispaced Lagrange nodes per cell
-
-        def lagrange(pts):  # (nodes, points)
-            return np.array([np.prod([(pts - ref[m]) / (ref[k] - ref[m]) for m in range(len(ref)) if m != k], axis=0)
-                             for k in range(len(ref))])
-
-        basis, fbasis = lagrange(gy), lagrange(fy)
-        qv = qf = 0.0
-        for a, b in zip(edges[:-1], edges[1:]):
-            xn = a + (b - a) * ref
-            u_n = u_at(xn)
-            qv += np.dot((b - a) * wy, u_n @ basis)
-            if g_at is not None:
-                qf += np.dot((b - a) * fw, expit(g_at(xn) @ fbasis) * (u_n @ fbasis))
-        return qv, qf
+    def _inlet_column(self, u_at, s_at=None) -> tuple:
+        """(int_0^1 u_I dxi, int_0^1 f_I u_I dxi) of the inlet column whose nodal u and species
+        unknown are ``u_at(xi)``, ``s_at(xi)`` (inlet_grid.column_integrals; complex-safe)."""
+        return inlet_grid.column_integrals(u_at, s_at, self.species, self.spec.xi_nodes(), self.degree, self.scheme)
 
     def flux_derivative(self, key: str) -> float:
         """dQ/d(key) of the flux the constraint imposes (``flux``): Q = phi h0 (q_v + (r - 1) q_f)
@@ -165,8 +138,9 @@ class ChuteProblem:
             u_at = lambda xi: self.inlet.u(xi * h0) + 1j * step * t.u(xi)
             g_at = None
             if self.inlet.f is not None:
-                g_at = lambda xi: (clipped_logit(self.inlet.f(xi * h0))
-                                   + 1j * step * clipped_logit_derivative(self.inlet.f(xi * h0)) * t.f(xi))
+                sp = self.species
+                g_at = lambda xi: (forms.species_values(self.inlet.f(xi * h0), sp)
+                                   + 1j * step * forms.species_derivative(self.inlet.f(xi * h0), sp) * t.f(xi))
             cv, cf = self._inlet_column(u_at, g_at)
             dqv, dqf = np.imag(cv) / step, np.imag(cf) / step
             dh0 = t.h0
@@ -184,6 +158,13 @@ class ChuteProblem:
         if self.transport == "conservative":
             return self._Q_vol  # phi int u h (the constraint carries phi either way)
         return self._Q_vol + (r - 1.0) * self._Q_f
+
+    @property
+    def delta(self) -> float:
+        return float(self.delta_c.value)
+
+    def set_delta(self, delta: float) -> None:
+        self.delta_c.value = float(delta)
 
     def set_r(self, r: float) -> None:
         self.r = float(r)
@@ -225,11 +206,12 @@ class ChuteProblem:
             nb = np.setdiff1d(base, inlet)
             idx += list(red.red_local(nb, 0))
             val += [self.case.base.slip_velocity if t is None else t.slip] * nb.size
-        if "g" in comps:
-            c = comps.index("g")
+        if self.species in comps:
+            c = comps.index(self.species)
             f_in = self.kin.f_inlet(X[inlet, 1] * self.kin.h) if self.kin else self.inlet.f(X[inlet, 1] * h0)
             idx += list(red.red_local(inlet, c))
-            val += list(clipped_logit(f_in) if t is None else clipped_logit_derivative(f_in) * t.f(X[inlet, 1]))
+            val += list(forms.species_values(f_in, self.species) if t is None
+                        else forms.species_derivative(f_in, self.species) * t.f(X[inlet, 1]))
         if "m" in comps:
             idx += list(red.red_local(surf, comps.index("m")))
             val += [0.0] * surf.size
@@ -246,16 +228,37 @@ class ChuteProblem:
         """d/d(key) of the Dirichlet values (aligned with newton.bc_idx)."""
         return self._dirichlet(tangent=inlet_tangent(self.case, key))[1]
 
-    def _positive_unknowns(self) -> np.ndarray:
-        """Local reduced indices of h and of the overburden m below the surface: the residual
-        takes sqrt(P), P = K phi h m, so Newton steps must keep them positive."""
-        red, idx = self.red, []
+    def _bounded_unknowns(self) -> tuple[np.ndarray, np.ndarray]:
+        """(local reduced indices, lower bounds) of the unknowns that Newton steps keep above a
+        bound: h and the overburden m below the surface above 0 (the residual takes sqrt(P),
+        P = K phi h m), and a nodal f above -1/(r - 1) at the target r (f itself as the
+        unknown: the mixture density 1 + (r - 1) f is under a square root in mu(I); the
+        converged state of the monotone box scheme lies in [0, 1], its iterates need not)."""
+        red, idx, low = self.red, [], []
         if "m" in self.comps:
             below = np.flatnonzero(red.coords_own[:, 1] < 1.0 - 1e-10)
             idx.append(red.red_local(below, self.comps.index("m")))
+            low.append(np.zeros(below.size))
+        if "f" in self.comps and self.r_target > 1.0:
+            nodes = np.arange(red.n_own)
+            idx.append(red.red_local(nodes, self.comps.index("f")))
+            low.append(np.full(nodes.size, -1.0 / (self.r_target - 1.0)))
         if self.has_h:
-            idx.append(red.h_local(np.arange(red.cstart, red.cend)))
-        return np.concatenate(idx) if idx else np.zeros(0, dtype=np.int64)
+            hi = red.h_local(np.arange(red.cstart, red.cend))
+            idx.append(hi)
+            low.append(np.zeros(hi.size))
+        if not idx:
+            return np.zeros(0, dtype=np.int64), np.zeros(0)
+        return np.concatenate(idx), np.concatenate(low)
+
+    def _field_unknowns(self) -> dict:
+        """name -> local reduced indices of every field (h: this rank's columns)."""
+        red = self.red
+        nodes = np.arange(red.n_own)
+        out = {c: red.red_local(nodes, i) for i, c in enumerate(self.comps) if c != "h"}
+        if self.has_h:
+            out["h"] = red.h_local(np.arange(red.cstart, red.cend))
+        return out
 
     # -- initial guesses ------------------------------------------------------
     def naive_guess(self):
@@ -270,10 +273,10 @@ class ChuteProblem:
         h0 = self.inlet.h0
         if "u" in comps:
             nonh[:, 0] = self.inlet.u(np.clip(X[:, 1], 0.0, 1.0) * h0)
-        if "g" in comps:
+        if self.species in comps:
             f_of = self.kin.f_inlet if self.kin else self.inlet.f
             hh = self.kin.h if self.kin else h0
-            nonh[:, comps.index("g")] = clipped_logit(f_of(X[:, 1] * hh))
+            nonh[:, comps.index(self.species)] = forms.species_values(f_of(X[:, 1] * hh), self.species)
         if "m" in comps:
             fbar = float(np.dot(wq, self.inlet.f(y))) / h0
             nonh[:, comps.index("m")] = mixture_density(fbar, self.r) * (1.0 - X[:, 1])
@@ -339,7 +342,7 @@ class ChuteProblem:
         """The UFL column integrals (forms.column_forms) of the state, tested by ``lam`` (a test
         function of the scalar space, or a Function of it: a weighted sum over the columns)."""
         dxq, dxq_f = forms.column_measures(self.mesh, self.degree, self.scheme)
-        fl = forms.split(self.w, self.scene, self.laws, self.kin, self.transport)
+        fl = forms.split(self.w, self.scene, self.laws, self.kin, self.transport, self.species)
         return forms.column_forms(fl, self.laws, lam, dxq, dxq_f)
 
     def column_sums(self, parts) -> np.ndarray:
@@ -368,10 +371,10 @@ class ChuteProblem:
         return np.full(self.red.xcol.size, self.kin.h)
 
     def f_range(self):
-        if "g" not in self.comps:
+        if self.species not in self.comps:
             return None
-        g = self.red.gather_component(self.newton.xr, self.comps.index("g"))[:, 2]
-        f = expit(g)
+        v = self.red.gather_component(self.newton.xr, self.comps.index(self.species))[:, 2]
+        f = forms.fraction_of(v, self.species)
         return float(f.min()), float(f.max())
 
     def largest_residual(self) -> str:

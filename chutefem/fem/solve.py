@@ -59,7 +59,8 @@ def solution_of(pb: ChuteProblem, report: strategy.SolveReport, wall: float) -> 
     x, xi, fields = nodal_fields(pb)
     stats = {
         "mesh": {"nx": n.nx, "nxi": n.nxi, "degree": n.degree, "surface_grading": n.surface_grading,
-                 "inlet_grading": n.inlet_grading, "supg": n.supg, "species_scheme": case.species_scheme},
+                 "inlet_grading": n.inlet_grading, "supg": n.supg, "species_scheme": case.species_scheme,
+                 "xi_cells": "adapted to the inlet profile" if strategy.target_is_adapted(pb.spec) else "graded"},
         "unknowns": pb.unknowns(), "newton_iterations": report.newton_iterations,
         "continuation_steps": report.continuation_steps,
         "stages": [{k: v for k, v in s.items() if k != "residuals"} for s in report.stages],

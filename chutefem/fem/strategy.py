@@ -9,10 +9,11 @@ start. So:
    solution interpolated as the start on the next finer mesh. On the finer
    levels Newton typically needs ~5 iterations.
 2. Coupled scene, coarsest level: Newton from the marching solution (computed
-   in memory at the level's nxi); if that fails within MARCHING_START_MAX_IT
-   iterations, continuation in r: r = 1 (which is
-   a monodisperse flow with a passive tracer) to the target, the step grown
-   after easy steps and halved after failures, from the last converged state.
+   in memory at the level's nxi) for as long as it converges (stopping.py: a stage
+   ends when its residual stops falling, not after a fixed count); if that fails,
+   continuation in r: r = 1 (which is a monodisperse flow with a passive tracer)
+   to the target, the step grown after easy steps and halved after failures, each
+   step started from the tangent predictor (predictor.py) at the last converged state.
    If a fine level still fails, the same continuation runs on that level.
 
 The user never tunes this; what was done is reported (stages, iterations).
@@ -20,6 +21,7 @@ The user never tunes this; what was done is reported (stages, iterations).
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
@@ -29,14 +31,16 @@ from ..config import Case
 from ..errors import SolverError
 from ..model.closures import from_top
 from ..solution import Solution
-from .mesh import Grid, case_grid
-from .problem import ChuteProblem, clipped_logit
+from . import forms, inlet_grid, predictor
+from .mesh import Grid, NodeGrid, case_grid
+from .problem import ChuteProblem
 
 MAX_COARSE_CELLS = 8000
 MIN_COARSE_NXI = 10
 MIN_STEP_FRACTION = 1.0 / 256
 FIRST_STEP_FRACTION = 1.0 / 2  # first r step, as a fraction of r_target - 1 (halved on failure)
-MARCHING_START_MAX_IT = 15  # Newton from the marching start on the coarsest level: else continuation
+DELTA_START = 1e-3  # shear-rate floor of the regularisation continuation's first stage
+MIN_DELTA_STEP = 1.0 / 8  # its smallest step, in decades of delta
 
 StartProvider = Callable[[int], "Solution | None"]  # nxi -> a start on that many cells per column
 
@@ -65,10 +69,11 @@ def sequencing_levels(target: Grid) -> list[Grid]:
 def _attempt(pb: ChuteProblem, xr0, kind: str, report: SolveReport, log, max_it: int | None = None) -> bool:
     its, reason = pb.solve(xr0, max_it=max_it)
     ok = reason > 0
-    report.stages.append({"kind": kind, "mesh": pb.spec.label, "r": pb.r, "iterations": int(its),
+    report.stages.append({"kind": kind, "mesh": pb.spec.label, "r": pb.r, "delta": pb.delta, "iterations": int(its),
                           "converged": ok, "reason": int(reason),
                           "residuals": [float(x) for x in pb.newton.history]})
-    log(f"  {kind:12s} mesh {pb.spec.label:>9s}  r = {pb.r:.4g}: "
+    floor = f", delta = {pb.delta:.3g}" if kind == "regularisation" else ""
+    log(f"  {kind:12s} mesh {pb.spec.label:>9s}  r = {pb.r:.4g}{floor}: "
         f"{'converged' if ok else 'FAILED'} in {its} Newton iterations")
     return ok
 
@@ -80,12 +85,15 @@ def continuation(pb: ChuteProblem, report: SolveReport, log, start=None) -> bool
     if not _attempt(pb, start if start is not None else pb.naive_guess(), "continuation", report, log):
         return False
     r_done, state = 1.0, pb.newton.xr.copy()
+    slope = predictor.tangent(pb, state)
     step = FIRST_STEP_FRACTION * (r_goal - 1.0)
     while r_done < r_goal:
         r_next = min(r_goal, r_done + step)
+        guess = state if slope is None else predictor.predicted_start(pb, state, slope, r_next - r_done)
         pb.set_r(r_next)
-        if _attempt(pb, state, "continuation", report, log):
+        if _attempt(pb, guess, "continuation", report, log):
             r_done, state = r_next, pb.newton.xr.copy()
+            slope = predictor.tangent(pb, state)
             if report.stages[-1]["iterations"] <= 5:
                 step *= 1.5
         else:
@@ -101,7 +109,9 @@ def solve(case: Case, comm, log=print, monitor=None, start: StartProvider | None
     """Solve ``case`` on ``comm``; ``start``: nxi -> a Solution (the marching solution, from the
     layer above) to start the coupled scene from, and the last resort of a failed level;
     ``parameters``: case keys the problem holds as fields (ChuteProblem), for sensitivities."""
-    target = case_grid(case)
+    target = target_grid(case)
+    if target_is_adapted(target):
+        log("  cells across the layer moved to where the inlet profile bends (numerics.resolve_inlet)")
     report, starts, snap, pb = SolveReport(), StartCache(start, comm, log), None, None
     try:
         for level, spec in enumerate(sequencing_levels(target)):
@@ -119,23 +129,42 @@ def solve(case: Case, comm, log=print, monitor=None, start: StartProvider | None
     return pb, report
 
 
+ADAPTED = "cells in xi adapted to the inlet profile"  # NodeGrid.source of such a grid
+
+
+def target_grid(case: Case) -> Grid:
+    """The finest grid of a case (grids.case_grid: numerics' cells or its mesh file), its xi nodes
+    moved to where the inlet profile bends when ``numerics.resolve_inlet`` and the given cells miss
+    the profiles' mass flux (inlet_grid.py): the same columns, another node vector in xi."""
+    grid = case_grid(case)
+    nodes = inlet_grid.adapted_xi_nodes(case, grid.xi_nodes())
+    if nodes is None:
+        return grid
+    return NodeGrid(tuple(float(v) for v in grid.x_nodes()), tuple(float(v) for v in nodes), ADAPTED)
+
+
+def target_is_adapted(grid: Grid) -> bool:
+    return getattr(grid, "source", None) == ADAPTED
+
+
 def _solve_level(pb: ChuteProblem, snap: dict | None, starts: StartCache, report: SolveReport, log) -> bool:
     """One mesh level: from the coarser level's snapshot, else directly (flow, segregation) or
-    from the marching start (coupled), then continuation in r, then the marching start as the
-    last resort."""
-    ok = False
+    from the marching start (coupled); if that fails, from the same start the continuation in
+    the regularisation, then the continuation in r, then the marching solution at the case's
+    nxi as the last resort (with the regularisation continuation if needed)."""
     coupled = pb.scene == "coupled" and pb.r_target > 1.0
     if snap is not None:
-        ok = _attempt(pb, pb.guess_from(snap), "sequencing", report, log)
+        start, kind = pb.guess_from(snap), "sequencing"
     elif not coupled:
-        ok = _attempt(pb, pb.naive_guess(), "direct", report, log)
+        start, kind = pb.naive_guess(), "direct"
     else:
-        # the marching solution on this level's column resolution (~0.5 s) is a start
-        # from which the coarse level converges in ~7 Newton iterations, where the
-        # continuation in r needs ~20; capped, so that a bad start costs little
-        guess = starts.guess(pb, pb.spec.nxi)
-        if guess is not None:
-            ok = _attempt(pb, guess, "marching", report, log, max_it=MARCHING_START_MAX_IT)
+        # the marching solution on this level's column resolution (~0.5 s) is a start from
+        # which the coarse level converges in ~5 Newton iterations; a bad start costs
+        # little: its stage ends when the residual stops falling (stopping.stagnated)
+        start, kind = starts.guess(pb, pb.spec.nxi), "marching"
+    ok = start is not None and _attempt(pb, start, kind, report, log)
+    if not ok and start is not None:
+        ok = regularisation_continuation(pb, start, report, log)
     if not ok and coupled:
         ok = continuation(pb, report, log)
     if not ok:
@@ -143,7 +172,38 @@ def _solve_level(pb: ChuteProblem, snap: dict | None, starts: StartCache, report
         guess = starts.guess(pb, pb.case.numerics.nxi)
         if guess is not None:
             pb.set_r(pb.r_target)
-            ok = _attempt(pb, guess, "marching start", report, log)
+            ok = (_attempt(pb, guess, "marching start", report, log)
+                  or regularisation_continuation(pb, guess, report, log))
+    return ok
+
+
+def regularisation_continuation(pb: ChuteProblem, start, report: SolveReport, log) -> bool:
+    """From ``start``, the shear-rate floor delta continued from DELTA_START down to the case's
+    own, a decade per step (halved, in log10, after a failure), each step from the last state.
+
+    Why: where the inlet is nearly a plug (a shear rate of ~0 above a thin sheared base layer)
+    the regularised stress mu(I) P gd / sqrt(gd^2 + delta^2) switches sign over |gd| ~ delta,
+    and Newton from a state with gd ~ 0 there moves by ~delta per iteration. Measured on the
+    near-plug table (100 x 20 graded 10 in xi and x, r = 2): Newton from the marching start
+    stagnated at delta = 1e-6 and converged in 6 iterations at delta = 1e-3; 1e-3 -> 1e-6 took
+    8 + 16 + 22 + 28 iterations; the marching solver's own first step fails the same way
+    (an implicit Euler step of 0.25 d from the plug converges at delta = 1e-4, not at 1e-6)."""
+    goal, first = math.log10(pb.delta_target), math.log10(DELTA_START)
+    if goal >= first:
+        return False
+    pb.set_delta(DELTA_START)
+    ok = _attempt(pb, start, "regularisation", report, log)
+    done, step, state = first, 1.0, pb.newton.xr.copy()
+    while ok and done > goal:
+        nxt = max(goal, done - step)
+        pb.set_delta(pb.delta_target if nxt == goal else 10.0**nxt)
+        if _attempt(pb, state, "regularisation", report, log):
+            done, state = nxt, pb.newton.xr.copy()
+        else:
+            step *= 0.5
+            ok = step >= MIN_DELTA_STEP
+    if not ok:
+        pb.set_delta(pb.delta_target)
     return ok
 
 
@@ -165,7 +225,7 @@ class StartCache:
             snap = None
             if self.comm.rank == 0 and self.provider is not None:
                 sol = self.provider(nxi)
-                snap = None if sol is None else start_snapshot(sol, pb.scene, pb.case)
+                snap = None if sol is None else start_snapshot(sol, pb.scene, pb.case, pb.species)
             self.snapshots[nxi] = self.comm.bcast(snap, root=0)
         snap = self.snapshots[nxi]
         if snap is None:
@@ -174,27 +234,35 @@ class StartCache:
         return pb.guess_from(snap)
 
 
-def start_snapshot(sol: Solution, scene: str, case: Case) -> dict:
+def start_snapshot(sol: Solution, scene: str, case: Case, species: str = "g") -> dict:
     """A Solution on cell-centre grids (the marching's) as a snapshot of the FEM unknowns
-    (u, g = logit f, m the overburden), closed at xi = 0 and 1 without extrapolating into
-    P < 0: u = u_b at the base, m = 0 at the surface, the rest constant to the boundary."""
+    (u, the species unknown ``species``: g = logit f or f, m the overburden), closed at xi = 0
+    and 1 without extrapolating into P < 0: u = u_b at the base, m = 0 at the surface and the
+    column's whole integral of rho at the base (a constant extension there left the m rows of
+    the start a residual of rho dxi/2 per base cell, the largest of the start: 215 of |F| = 217
+    at r = 5, 250 x 50), the rest constant to the boundary."""
     xi, comps, kinds = sol.xi, [], []
     if "u" in sol.fields and scene != "segregation":
         comps.append(sol.fields["u"])
         kinds.append("u")
     if "f" in sol.fields:
         f = sol.fields["f"]
-        comps.append(clipped_logit(f))
-        kinds.append("g")
+        comps.append(forms.species_values(f, species))
+        kinds.append(species)
         if scene == "coupled":
             rho = case.laws().rho(f)
             # overburden int_xi^1 rho: cell-centre values, midpoint sums from the top
             dxi = np.diff(np.concatenate([[0.0], 0.5 * (xi[1:] + xi[:-1]), [1.0]]))
-            comps.append(from_top(rho * dxi) - 0.5 * rho * dxi)
+            column = from_top(rho * dxi)
+            comps.append(column - 0.5 * rho * dxi)
             kinds.append("m")
+            m_base = column[:, 0]
     closed = []
     for kind, c in zip(kinds, comps):
-        lo = np.full(c.shape[0], case.base.slip_velocity) if kind == "u" else c[:, 0]
+        if kind == "u":
+            lo = np.full(c.shape[0], case.base.slip_velocity)
+        else:
+            lo = m_base if kind == "m" else c[:, 0]
         hi = np.zeros(c.shape[0]) if kind == "m" else c[:, -1]
         closed.append(np.column_stack([lo, c, hi]))
     return {"x": sol.x, "xi": np.concatenate([[0.0], xi, [1.0]]), "comps": closed, "h": sol.h}

@@ -2,11 +2,12 @@
 
 Both run folders are read back as Solutions (runs/folder.py): the profiles (x, h,
 v_avg, ycom_H, ycom_L, dycom) and the nodal fields (u, f on their own grids). The
-table is the issue's: at the stations x = 0.1 L, 0.25 L, 0.5 L and L (profiles
-interpolated linearly in x; the u and f fields of both interpolated in xi to a common
-fine grid inside both grids), the max relative difference in h and v_avg and the max
-absolute difference in y_com,H, y_com,L, Delta y_com and in the fields; ``--tol-rel``
-/ ``--tol-abs`` apply to it. The same profile differences maximised over the whole
+table (difference.py, also every coupled FEM run's cross-check) is the issue's: at the
+stations x = 0.1 L, 0.25 L, 0.5 L and L (profiles interpolated linearly in x; the u and
+f fields of both interpolated in xi to a common fine grid inside both grids), the max
+relative difference in h and v_avg and the max absolute difference in y_com,H, y_com,L,
+Delta y_com and in the fields; ``--tol-rel`` / ``--tol-abs`` apply to it. The same
+profile differences maximised over the whole
 chute (every FEM column, the marching interpolated to it) are reported beside it
 (``*_all_x``), for information: they include the inlet layer (the first few d),
 where both methods are least resolved.
@@ -14,44 +15,11 @@ where both methods are least resolved.
 
 from __future__ import annotations
 
-import numpy as np
-
 from ..config import Case
-from ..solution import Solution
 from .batch import Job, state
+from .difference import RELATIVE, differences
 from .dispatch import run_case
 from .folder import atomic_run_dir, default_run_dir, read_run, write_json, write_text
-
-STATIONS = (0.1, 0.25, 0.5, 1.0)
-RELATIVE = ("h", "v_avg")
-ABSOLUTE = ("ycom_H", "ycom_L", "dycom")
-
-
-def _profile_difference(k: str, xs, mine: Solution, other: Solution) -> float:
-    d = np.abs(mine.profile(k, xs) - other.profile(k, xs))
-    return float(np.max(d / np.abs(other.profile(k, xs)))) if k in RELATIVE else float(np.max(d))
-
-
-def differences(fem: Solution, march: Solution, length: float) -> tuple[dict, dict]:
-    """(the table at the stations, the profile differences over the whole chute)."""
-    stations = np.array(STATIONS) * length
-    table, whole = {}, {}
-    for k in RELATIVE + ABSOLUTE:
-        if getattr(fem.profiles, k) is None or getattr(march.profiles, k) is None:
-            continue
-        table[k] = _profile_difference(k, stations, fem, march)
-        whole[f"{k}_all_x"] = _profile_difference(k, fem.x, fem, march)
-    # only where both grids have data: the marching values sit at cell centres,
-    # so the end half-cells would be extrapolation, not comparison
-    (a0, a1), (b0, b1) = fem.xi_range(), march.xi_range()
-    xi = np.linspace(max(a0, b0), min(a1, b1), 401)
-    for name in ("u", "f"):
-        if name not in fem.fields or name not in march.fields:
-            continue
-        for s in STATIONS:
-            d = np.abs(fem.field_at(name, s * length, xi) - march.field_at(name, s * length, xi))
-            table[f"{name}@{s:g}L"] = float(np.max(d))
-    return table, whole
 
 
 def compare_case(case: Case, reuse: bool, tol_rel: float | None, tol_abs: float | None,

@@ -81,7 +81,7 @@ from ..config import Case, case_from_dict
 from ..errors import InputError, SolverError
 from ..solution import Solution
 from .batch import Job, process_file, run_child, run_jobs, state
-from .compare import STATIONS
+from .difference import STATIONS
 from .folder import SUMMARY, atomic_file, default_run_dir, read_run, write_json, write_text
 
 SERIES = ("fem", "fem-p2", "fem-supg", "fem-galerkin", "fem-logit", "marching", "marching-dx")

@@ -1,0 +1,121 @@
+"""When a Newton stage has converged, and when it has stopped converging.
+
+PETSc's default test (|F| < atol, or |F| <= rtol |F_0|) is kept as it is; two decisions
+are added, each for a failure measured on the stiff cases (issue 14):
+
+- **stagnation**: a stage whose residual has not fallen by STALL_FACTOR over the last
+  STALL_WINDOW iterations has stopped converging (SNES_DIVERGED_LOCAL_MIN). Measured:
+  from the marching start at r = 5 (125 x 25 graded) the residual went 316 -> 10.3 and then
+  9.9 .. 8.6 over 40 line-search-limited iterations; continuation steps past the fold of
+  the discrete solution branch sat at one value for 50. The window is long because slow
+  is not stuck: the r = 4 sequencing stage (250 x 50) crawled 1.218, 1.218, 1.218, 1.217,
+  1.214, 1.207, 1.192, 1.166 ... 0.424 and then converged quadratically (a 10 % / 4
+  iterations rule cut it). A fixed iteration cap in place of this test (15 on the marching
+  start) put the strategy's path at an edge: a start that needed 16 iterations on
+  another machine took a far costlier path.
+- **a converged step where the residual has a floor**: the logit g = ln f/(1-f) of f at a
+  depleted free surface tends to -infinity in the discrete solution (f_N ~ e^(-Pe)), and
+  Newton moves it by ~1 per iteration, so the residual falls only linearly (rate 1/e
+  measured, r = 4 at 20.36 deg) or sits at a floor while the state no longer changes (the
+  near-plug inlet, 125 x 25 adapted: |F| 23.6 -> 4.1e-7, then 4.09e-7 .. 4.07e-7 with a
+  physical step of 5.3e-8 every iteration, and the stage was thrown away). The stage has
+  converged when the full Newton step, measured in the physical fields (u and m, h relative
+  to their largest value, f = expit(g) absolutely), is below STEP_TOL, the residual has
+  fallen FLOOR_DROP below the stage's first one and falls slower than FLOOR_RATE per
+  iteration (so Newton's quadratic phase keeps the default test:
+  a run that converges today stops where it stopped).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from mpi4py import MPI
+from petsc4py import PETSc
+from scipy.special import expit
+
+STALL_WINDOW = 8      # iterations over which the residual must fall ...
+STALL_FACTOR = 0.95   # ... by at least this factor (5 %), else the stage has stagnated
+STEP_TOL = 1e-7       # largest physical Newton step of a converged state (relative; f absolute)
+FLOOR_DROP = 1e-4     # ... with the residual at most this fraction of the stage's first one
+FLOOR_RATE = 0.1      # ... and falling slower than this per iteration (not Newton's quadratic phase)
+
+R = PETSc.SNES.ConvergedReason
+
+
+def stagnated(history, window: int = STALL_WINDOW, factor: float = STALL_FACTOR) -> bool:
+    """The residual norms ``history`` (one per iteration) stopped falling: the last one is above
+    ``factor`` times the one ``window`` iterations before."""
+    return len(history) > window and history[-1] > factor * history[-1 - window]
+
+
+def physical_step(x, y, fields: dict, scales: dict) -> float:
+    """Largest change of the physical fields in the Newton step x -> x - y (local arrays), to first
+    order: f = expit(g) absolutely (f (1 - f) |dg|), every other field relative to ``scales[name]``
+    (its largest magnitude). ``fields``: name -> local indices of that field's unknowns.
+
+    First order in f because that is the Newton correction's size in f: where f is saturated
+    (1e-34 at a depleted surface node) the step in g is round-off amplified by the vanishing
+    Jacobian column (measured |dg| = 1e3 at the near-plug floor) and moves nothing the
+    equations see; its nonlinear effect, expit(g - dg) - expit(g), would read as 1."""
+    worst = 0.0
+    for name, idx in fields.items():
+        if idx.size == 0:
+            continue
+        xa, ya = x[idx], y[idx]
+        if name == "g":
+            f = expit(xa)
+            change = f * (1.0 - f) * np.abs(ya)
+        elif name == "f":  # f itself: absolutely
+            change = np.abs(ya)
+        else:
+            change = np.abs(ya) / max(scales[name], 1e-300)
+        worst = max(worst, float(np.max(change)))
+    return worst
+
+
+class StageTest:
+    """SNES convergence test of one ReducedNewton: PETSc's default decisions (SNESConvergedDefault:
+    NaN, atol, rtol relative to the stage's first residual, stol, divtol), then the floor test
+    and stagnation. ``history``: the monitor's residual norms of the running stage; ``step``:
+    the physical size of the last full Newton step, set by ``record_step`` in the precheck."""
+
+    def __init__(self, history, fields: dict, comm):
+        self.history, self.fields, self.comm = history, fields, comm  # history: () -> list
+        self.f0 = None
+        self.step = None
+
+    def record_step(self, x, y) -> None:
+        """Called with the full Newton step y (before any limiter shortens it) at the iterate x
+        (no fields named: no floor test)."""
+        if not self.fields:
+            return
+        xa, ya = x.getArray(readonly=True), y.getArray(readonly=True)
+        scales = {k: self.comm.allreduce(float(np.max(np.abs(xa[i]), initial=0.0)), op=MPI.MAX)
+                  for k, i in self.fields.items()}
+        self.step = self.comm.allreduce(physical_step(xa, ya, self.fields, scales), op=MPI.MAX)
+
+    def __call__(self, snes, it: int, norms) -> int:
+        xnorm, ynorm, fnorm = norms
+        rtol, atol, stol = snes.getTolerances()[:3]
+        if it == 0:
+            self.f0, self.step = fnorm, None
+        if not np.isfinite(fnorm):
+            return R.DIVERGED_FUNCTION_NANORINF
+        if fnorm < atol:
+            return R.CONVERGED_FNORM_ABS
+        if it == 0:
+            return R.ITERATING
+        if fnorm <= rtol * self.f0:
+            return R.CONVERGED_FNORM_RELATIVE
+        if ynorm < stol * xnorm:
+            return R.CONVERGED_SNORM_RELATIVE
+        divtol = snes.getDivergenceTolerance()
+        if divtol > 0 and fnorm > divtol * self.f0:
+            return R.DIVERGED_DTOL
+        h = self.history()
+        slow = len(h) >= 2 and h[-1] > FLOOR_RATE * h[-2]
+        if slow and self.step is not None and self.step <= STEP_TOL and fnorm <= FLOOR_DROP * self.f0:
+            return R.CONVERGED_SNORM_RELATIVE
+        if stagnated(h):
+            return R.DIVERGED_LOCAL_MIN
+        return R.ITERATING
