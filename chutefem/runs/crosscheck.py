@@ -46,10 +46,13 @@ class ResolutionClass:
         return self.dycom if key == "dycom" else self.relative
 
 
-# finest first: a mesh belongs to the first class that admits it
+# finest first: a mesh belongs to the first class that admits it. The bounds are the largest
+# differences measured on the stiff cases on such meshes (docs/stiff-cases.md, "The built-in
+# cross-check") with a margin of 1.5-3: paper class h 3.0e-3, v_avg 6.4e-4, Delta y_com 0.11 d
+# (r = 10); CI class h 1.9e-2, v_avg 6.4e-3, Delta y_com 0.77 d (r = 10 graded 10/10)
 CLASSES = (
-    ResolutionClass("paper (nxi >= 50, surface_grading >= 10)", 50, 10.0, relative=5e-3, dycom=0.5),
-    ResolutionClass("CI (nxi >= 20)", 20, 1.0, relative=2e-2, dycom=1.5),
+    ResolutionClass("paper (nxi >= 50, surface_grading >= 10)", 50, 10.0, relative=1e-2, dycom=0.3),
+    ResolutionClass("CI (nxi >= 20)", 20, 1.0, relative=3e-2, dycom=1.2),
 )
 
 

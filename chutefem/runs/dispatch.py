@@ -67,7 +67,11 @@ def solve(case: Case, method: str, log: Callable = print, comm=None) -> Solution
     if method == "fem":
         from ..fem.solve import solve as solve_fem
 
-        return solve_fem(case, comm, log=log, start=marching_start(case, log))
+        start = marching_start(case, log)
+        sol = solve_fem(case, comm, log=log, start=start)
+        if case.scene == "coupled" and case.numerics.cross_check:
+            cross_check(sol, start, comm)
+        return sol
     if method == "marching":
         from ..marching.solve import solve as solve_marching
 
@@ -105,6 +109,24 @@ def run_case(case: Case, method: str, out_dir: Path | None, force: bool, log: Ca
     return target
 
 
+def cross_check(sol: Solution, start, comm=None) -> None:
+    """Put the FEM solution's difference from the marching solution at its own nxi into its stats
+    (summary.json ``marching_difference``, runs/crosscheck.py); the marching solve the FEM's start
+    made at that nxi is reused (``start`` caches per nxi). Rank 0 solves, every rank gets the record."""
+    from .crosscheck import marching_difference
+
+    record = None
+    if comm is None or comm.rank == 0:
+        nxi = sol.case.numerics.nxi
+        reused = start.has(nxi)
+        march = start(nxi)
+        record, warnings = marching_difference(sol, march, reused, start.error(nxi))
+        record["warnings"] = warnings
+    if comm is not None and comm.size > 1:
+        record = comm.bcast(record, root=0)
+    sol.stats["marching_difference"] = record
+
+
 def marching_start(case: Case, log: Callable = print) -> Callable[[int], Solution | None]:
     """The FEM's start provider: nxi -> the marching solution of ``case`` with nxi cells per
     column (None when the marching solver fails on it), solved once per nxi.
@@ -115,6 +137,7 @@ def marching_start(case: Case, log: Callable = print) -> Callable[[int], Solutio
     from ..marching.solve import solve as solve_marching
 
     cache: dict[int, Solution | None] = {}
+    errors: dict[int, str] = {}
 
     def start(nxi: int) -> Solution | None:
         if nxi not in cache:
@@ -122,9 +145,11 @@ def marching_start(case: Case, log: Callable = print) -> Callable[[int], Solutio
                 cache[nxi] = solve_marching(case, quiet, n=nxi)
             except ChutefemError as exc:
                 log(f"  marching start unavailable: {exc}")
-                cache[nxi] = None
+                cache[nxi], errors[nxi] = None, str(exc)
         return cache[nxi]
 
+    start.has = lambda nxi: nxi in cache  # solved already (the cross-check reuses it)
+    start.error = lambda nxi: errors.get(nxi)
     return start
 
 

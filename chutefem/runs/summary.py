@@ -27,8 +27,12 @@ INLET_FLUX_TOLERANCE = 1e-3  # tabulated profiles' interpolants are off by ~1e-4
 
 def summary_of(sol: Solution) -> dict:
     """summary.json of a converged solve: the case, the method's statistics, every result."""
-    return {"case": sol.case.model_dump(mode="json"), "scene": sol.scene, "method": sol.method, **sol.stats,
-            "converged": True, **summarize(sol.case, sol.profiles, sol.f_range)}
+    out = {"case": sol.case.model_dump(mode="json"), "scene": sol.scene, "method": sol.method, **sol.stats,
+           "converged": True, **summarize(sol.case, sol.profiles, sol.f_range)}
+    cross = sol.stats.get("marching_difference")  # the FEM's built-in cross-check (runs/crosscheck.py)
+    if cross:
+        out["warnings"] = out["warnings"] + list(cross.get("warnings", []))
+    return out
 
 
 def check_finite(name: str, values: np.ndarray, x: np.ndarray | None = None) -> None:
