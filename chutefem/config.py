@@ -256,12 +256,15 @@ class Numerics(_Block):
         "both converge to the same solution",
     )
     species_x: Literal["euler", "galerkin"] = Field(
-        "galerkin",
-        description="FEM box scheme along x: euler (backward Euler: node column i's species equation from its "
-        "upstream cell, at x_i; monotone, first order in x) | galerkin (central, second order, not monotone)",
+        "euler",
+        description="FEM box scheme along x (docs/numerics.md): euler (backward Euler, the species equation of "
+        "node column i from its upstream cell: causal and monotone, first order in x; converges on the stiff "
+        "cases) | galerkin (central in x, second order, not monotone: folds above r ~ 4.8, kept for comparison)",
     )
     species_unknown: Literal["fraction", "logit"] = Field(
-        "logit", description="FEM box scheme, the nodal species unknown: fraction (f itself) | logit (g = logit f)",
+        "fraction",
+        description="FEM box scheme, the nodal species unknown: fraction (f itself; the monotone scheme keeps it "
+        "in [0, 1]) | logit (g = logit f, which saturates where the surface is depleted; kept for comparison)",
     )
     surface_grading: float = Field(
         1.0, ge=1.0, le=100.0, description="ratio of the base-most to the surface-most cell height in xi, >= 1"
@@ -273,6 +276,11 @@ class Numerics(_Block):
     resolve_inlet: bool = Field(
         True, description="FEM: move cells across the layer to where the inlet profile bends when the "
         "graded cells miss its mass flux by more than 1e-4 (fem/inlet_grid.py; linear inlets: no change)",
+    )
+    cross_check: bool = Field(
+        True, description="FEM, coupled scene: compare the result with the marching solution on the same cells "
+        "across the layer (summary.json marching_difference, a warning beyond the documented difference; "
+        "runs/crosscheck.py); false saves that marching solve (~1-2 s at nxi 50) in sweeps",
     )
     rtol: float = Field(1e-6, gt=0.0, lt=1.0, description="marching step-error tolerance (adaptive stepping)")
     dx: float | None = Field(None, gt=0.0, description="fixed marching step (unset: adaptive with rtol)")

@@ -25,7 +25,7 @@ from mpi4py import MPI
 from chutefem.config import load_case
 from chutefem.model.bagnold import bagnold_velocity
 from chutefem.model.limits import binary_state, fully_developed
-from chutefem.model.physics import expit
+from chutefem.fem import forms
 from chutefem.runs.dispatch import run_case
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -105,13 +105,13 @@ def _coupled_far_field(nxi, scheme="box"):
     Q = pb.flux(pb.r)
     far = binary_state(laws, Q, float(cols["q_H"][-1]))
     h = pb.heights()
-    xi, g, snap = outlet_profile(pb, 1)
-    f_out = expit(g)
+    xi, v, snap = outlet_profile(pb, 1)  # the species unknown: f (box) or g = logit f (galerkin)
+    f_out = forms.fraction_of(v, pb.species)
     f_far = np.interp(xi * far.h_inf, far.profiles["y"], far.profiles["f"])
     # saturation: nothing changes over the last 20 % of the chute
     j = column_at(pb, 0.8)
     sat_h = abs(h[j] - h[-1])
-    sat_f = float(np.max(np.abs(expit(snap["comps"][1][j]) - f_out)))
+    sat_f = float(np.max(np.abs(forms.fraction_of(snap["comps"][1][j], pb.species) - f_out)))
     return {
         "h_defect": float(h[-1] - far.h_inf), "f_defect": float(np.max(np.abs(f_out - f_far))),
         "sat_h": float(sat_h), "sat_f": sat_f, "heavy_flux_drift": float(cols["q_H"][-1] / cols["q_H"][0] - 1.0),

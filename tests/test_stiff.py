@@ -2,8 +2,10 @@
 
 Every case must either succeed honestly (exit 0, f in [0, 1], flux error at
 round-off) or fail cleanly (exit 1 solver / 2 input, a one-paragraph message
-with no traceback, and no output folder that looks finished). A case is not
-required to converge: the test pins down how it ends, not that it is easy.
+with no traceback, and no output folder that looks finished). Where the marching
+solver converges the FEM must too: r = 10 and the near-plug inlet on graded meshes are
+required to converge and to agree with the marching solver within what
+docs/stiff-cases.md states for their resolution class (issue 14).
 """
 
 import json
@@ -14,6 +16,10 @@ from conftest import CASES, run_cli
 FEM = ["--method", "fem", "--set", "numerics.nx=100", "--set", "numerics.nxi=20"]
 FEM_COARSE = ["--method", "fem", "--set", "numerics.nx=50", "--set", "numerics.nxi=10"]
 MARCH = ["--method", "marching", "--set", "numerics.nxi=40", "--set", "numerics.surface_grading=10"]
+# the CI size of the stiff matrix, graded as the paper's meshes (10 to the surface and to the inlet)
+FEM_GRADED = FEM + ["--set", "numerics.surface_grading=10", "--set", "numerics.inlet_grading=10"]
+# the stiff matrix's near-plug inlet (benchmarks/stiff_matrix.py plug_table): u = 5 above a 1 d sheared base layer
+PLUG = "y,u\n0,0\n0.25,1.25\n0.5,2.5\n0.75,3.75\n1,5\n2,5\n25,5\n"
 
 F_TOL = 1e-12  # round-off below 0 / above 1 (the marching r = 10 run reaches f_min = -5e-13)
 
@@ -58,8 +64,7 @@ def test_density_ratio_10_coupled(tmp_path, method):
     res, out = run(CASES / "default.yaml", tmp_path, FEM_COARSE if method == "fem" else MARCH,
                    "material.density_ratio=10")
     s = check_outcome(res, out)
-    if method == "marching":  # measured: marching reaches r = 10 (FEM continuation stalls near r = 5-10)
-        assert s is not None
+    assert s is not None  # both converge (the FEM since the causal box scheme, docs/numerics.md)
 
 
 @pytest.mark.parametrize("theta", [20.36, 37.45])
@@ -97,3 +102,36 @@ def test_zero_pivot_in_continuation_is_a_named_solver_failure(tmp_path):
                    ["--method", "fem", "--set", "numerics.nx=60", "--set", "numerics.nxi=12"],
                    "material.density_ratio=10", "numerics.surface_grading=10")
     check_outcome(res, out)
+
+
+def converged_and_agreeing(res, out):
+    """Converged (f in [0, 1], flux conserved: check_outcome) and within the FEM-marching difference
+    docs/stiff-cases.md states for the mesh's resolution class (the run's own cross-check against
+    the marching solution on the same cells across the layer, runs/crosscheck.py)."""
+    s = check_outcome(res, out)
+    assert s is not None, res.stderr
+    d = s["marching_difference"]
+    assert d["resolution_class"] is not None and d["within_bounds"], d
+    assert not any("differ by more than documented" in w for w in s["warnings"]), s["warnings"]
+    return s, d["differences"]
+
+
+@pytest.mark.parametrize("r", [5, 10])
+def test_density_ratio_converges_on_graded_meshes(tmp_path, r):
+    """Issue 14: r = 10 (and 5) at CI size graded 10/10 converges and agrees with the marching solver.
+    Measured: 5 / 6 Newton iterations; the central scheme in x failed on both (fold near r = 4.8)."""
+    res, out = run(CASES / "default.yaml", tmp_path, FEM_GRADED, f"material.density_ratio={r}")
+    s, diff = converged_and_agreeing(res, out)
+    assert s["h_outlet"] > 25.0  # the heavy mixture thickens the layer (marching: 26.1 at r = 5, 28.6 at 10)
+
+
+@pytest.mark.parametrize("r", [2, 5])
+def test_near_plug_inlet_converges_on_graded_meshes(tmp_path, r):
+    """Issue 14 / #20: the near-plug inlet table at CI size graded 10/10 converges and agrees with
+    the marching solver (the FEM failed on it from the marching start and in the continuation)."""
+    table = tmp_path / "plug.csv"
+    table.write_text(PLUG)
+    res, out = run(CASES / "default.yaml", tmp_path, FEM_GRADED, "inlet.velocity.profile=table",
+                   f"inlet.velocity.file={table}", "inlet.velocity.mean=null", f"material.density_ratio={r}")
+    s, diff = converged_and_agreeing(res, out)
+    assert abs(s["inlet_flux_representation_error"]) <= 1e-4  # the cells resolve the inlet (inlet_grid.py)

@@ -25,8 +25,21 @@ evaluated at its xi-midpoint with Gauss points in x:
 with a = dxi, except in the top cell, whose upper node stands for its control volume
 [1 - dxi/2, 1] at the volume's centre 1 - dxi/4 (at xi = 1 itself P = 0 and Pe is
 infinite). The transport u (h f)_x is lumped in xi (node values: the control-volume
-content) and Galerkin in x, as the other FEM equations. With the nodal unknown g =
-logit f, f stays in (0, 1). Every other form (momentum, overburden, flux constraint)
+content). Along x (``numerics.species_x``) the default is backward Euler, x being the
+time-like direction of this parabolic problem: node column i's equation is every term above
+at x_i, in its upstream cell, with (h f)_x and h' the one-sided differences over that cell
+(the same difference in both: the grid motion keeps f = 1 uniform). That is causal and
+monotone with f itself as the nodal unknown (``numerics.species_unknown``), and first order
+in x. The alternative, Galerkin in x (central, second order), does not damp the packed-surface
+front near the inlet: above r ~ 4.8 the front pins to the mesh as node-to-node wiggles in x
+and the discrete branch folds (measured, issue 14: no globalisation passes it), and with the
+logit g = logit f as the unknown, a depleted surface drives g to -inf (Jacobian eigenvalues
+~1e-28). Measured on 250 x 50 graded 10/10: euler + f converges at r = 5, 7, 10 in 11-13
+Newton iterations; galerkin + logit fails at r = 5; galerkin + f converges but leaves
+f = -0.045 behind the near-plug inlet; euler + logit fails at r = 10. The first-order x
+error on the default case (nx 250, nxi 50) is 2.0e-3 d in h_outlet (8e-5 relative) and 4.6e-3 d
+in Delta y_com (Richardson, nx 63 .. 1000 at order 1.0), below the error in xi at nxi 25-50
+(docs/numerics.md). Every other form (momentum, overburden, flux constraint)
 and the column rule are the Galerkin ones: a trapezoidal (nodal) rule in xi for the
 column integrals and the overburden's rho was measured too - the same errors in the
 developing flow, but an 8x larger far-field h defect (2.3e-3 d against 3.1e-4 at
@@ -59,8 +72,8 @@ def upstream(v, mesh):
 
 
 def species(fl, w, laws: Laws, mesh, ds_top, x_scheme: str = "galerkin"):
-    """The paper's species equation, tested with w (``fl``: forms.Fields with g = logit f,
-    and m the overburden, or the frozen flow's P/(K phi h) in a segregation scene).
+    """The paper's species equation, tested with w (``fl``: forms.Fields with the species unknown,
+    g = logit f or f itself (g None), and m the overburden, or the frozen flow's P/(K phi h) in a segregation scene).
 
     ``x_scheme``: galerkin (Gauss in x) or euler: backward Euler in x, every term of node
     column i evaluated at x_i in its upstream cell [x_{i-1}, x_i] (quadrature at the cell's
