@@ -14,7 +14,10 @@ start. So:
    continuation in r: r = 1 (which is a monodisperse flow with a passive tracer)
    to the target, the step grown after easy steps and halved after failures, each
    step started from the tangent predictor (predictor.py) at the last converged state.
-   If a fine level still fails, the same continuation runs on that level.
+   Before it, from the same start, the continuation in the shear-rate floor delta
+   (``regularisation_continuation``: 1e-3 down to the case's, for near-plug inlets, where
+   the regularised stress switches sign over |gd| ~ delta). If a fine level still fails,
+   the same stages run on that level, and last the marching solution at the case's nxi.
 
 The user never tunes this; what was done is reported (stages, iterations).
 """
