@@ -4,7 +4,6 @@ Galerkin form (kept for comparison) couples each column to its downstream neighb
 
 import dolfinx_solver  # noqa: F401  (before dolfinx)
 import numpy as np
-import pytest
 import ufl
 from conftest import CASES
 from dolfinx import fem
