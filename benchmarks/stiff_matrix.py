@@ -85,6 +85,7 @@ def rows(root: Path, res: dict):
     out.append(("L10", "length", "10", BASE, ["chute.length=10"], both, res["L10"]))
     for ub in (0.0, 1.0, 2.5, 4.9, 5.0):
         out.append((f"slip{ub:g}", "slip u_b", f"{ub:g}", BASE, [f"base.slip_velocity={ub}"], both, None))
+    out += combinations(plug_sets, res)
     for s in (True, False):
         out.append((f"supg_{str(s).lower()}", "numerics.supg", str(s).lower(), BASE,
                     [f"numerics.supg={str(s).lower()}"], ("fem",), None))
@@ -111,6 +112,32 @@ def rows(root: Path, res: dict):
         ("probe_r5_grading10", "probe", "r 5, FEM surface_grading 10", BASE,
          ["material.density_ratio=5", "numerics.surface_grading=10"], fem, None),
     ]
+    return out
+
+
+def combinations(plug_sets: list[str], res: dict) -> list:
+    """The combinations that bite (issue #14, item 4), each with the paper's and the conservative transport:
+    r in {1.01, 2.7, 5, 10, 20} at 25 and 29 deg; r = 5 at both ends of the flowing window, with f_T near
+    0 and 1, behind the near-plug inlet, on a 40000 d chute and with slip 4.9."""
+    both = ("fem", "marching")
+    combos = [(f"r{r:g}_theta{th:g}", "r x theta", f"r {r:g}, theta {th:g}",
+               [f"material.density_ratio={r}", f"chute.theta_deg={th}"], None)
+              for th in (25.0, 29.0) for r in (1.01, 2.7, 5.0, 10.0, 20.0)]
+    r5 = ["material.density_ratio=5"]
+    combos += [(f"r5_theta{th:g}", "r = 5 x theta", f"theta {th:g}", [*r5, f"chute.theta_deg={th}"], None)
+               for th in (20.36, 37.45)]
+    combos += [(f"r5_fT{f:g}", "r = 5 x f_T", f"f_T {f:g}", [*r5, f"inlet.concentration.value={f}"], None)
+               for f in (0.01, 0.99)]
+    combos += [("r5_plug", "r = 5 x inlet", "near-plug table", [*r5, *plug_sets], None),
+               ("r5_L40000", "r = 5 x length", "40000", [*r5, "chute.length=40000"], res["L20000"]),
+               ("r5_slip4.9", "r = 5 x slip u_b", "4.9", [*r5, "base.slip_velocity=4.9"], None)]
+    out = []
+    one_axis = {f"r{r:g}_theta25" for r in (1.01, 2.7, 5.0, 10.0)}  # the paper transport's are the r rows above
+    for rid, axis, value, sets, mesh in combos:
+        for transport in ("conservative",) if rid in one_axis else ("paper", "conservative"):
+            suffix = "" if transport == "paper" else "_cons"
+            out.append((rid + suffix, axis, f"{value}, {transport}", BASE, [*sets, f"model.transport={transport}"],
+                        both, mesh))
     return out
 
 
@@ -294,7 +321,8 @@ def main(argv=None):
     (RESULTS / f"stiff_matrix{suffix}.md").write_text(
         table_note([sys.argv[0], *(sys.argv[1:] if argv is None else argv)], REPO) + " "
         "One axis at a time from cases/default.yaml (coupled r = 2, theta = 25, L = 1000, h0 = 25, "
-        "linear inlet mean 5, f0 = 0.5; `theta (flow)` rows from cases/flow.yaml). "
+        "linear inlet mean 5, f0 = 0.5; `theta (flow)` rows from cases/flow.yaml), then the combinations "
+        "that bite, each with the paper's and the conservative transport (`_cons` rows). "
         f"Resolution '{args.resolution}': {res_spec['text']}. "
         f"Timeout {args.timeout:g} s per run.\n\n"
         + "\n".join(lines) + "\n")
