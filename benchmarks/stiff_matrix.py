@@ -231,6 +231,15 @@ COLS = ["case", "axis", "value", "method", "result", "exit", "newton", "cont.", 
         "dh_rel (fem-march)", "ddycom_abs (fem-march)"]
 
 
+def next_utc(hhmm: str) -> float:
+    """The next time of day hh:mm UTC from now, as a POSIX time (after midnight if it is already past)."""
+    hours, minutes = (int(v) for v in hhmm.split(":"))
+    now = time.time()
+    day = now - now % 86400
+    at = day + 3600 * hours + 60 * minutes
+    return at if at > now else at + 86400
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--resolution", choices=sorted(RESOLUTIONS), default="paper")
@@ -248,12 +257,13 @@ def main(argv=None):
     suffix = "" if args.resolution == "paper" else f"_{args.resolution}"
     root.mkdir(parents=True, exist_ok=True)
 
+    deadline = next_utc(args.stop_at) if args.stop_at else None
     table = []
     for row in rows(root, res_spec):
         rid, axis, value, _case, _sets, methods, _mesh = row
         res = {}
         for m in methods:
-            stop = args.stop_at and time.strftime("%H:%M", time.gmtime()) >= args.stop_at
+            stop = deadline is not None and time.time() >= deadline
             have = (root / rid / m / "summary.json").is_file() or (root / rid / f"{m}.failure.json").is_file()
             if args.no_run or (args.only and args.only not in rid) or (stop and not have):
                 if have:
