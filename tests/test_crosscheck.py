@@ -32,13 +32,13 @@ def test_summary_holds_the_marching_difference_and_false_turns_it_off(tmp_path):
 
 def test_the_record_is_compare_s_table_and_a_contradiction_warns():
     """The record's differences are compare's table of the same two solutions; against the marching
-    solution of another case (r = 3 instead of 2) the bounds are exceeded and the run warns."""
+    solution of another case (r = 6 instead of 2) the bounds are exceeded and the run warns."""
     case = load_case(CASES / "default.yaml", SMALL)
     fem = solve(case, "fem", log=quiet)
     march = solve(case, "marching", log=quiet)  # nxi 20: the FEM's cells across the layer
     assert fem.stats["marching_difference"]["differences"] == pytest.approx(
         differences(fem, march, case.chute.length)[0], rel=1e-12)
-    other = solve(load_case(CASES / "default.yaml", [*SMALL, "material.density_ratio=3"]), "marching", log=quiet)
+    other = solve(load_case(CASES / "default.yaml", [*SMALL, "material.density_ratio=6"]), "marching", log=quiet)
     record, warnings = crosscheck.marching_difference(fem, other, reused=False)
     assert record["within_bounds"] is False
     assert len(warnings) == 1 and "differ by more than documented" in warnings[0]

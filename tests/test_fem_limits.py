@@ -215,22 +215,25 @@ def test_mass_flux_every_column_coarse(path, overrides):
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(strict=True, raises=AssertionError, reason=(
-    "package: in the segregation scene the non-conservative transport term tested with column functions "
-    "conserves int u f only in a Galerkin-weighted sense along x (f = expit(g) is not polynomial in x), "
-    "not at each node column: flux_error ~1e-7 with the column rule matching the volume rule"))
 def test_mass_flux_every_column_segregation_scene(case_runs):
+    """The box scheme's backward Euler in x conserves the heavy flux at every node column of the
+    segregation scene to round-off: the prescribed u is x-independent, so column i's species
+    equations summed with the nodal rule in xi give sum_j w_j u_j (f_ij - f_i-1,j) = 0 (the
+    fluxes across the layer telescope). Galerkin in x conserved it only in a weighted sense
+    (flux_error ~1e-7, a strict xfail before; test_segregation_scene_flux_drift_... below)."""
     for name in ("segregation", "segregation_slip"):
         summary, _ = case_runs[name]
         assert summary["flux_error"] <= 1e-10, (name, summary["flux_error"])
 
 
 def test_segregation_scene_flux_drift_is_a_discretisation_error(record_property):
-    """The segregation scene's mass-flux drift falls with nx at second order: it is the
-    Galerkin-in-x error of the non-conservative transport term, not a leak."""
+    """With Galerkin in x (numerics.species_x: galerkin, kept for comparison) the segregation
+    scene's mass-flux drift falls with nx at second order: it is the Galerkin-in-x error of the
+    non-conservative transport term, not a leak."""
     errs = {}
     for nx in (250, 500, 1000):  # box scheme: 9.0e-8 at nx 125, pre-asymptotic (order 1.1 to 250)
-        case, pb, _ = solve(CASES / "segregation.yaml", [f"numerics.nx={nx}"])
+        case, pb, _ = solve(CASES / "segregation.yaml", [f"numerics.nx={nx}", "numerics.species_x=galerkin",
+                                                         "numerics.species_unknown=logit"])
         q = pb.column_integrals()["q"]
         errs[nx] = float(np.max(np.abs(q / q[0] - 1.0)))
     record_property("flux_error_vs_nx", errs)

@@ -52,7 +52,8 @@ from ..solution import Profiles
 from .columns import nearest
 from .newton import by_rule
 
-SOLVE_RTOL = 1e-13   # relative (true) residual of every tangent and adjoint solve
+SOLVE_RTOL = 1e-14   # relative (true) residual of every tangent and adjoint solve (1e-13 left forward and
+# adjoint 1.2e-11 apart with the box scheme's f unknown; 1e-14: 5.1e-14, no more factorisations)
 SOLVE_MAX_IT = 40    # GMRES iterations before J_r at the state is factorised afresh
 COMPLEX_STEP = 1e-30
 COLUMN_KEYS = ("U", "f_mean", "xif_mean")  # the column integrals the outputs read (besides h)
