@@ -22,8 +22,8 @@ Discretisation errors: from the last three levels of a ladder, the observed orde
 the Richardson estimate of the finest level's error |Q_N - Q_N/2| / (2^p - 1); where the
 three levels are not monotone the error is |Q_N - Q_N/2| and no order is given.
 
-Writes into --tables the four tables docs/surface-closure.md includes
-(surface_closure_{issue_ladder,converged,inner_layer,probes}.md, each opening with the command,
+Writes into --tables the five tables docs/surface-closure.md includes
+(surface_closure_{issue_ladder,limits,converged,inner_layer,probes}.md, each opening with the command,
 date and commit that made it) and surface_closure.json (every run's numbers), and into --out
 surface_closure.png (the near-surface profiles and the issue-case ladders). Runs are cached as
 JSON under --runs (delete it to redo them). About 40 min on one core (--quick: coarser
@@ -211,6 +211,50 @@ def _limit_gap(by_closure, key) -> str:
     return f"{abs(lims[0] - lims[1]):.1e}"
 
 
+def limit(values) -> tuple[float | None, float | None, float | None]:
+    """(observed order, Richardson limit, its error estimate) of a ladder, as in converged_table."""
+    p, err = richardson(values)
+    if err is None:
+        return None, None, None
+    return p, (values[-1] if p is None else values[-1] + math.copysign(err, values[-1] - values[-2])), err
+
+
+def limits_table(issue: dict[str, list[dict]]) -> str:
+    """The closing figures: per series on the issue's case, h(L) and Delta y_com(L) at the finest level,
+    the observed order of the last three levels, the Richardson limit and the gap to the trace closure's."""
+    keys = [("h_outlet", "h(L)", ".5f"), ("dycom_outlet", "Delta y_com(L)", ".4f")]
+    head = (
+        "| series | nxi | "
+        + " | ".join(f"{lab} finest | order | limit | limit - trace limit" for _, lab, _ in keys)
+        + " |"
+    )
+    lines = [head, "|" + "---|" * (head.count("|") - 1)]
+    series = {
+        label: {k: [r[k] for r in rows] for k, _, _ in keys} | {"nxi": rows[-1]["nxi"]} for label, rows in issue.items()
+    }
+    series["independent marcher (issue #19 as filed, not run here)"] = {
+        "h_outlet": INDEPENDENT["h"],
+        "dycom_outlet": None,
+        "nxi": INDEPENDENT["N"][-1],
+    }
+    ref = {k: limit(series[f"trace, graded {GRADING:g}"][k])[1] for k, _, _ in keys}
+    for label, ser in series.items():
+        cells = []
+        for k, _, spec in keys:
+            vals = ser[k]
+            if vals is None:
+                cells.append("1.93-1.96 (quoted, no ladder) | | |")
+                continue
+            p, lim, err = limit(vals)
+            cells.append(
+                f"{_fmt(vals[-1], spec)} | {'' if p is None else f'{p:.2f}'} | "
+                f"{_fmt(lim, spec)} ± {err:.1e} | "
+                + ("(reference)" if label.startswith("trace") else f"{lim - ref[k]:+.1e}")
+            )
+        lines.append(f"| {label} | {ser['nxi']} | " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
 # -- the inner layer -----------------------------------------------------------------
 
 
@@ -269,7 +313,7 @@ def inner_layer(closure: str, n: int, g: float, x: float, runs: Path) -> dict:
 def inner_table(rows: list[dict]) -> str:
     head = (
         "| closure | nxi (graded 1000) | top cells f (depth s) | exponent of 1 - f | gamma | gamma2 (theory) | A | "
-        "phi implied by gamma | phi of the top cell | f(s = 0.01 / 0.1 / 1) |"
+        "phi implied by gamma | gamma0 (phi = 0) | phi of the top cell | f(s = 0.01 / 0.1 / 1) |"
     )
     lines = [head, "|" + "---|" * (head.count("|") - 1)]
     for r in rows:
@@ -278,6 +322,7 @@ def inner_table(rows: list[dict]) -> str:
         lines.append(
             f"| {r['closure']} | {r['nxi']} | {top} | {r['exponent']:.3f} | {r['gamma']:.3f} | "
             f"{r['gamma2']:.2f} ({r['gamma2_theory']:.2f}) | {r['A']:.2f} | {r['phi_implied']:.3f} | "
+            f"{r['V'] / (r['d1'] * (r['A'] + 0.5)):.3f} | "
             f"{r['phi_closure']:.3f} | {fat} |"
         )
     return "\n".join(lines)
@@ -426,6 +471,7 @@ def main() -> None:
 
     tables = {
         "issue_ladder": ladder_table(issue),
+        "limits": limits_table(issue),
         "converged": converged_table(cases),
         "inner_layer": inner_table(inner),
         "probes": probe_table(probes),
