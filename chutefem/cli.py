@@ -224,13 +224,15 @@ def sweep(
     sweep_file: Annotated[Path, typer.Argument(help="sweep file (YAML: name, base, method, grid)")],
     out_dir: Annotated[Path | None, typer.Option("--out", help="output folder (default runs/sweeps/<name>/)")] = None,
     jobs: Annotated[int, typer.Option("--jobs", "-j", min=1, help="parallel processes on this machine")] = 1,
+    cold: Annotated[bool, typer.Option("--cold",
+        help="solve every point from the beginning (default: from its nearest solved neighbour's state)")] = False,
 ) -> None:
     """Run a parameter sweep, resumably; under mpiexec the points spread over ranks."""
     from .runs.sweep import run_sweep
 
     root = _is_root()
     target = run_sweep(sweep_file, out_dir, jobs, progress=_progress_bar("sweep") if root else None,
-                       log=out.print if root else (lambda *a, **k: None))
+                       log=out.print if root else (lambda *a, **k: None), cold=cold)
     if target is not None and _is_root():
         out.print(f"sweep results written to {target}/results.csv (one folder per point)")
 

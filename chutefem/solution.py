@@ -71,7 +71,12 @@ class Solution:
 
     ``profiles`` is None for the last state of a failed solve (no valid column integrals).
     A folder read back has ``case`` None (its case is ``summary["case"]`` as stored: a
-    result stays readable when the schema or a table file moves on) and ``summary`` set."""
+    result stays readable when the schema or a table file moves on) and ``summary`` set.
+
+    ``state`` is the method's converged discrete state in its own terms (the FEM: the
+    snapshot of its unknowns, fem/problem.ChuteProblem.snapshot), a start for the solve of a
+    neighbouring case (runs/batch.py); None where the method takes no start (and in a folder
+    read back: it is not written)."""
 
     method: str
     scene: str
@@ -84,6 +89,7 @@ class Solution:
     case: Case | None = None
     summary: dict | None = None
     paraview: Callable[[Path], list[str]] | None = None
+    state: dict | None = None
 
     @property
     def f_range(self) -> tuple[float, float] | None:

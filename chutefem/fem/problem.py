@@ -285,9 +285,10 @@ class ChuteProblem:
         del a
         return xr
 
-    def snapshot(self) -> dict:
-        """The solution gathered as structured nodal grids (for mesh sequencing)."""
-        red, xr = self.red, self.newton.xr
+    def snapshot(self, xr=None) -> dict:
+        """The solution (or the reduced vector ``xr``) gathered as structured nodal grids (for mesh
+        sequencing)."""
+        red, xr = self.red, (self.newton.xr if xr is None else xr)
         out = {"x": red.xcol, "comps": []}
         if self.has_h:
             out["h"] = red.gather_columns(xr)

@@ -22,18 +22,21 @@ from .fields import nodal_fields, write_paraview
 from .problem import ChuteProblem
 
 
-def solve(case: Case, comm=None, log: Callable = print, start: strategy.StartProvider | None = None) -> Solution:
+def solve(case: Case, comm=None, log: Callable = print, start: strategy.StartProvider | None = None,
+          warm: list[dict] | None = None) -> Solution:
     """Solve ``case`` on ``comm`` (default COMM_WORLD); ``start``: nxi -> a Solution to start
-    a coupled case from (the marching solution, see runs/dispatch.marching_start)."""
+    a coupled case from (the marching solution, see runs/dispatch.marching_start); ``warm``:
+    the ``state``s of neighbouring cases' Solutions, tried first in turn (strategy.solve)."""
     t0 = time.perf_counter()
-    pb, report = solve_problem(case, comm, log, start)
+    pb, report = solve_problem(case, comm, log, start, warm=warm)
     sol = solution_of(pb, report, time.perf_counter() - t0)
     pb.release()
     return sol
 
 
 def solve_problem(case: Case, comm=None, log: Callable = print, start: strategy.StartProvider | None = None,
-                  parameters: tuple[str, ...] = ()) -> tuple[ChuteProblem, strategy.SolveReport]:
+                  parameters: tuple[str, ...] = (), warm: list[dict] | None = None
+                  ) -> tuple[ChuteProblem, strategy.SolveReport]:
     """The converged problem of ``case`` (its solver alive, for derivatives or further solves:
     call ``release``), ``parameters`` held as fields (fem/parameters.py)."""
     comm = comm if comm is not None else MPI.COMM_WORLD
@@ -42,7 +45,7 @@ def solve_problem(case: Case, comm=None, log: Callable = print, start: strategy.
         f"degree {n.degree}, {comm.size} rank(s)")
     monitor = lambda it, r: log(f"    newton {it:2d}  |F| = {r:.3e}")
     try:
-        return strategy.solve(case, comm, log=log, monitor=monitor, start=start, parameters=parameters)
+        return strategy.solve(case, comm, log=log, monitor=monitor, start=start, parameters=parameters, warm=warm)
     except SolverError as exc:
         if getattr(exc, "problem", None) is not None:
             exc.last_state = last_state(exc.problem, exc.report)
@@ -70,7 +73,17 @@ def solution_of(pb: ChuteProblem, report: strategy.SolveReport, wall: float) -> 
         "surface_closure": case.surface_closure and ("trace" if case.species_scheme == "box" else "nodal"),
     }
     return Solution(method="fem", scene=case.scene, x=x, xi=xi, h=h, fields=fields, profiles=profiles,
-                    stats=stats, case=case, paraview=lambda folder: write_paraview(pb, h, folder))
+                    stats=stats, case=case, paraview=lambda folder: write_paraview(pb, h, folder),
+                    state=warm_state(pb))
+
+
+def warm_state(pb: ChuteProblem) -> dict:
+    """The converged state as a start for a neighbouring case (strategy.solve's ``warm``): its
+    snapshot and the snapshot of its naive guess (the inlet data extended along x)."""
+    naive = pb.naive_guess()
+    state = {**pb.snapshot(), "naive": pb.snapshot(naive)}
+    naive.destroy()
+    return state
 
 
 def last_state(pb: ChuteProblem, report: strategy.SolveReport) -> Solution:

@@ -18,6 +18,16 @@ start. So:
    (``regularisation_continuation``: 1e-3 down to the case's, for near-plug inlets, where
    the regularised stress switches sign over |gd| ~ delta). If a fine level still fails,
    the same stages run on that level, and last the marching solution at the case's nxi.
+3. A warm start (a sweep's neighbouring point, runs/batch.py): the converged state of
+   a nearby case (a snapshot, any mesh) interpolated onto the finest mesh, plus the
+   change of the inlet data (``neighbour_guess``), and Newton from it, capped at
+   NEIGHBOUR_MAX_IT iterations; if that fails, the next neighbour's state, and after
+   the last one all of the above from the beginning. Newton converges to the same
+   discrete solution either way (to its tolerance), only the path differs. (A
+   continuation from the neighbour's case to this one, stepping the parameters that
+   differ with ChuteProblem.update, was measured on the paper's theta = 29 deg grid,
+   before the causal box scheme, and cost more than this fallback: 39 Newton
+   iterations for an f_T step where the cold path took 9.)
 
 The user never tunes this; what was done is reported (stages, iterations).
 """
@@ -44,6 +54,7 @@ MIN_STEP_FRACTION = 1.0 / 256
 FIRST_STEP_FRACTION = 1.0 / 2  # first r step, as a fraction of r_target - 1 (halved on failure)
 DELTA_START = 1e-3  # shear-rate floor of the regularisation continuation's first stage
 MIN_DELTA_STEP = 1.0 / 8  # its smallest step, in decades of delta
+NEIGHBOUR_MAX_IT = 10  # Newton from a neighbouring case's state (4-7 where it works): else the cold path
 
 StartProvider = Callable[[int], "Solution | None"]  # nxi -> a start on that many cells per column
 
@@ -108,14 +119,20 @@ def continuation(pb: ChuteProblem, report: SolveReport, log, start=None) -> bool
 
 
 def solve(case: Case, comm, log=print, monitor=None, start: StartProvider | None = None,
-          parameters: tuple[str, ...] = ()) -> tuple[ChuteProblem, SolveReport]:
+          parameters: tuple[str, ...] = (), warm: list[dict] | None = None) -> tuple[ChuteProblem, SolveReport]:
     """Solve ``case`` on ``comm``; ``start``: nxi -> a Solution (the marching solution, from the
     layer above) to start the coupled scene from, and the last resort of a failed level;
-    ``parameters``: case keys the problem holds as fields (ChuteProblem), for sensitivities."""
+    ``parameters``: case keys the problem holds as fields (ChuteProblem), for sensitivities;
+    ``warm``: states of nearby cases' solutions (solve.warm_state) to try first, in turn."""
     target = target_grid(case)
     if target_is_adapted(target):
         log("  cells across the layer moved to where the inlet profile bends (numerics.resolve_inlet)")
-    report, starts, snap, pb = SolveReport(), StartCache(start, comm, log), None, None
+    report = SolveReport()
+    for state in warm or ():
+        pb = _warm(case, target, comm, state, report, log, monitor, parameters)
+        if pb is not None:
+            return pb, report
+    starts, snap, pb = StartCache(start, comm, log), None, None
     try:
         for level, spec in enumerate(sequencing_levels(target)):
             if pb is not None:
@@ -148,6 +165,41 @@ def target_grid(case: Case) -> Grid:
 
 def target_is_adapted(grid: Grid) -> bool:
     return getattr(grid, "source", None) == ADAPTED
+
+
+def _warm(case: Case, target: Grid, comm, warm: dict, report: SolveReport, log, monitor,
+          parameters) -> ChuteProblem | None:
+    """The finest level's problem converged from the snapshot ``warm``, or None (released)."""
+    pb = ChuteProblem(case, target, comm, prefix="chute_warm_", monitor=monitor, parameters=parameters)
+    try:
+        ok = _attempt(pb, neighbour_guess(pb, warm), "neighbour", report, log, max_it=NEIGHBOUR_MAX_IT)
+    except BaseException:
+        pb.release()
+        raise
+    if ok:
+        return pb
+    log("  the neighbour's state is no start for this case")
+    pb.release()
+    return None
+
+
+def neighbour_guess(pb: ChuteProblem, warm: dict):
+    """The neighbour's solution plus what changed in the data: + naive guess here - naive guess there
+    (the naive guess is the inlet data extended along x, so the difference carries a change of the
+    inlet concentration, velocity or height, and of r in the overburden, to every column).
+
+    Measured on the paper's 29 deg grid (250 x 25): a step of the inlet concentration 0.1 -> 0.3
+    from the neighbour's solution alone stalls at |F| = 3.3 (the inlet column's new Dirichlet data
+    against the old interior)."""
+    xr = pb.guess_from(warm)
+    if warm.get("naive") is not None:
+        there = pb.guess_from(warm["naive"])
+        here = pb.naive_guess()
+        xr.axpy(1.0, here)
+        xr.axpy(-1.0, there)
+        here.destroy()
+        there.destroy()
+    return xr
 
 
 def _solve_level(pb: ChuteProblem, snap: dict | None, starts: StartCache, report: SolveReport, log) -> bool:

@@ -15,6 +15,22 @@ different case), else *missing*. ``run_jobs`` runs what is not finished with a r
 
 A killed batch restarted with the same command skips the finished jobs and never
 mistakes a half-written folder (runs/folder.py) for one.
+
+Neighbours: jobs that carry a ``point`` (their position in a sweep's grid, in grid steps)
+run in an order that walks the grid (``run_jobs(..., neighbours=True)``): the next job is
+the one nearest to a point solved in this batch, and it starts from that point's
+converged state (the runner's record carries the Solution's ``state``; the FEM tries it
+first and falls back to its cold strategy, fem/strategy.py). With several workers
+(``--jobs N``, MPI ranks) the first N jobs start cold, spread over the grid (each next
+seed the point farthest from those running); every later job goes to the next free
+worker with the state of the nearest finished point, which crosses to the worker with
+the job (pickled: a few arrays). A job gets the states of its NEIGHBOURS nearest solved
+points and tries them in turn before its cold strategy: on the paper's 29 deg grid the
+point r = 1.9, f_T = 0.5 does not converge from r = 1.5 (nor cold from the marching
+start: 233 Newton iterations of continuation in r) but does from f_T = 0.3 in 7. A
+resumed (finished) point has no state in memory and starts nobody. A warm start changes
+the path, not the result: the solution is the same discrete solution to Newton's
+tolerance (tests/test_sweep_warm.py).
 """
 
 from __future__ import annotations
@@ -26,10 +42,11 @@ import subprocess
 import sys
 import time
 from collections.abc import Callable
-from concurrent.futures import Future, ProcessPoolExecutor, as_completed
+from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, as_completed, wait
 from dataclasses import dataclass
 from pathlib import Path
 
+import numpy as np
 import yaml
 
 from ..config import Case
@@ -43,6 +60,7 @@ class Job:
     case: Case
     method: str
     folder: Path
+    point: tuple[float, ...] | None = None  # its place in a sweep's grid (grid steps): who its neighbours are
 
 
 def state(job: Job) -> tuple[str, str | None]:
@@ -79,11 +97,15 @@ def _dict_changes(old: dict, new: dict, prefix: str = "") -> list[str]:
     return out
 
 
-def run_jobs(jobs: list[Job], runner: Callable[[Job, bool], dict], *, parallel: int = 1, force: bool = False,
-             progress=None, log: Callable = lambda *a, **k: None) -> dict[str, dict] | None:
+def run_jobs(jobs: list[Job], runner: Callable[..., dict], *, parallel: int = 1, force: bool = False,
+             progress=None, log: Callable = lambda *a, **k: None, neighbours: bool = False) -> dict[str, dict] | None:
     """Run every job that is not finished (all with ``force``); name -> the runner's record
     ({"status": "ok" | "failed", ...}), finished ones {"status": "ok", "resumed": True}.
-    None on an MPI worker rank (it served jobs and has nothing else to do)."""
+    None on an MPI worker rank (it served jobs and has nothing else to do).
+
+    ``neighbours``: the jobs' ``point``s decide the order and each job's start (the module
+    docstring); the runner is then called as ``runner(job, replace, start)`` and may return
+    the solution's ``state`` in its record (kept here, not in the returned records)."""
     records: dict[str, dict] = {}
     todo: list[tuple[Job, bool]] = []
     for job in jobs:
@@ -100,8 +122,12 @@ def run_jobs(jobs: list[Job], runner: Callable[[Job, bool], dict], *, parallel: 
 
         def finish(fut: Future, name: str) -> None:
             records[name] = fut.result()
+            records[name].pop("state", None)
             report(name, records[name].get("summary_line") or records[name]["status"])
 
+        if neighbours:
+            _walk(todo, runner, pool, _slots(parallel), records, report)
+            return records
         pending: dict[Future, str] = {}
         for job, replace in todo:
             report(job.name, "running")
@@ -115,15 +141,74 @@ def run_jobs(jobs: list[Job], runner: Callable[[Job, bool], dict], *, parallel: 
     return records
 
 
-def run_here(job: Job, replace: bool) -> dict:
-    """One job in this process, serially (MPI.COMM_SELF); ``replace``: its folder may be replaced."""
+def _walk(todo: list[tuple[Job, bool]], runner, pool, slots: int, records: dict, report) -> None:
+    """Run ``todo`` on ``pool`` (``slots`` jobs at a time), each job the one nearest to a point
+    solved here and started from that point's state (the module docstring)."""
+    left = list(todo)
+    solved: list[tuple[np.ndarray, dict]] = []  # (point, state) of the jobs solved here
+    running: dict[Future, Job] = {}
+
+    def where(job: Job) -> np.ndarray:
+        return np.asarray(job.point if job.point is not None else (), dtype=float)
+
+    def gap(a: np.ndarray, others: list[np.ndarray]) -> float:
+        return min((float(np.linalg.norm(a - b)) if a.shape == b.shape else np.inf for b in others), default=np.inf)
+
+    def take() -> tuple[Job, bool, dict | None]:
+        if solved:  # nearest to a solved point; ties: the batch's own order
+            k = min(range(len(left)), key=lambda i: gap(where(left[i][0]), [p for p, _ in solved]))
+        else:       # a seed: farthest from the seeds running (the first job when none runs)
+            busy = [where(j) for j in running.values()]
+            k = max(range(len(left)), key=lambda i: (gap(where(left[i][0]), busy), -i)) if busy else 0
+        job, replace = left.pop(k)
+        p = where(job)
+        near = sorted(solved, key=lambda s: gap(p, [s[0]]))[:NEIGHBOURS]  # stable: the older first
+        return job, replace, [state for _, state in near] or None
+
+    def finish(fut: Future, job: Job) -> None:
+        rec = fut.result()
+        state = rec.pop("state", None)
+        if state is not None:
+            solved.append((where(job), state))
+        records[job.name] = rec
+        report(job.name, rec.get("summary_line") or rec["status"])
+
+    while left or running:
+        while left and len(running) < slots:
+            job, replace, start = take()
+            report(job.name, "running")
+            fut = pool.submit(runner, job, replace, start)
+            if fut.done():  # the serial executor
+                finish(fut, job)
+            else:
+                running[fut] = job
+        if running:
+            done, _ = wait(list(running), return_when=FIRST_COMPLETED)
+            for fut in done:
+                finish(fut, running.pop(fut))
+
+
+NEIGHBOURS = 2  # states handed to a job, nearest first (measured: the second rescued a point, see below)
+
+
+def _slots(parallel: int) -> int:
+    """Jobs at a time: the pool's workers, or the MPI ranks other than rank 0 (which hands out)."""
     from mpi4py import MPI
 
-    from .dispatch import run_case
+    return max(1, MPI.COMM_WORLD.size - 1) if MPI.COMM_WORLD.size > 1 else max(1, parallel)
+
+
+def run_here(job: Job, replace: bool, start: list[dict] | None = None) -> dict:
+    """One job in this process, serially (MPI.COMM_SELF); ``replace``: its folder may be replaced;
+    ``start``: neighbours' states to try first (the record carries this job's ``state``)."""
+    from mpi4py import MPI
+
+    from .dispatch import run_case_state
 
     try:
-        run_case(job.case, job.method, job.folder, force=replace, log=lambda *a, **k: None, comm=MPI.COMM_SELF)
-        return {"status": "ok"}
+        _, state = run_case_state(job.case, job.method, job.folder, force=replace, log=lambda *a, **k: None,
+                                  comm=MPI.COMM_SELF, warm=start)
+        return {"status": "ok", "state": state}
     except ChutefemError as exc:
         return {"status": "failed", "error": str(exc)}
     except Exception as exc:

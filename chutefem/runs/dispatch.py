@@ -59,8 +59,10 @@ def check_method(method: str, case: Case | None = None, option: str = "--method"
         )
 
 
-def solve(case: Case, method: str, log: Callable = print, comm=None) -> Solution:
-    """Solve ``case`` with ``method``; ``comm`` (MPI) for the FEM."""
+def solve(case: Case, method: str, log: Callable = print, comm=None, warm: list[dict] | None = None) -> Solution:
+    """Solve ``case`` with ``method``; ``comm`` (MPI) for the FEM; ``warm``: the ``state``s of
+    neighbouring cases' Solutions by the same method, tried first in turn (the FEM; the
+    marching solvers march from the inlet and take none)."""
     check_method(method, case)
     case.check_flowing_window()
     # solvers are imported here: the marching solver must not pay for dolfinx
@@ -68,7 +70,7 @@ def solve(case: Case, method: str, log: Callable = print, comm=None) -> Solution
         from ..fem.solve import solve as solve_fem
 
         start = marching_start(case, log)
-        sol = solve_fem(case, comm, log=log, start=start)
+        sol = solve_fem(case, comm, log=log, start=start, warm=warm)
         if case.scene == "coupled" and case.numerics.cross_check:
             cross_check(sol, start, comm)
         return sol
@@ -83,6 +85,13 @@ def solve(case: Case, method: str, log: Callable = print, comm=None) -> Solution
 
 def run_case(case: Case, method: str, out_dir: Path | None, force: bool, log: Callable = print, comm=None) -> Path:
     """Solve ``case`` with ``method`` into ``out_dir`` (default runs/<name>/<method>/)."""
+    return run_case_state(case, method, out_dir, force, log, comm)[0]
+
+
+def run_case_state(case: Case, method: str, out_dir: Path | None, force: bool, log: Callable = print, comm=None,
+                   warm: list[dict] | None = None) -> tuple[Path, dict | None]:
+    """``run_case`` from ``warm`` (neighbours' states, see ``solve``): (the run folder, the
+    solution's ``state``, a start for the next neighbours)."""
     started = time.perf_counter()
     check_method(method, case)
     case.check_flowing_window()
@@ -95,7 +104,7 @@ def run_case(case: Case, method: str, out_dir: Path | None, force: bool, log: Ca
     target = Path(out_dir) if out_dir is not None else default_run_dir(case.name, method)
     check_target(target, force, comm)  # before any solve
     try:
-        sol = solve(case, method, log=say, comm=comm)
+        sol = solve(case, method, log=say, comm=comm, warm=warm)
     except SolverError as exc:
         state = getattr(exc, "last_state", None)
         if state is not None:
@@ -106,7 +115,7 @@ def run_case(case: Case, method: str, out_dir: Path | None, force: bool, log: Ca
         say(f"  warning: {w}")
     say(f"  h_outlet = {summary['h_outlet']:.6g}, v_avg_outlet = {summary['v_avg_outlet']:.6g}, "
         f"flux_error = {summary['flux_error']:.1e}, wall {time.perf_counter() - started:.1f} s")
-    return target
+    return target, sol.state
 
 
 def cross_check(sol: Solution, start, comm=None) -> None:

@@ -16,6 +16,12 @@ computed for another case is recomputed, and the log names the change), and neve
 mistakes a half-written one for finished. Points run in parallel: a process pool on
 one machine (``--jobs``), or ``mpi4py.futures`` over MPI ranks under ``mpiexec -n N``
 (rank 0 hands out points; every point solves serially on its rank).
+
+Neighbours: the points run in an order that walks the grid, each started from the
+converged state of its nearest point solved before it (in grid steps: one value along
+one key is one step), the FEM falling back to its cold strategy when Newton fails from
+it (runs/batch.py). ``cold=True`` (``chutefem sweep --cold``) solves every point from
+the beginning, in the file's order.
 """
 
 from __future__ import annotations
@@ -107,17 +113,23 @@ def load_sweep(path: Path):
     return spec, base, base_dir, points
 
 
+def grid_point(spec: SweepSpec, assignment: dict[str, Any]) -> tuple[float, ...]:
+    """Where a point lies in the grid, in grid steps (the index of its value along each key)."""
+    return tuple(float(spec.grid[k].index(v)) for k, v in assignment.items())
+
+
 def _scalar_items(summary: dict) -> dict:
     return {k: v for k, v in summary.items() if isinstance(v, (int, float, str, bool)) or v is None}
 
 
 def run_sweep(path: Path, out_root: Path | None = None, jobs: int = 1, progress=None,
-              log: Callable = lambda *a, **k: None) -> Path:
+              log: Callable = lambda *a, **k: None, cold: bool = False) -> Path:
     spec, _, _, points = load_sweep(path)
     out = Path(out_root) if out_root is not None else Path("runs") / "sweeps" / spec.name
     out.mkdir(parents=True, exist_ok=True)
-    batch = [Job(name, case, spec.method, out / name) for name, _, case in points]
-    records = run_jobs(batch, run_here, parallel=jobs, progress=progress, log=log)
+    batch = [Job(name, case, spec.method, out / name, grid_point(spec, assignment))
+             for name, assignment, case in points]
+    records = run_jobs(batch, run_here, parallel=jobs, progress=progress, log=log, neighbours=not cold)
     if records is None:  # an MPI worker rank
         return out
     _write_table(out, spec, points, records)
