@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import difflib
 import math
+import re
 from pathlib import Path
 from typing import Any, Literal
 
@@ -298,7 +299,30 @@ class Numerics(_Block):
         "relative to the case file; it sets nx, nxi and the gradings, which may then only repeat the file's values",
     )
 
+    petsc_options: dict[str, bool | int | float | str] = Field(
+        default_factory=dict,
+        description="FEM: PETSc options of the Newton solver, name (without '-' and prefix, e.g. "
+        "mat_mumps_icntl_14) -> a number, true/false or a word; merged over the defaults of "
+        "chutefem/fem/newton.py (PETSC_OPTIONS) under the solver's prefix (docs/numerics.md). "
+        "Newton's tolerance and iteration cap are numerics.newton_rtol and newton_max_it",
+    )
+
     _absolute_mesh = field_validator("mesh")(lambda cls, v, info: _resolve(v, info) if v is not None else v)
+
+    @field_validator("petsc_options")
+    @classmethod
+    def _petsc_option_names(cls, opts: dict) -> dict:
+        """Plain option names (PETSc's spelling, no leading '-', no prefix); the two options the case
+        already sets refused with the key to use instead."""
+        own = {"snes_rtol": "numerics.newton_rtol", "snes_max_it": "numerics.newton_max_it"}
+        for name in opts:
+            if name in own:
+                raise ValueError(f"petsc_options: '{name}' is set by {own[name]}: write that key instead")
+            if not re.fullmatch(r"[a-z][a-z0-9_]*", name):
+                raise ValueError(f"petsc_options: '{name}' is not a PETSc option name: write it as PETSc "
+                                 "spells it without the leading '-' and without a prefix (e.g. ksp_rtol, "
+                                 "mat_mumps_icntl_7)")
+        return opts
 
     @model_validator(mode="before")
     @classmethod

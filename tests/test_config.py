@@ -113,6 +113,15 @@ BAD = [
     ("bad name", GOOD.replace("name: t", "name: 'a/b'"), ["name", "pattern"]),
     ("grading below one", GOOD.replace("nx: 10, nxi: 5", "nx: 10, nxi: 5, surface_grading: 0.5"),
      ["numerics.surface_grading"]),
+    ("petsc option with a dash", GOOD.replace("nx: 10, nxi: 5", "nx: 10, nxi: 5, petsc_options: {-ksp_rtol: 1.0e-8}"),
+     ["numerics.petsc_options", "'-ksp_rtol' is not a PETSc option name", "without the leading '-'"]),
+    ("petsc option of a numerics key",
+     GOOD.replace("nx: 10, nxi: 5", "nx: 10, nxi: 5, petsc_options: {snes_rtol: 1.0e-8}"),
+     ["numerics.petsc_options", "'snes_rtol' is set by numerics.newton_rtol"]),
+    ("petsc option a list", GOOD.replace("nx: 10, nxi: 5", "nx: 10, nxi: 5, petsc_options: {ksp_rtol: [1, 2]}"),
+     ["numerics.petsc_options.ksp_rtol"]),
+    ("petsc options not a mapping", GOOD.replace("nx: 10, nxi: 5", "nx: 10, nxi: 5, petsc_options: [ksp_rtol]"),
+     ["numerics.petsc_options", "dictionary"]),
 ]
 
 

@@ -161,8 +161,13 @@ class ReducedNewton:
         snes = PETSc.SNES().create(comm)
         snes.setOptionsPrefix(self.prefix)
         snes.setFromOptions()
-        snes.getKSP().setFromOptions()
-        snes.getKSP().getPC().setFromOptions()
+        ksp = snes.getKSP()
+        ksp.setFromOptions()
+        ksp.getPC().setFromOptions()
+        # KSPSetFromOptions reads no tolerances for preonly (it returns before them), so the
+        # GMRES of a lagged step ran at PETSc's defaults (rtol 1e-5, max_it 10000): set them here
+        o = self.options
+        ksp.setTolerances(rtol=float(o["ksp_rtol"]), atol=float(o["ksp_atol"]), max_it=int(o["ksp_max_it"]))
         self._remove_options(keep_late=True)
         return snes
 

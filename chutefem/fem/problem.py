@@ -32,9 +32,10 @@ from .parameters import ParameterFields
 
 
 def newton_options(case: Case) -> dict:
-    """The case's overrides of newton.PETSC_OPTIONS (a numerics.petsc_options would merge here)."""
+    """The case's overrides of newton.PETSC_OPTIONS: Newton's tolerance and cap, then the
+    case's own numerics.petsc_options (which may not repeat those two: config.py)."""
     n = case.numerics
-    return {"snes_rtol": n.newton_rtol, "snes_max_it": n.newton_max_it}
+    return {"snes_rtol": n.newton_rtol, "snes_max_it": n.newton_max_it, **n.petsc_options}
 
 
 def _assign(c, value: float) -> None:
