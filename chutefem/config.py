@@ -309,6 +309,10 @@ class Numerics(_Block):
 
     _absolute_mesh = field_validator("mesh")(lambda cls, v, info: _resolve(v, info) if v is not None else v)
 
+    def __hash__(self) -> int:  # a frozen block stays hashable with its one mapping
+        return hash(tuple((k, tuple(sorted(v.items())) if isinstance(v, dict) else v)
+                          for k, v in self.__dict__.items()))
+
     @field_validator("petsc_options")
     @classmethod
     def _petsc_option_names(cls, opts: dict) -> dict:

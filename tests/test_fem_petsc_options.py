@@ -57,3 +57,8 @@ def test_an_option_changes_the_solve_and_the_result_stays():
     assert np.max(np.abs(ha - hb)) == pytest.approx(0.0, abs=1e-9)
     a.release()
     b.release()
+
+
+def test_a_case_with_options_stays_hashable():
+    a = load_case(None, ["numerics.petsc_options={ksp_rtol: 1.0e-8}"])
+    assert hash(a) == hash(load_case(None, ["numerics.petsc_options={ksp_rtol: 1.0e-8}"])) != hash(load_case())
