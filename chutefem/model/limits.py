@@ -24,7 +24,7 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
-from scipy.integrate import cumulative_simpson, simpson, solve_ivp
+from scipy.integrate import cumulative_simpson, ode, simpson, solve_ivp
 from scipy.interpolate import CubicSpline
 from scipy.optimize import brentq, root
 
@@ -83,10 +83,12 @@ def _binary_rhs(laws: Laws, M: float, slip: float):
     A = laws.B / (laws.sin * laws.phi)
     sqKphi = math.sqrt(laws.K * laws.phi)
 
+    r1 = laws.r - 1.0
+
     def rhs(s, z):
         y, g, u = z[0], z[1], z[2]
-        f = expit(g)
-        rho = laws.rho(f)
+        f = _scalar_expit(g)
+        rho = 1.0 + r1 * f  # laws.rho, as floats
         m = M * math.exp(s)
         w = m / rho  # -dy/ds
         gd = I_star * sqKphi * math.sqrt(m / rho)
@@ -102,6 +104,25 @@ def _binary_rhs(laws: Laws, M: float, slip: float):
         ]
 
     return rhs
+
+
+def _scalar_expit(g: float) -> float:
+    """expit of a float with math (the shooting's right-hand side runs ~1e5 times per state)."""
+    return 1.0 / (1.0 + math.exp(-g)) if g > -700.0 else math.exp(g)
+
+
+def _binary_end(laws: Laws, g0: float, M: float, slip: float) -> np.ndarray:
+    """The state at the surface (s = S_MIN) of the column from (g0, M): the shooting's residual.
+    Hairer's DOP853 (scipy.integrate.ode, compiled) at the tolerances of ``_integrate_binary``
+    (scipy's Python DOP853): the same method, a tenth of the time per integration (measured:
+    the fully developed state cost 1.2 s, 2.4 s on a loaded machine, in every run's summary)."""
+    integ = ode(_binary_rhs(laws, M, slip)).set_integrator("dop853", rtol=1e-12, atol=1e-14, nsteps=100_000)
+    integ.set_initial_value([0.0, g0, slip, 0, 0, 0, 0, 0], 0.0)
+    z = integ.integrate(S_MIN)
+    if not integ.successful():
+        raise SolverError("fully developed binary state: ODE integration failed "
+                          f"(DOP853 code {integ.get_return_code()})")
+    return z
 
 
 def _integrate_binary(laws: Laws, g0: float, M: float, slip: float, dense: bool = False):
@@ -125,8 +146,7 @@ def binary_state(laws: Laws, Q: float, Q_H: float, slip: float = 0.0, n: int = 4
     def fluxes(p):
         g0, lnM = p
         M = math.exp(lnM)
-        z = _integrate_binary(laws, g0, M, slip).y[:, -1]
-        return z, M
+        return _binary_end(laws, g0, M, slip), M
 
     def residual(p):
         z, _ = fluxes(p)
