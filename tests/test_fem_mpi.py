@@ -32,6 +32,9 @@ RUNS = {
     "segregation": (CASES / "segregation.yaml", ["numerics.nx=100", "numerics.nxi=10"]),
     # a tall mesh: the partitioner cuts across the layer, so EVERY column is split over both ranks
     "default_split_columns": (None, ["numerics.nx=20", "numerics.nxi=40"]),
+    # two mesh levels (100 x 25, 200 x 50): on 2 ranks the marching start (nxi 25, rank 0) and the
+    # cross-check's marching solve (nxi 50, rank 1) run at the same time (runs/dispatch.presolve_marching)
+    "default_two_levels": (None, ["numerics.nx=200", "numerics.nxi=50", "chute.length=400.0"]),
 }
 
 
@@ -75,6 +78,24 @@ def test_one_and_two_ranks_agree(name, tmp_path, record_property):
     for key in ("h_outlet", "v_avg_outlet", "flux_error"):
         assert s2[key] == pytest.approx(s1[key], rel=0, abs=TOL), key
     assert s1["flux_error"] <= (1e-11 if name != "segregation" else 1e-4)
+    m1, m2 = s1.get("marching_difference"), s2.get("marching_difference")
+    assert (m1 is None) == (m2 is None) == (s1["scene"] != "coupled")
+    if m1 is not None:  # the same cross-check, whichever rank solved its marching solution
+        _same_record(m1, m2, "marching_difference")
+
+
+def _same_record(a, b, where: str) -> None:
+    """Equal records, their numbers to the 1-vs-2-rank tolerance (differences of two solutions:
+    relative 1e-9 of values that are themselves ~1e-2), whether the start was reused aside."""
+    if isinstance(a, dict):
+        assert set(a) == set(b), where
+        for key in a:
+            if key != "reused_marching_start":
+                _same_record(a[key], b[key], f"{where}.{key}")
+    elif isinstance(a, float):
+        assert b == pytest.approx(a, rel=1e-9, abs=TOL), where
+    else:
+        assert a == b, where
 
 
 def run_mpi_command(n: int, args: list, out: Path) -> None:
