@@ -43,6 +43,7 @@ import numpy as np
 from ..config import Case
 from ..errors import SolverError
 from ..model.closures import from_top
+from ..model.physics import expit, logit
 from ..solution import Solution
 from . import forms, inlet_grid, predictor
 from .mesh import Grid, NodeGrid, case_grid
@@ -54,7 +55,7 @@ MIN_STEP_FRACTION = 1.0 / 256
 FIRST_STEP_FRACTION = 1.0 / 2  # first r step, as a fraction of r_target - 1 (halved on failure)
 DELTA_START = 1e-3  # shear-rate floor of the regularisation continuation's first stage
 MIN_DELTA_STEP = 1.0 / 8  # its smallest step, in decades of delta
-NEIGHBOUR_MAX_IT = 10  # Newton from a neighbouring case's state (4-7 where it works): else the cold path
+NEIGHBOUR_MAX_IT = 12  # Newton from a neighbouring case's state (3-11 where it works): else the cold path
 
 StartProvider = Callable[[int], "Solution | None"]  # nxi -> a start on that many cells per column
 
@@ -192,13 +193,19 @@ def neighbour_guess(pb: ChuteProblem, warm: dict):
     from the neighbour's solution alone stalls at |F| = 3.3 (the inlet column's new Dirichlet data
     against the old interior)."""
     xr = pb.guess_from(warm)
-    if warm.get("naive") is not None:
-        there = pb.guess_from(warm["naive"])
-        here = pb.naive_guess()
-        xr.axpy(1.0, here)
-        xr.axpy(-1.0, there)
-        here.destroy()
-        there.destroy()
+    if warm.get("naive") is None:
+        return xr
+    there, here = pb.guess_from(warm["naive"]), pb.naive_guess()
+    if "f" in pb.comps:  # f itself the unknown: the shift in logit f, as with g (f stays in (0, 1))
+        red, c = pb.red, pb.comps.index("f")
+        cols = [v.getArray()[: red.nnon].reshape(-1, red.bs - red.nh)[:, c] for v in (xr, here, there)]
+        f, f_here, f_there = (np.clip(v, forms.F_CLIP, 1.0 - forms.F_CLIP) for v in cols)
+        shifted = expit(logit(f) + logit(f_here) - logit(f_there))
+        cols[0][:] = shifted - f_here + f_there  # so that the generic shift below lands on it
+    xr.axpy(1.0, here)
+    xr.axpy(-1.0, there)
+    here.destroy()
+    there.destroy()
     return xr
 
 
