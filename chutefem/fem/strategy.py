@@ -189,9 +189,11 @@ def neighbour_guess(pb: ChuteProblem, warm: dict):
     (the naive guess is the inlet data extended along x, so the difference carries a change of the
     inlet concentration, velocity or height, and of r in the overburden, to every column).
 
-    Measured on the paper's 29 deg grid (250 x 25): a step of the inlet concentration 0.1 -> 0.3
-    from the neighbour's solution alone stalls at |F| = 3.3 (the inlet column's new Dirichlet data
-    against the old interior)."""
+    Measured on the paper's 29 deg grid (250 x 25), r = 1.1, a step of the inlet concentration
+    0.1 -> 0.3: with g = logit f the unknown, from the neighbour's solution alone Newton stalls at
+    |F| = 3.3 (the inlet column's new Dirichlet data against the old interior), with the shift it
+    converges in 7; with f the unknown (the causal box scheme) the shift in f starts at |F| = 13 and
+    takes 13 iterations, the shift in logit f starts at 3.6 and takes 11."""
     xr = pb.guess_from(warm)
     if warm.get("naive") is None:
         return xr
