@@ -26,10 +26,9 @@ seed the point farthest from those running); every later job goes to the next fr
 worker with the state of the nearest finished point, which crosses to the worker with
 the job (pickled: a few arrays). A job gets the states of its NEIGHBOURS nearest solved
 points and tries them in turn before its cold strategy: on the paper's 29 deg grid (main
-before the causal box scheme) the
-point r = 1.9, f_T = 0.5 does not converge from r = 1.5 (nor cold from the marching
-start: 233 Newton iterations of continuation in r) but does from f_T = 0.3 in 7. A
-resumed (finished) point has no state in memory and starts nobody. A warm start changes
+before the causal box scheme) the point r = 1.9, f_T = 0.5 does not converge from r = 1.5
+(nor cold from the marching start: 233 Newton iterations of continuation in r) but does
+from f_T = 0.3 in 7. A resumed (finished) point has no state in memory and starts nobody. A warm start changes
 the path, not the result: the solution is the same discrete solution to Newton's
 tolerance (tests/test_sweep_warm.py).
 """
