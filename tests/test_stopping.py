@@ -1,6 +1,8 @@
 """Stage decisions of the FEM Newton (fem/stopping.py): PETSc's default test kept, stagnation and
 the residual floor added (issue 14)."""
 
+import warnings
+
 import dolfinx_solver  # noqa: F401
 import numpy as np
 from mpi4py import MPI
@@ -76,3 +78,14 @@ def test_physical_step_of_a_saturated_logit_is_its_change_in_f():
     assert stopping.physical_step(x[:2], y[:2], {"g": np.array([0])}, {}) < 1e-17
     # a round-off step of 1e3 in a saturated logit (f = 1e-34) is no step in f
     assert stopping.physical_step(np.array([-78.0]), np.array([-1e3]), {"g": np.array([0])}, {}) < 1e-30
+
+
+def test_a_step_with_inf_or_nan_is_infinite_not_a_warning():
+    """A singular factorisation's step (inf / NaN entries) must never pass the converged-floor test,
+    and must not print numpy's 'invalid value' warning into a solver failure's message."""
+    x = np.array([-800.0, 1.0])  # a saturated logit: f = 0
+    fields = {"g": np.array([0]), "u": np.array([1])}
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        for bad in (np.inf, np.nan):
+            assert stopping.physical_step(x, np.array([bad, 0.0]), fields, {"u": 1.0}) == np.inf

@@ -58,6 +58,8 @@ def physical_step(x, y, fields: dict, scales: dict) -> float:
     Jacobian column (measured |dg| = 1e3 at the near-plug floor) and moves nothing the
     equations see; its nonlinear effect, expit(g - dg) - expit(g), would read as 1."""
     worst = 0.0
+    if not np.all(np.isfinite(y)):  # a step with inf/NaN (a singular factorisation) is no step to accept
+        return np.inf
     for name, idx in fields.items():
         if idx.size == 0:
             continue
