@@ -48,10 +48,11 @@ class ResolutionClass:
 
 # finest first: a mesh belongs to the first class that admits it. The bounds are the largest
 # differences measured on the stiff cases on such meshes (docs/stiff-cases.md, "The built-in
-# cross-check") with a margin of 1.5-3: paper class h 3.0e-3, v_avg 6.4e-4, Delta y_com 0.11 d
-# (r = 10); CI class h 1.9e-2, v_avg 6.4e-3, Delta y_com 0.77 d (r = 10 graded 10/10)
+# cross-check") with a margin: paper class (every row of the stiff matrix) h 3.0e-3, v_avg 1.1e-3
+# (r = 10, 37.45 deg), Delta y_com 0.46 d (Bagnold inlet h0 = 100: a 57 d layer on 50 cells);
+# CI class h 1.9e-2, v_avg 6.4e-3, Delta y_com 0.77 d (r = 10 graded 10/10)
 CLASSES = (
-    ResolutionClass("paper (nxi >= 50, surface_grading >= 10)", 50, 10.0, relative=1e-2, dycom=0.3),
+    ResolutionClass("paper (nxi >= 50, surface_grading >= 10)", 50, 10.0, relative=1e-2, dycom=0.6),
     ResolutionClass("CI (nxi >= 20)", 20, 1.0, relative=3e-2, dycom=1.2),
 )
 
