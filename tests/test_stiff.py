@@ -3,9 +3,11 @@
 Every case must either succeed honestly (exit 0, f in [0, 1], flux error at
 round-off) or fail cleanly (exit 1 solver / 2 input, a one-paragraph message
 with no traceback, and no output folder that looks finished). Where the marching
-solver converges the FEM must too: r = 10 and the near-plug inlet on graded meshes are
-required to converge and to agree with the marching solver within what
-docs/stiff-cases.md states for their resolution class (issue 14).
+solver converges the FEM must too: every row here that a method is documented to solve
+(docs/stiff-cases.md) is required to converge (both ends of the flowing window, f_T near
+0 and 1, a 10 d chute, r = 10), and r = 5, 10 and the near-plug inlet on graded meshes also
+to agree with the marching solver within what that page states for their resolution class
+(issue 14); the one failure left is the named zero-pivot row, and input errors.
 """
 
 import json
@@ -72,14 +74,14 @@ def test_density_ratio_10_coupled(tmp_path, method):
 def test_flow_scene_near_the_window_ends(tmp_path, theta, method):
     res, out = run(CASES / "flow.yaml", tmp_path, FEM if method == "fem" else MARCH, f"chute.theta_deg={theta}")
     s = check_outcome(res, out)
-    if s is not None:
-        assert s["h_outlet"] > 0
+    assert s is not None, res.stderr  # both methods solve both ends of the window (docs/stiff-cases.md)
+    assert s["h_outlet"] > 0
 
 
 @pytest.mark.parametrize("f_t", [0.01, 0.99])
 def test_inlet_fraction_near_pure(tmp_path, f_t):
     res, out = run(CASES / "default.yaml", tmp_path, FEM, f"inlet.concentration.value={f_t}")
-    check_outcome(res, out)
+    assert check_outcome(res, out) is not None, res.stderr
 
 
 @pytest.mark.parametrize("method", ["fem", "marching"])
@@ -87,8 +89,8 @@ def test_very_short_chute(tmp_path, method):
     extra = ["numerics.nx=10"] if method == "fem" else []
     res, out = run(CASES / "default.yaml", tmp_path, FEM if method == "fem" else MARCH, "chute.length=10", *extra)
     s = check_outcome(res, out)
-    if s is not None:  # ten grains downstream the layer has barely changed
-        assert abs(s["h_outlet"] / 25.0 - 1) < 0.05
+    assert s is not None, res.stderr
+    assert abs(s["h_outlet"] / 25.0 - 1) < 0.05  # ten grains downstream the layer has barely changed
 
 
 def test_slip_at_the_mean_velocity_is_an_input_error(tmp_path):
