@@ -7,7 +7,7 @@ solver converges the FEM must too: every row here that a method is documented to
 (docs/stiff-cases.md) is required to converge (both ends of the flowing window, f_T near
 0 and 1, a 10 d chute, r = 10), and r = 5, 10 and the near-plug inlet on graded meshes also
 to agree with the marching solver within what that page states for their resolution class
-(issue 14); the one failure left is the named zero-pivot row, and input errors.
+(issue 14); the only failures left here are input errors.
 """
 
 import json
@@ -99,11 +99,13 @@ def test_slip_at_the_mean_velocity_is_an_input_error(tmp_path):
     check_outcome(res, out)
 
 
-def test_zero_pivot_in_continuation_is_a_named_solver_failure(tmp_path):
+def test_density_ratio_10_on_a_small_graded_mesh_converges(tmp_path):
+    """Once a zero pivot in the r continuation (named as such); since the causal box scheme the
+    marching start converges in 7 Newton iterations (measured), so it must converge."""
     res, out = run(CASES / "default.yaml", tmp_path,
                    ["--method", "fem", "--set", "numerics.nx=60", "--set", "numerics.nxi=12"],
                    "material.density_ratio=10", "numerics.surface_grading=10")
-    check_outcome(res, out)
+    assert check_outcome(res, out) is not None, res.stderr
 
 
 def converged_and_agreeing(res, out):
