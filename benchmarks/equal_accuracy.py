@@ -57,7 +57,7 @@ LABELS = {
     "marching-100-g10": "marching nxi 100, graded 10",
     "marching-50-g10": "marching nxi 50, graded 10",
     "marching-25-g10": "marching nxi 25, graded 10",
-    "paper": "baseline, the paper's algorithm (dx = 1, N = 200, uniform)",
+    "baseline": "baseline, the paper's algorithm (dx = 1, N = 200, uniform)",
 }
 
 
