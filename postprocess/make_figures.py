@@ -546,8 +546,9 @@ def paraview_shot(S, out, made, meas):
         if res.returncode == 0 and png.is_file():
             made.append(png)
             print(f"  wrote {png}")
-            meas.setdefault("paraview", {})[name] = json.loads(
-                [ln for ln in res.stdout.splitlines() if ln.startswith("{")][-1])
+            record = json.loads([ln for ln in res.stdout.splitlines() if ln.startswith("{")][-1])
+            record["png"] = name  # the file's name: a committed table carries no machine path
+            meas.setdefault("paraview", {})[name] = record
         else:
             print(f"  ParaView screenshot failed (exit {res.returncode}): {res.stderr[-500:]}")
 

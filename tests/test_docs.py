@@ -48,7 +48,7 @@ def test_readme_is_the_front_door():
 def test_no_tracked_file_points_outside_the_repository():
     git = require(shutil.which("git") if (ROOT / ".git").exists() else None, "a git checkout", "git and ROOT/.git")
     # the patterns are assembled so that this file does not match itself
-    patterns = ["/" + "tmp/", "/" + "root/", "/" + "home/", r"\.\./" + "shared"]
+    patterns = ["/" + "tmp/", "/" + "root/", "/" + "home/", "/" + "work/", r"\.\./" + "shared"]
     cmd = [git, "grep", "-n", *[a for p in patterns for a in ("-e", p)]]
     res = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True)
     assert res.returncode == 1 and not res.stdout, f"tracked files with machine paths:\n{res.stdout}"
