@@ -55,6 +55,7 @@ MIN_STEP_FRACTION = 1.0 / 256
 FIRST_STEP_FRACTION = 1.0 / 2  # first r step, as a fraction of r_target - 1 (halved on failure)
 DELTA_START = 1e-3  # shear-rate floor of the regularisation continuation's first stage
 MIN_DELTA_STEP = 1.0 / 8  # its smallest step, in decades of delta
+DIRECT_MAX_IT = 12  # Newton on the finest mesh from the marching start (5 on the default case): else sequencing
 NEIGHBOUR_MAX_IT = 12  # Newton from a neighbouring case's state (3-11 where it works): else the cold path
 
 StartProvider = Callable[[int], "Solution | None"]  # nxi -> a start on that many cells per column
@@ -134,6 +135,10 @@ def solve(case: Case, comm, log=print, monitor=None, start: StartProvider | None
         if pb is not None:
             return pb, report
     starts, snap, pb = StartCache(start, comm, log), None, None
+    if direct_first(case, target):
+        pb = _direct(case, target, comm, starts, report, log, monitor, parameters)
+        if pb is not None:
+            return pb, report
     try:
         for level, spec in enumerate(sequencing_levels(target)):
             if pb is not None:
@@ -148,6 +153,43 @@ def solve(case: Case, comm, log=print, monitor=None, start: StartProvider | None
             pb.release()  # its PETSc solver and options; its state stays readable (SolverError.problem)
         raise
     return pb, report
+
+
+def direct_first(case: Case, target: Grid) -> bool:
+    """Whether the coupled case is first tried on its finest mesh alone, from the marching solution
+    at the finest nxi (``_direct``), before the mesh sequencing: where there is more than one level."""
+    return case.scene == "coupled" and case.laws().r > 1.0 and len(sequencing_levels(target)) > 1
+
+
+def first_start_nxi(case: Case) -> int:
+    """The nxi of the first marching start a coupled solve asks for (runs/dispatch.py solves it first)."""
+    target = target_grid(case)
+    return target.nxi if direct_first(case, target) else sequencing_levels(target)[0].nxi
+
+
+def _direct(case: Case, target: Grid, comm, starts: "StartCache", report: SolveReport, log, monitor,
+            parameters) -> ChuteProblem | None:
+    """The finest level's problem converged from the marching solution at its own nxi, or None
+    (released: the mesh sequencing follows, and its last resort is this same start again).
+
+    Why first: that start is within ~1e-4 of the FEM solution in h (the cross-check of a run
+    solves it anyway and reuses it), so the coarse levels buy no iterations on the finest one;
+    measured on the default case at 1000 x 100: 5 Newton iterations on the finest level from it
+    against 6 from the 500 x 50 level, which itself took 6 after 5 on 250 x 25 (17 in all, 13
+    factorisations). Capped at DIRECT_MAX_IT so that a start that converges slowly hands over
+    to the sequencing early."""
+    pb = ChuteProblem(case, target, comm, prefix="chute_direct_", monitor=monitor, parameters=parameters)
+    try:
+        guess = starts.guess(pb, target.nxi)
+        ok = guess is not None and _attempt(pb, guess, "marching", report, log, max_it=DIRECT_MAX_IT)
+    except BaseException:
+        pb.release()
+        raise
+    if ok:
+        return pb
+    log("  the marching start on the finest mesh did not converge: mesh sequencing")
+    pb.release()
+    return None
 
 
 ADAPTED = "cells in xi adapted to the inlet profile"  # NodeGrid.source of such a grid
@@ -304,7 +346,14 @@ def start_snapshot(sol: Solution, scene: str, case: Case, species: str = "g") ->
     and 1 without extrapolating into P < 0: u = u_b at the base, m = 0 at the surface and the
     column's whole integral of rho at the base (a constant extension there left the m rows of
     the start a residual of rho dxi/2 per base cell, the largest of the start: 215 of |F| = 217
-    at r = 5, 250 x 50), the rest constant to the boundary."""
+    at r = 5, 250 x 50), u linearly extrapolated to the surface and the species linearly in
+    logit f to both ends (``_extrapolated``).
+
+    Why the extrapolation: the depleted surface layer of f is exponential, so the node at
+    xi = 1 is far below the top cell's centre value (measured on the default case, 1000 x 100:
+    a constant closure put the surface nodes up to 0.25 in f and u 0.05 off the FEM solution,
+    and Newton from it contracted only 2.5-5x per step for four steps: 6 iterations, 5
+    factorisations; closed in logit: 5 and 4, on 500 x 50 7 -> 4, on 250 x 25 5 -> 4)."""
     xi, comps, kinds = sol.xi, [], []
     if "u" in sol.fields and scene != "segregation":
         comps.append(sol.fields["u"])
@@ -323,13 +372,28 @@ def start_snapshot(sol: Solution, scene: str, case: Case, species: str = "g") ->
             m_base = column[:, 0]
     closed = []
     for kind, c in zip(kinds, comps):
-        if kind == "u":
-            lo = np.full(c.shape[0], case.base.slip_velocity)
+        if kind == "m":
+            lo, hi = m_base, np.zeros(c.shape[0])
+        elif kind == "u":
+            lo, hi = np.full(c.shape[0], case.base.slip_velocity), _extrapolated(xi, c, -1, "u")
         else:
-            lo = m_base if kind == "m" else c[:, 0]
-        hi = np.zeros(c.shape[0]) if kind == "m" else c[:, -1]
+            lo, hi = _extrapolated(xi, c, 0, kind), _extrapolated(xi, c, -1, kind)
         closed.append(np.column_stack([lo, c, hi]))
     return {"x": sol.x, "xi": np.concatenate([[0.0], xi, [1.0]]), "comps": closed, "h": sol.h}
+
+
+def _extrapolated(xi: np.ndarray, c: np.ndarray, end: int, kind: str) -> np.ndarray:
+    """The cell-centre values ``c`` (columns x cells, centres ``xi``) extrapolated linearly from the
+    two cells at ``end`` (0: the base, -1: the surface) to that boundary; f in logit f (it stays in
+    (0, 1)), g and u as they are. One cell per column: the value itself."""
+    if xi.size < 2:
+        return c[:, end].copy()
+    a, b = (0, 1) if end == 0 else (-1, -2)
+    t = ((0.0 if end == 0 else 1.0) - xi[a]) / (xi[a] - xi[b])
+    if kind == "f":
+        g = forms.species_values(c[:, [a, b]], "g")
+        return expit(g[:, 0] + t * (g[:, 0] - g[:, 1]))
+    return c[:, a] + t * (c[:, a] - c[:, b])
 
 
 def newton_failure(case: Case, pb: ChuteProblem, report: SolveReport, steady_found: bool = False) -> SolverError:

@@ -122,8 +122,8 @@ def run_case_state(case: Case, method: str, out_dir: Path | None, force: bool, l
 
 def presolve_marching(case: Case, start, comm, checking: bool) -> int:
     """On 2 or more ranks, the two marching solves of a coupled FEM run that rank 0 would make one
-    after the other while the other ranks wait, the start on the coarsest level (fem/strategy.py)
-    and the cross-check at the case's nxi, made at the same time: rank 0 the start, the last rank
+    after the other while the other ranks wait, the first start (fem/strategy.py: on the finest or
+    the coarsest level) and the cross-check at the case's nxi, made at the same time: rank 0 the start, the last rank
     the cross-check's (each cached in its rank's ``start``). Returns the rank that holds the
     cross-check's solution (0 when there is one rank, no cross-check, or the two nxi agree).
 
@@ -132,7 +132,7 @@ def presolve_marching(case: Case, start, comm, checking: bool) -> int:
 
     if comm is None or comm.size < 2 or not checking or case.laws().r <= 1.0:
         return 0
-    coarse = strategy.sequencing_levels(strategy.target_grid(case))[0].nxi
+    coarse = strategy.first_start_nxi(case)
     if coarse == case.numerics.nxi:
         return 0  # one marching solve serves both (rank 0)
     holder = comm.size - 1
