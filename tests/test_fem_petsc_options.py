@@ -26,7 +26,7 @@ def test_ksp_tolerances_are_the_modules_not_petscs_defaults():
 
     pb = _problem()
     rtol, atol, _, max_it = pb.newton.snes.getKSP().getTolerances()
-    assert (rtol, atol, max_it) == (newton.KSP_RTOL, 0.0, 4 * newton.LAG_MAX_KSP_ITS)
+    assert (rtol, atol, max_it) == (newton.KSP_RTOL, 0.0, 2 * newton.LAG_MAX_KSP_ITS)
     pb.release()
 
 

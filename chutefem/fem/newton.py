@@ -8,20 +8,26 @@ options): the SNES, KSP and PC options once setFromOptions has read them, the MU
 ones (read at every symbolic factorisation: the first, and after an SNES reset)
 when the solver is released.
 
-Linear solves: a MUMPS LU (PORD ordering) of J_r. The factorisation is 70 %
-of the solve at 1000 x 100, so J_r (PtAP) and its LU are *lagged* where that
-is safe: only in the quadratic regime of Newton (the last step cut |F| by
-1/LAG_CONTRACTION, so J moved by O(|F|) only) and while GMRES converges in a
-few iterations; every stage starts with a fresh LU. A fresh LU is applied
-once (preonly); a lagged one preconditions right-preconditioned GMRES (which
-measures the true linear residual) on the exact reduced Jacobian, applied
-matrix-free as x -> T^T J T x from the freshly assembled full-space J. Far
-from the solution a lagged LU needs 10-30 GMRES iterations, which costs more
-than refactoring (measured), so there it is always refreshed. PETSc refactors
-only when J_r's state changes; the symbolic analysis (ordering) is done once
-per mesh level (same nonzero pattern). The Newton steps are exact Newton
-steps up to the GMRES tolerance, so Newton converges to the same solution at
-the same SNES tolerances.
+Linear solves: a MUMPS LU (PORD ordering) of J_r. A factorisation (with the
+Jacobian's assembly and PtAP before it) costs as much as ~14 residuals at
+1000 x 100, so J_r and its LU are *lagged* where that is safe: after a Newton
+step that cut |F| by 1/LAG_CONTRACTION (J moved by O(|F|) only) and while GMRES
+converges in a few iterations; every stage starts with a fresh LU. A fresh LU
+is applied once (preonly, an exact Newton step); a lagged one preconditions
+right-preconditioned GMRES (which measures the true linear residual) on the
+reduced Jacobian at the new iterate, applied matrix-free by forward differences
+of the reduced residual (no Jacobian is assembled in a lagged step), to the
+Eisenstat-Walker forcing (an inexact Newton step: the linear residual a fixed
+power of the last contraction, loose far from the solution, tight near it).
+Measured on the default case at 1000 x 100 from the marching start: 5 Newton
+iterations either way; 4 LU factorisations and 5 Jacobians with the exact
+steps, 1 and 1 with these (25 residuals for the differences); h(L) the same
+to 5e-13. PETSc refactors only when J_r's state changes; the symbolic
+analysis (ordering) is done once per mesh level (same nonzero pattern). The
+steps converge to the same solution at the same SNES tolerances. After Newton
+the KSP is left at ksp_rtol with the assembled operator, for the tangent and
+sensitivity solves (which assemble J at the state and precondition with the
+last factors).
 
 Dirichlet conditions are imposed in the reduced space: x0 carries the values,
 the residual rows are replaced by x - x_D and the Jacobian rows by identity
@@ -43,9 +49,12 @@ from petsc4py import PETSc
 
 from . import stopping
 
-LAG_CONTRACTION = 1e-2  # lag the LU only after a Newton step that cut |F| by 100x
-LAG_MAX_KSP_ITS = 8     # ... and while GMRES needs at most this many iterations
-KSP_RTOL = 1e-9         # relative (true) linear residual of every Newton step
+LAG_CONTRACTION = 0.2   # lag the LU only after a Newton step that cut |F| by 5x
+LAG_MAX_KSP_ITS = 12    # ... and while GMRES needs at most this many iterations
+KSP_RTOL = 1e-9         # relative (true) linear residual of a Newton step at most (and outside Newton)
+EW_GAMMA, EW_ALPHA = 1.0, (1.0 + 5.0**0.5) / 2  # Eisenstat-Walker forcing (choice 2, PETSc's constants)
+EW_MAX = 0.1            # ... of a lagged step's GMRES: at most this relative linear residual
+MF_STEP = 1e-8          # forward-difference step of J_r v: this much (times max(1, |x|_inf)) in the largest unknown
 
 
 FRACTION_TO_BOUNDARY = 0.9  # a Newton step may take at most 90 % of a positive unknown
@@ -89,7 +98,7 @@ PETSC_OPTIONS = {
     "snes_max_linear_solve_fail": 1000,
     # preonly with a fresh LU, GMRES with a lagged one (see _set_krylov)
     "ksp_type": "preonly", "ksp_rtol": KSP_RTOL, "ksp_atol": 0.0,
-    "ksp_max_it": 4 * LAG_MAX_KSP_ITS, "pc_type": "lu", "pc_factor_mat_solver_type": "mumps",
+    "ksp_max_it": 2 * LAG_MAX_KSP_ITS, "pc_type": "lu", "pc_factor_mat_solver_type": "mumps",
     # PORD ordering: 45 % fewer factorisation flops, 15 % less fill than METIS here
     "mat_mumps_icntl_7": 4, "mat_mumps_icntl_14": 200,
 }
@@ -139,6 +148,9 @@ class ReducedNewton:
         self.n_J = 0
         self.n_factor = 0
         self._prebuilt = False
+        self._eta = None  # the last lagged step's forcing (_forcing)
+        self._mf = False  # the operator differences F (a lagged step) instead of multiplying by J
+        self.n_Fmf = 0    # residuals evaluated for those differences
         self.prefix, self.options = prefix, {**PETSC_OPTIONS, **(options or {})}
         self.snes = self._create_snes(V.mesh.comm)
         self.snes.setMonitor(self._monitor)
@@ -237,6 +249,12 @@ class ReducedNewton:
 
     def _F(self, snes, x, Fr):
         t0 = time.perf_counter()
+        self._residual(x, Fr)
+        self.t_asm += time.perf_counter() - t0
+        self.n_F += 1
+
+    def _residual(self, x, Fr):
+        """Fr = the reduced residual at x, Dirichlet rows x - x_D (self.w left at x)."""
         self._update(x)
         with self.b.localForm() as bl:
             bl.set(0.0)
@@ -248,22 +266,25 @@ class ReducedNewton:
         fa = Fr.getArray()
         fa[self.bc_idx] = xa[self.bc_idx] - self.bc_val
         del fa
-        self.t_asm += time.perf_counter() - t0
-        self.n_F += 1
 
     def _J(self, snes, x, Jop, P):
         if self._prebuilt:        # J and J_r were just built at this x by solve()
             self._prebuilt = False
             return
-        t0 = time.perf_counter()
-        self._update(x)
-        self._assemble_full()     # the matrix-free operator Jop reads self.A
-        t1 = time.perf_counter()
         ksp = snes.getKSP()
         fresh = self._refresh_wanted(ksp)
-        if fresh:
-            self._reduce()        # P's state changes -> PETSc refactors (numeric phase only)
         self._set_krylov(ksp, lagged=not fresh)
+        self._mf = not fresh
+        if not fresh:             # GMRES on J_r v by differences of F at x: no J assembled
+            ksp.setTolerances(rtol=self._forcing(snes))
+            x.copy(self._mf_x)
+            snes.getFunction()[0].copy(self._mf_F)  # F at x: the right-hand side of this step
+            return
+        t0 = time.perf_counter()
+        self._update(x)
+        self._assemble_full()
+        t1 = time.perf_counter()
+        self._reduce()            # P's state changes -> PETSc refactors (numeric phase only)
         self.t_asm += t1 - t0
         self.t_ptap += time.perf_counter() - t1
         self.n_J += 1
@@ -287,6 +308,23 @@ class ReducedNewton:
         return (self.n_factor == 0 or len(h) < 2 or h[-1] > LAG_CONTRACTION * h[-2]
                 or ksp.getConvergedReason() < 0 or ksp.getIterationNumber() > LAG_MAX_KSP_ITS)
 
+    def _forcing(self, snes) -> float:
+        """The relative linear residual a lagged step's GMRES must reach: Eisenstat and Walker's
+        choice 2, eta_k = gamma (|F_k| / |F_k-1|)^alpha, safeguarded by gamma eta_k-1^alpha when that
+        is above 0.1 (their rule), at most EW_MAX, and never tighter than the stage needs: 0.1 of
+        the residual it must reach (snes atol, rtol |F_0|) relative to |F_k|, nor than ksp_rtol.
+
+        Why: a lagged LU solved to KSP_RTOL took 16 GMRES iterations on one step (0.12 s each at
+        1000 x 100); to eta 2-3, with the same Newton iterations (measured, default case)."""
+        h = self.history
+        eta = EW_GAMMA * (h[-1] / h[-2]) ** EW_ALPHA
+        if self._eta is not None and EW_GAMMA * self._eta**EW_ALPHA > 0.1:
+            eta = max(eta, EW_GAMMA * self._eta**EW_ALPHA)
+        rtol, atol = snes.getTolerances()[:2]
+        need = 0.1 * max(atol, rtol * h[0]) / h[-1]
+        self._eta = min(EW_MAX, max(eta, need, float(self.options["ksp_rtol"])))
+        return self._eta
+
     @staticmethod
     def _set_krylov(ksp, lagged: bool):
         """preonly applies a fresh LU once; right-preconditioned GMRES would apply it
@@ -297,19 +335,53 @@ class ReducedNewton:
             return
         if ksp.getType() != PETSc.KSP.Type.GMRES:
             ksp.setType(PETSc.KSP.Type.GMRES)
-            ksp.setGMRESRestart(4 * LAG_MAX_KSP_ITS)
+            ksp.setGMRESRestart(2 * LAG_MAX_KSP_ITS)
             ksp.setPCSide(PETSc.PC.Side.RIGHT)  # GMRES then measures the true residual
             ksp.setNormType(PETSc.KSP.NormType.UNPRECONDITIONED)
 
     # -- the matrix-free reduced Jacobian (context of a petsc4py Python Mat) --
     def mult(self, mat, x, y):
-        """y = T^T J T x; Dirichlet rows y = x, as the rows of J_r."""
+        """y = T^T J T x; Dirichlet rows y = x, as the rows of J_r. In a lagged Newton step (self._mf)
+        by a forward difference of F instead (_mf_mult), so that the step assembles no Jacobian."""
+        if self._mf:
+            self._mf_mult(x, y)
+            return
         self.red.T.mult(x, self._wf)
         self.A.mult(self._wf, self._yf)
         self.red.T.multTranspose(self._yf, y)
         ya = y.getArray()
         ya[self.bc_idx] = x.getArray(readonly=True)[self.bc_idx]
         del ya
+
+    def _mf_mult(self, v, y):
+        """y = (F_r(x + eps v) - F_r(x)) / eps at the step's base point x (_mf_x, F_r(x) in _mf_F);
+        Dirichlet rows y = v, and the perturbation leaves the Dirichlet unknowns alone (m = 0 at the
+        surface would go negative under sqrt(P) and ln m).
+
+        Why: a lagged step needs J_r only in products, a few per step (Eisenstat-Walker forcing),
+        and one residual costs 0.15 s at 1000 x 100 where the Jacobian (its five assembly passes)
+        costs 1.4 s. The step eps moves the largest unknown by MF_STEP max(1, |x|_inf): a relative
+        error of ~1e-7 in J_r v, far below the forcing the steps ask for (1e-1 .. 1e-4)."""
+        t0 = time.perf_counter()
+        vmax = v.norm(PETSc.NormType.INFINITY)
+        if vmax == 0.0:
+            y.set(0.0)
+            return
+        eps = MF_STEP * max(1.0, self._mf_x.norm(PETSc.NormType.INFINITY)) / vmax
+        xp = self._mf_xp
+        self._mf_x.copy(xp)
+        xp.axpy(eps, v)
+        xa = xp.getArray()
+        xa[self.bc_idx] = self._mf_x.getArray(readonly=True)[self.bc_idx]
+        del xa
+        self._residual(xp, y)
+        y.axpy(-1.0, self._mf_F)
+        y.scale(1.0 / eps)
+        ya = y.getArray()
+        ya[self.bc_idx] = v.getArray(readonly=True)[self.bc_idx]
+        del ya
+        self.t_asm += time.perf_counter() - t0
+        self.n_Fmf += 1
 
     def multTranspose(self, mat, x, y):
         """y = J_r^T x. J_r = Z (T^T J T) + E (Z zeroes the Dirichlet rows, E puts 1 on their
@@ -336,6 +408,7 @@ class ReducedNewton:
 
     def _operator(self):
         self._wf, self._yf = self.A.createVecs()
+        self._mf_x, self._mf_xp, self._mf_F = (self.xr.duplicate() for _ in range(3))
         op = PETSc.Mat().createPython(self.red.Jr.getSizes(), context=self, comm=self.red.comm)
         op.setUp()
         return op
@@ -362,6 +435,7 @@ class ReducedNewton:
             self.snes.setJacobian(self._J, self._operator(), self.red.Jr)
             self._prebuilt = True  # SNES's first Jacobian is at this very x: reuse it
         self.history = []
+        self._eta = None
         t0 = time.perf_counter()
         default_max_it = self.snes.getTolerances()[3]
         if max_it is not None:
@@ -379,6 +453,9 @@ class ReducedNewton:
             self._restart_snes()
         finally:
             self.snes.setTolerances(max_it=default_max_it)
+            # the KSP serves the tangent and sensitivity solves after Newton: not at a lagged step's eta
+            self.snes.getKSP().setTolerances(rtol=float(self.options["ksp_rtol"]))
+            self._mf = False  # ... with the operator of the assembled J (they assemble it)
         if reason < 0 and reason != LINEAR_SOLVER_FAILURE:
             # a failed stage can leave NaNs in J_r and in the MUMPS factors (measured after a
             # NaN residual: the next stage's first factorisation failed): the next stage
