@@ -1,0 +1,95 @@
+"""The finest mesh first, from the marching start (fem/strategy.py _direct), and the lagged Newton
+steps on forward differences of the residual (fem/newton.py): the same solution as the mesh
+sequencing and as the assembled Jacobian."""
+
+import dolfinx_solver  # noqa: F401
+import numpy as np
+import pytest
+from conftest import CASES, solve_fem
+from mpi4py import MPI
+from petsc4py import PETSc
+
+from chutefem.config import load_case
+from chutefem.fem import strategy
+
+# 160 x 60 = 9600 cells: two sequencing levels (MAX_COARSE_CELLS = 8000), so the direct path is taken
+TWO_LEVELS = ["numerics.nx=160", "numerics.nxi=60"]
+
+
+@pytest.fixture(scope="module")
+def case():
+    return load_case(CASES / "default.yaml", TWO_LEVELS)
+
+
+@pytest.fixture(scope="module")
+def direct(case):
+    return solve_fem(case)
+
+
+def test_a_two_level_coupled_case_is_solved_on_its_finest_mesh_alone(case, direct):
+    pb, report = direct
+    assert len(strategy.sequencing_levels(strategy.target_grid(case))) == 2
+    assert strategy.direct_first(case, strategy.target_grid(case))
+    assert strategy.first_start_nxi(case) == 60
+    assert [(s["kind"], s["mesh"], s["converged"]) for s in report.stages] == [("marching", "160x60", True)]
+
+
+def test_the_direct_path_and_the_sequencing_reach_the_same_solution(case, direct, monkeypatch):
+    """Newton's solution does not depend on the path: h and every unknown agree to its tolerance."""
+    monkeypatch.setattr(strategy, "direct_first", lambda *a: False)
+    seq, report = solve_fem(case)
+    assert [s["kind"] for s in report.stages] == ["marching", "sequencing"]
+    a, b = direct[0].newton.xr.getArray(), seq.newton.xr.getArray()
+    assert np.max(np.abs(a - b)) < 1e-8
+    assert np.max(np.abs(direct[0].heights() - seq.heights())) < 1e-9
+    seq.release()
+
+
+def test_a_direct_start_that_does_not_converge_hands_over_to_the_sequencing(case, direct, monkeypatch):
+    monkeypatch.setattr(strategy, "DIRECT_MAX_IT", 1)  # one Newton step cannot converge from the start
+    pb, report = solve_fem(case)
+    kinds = [(s["kind"], s["converged"]) for s in report.stages]
+    assert kinds == [("marching", False), ("marching", True), ("sequencing", True)]
+    assert np.max(np.abs(direct[0].heights() - pb.heights())) < 1e-9
+    pb.release()
+
+
+def test_the_difference_operator_is_the_reduced_jacobian(direct):
+    """The lagged steps' J_r v by forward differences of F_r against the assembled T^T J T v
+    (Dirichlet rows: v), at the converged state, for a smooth and a rough direction; v = 0 on the
+    Dirichlet unknowns, as every GMRES direction of a Newton step (its right-hand side F_r is 0
+    there and J_r's rows there are the identity), which the differences leave unperturbed."""
+    nw = direct[0].newton
+    x = nw.xr.copy()
+    F = nw.Fr.duplicate()
+    nw._residual(x, F)
+    nw._update(x)
+    nw._assemble_full()
+    rng = np.random.default_rng(1)
+    for v_of in (lambda n: np.sin(np.linspace(0.0, 7.0, n)), lambda n: rng.standard_normal(n)):
+        v = x.duplicate()
+        va = v.getArray()
+        va[:] = v_of(v.getLocalSize())
+        va[nw.bc_idx] = 0.0
+        del va
+        exact, fd = x.duplicate(), x.duplicate()
+        nw._mf = False
+        nw.mult(None, v, exact)
+        x.copy(nw._mf_x)
+        F.copy(nw._mf_F)
+        nw._mf = True
+        try:
+            nw.mult(None, v, fd)
+        finally:
+            nw._mf = False
+        fd.axpy(-1.0, exact)
+        assert fd.norm(PETSc.NormType.INFINITY) < 1e-6 * exact.norm(PETSc.NormType.INFINITY)  # 1.6e-7 measured
+    nw._update(nw.xr)
+
+
+def test_the_finest_level_needed_one_factorisation(direct):
+    """The marching start on 160 x 60: the first LU serves every later (lagged) step."""
+    nw = direct[0].newton
+    assert nw.n_factor == 1 and nw.n_Fmf > 0
+    ksp = nw.snes.getKSP()
+    assert ksp.getTolerances()[0] == float(nw.options["ksp_rtol"]) and not nw._mf
