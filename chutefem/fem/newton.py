@@ -16,9 +16,10 @@ converges in a few iterations; every stage starts with a fresh LU. A fresh LU
 is applied once (preonly, an exact Newton step); a lagged one preconditions
 right-preconditioned GMRES (which measures the true linear residual) on the
 reduced Jacobian at the new iterate, applied matrix-free by forward differences
-of the reduced residual (no Jacobian is assembled in a lagged step), to the
-Eisenstat-Walker forcing (an inexact Newton step: the linear residual a fixed
-power of the last contraction, loose far from the solution, tight near it).
+of the reduced residual (no Jacobian is assembled in a lagged step, except the
+one predicted to end the stage: _forcing), to the Eisenstat-Walker forcing (an
+inexact Newton step: the linear residual a fixed power of the last
+contraction, loose far from the solution, tight near it).
 Measured on the default case at 1000 x 100 from the marching start: 5 Newton
 iterations either way; 4 LU factorisations and 5 Jacobians with the exact
 steps, 1 and 1 with these (25 residuals for the differences); h(L) the same
@@ -53,7 +54,9 @@ LAG_CONTRACTION = 0.2   # lag the LU only after a Newton step that cut |F| by 5x
 LAG_MAX_KSP_ITS = 12    # ... and while GMRES needs at most this many iterations
 KSP_RTOL = 1e-9         # relative (true) linear residual of a Newton step at most (and outside Newton)
 EW_GAMMA, EW_ALPHA = 1.0, (1.0 + 5.0**0.5) / 2  # Eisenstat-Walker forcing (choice 2, PETSc's constants)
-EW_MAX = 0.1            # ... of a lagged step's GMRES: at most this relative linear residual
+EW_MAX = 0.1            # ... of a lagged step's GMRES: at most this relative linear residual,
+EW_FINAL = 1e-6         # ... and at most this on the step that is to end the stage:
+EW_FINAL_MARGIN = 100.0  # ... where eta |F_k| is predicted below this times the stage's target
 MF_STEP = 1e-8          # forward-difference step of J_r v: this much (times max(1, |x|_inf)) in the largest unknown
 
 
@@ -150,6 +153,7 @@ class ReducedNewton:
         self._prebuilt = False
         self._eta = None  # the last lagged step's forcing (_forcing)
         self._mf = False  # the operator differences F (a lagged step) instead of multiplying by J
+        self._final = False  # the lagged step is predicted to end the stage (_forcing)
         self.n_Fmf = 0    # residuals evaluated for those differences
         self.prefix, self.options = prefix, {**PETSC_OPTIONS, **(options or {})}
         self.snes = self._create_snes(V.mesh.comm)
@@ -274,9 +278,11 @@ class ReducedNewton:
         ksp = snes.getKSP()
         fresh = self._refresh_wanted(ksp)
         self._set_krylov(ksp, lagged=not fresh)
-        self._mf = not fresh
-        if not fresh:             # GMRES on J_r v by differences of F at x: no J assembled
+        if not fresh:
             ksp.setTolerances(rtol=self._forcing(snes))
+        # GMRES on J_r v by differences of F at x, no J assembled; but not on the stage's last step
+        self._mf = not fresh and not self._final
+        if self._mf:
             x.copy(self._mf_x)
             snes.getFunction()[0].copy(self._mf_F)  # F at x: the right-hand side of this step
             return
@@ -284,7 +290,8 @@ class ReducedNewton:
         self._update(x)
         self._assemble_full()
         t1 = time.perf_counter()
-        self._reduce()            # P's state changes -> PETSc refactors (numeric phase only)
+        if fresh:
+            self._reduce()        # P's state changes -> PETSc refactors (numeric phase only)
         self.t_asm += t1 - t0
         self.t_ptap += time.perf_counter() - t1
         self.n_J += 1
@@ -311,18 +318,29 @@ class ReducedNewton:
     def _forcing(self, snes) -> float:
         """The relative linear residual a lagged step's GMRES must reach: Eisenstat and Walker's
         choice 2, eta_k = gamma (|F_k| / |F_k-1|)^alpha, safeguarded by gamma eta_k-1^alpha when that
-        is above 0.1 (their rule), at most EW_MAX, and never tighter than the stage needs: 0.1 of
-        the residual it must reach (snes atol, rtol |F_0|) relative to |F_k|, nor than ksp_rtol.
+        is above 0.1 (their rule), at most EW_MAX; and at most EW_FINAL on the step that is to end
+        the stage (eta_k |F_k| below EW_FINAL_MARGIN times the stage's target: snes atol, rtol |F_0|;
+        the margin because the prediction is rough: measured, 2.3e-9 predicted, 8.6e-10 reached,
+        the target 1e-9); never below ksp_rtol.
 
         Why: a lagged LU solved to KSP_RTOL took 16 GMRES iterations on one step (0.12 s each at
-        1000 x 100); to eta 2-3, with the same Newton iterations (measured, default case)."""
+        1000 x 100); to eta 2-3, with the same Newton iterations (measured, default case). Why
+        EW_FINAL: an exact last step ends a stage quadratically, far below its tolerance, and the
+        results matched that far (1 and 2 MPI ranks to 1e-12 in Delta y_com, tests/test_fem_mpi.py);
+        a last step at the plain forcing (9e-6 there) ended at |F| = 4.9e-11 and 1.2e-12 apart.
+        That last step multiplies by the assembled J (``_final``, see _J): the forward differences'
+        round-off, which differs between rank counts, left them 1.2e-12 apart still (|F| 1.7e-11),
+        the assembled J 5e-15 (|F| 1.2e-12)."""
         h = self.history
         eta = EW_GAMMA * (h[-1] / h[-2]) ** EW_ALPHA
         if self._eta is not None and EW_GAMMA * self._eta**EW_ALPHA > 0.1:
             eta = max(eta, EW_GAMMA * self._eta**EW_ALPHA)
+        eta = min(EW_MAX, eta)
         rtol, atol = snes.getTolerances()[:2]
-        need = 0.1 * max(atol, rtol * h[0]) / h[-1]
-        self._eta = min(EW_MAX, max(eta, need, float(self.options["ksp_rtol"])))
+        self._final = eta * h[-1] <= EW_FINAL_MARGIN * max(atol, rtol * h[0])
+        if self._final:
+            eta = min(eta, EW_FINAL)
+        self._eta = max(eta, float(self.options["ksp_rtol"]))
         return self._eta
 
     @staticmethod
