@@ -7,7 +7,10 @@ start. So:
 1. Mesh sequencing: the case is first solved on a mesh coarsened 2^k times
    per direction (k chosen so that the coarsest mesh has <= ~8000 cells), each
    solution interpolated as the start on the next finer mesh. On the finer
-   levels Newton typically needs ~5 iterations.
+   levels Newton typically needs ~5 iterations. A coupled case with more than
+   one level is first tried on its finest mesh alone from the marching solution
+   at its nxi (``_direct``: 5 iterations at 1000 x 100 on the default case,
+   against 5 + 6 + 6 over three levels); the sequencing only if that fails.
 2. Coupled scene, coarsest level: Newton from the marching solution (computed
    in memory at the level's nxi) for as long as it converges (stopping.py: a stage
    ends when its residual stops falling, not after a fixed count); if that fails,
