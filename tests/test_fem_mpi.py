@@ -32,8 +32,8 @@ RUNS = {
     "segregation": (CASES / "segregation.yaml", ["numerics.nx=100", "numerics.nxi=10"]),
     # a tall mesh: the partitioner cuts across the layer, so EVERY column is split over both ranks
     "default_split_columns": (None, ["numerics.nx=20", "numerics.nxi=40"]),
-    # two mesh levels (100 x 25, 200 x 50): on 2 ranks the marching start (nxi 25, rank 0) and the
-    # cross-check's marching solve (nxi 50, rank 1) run at the same time (runs/dispatch.presolve_marching)
+    # two mesh levels (100 x 25, 200 x 50): solved on the finest alone from the marching start at nxi 50
+    # (fem/strategy.py _direct), which the cross-check reuses, on both rank counts
     "default_two_levels": (None, ["numerics.nx=200", "numerics.nxi=50", "chute.length=400.0"]),
 }
 
