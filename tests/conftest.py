@@ -4,6 +4,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -60,3 +61,15 @@ def solve_fem(case, comm=None):
         return None
 
     return strategy.solve(case, comm or MPI.COMM_SELF, log=quiet, start=marching_start(case, quiet))
+
+
+def central_difference_jacobian(column, z, a0, hist, rel_step=1e-7):
+    """The marching column's residual Jacobian at ``z`` by central differences, one column per
+    unknown (step ``rel_step * max(1, |z_k|)``): the reference the coloured complex-step Jacobian
+    is checked against."""
+    jac = np.empty((z.size, z.size))
+    for k in range(z.size):
+        e = np.zeros(z.size)
+        e[k] = rel_step * max(1.0, abs(z[k]))
+        jac[:, k] = (column.residual(z + e, a0, hist) - column.residual(z - e, a0, hist)) / (2 * e[k])
+    return jac

@@ -10,6 +10,7 @@ import json
 
 import numpy as np
 import pytest
+from conftest import central_difference_jacobian
 
 from chutefem.config import load_case
 from chutefem.errors import SolverError
@@ -55,11 +56,7 @@ def test_coloured_complex_step_jacobian_matches_finite_differences(scene):
     z = pb.z0 * (1 + 0.01 * rng.standard_normal(pb.z0.size))
     a0, hist = 0.7, -0.7 * col.transported(pb.z0)
     J, R = ColouredJacobian(col)(z, a0, hist)
-    Jfd = np.empty((z.size, z.size))
-    for k in range(z.size):
-        e = np.zeros(z.size)
-        e[k] = 1e-7 * max(1.0, abs(z[k]))
-        Jfd[:, k] = (col.residual(z + e, a0, hist) - col.residual(z - e, a0, hist)) / (2 * e[k])
+    Jfd = central_difference_jacobian(col, z, a0, hist)
     assert np.abs(J.toarray() - Jfd).max() <= 1e-7 * np.abs(Jfd).max()
 
 

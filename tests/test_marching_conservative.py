@@ -13,6 +13,7 @@ import json
 
 import numpy as np
 import pytest
+from conftest import central_difference_jacobian
 
 from chutefem.config import load_case
 from chutefem.errors import InputError
@@ -49,11 +50,7 @@ def test_coloured_jacobian_with_vertical_velocity_matches_finite_differences(sce
     hist = -a0 * col.transported(pb.z0 * (1 + 0.02 * rng.standard_normal(pb.z0.size)))
     J, R = ColouredJacobian(col)(z, a0, hist)
     assert np.allclose(R, col.residual(z, a0, hist), rtol=1e-13, atol=1e-15)
-    Jfd = np.empty((z.size, z.size))
-    for k in range(z.size):
-        e = np.zeros(z.size)
-        e[k] = 1e-7 * max(1.0, abs(z[k]))
-        Jfd[:, k] = (col.residual(z + e, a0, hist) - col.residual(z - e, a0, hist)) / (2 * e[k])
+    Jfd = central_difference_jacobian(col, z, a0, hist)
     assert np.abs(J.toarray() - Jfd).max() <= 1e-7 * np.abs(Jfd).max()
 
 

@@ -14,6 +14,7 @@ import math
 
 import numpy as np
 import pytest
+from conftest import central_difference_jacobian
 
 from chutefem.config import load_case
 from chutefem.errors import InputError
@@ -62,11 +63,7 @@ def test_zero_flux_jacobian_matches_finite_differences(hdot_sign):
     hist = -a0 * col.transported(pb.z0)
     hist[col.size - 1] += hdot_sign * 0.05  # h' = a0 h + hist_h = +-0.05: receding or rising
     J, _ = ColouredJacobian(col)(z, a0, hist)
-    Jfd = np.empty((z.size, z.size))
-    for k in range(z.size):
-        e = np.zeros(z.size)
-        e[k] = 1e-7 * max(1.0, abs(z[k]))
-        Jfd[:, k] = (col.residual(z + e, a0, hist) - col.residual(z - e, a0, hist)) / (2 * e[k])
+    Jfd = central_difference_jacobian(col, z, a0, hist)
     assert np.abs(J.toarray() - Jfd).max() <= 1e-7 * np.abs(Jfd).max()
 
 
