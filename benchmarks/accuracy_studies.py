@@ -20,7 +20,7 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
-from chutefem.provenance import table_note
+from chutefem.provenance import write_table
 
 STUDIES = {
     "graded": ["--methods", "fem,fem-logit,marching", "--levels", "3", "--fem-coarse", "250x25",
@@ -48,10 +48,8 @@ def main() -> None:
             raise SystemExit(f"study {name} failed (exit {res.returncode}):\n{res.stderr[-3000:]}")
         table = [line for line in res.stdout.splitlines() if line.startswith("|")]
         command = ["chutefem study cases/default.yaml", *STUDIES[name]]
-        note = table_note(sys.argv, ROOT) + f" It ran `{' '.join(command)}`. {EXPLAINED}"
         target = ROOT / "docs" / "results" / f"study_{name}.md"
-        target.parent.mkdir(parents=True, exist_ok=True)
-        target.write_text(note + "\n\n" + "\n".join(table) + "\n")
+        write_table(target, table, sys.argv, ROOT, f"It ran `{' '.join(command)}`. {EXPLAINED}")
         print(f"wrote {target}")
 
 

@@ -35,7 +35,7 @@ from chutefem.runs.folder import read_run
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
-from chutefem.provenance import table_note
+from chutefem.provenance import write_table
 
 STATIONS = np.array([100.0, 250.0, 500.0, 1000.0])
 
@@ -124,12 +124,10 @@ def main() -> None:
         unknowns = f"{s['unknowns']}" if method == "fem" else f"{s.get('unknowns') or 0} per column"
         rows.append(f"| {LABELS[name]} | {unknowns} | {statistics.median(walls):.1f} | {mem:.0f} | {e['h']:.1e} | "
                     f"{e['v_avg']:.1e} | {e['dycom']:.1e} |")
-    note = table_note(sys.argv, ROOT) + (
-        f" Cold starts of `chutefem run` (wall: median of {a.repeat}; the baseline once), peak resident memory of "
+    write_table(a.table, rows, sys.argv, ROOT, (
+        f"Cold starts of `chutefem run` (wall: median of {a.repeat}; the baseline once), peak resident memory of "
         "the process; errors max over x = 100, 250, 500, 1000 against marching nxi 800 graded 30, rtol 1e-8 "
-        "(relative for h and v_avg, absolute in d for Delta y_com).")
-    a.table.parent.mkdir(parents=True, exist_ok=True)
-    a.table.write_text(note + "\n\n" + "\n".join(rows) + "\n")
+        "(relative for h and v_avg, absolute in d for Delta y_com)."))
     print(f"wrote {a.table}")
 
 

@@ -33,7 +33,7 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
-from chutefem.provenance import table_note
+from chutefem.provenance import write_table
 
 
 def run_once(nx: int, nxi: int, ranks: int, out: Path, src: Path = ROOT) -> dict:
@@ -94,11 +94,9 @@ def main() -> None:
                 speedup = medians[(src, level, 1)] / medians[(src, level, 2)]
                 print(f"{name}: speed-up 2 ranks vs 1 on {level}: {speedup:.2f}x")
                 rows.append(f"| {name} | {level} | 2 vs 1 | | | speed-up {speedup:.2f}x | |")
-    note = table_note(sys.argv, ROOT) + (
-        f" The default case on the paper's uniform meshes; cold starts of `chutefem run`, median of {a.repeat}; "
-        "peak memory from summary.json (the sum over ranks); sources interleaved run by run.")
-    a.table.parent.mkdir(parents=True, exist_ok=True)
-    a.table.write_text(note + "\n\n" + "\n".join(rows) + "\n")
+    write_table(a.table, rows, sys.argv, ROOT, (
+        f"The default case on the paper's uniform meshes; cold starts of `chutefem run`, median of {a.repeat}; "
+        "peak memory from summary.json (the sum over ranks); sources interleaved run by run."))
     print(f"wrote {a.table}")
     shutil.rmtree(tmp, ignore_errors=True)
 

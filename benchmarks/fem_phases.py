@@ -25,7 +25,7 @@ from mpi4py import MPI
 from chutefem.config import load_case
 from chutefem.fem import problem as fproblem
 from chutefem.fem import strategy
-from chutefem.provenance import table_note
+from chutefem.provenance import write_table
 from chutefem.runs.dispatch import marching_start
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -89,9 +89,7 @@ def main():
             print(f"{k:32s} {T[k]:8.3f}")
             rows.append(f"| {k.strip()} | {T[k]:.3f} |")
         table = a.table or ROOT / "docs" / "results" / f"fem_phases_{a.nx}x{a.nxi}_{comm.size}ranks.md"
-        note = table_note(sys.argv, ROOT) + f" The case {a.case} at {a.nx} x {a.nxi} on {comm.size} rank(s)."
-        table.parent.mkdir(parents=True, exist_ok=True)
-        table.write_text(note + "\n\n" + "\n".join(rows) + "\n")
+        write_table(table, rows, sys.argv, ROOT, f"The case {a.case} at {a.nx} x {a.nxi} on {comm.size} rank(s).")
         print(f"wrote {table}")
 
 

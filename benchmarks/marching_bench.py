@@ -24,7 +24,7 @@ sys.path.insert(0, str(ROOT))
 from chutefem.config import load_case
 from chutefem.marching.baseline import BaselineMarcher, baseline_profiles
 from chutefem.marching.solve import column_profiles, march
-from chutefem.provenance import table_note
+from chutefem.provenance import write_table
 
 QUIET = lambda *a: None
 
@@ -74,11 +74,9 @@ def main():
               f"{dy:10.6f} {dy - ref[2]:9.2e} {fe:9.1e}  {info}")
         table.append(f"| {name} | {wall:.2f} | {h:.6f} | {h - ref[0]:.1e} | {v:.6f} | {v - ref[1]:.1e} | {dy:.6f} | "
                      f"{dy - ref[2]:.1e} | {fe:.1e} | {info} |")
-    note = table_note(sys.argv, ROOT) + (
-        " Case: coupled, r = 2, theta = 29 deg, L = 1000, h0 = 25, linear inlet of mean 5, f0 = 0.5; outlet values "
-        "and their signed errors against the reference (the first row); in-process, wall times of one run each.")
-    args.table.parent.mkdir(parents=True, exist_ok=True)
-    args.table.write_text(note + "\n\n" + "\n".join(table) + "\n")
+    write_table(args.table, table, sys.argv, ROOT, (
+        "Case: coupled, r = 2, theta = 29 deg, L = 1000, h0 = 25, linear inlet of mean 5, f0 = 0.5; outlet values "
+        "and their signed errors against the reference (the first row); in-process, wall times of one run each."))
     print(f"wrote {args.table}")
 
 

@@ -25,7 +25,7 @@ from chutefem.runs.folder import read_run
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
-from chutefem.provenance import table_note
+from chutefem.provenance import write_table
 
 QUANTITIES = ("h", "v_avg", "ycom_H", "ycom_L", "dycom")
 
@@ -69,10 +69,9 @@ def main() -> None:
             lines.append(f"| {label} | {d:g} | " + " | ".join(f"{c:.1e}" for c in ch)
                          + f" | {s['f_min']:.2e} | {s['f_max']:.4f} |")
             print(lines[-1], flush=True)
-    note = table_note(sys.argv, ROOT) + (" Largest change of each profile over x against delta = 1e-6; relative "
-                                         "for h and v_avg, absolute (in d) for y_com and Delta y_com.")
-    a.table.parent.mkdir(parents=True, exist_ok=True)
-    a.table.write_text(note + "\n\n" + "\n".join(lines) + "\n")
+    write_table(a.table, lines, sys.argv, ROOT, (
+        "Largest change of each profile over x against delta = 1e-6; relative for h and v_avg, absolute (in d) "
+        "for y_com and Delta y_com."))
     print(f"wrote {a.table}")
 
 

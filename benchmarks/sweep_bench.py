@@ -31,7 +31,7 @@ import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
-from chutefem.provenance import table_note
+from chutefem.provenance import write_table
 
 KEYS = ("h_outlet", "v_avg_outlet", "dycom_outlet")
 
@@ -103,12 +103,10 @@ def main() -> None:
         ratio = statistics.median(r["wall"] for r in runs[name]) / base
         print(f"{name} / this tree: {ratio:.2f}x")
         rows.append(f"| {name} / this tree | | {ratio:.2f}x | | | |")
-    note = table_note(sys.argv, ROOT) + (
-        f" `chutefem sweep {a.sweep} -j {a.jobs}` timed from outside, median of {a.repeat}, variants interleaved "
+    write_table(a.table, rows, sys.argv, ROOT, (
+        f"`chutefem sweep {a.sweep} -j {a.jobs}` timed from outside, median of {a.repeat}, variants interleaved "
         "run by run; Newton iterations summed over the points (the last run); differences relative to "
-        "max(1, |value|) over h(L), v_avg(L), Delta y_com(L) and the nodal fields.")
-    a.table.parent.mkdir(parents=True, exist_ok=True)
-    a.table.write_text(note + "\n\n" + "\n".join(rows) + "\n")
+        "max(1, |value|) over h(L), v_avg(L), Delta y_com(L) and the nodal fields."))
     print(f"wrote {a.table}")
     shutil.rmtree(tmp, ignore_errors=True)
 

@@ -143,3 +143,11 @@ def table_note(argv: list[str], root: Path, when: datetime | None = None) -> str
     if git["git_commit"]:
         code += f" at commit {git['git_commit'][:10]}" + (" with uncommitted changes" if git["git_dirty"] else "")
     return f"Written by `{command}` on {when:%Y-%m-%d} (UTC), {code}."
+
+
+def write_table(path: Path, rows: list[str], argv: list[str], root: Path, remark: str = "") -> None:
+    """Write a results table: :func:`table_note`'s sentence and ``remark`` (what the figures are, how
+    measured) as one paragraph, a blank line, then the Markdown ``rows``; creates the folder."""
+    note = table_note(argv, root) + (f" {remark}" if remark else "")
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(note + "\n\n" + "\n".join(rows) + "\n")

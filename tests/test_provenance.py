@@ -11,7 +11,7 @@ import scipy
 from conftest import ROOT
 
 import chutefem
-from chutefem.provenance import git_state, provenance, table_note
+from chutefem.provenance import git_state, provenance, table_note, write_table
 
 
 def test_provenance_names_the_versions_the_command_and_the_start():
@@ -77,3 +77,14 @@ def test_table_note_names_the_command_without_machine_paths():
     assert note.startswith("Written by `python benchmarks/x.py --case cases/default.yaml --ref .../ref_run "
                            "--repeat 3` on 2026-12-02 (UTC), chutefem ")
     assert str(ROOT) not in note and "/somewhere" not in note
+
+
+def test_write_table_puts_the_note_and_remark_above_the_rows(tmp_path):
+    argv = [str(ROOT / "benchmarks" / "x.py"), "--repeat", "3"]
+    rows = ["| a | b |", "|---|---|", "| 1 | 2 |"]
+    path = tmp_path / "docs" / "results" / "x.md"  # the folder does not exist yet
+    write_table(path, rows, argv, ROOT, "Median of 3.")
+    note = table_note(argv, ROOT)
+    assert path.read_text() == note + " Median of 3.\n\n| a | b |\n|---|---|\n| 1 | 2 |\n"
+    write_table(path, rows[:2], argv, ROOT)
+    assert path.read_text() == note + "\n\n| a | b |\n|---|---|\n"
