@@ -46,6 +46,14 @@ def _profiles(case, requests):
     return np.array([sol.profile(q, np.array([x]))[0] for q, x in requests])
 
 
+
+def _central_difference(case, key, requests):
+    """(o(p + e) - o(p - e)) / 2e at the requested stations, e = E_REL |p|: two independent solves."""
+    p = params.value(case, key)
+    e = E_REL * abs(p)
+    return (_profiles(params.with_values(case, {key: p + e}), requests)
+            - _profiles(params.with_values(case, {key: p - e}), requests)) / (2 * e)
+
 @pytest.fixture(scope="module", params=list(SCENES))
 def scene_result(request):
     path, sets, keys = SCENES[request.param]
@@ -69,10 +77,7 @@ def test_derivatives_match_central_differences(scene_result, record_property):
     np.testing.assert_allclose(values, _profiles(case, requests), rtol=1e-10, atol=1e-12)  # the same solution
     worst = {}
     for j, key in enumerate(keys):
-        p = params.value(case, key)
-        e = E_REL * abs(p)
-        fd = (_profiles(params.with_values(case, {key: p + e}), requests)
-              - _profiles(params.with_values(case, {key: p - e}), requests)) / (2 * e)
+        fd = _central_difference(case, key, requests)
         for q in params.quantities(case.scene):
             sel = np.array([r[0] == q for r in requests])
             scale = np.max(np.abs(fd[sel]))
@@ -190,10 +195,7 @@ def test_other_discretisations_differentiate_exactly_too(variant):
     requests = station_requests(case)
     _, D = _table(res, keys, requests)
     for j, key in enumerate(keys):
-        p = params.value(case, key)
-        e = E_REL * abs(p)
-        fd = (_profiles(params.with_values(case, {key: p + e}), requests)
-              - _profiles(params.with_values(case, {key: p - e}), requests)) / (2 * e)
+        fd = _central_difference(case, key, requests)
         for q in params.quantities(case.scene):
             sel = np.array([r[0] == q for r in requests])
             assert np.max(np.abs(D[sel, j] - fd[sel])) <= TOL * np.max(np.abs(fd[sel])), (variant, key, q)
