@@ -63,15 +63,17 @@ from chutefem.runs.dispatch import quiet
 from chutefem.runs.dispatch import solve as solve_case
 from chutefem.runs.summary import summary_of
 
-ISSUE = [
+# issue #19's case but its length (the one definition: tests/test_surface_closure.py imports it);
+# ISSUE runs it to L = 1000, the probes on its first 200 d, where the layer thins fastest
+ISSUE_OVERRIDES = [
     "material.density_ratio=1.8",
     "chute.theta_deg=27",
     "material.c=1.5",
     "inlet.concentration.value=0.3",
     "inlet.height=20",
     "inlet.velocity.mean=4.5",
-    "chute.length=1000",
 ]
+ISSUE = ISSUE_OVERRIDES + ["chute.length=1000"]
 PAPER = [(1.5, 29.0), (2.0, 29.0), (2.7, 29.0), (2.0, 25.0), (2.0, 31.0)]
 CLOSURES = ("trace", "zero_flux")
 GRADING = 10.0
@@ -457,7 +459,7 @@ def main() -> None:
     print("inner layer")
     inner = [inner_layer(c, n, 1000.0, 100.0, runs) for c in CLOSURES for n in inner_levels]
     print("probes")
-    short = ISSUE[:-1] + ["chute.length=200"]
+    short = ISSUE_OVERRIDES + ["chute.length=200"]
     probes = [
         probe(f"f_N^{p:g}", (lambda fN, p=p: fN**p), ISSUE, n, GRADING, runs)
         for p in (1, 5, 20, 80)

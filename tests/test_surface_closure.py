@@ -11,10 +11,11 @@ from __future__ import annotations
 
 import json
 import math
+import sys
 
 import numpy as np
 import pytest
-from conftest import central_difference_jacobian
+from conftest import ROOT, central_difference_jacobian
 
 from chutefem.config import load_case
 from chutefem.errors import InputError
@@ -23,17 +24,12 @@ from chutefem.marching.problem import build_problem
 from chutefem.marching.solve import column_profiles, march
 from chutefem.runs.dispatch import run_case
 
+sys.path.insert(0, str(ROOT / "postprocess"))
+from surface_closure import ISSUE_OVERRIDES  # the script's case itself, so that the two cannot drift
+
 QUIET = lambda *a: None
 # the case of issue #19 on its first 200 d, where the layer thins fastest (h' from -0.025 to -0.003)
-RECEDING = [
-    "material.density_ratio=1.8",
-    "chute.theta_deg=27",
-    "material.c=1.5",
-    "inlet.concentration.value=0.3",
-    "inlet.height=20",
-    "inlet.velocity.mean=4.5",
-    "chute.length=200",
-]
+RECEDING = ISSUE_OVERRIDES + ["chute.length=200"]
 # an inlet faster and thinner than the far field: the layer thickens from 10 to 12.4 d in 200 d
 THICKENING = ["chute.theta_deg=25", "inlet.height=10", "inlet.velocity.mean=8", "chute.length=200"]
 
