@@ -87,7 +87,7 @@ PETSC_OPTIONS = {
     "snes_rtol": 1e-10, "snes_atol": 1e-9, "snes_stol": 0.0, "snes_max_it": 50,
     # a failed (lagged) linear solve refreshes the LU instead of aborting Newton
     "snes_max_linear_solve_fail": 1000,
-    # preonly with a fresh LU, GMRES with a lagged one (see _set_krylov)
+    # preonly with a fresh LU, GMRES with a lagged one (see set_krylov)
     "ksp_type": "preonly", "ksp_rtol": KSP_RTOL, "ksp_atol": 0.0,
     "ksp_max_it": 4 * LAG_MAX_KSP_ITS, "pc_type": "lu", "pc_factor_mat_solver_type": "mumps",
     # PORD ordering: 45 % fewer factorisation flops, 15 % less fill than METIS here
@@ -232,12 +232,13 @@ class ReducedNewton:
             self.monitor(it, rnorm)
 
     # -- callbacks --
-    def _update(self, x):
+    def set_state(self, x):
+        """Expand the reduced vector ``x`` into the full field the forms read (before an assembly)."""
         self.red.expand(x, self.w.x.petsc_vec)
 
     def _F(self, snes, x, Fr):
         t0 = time.perf_counter()
-        self._update(x)
+        self.set_state(x)
         with self.b.localForm() as bl:
             bl.set(0.0)
         for F in self.F:
@@ -256,19 +257,20 @@ class ReducedNewton:
             self._prebuilt = False
             return
         t0 = time.perf_counter()
-        self._update(x)
-        self._assemble_full()     # the matrix-free operator Jop reads self.A
+        self.set_state(x)
+        self.assemble_jacobian()  # the matrix-free operator Jop reads self.A
         t1 = time.perf_counter()
         ksp = snes.getKSP()
         fresh = self._refresh_wanted(ksp)
         if fresh:
             self._reduce()        # P's state changes -> PETSc refactors (numeric phase only)
-        self._set_krylov(ksp, lagged=not fresh)
+        self.set_krylov(ksp, lagged=not fresh)
         self.t_asm += t1 - t0
         self.t_ptap += time.perf_counter() - t1
         self.n_J += 1
 
-    def _assemble_full(self):
+    def assemble_jacobian(self):
+        """Assemble the full Jacobian ``A`` at the state last set (:meth:`set_state`)."""
         self.A.zeroEntries()
         for J in self.Jf:
             fpetsc.assemble_matrix(self.A, J)
@@ -288,8 +290,10 @@ class ReducedNewton:
                 or ksp.getConvergedReason() < 0 or ksp.getIterationNumber() > LAG_MAX_KSP_ITS)
 
     @staticmethod
-    def _set_krylov(ksp, lagged: bool):
-        """preonly applies a fresh LU once; right-preconditioned GMRES would apply it
+    def set_krylov(ksp, lagged: bool):
+        """Make ``ksp`` apply a fresh LU (preonly) or a lagged one (GMRES preconditioned by it).
+
+        preonly applies a fresh LU once; right-preconditioned GMRES would apply it
         twice (the final x = M^-1 V y), 0.2 s per Newton step at 1000 x 100."""
         if not lagged:
             if ksp.getType() != PETSc.KSP.Type.PREONLY:
@@ -356,8 +360,8 @@ class ReducedNewton:
         xr0.getArray()[self.bc_idx] = self.bc_val
         xr0.copy(self.xr)
         if self.red.Jr is None:
-            self._update(self.xr)
-            self._assemble_full()
+            self.set_state(self.xr)
+            self.assemble_jacobian()
             self._reduce()         # creates J_r: the symbolic PtAP, once per level
             self.snes.setJacobian(self._J, self._operator(), self.red.Jr)
             self._prebuilt = True  # SNES's first Jacobian is at this very x: reuse it
@@ -385,6 +389,6 @@ class ReducedNewton:
             # starts from a clean SNES
             self._restart_snes()
         self.t_solve = time.perf_counter() - t0
-        self._update(self.xr)
+        self.set_state(self.xr)
         its = self.snes.getIterationNumber()
         return its, reason

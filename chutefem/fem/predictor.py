@@ -42,8 +42,8 @@ def tangent(pb, x):
     nw = pb.newton
     b = residual_derivative(pb, x)
     b.scale(-1.0)
-    nw._update(x)
-    nw._assemble_full()
+    nw.set_state(x)
+    nw.assemble_jacobian()
     ksp = nw.snes.getKSP()
     t = x.duplicate()
     ksp.solve(b, t)

@@ -304,11 +304,11 @@ class _StateSolver:
 
     def __init__(self, newton, cost: Cost):
         self.nw, self.cost = newton, cost
-        newton._update(newton.xr)
-        newton._assemble_full()
+        newton.set_state(newton.xr)
+        newton.assemble_jacobian()
         self.ksp = newton.snes.getKSP()
         self._saved = self.ksp.getTolerances()
-        newton._set_krylov(self.ksp, lagged=True)
+        newton.set_krylov(self.ksp, lagged=True)
         self.ksp.setTolerances(rtol=SOLVE_RTOL, atol=0.0, max_it=SOLVE_MAX_IT)
 
     def solve(self, b, transpose: bool = False):

@@ -143,7 +143,7 @@ class Fit:
     def case_at(self, p) -> Case:
         return params.with_values(self.case0, dict(zip(self.keys, map(float, p))))
 
-    def _converge(self, p) -> bool:
+    def converge(self, p) -> bool:
         """Make the problem converged at p (warm start); False (recorded) if it cannot be."""
         p = tuple(map(float, p))
         if p == self.current:
@@ -175,12 +175,12 @@ class Fit:
         return True
 
     def residuals(self, p) -> np.ndarray:
-        if not self._converge(p):
+        if not self.converge(p):
             return np.full(self.data.value.size, np.nan)
         return (self.sens.outputs(self.data.requests) - self.data.value) * self.data.weights
 
     def jacobian(self, p) -> np.ndarray:
-        if not self._converge(p):  # an accepted point converged before: cannot happen unless the solver broke
+        if not self.converge(p):  # an accepted point converged before: cannot happen unless the solver broke
             raise SolverError(f"calibrate: the solve at the accepted point {dict(zip(self.keys, p))} failed again")
         res = self.sens.sensitivities(self.data.requests, self.keys)
         return res.derivatives * self.data.weights[:, None]
@@ -221,7 +221,7 @@ def least_squares_fit(fit: Fit, max_nfev: int | None = None) -> dict:
     r0 = fit.residuals(fit.p0)
     res = least_squares(fit.residuals, np.clip(fit.p0, lo, hi), jac=fit.jacobian, bounds=(lo, hi),
                         method="trf", x_scale="jac", xtol=XTOL, ftol=FTOL, gtol=GTOL, max_nfev=max_nfev)
-    if not fit._converge(res.x):  # the point least_squares returns is an accepted, converged one
+    if not fit.converge(res.x):  # the point least_squares returns is an accepted, converged one
         raise SolverError("calibrate: the solve at the fitted point failed")
     cov = covariance(res.jac, res.cost, data.sigma is not None)
     stderr = np.sqrt(np.diag(cov))
