@@ -247,7 +247,8 @@ class Numerics(_Block):
     species_scheme: Literal["auto", "box", "galerkin"] = Field(
         "auto",
         description="FEM species equation across the layer: box (vertex-centred finite volumes in xi, "
-        "fem/box.py; paper transport, degree 1) | galerkin (logit Galerkin) | auto (box where it applies)",
+        "fem/box.py; degree 1; with the conservative transport only with species_x euler) | galerkin "
+        "(logit Galerkin) | auto (box where it applies)",
     )
     surface_closure: Literal["trace", "zero_flux"] = Field(
         "trace",
@@ -411,9 +412,11 @@ class Case(_Block):
             )
         if self.numerics.species_scheme == "box" and not self._box_applies():
             raise ValueError(
-                "numerics.species_scheme = box needs a species field, the paper transport and degree 1 (it is a "
-                f"finite-volume scheme on the Q1 nodes); this case has scene {self.scene}, model.transport = "
-                f"{self.model.transport}, numerics.degree = {self.numerics.degree}: use species_scheme auto"
+                "numerics.species_scheme = box needs a species field and degree 1 (it is a finite-volume scheme "
+                "on the Q1 nodes), and with model.transport = conservative numerics.species_x = euler (its "
+                f"control-volume continuity is backward Euler in x); this case has scene {self.scene}, "
+                f"model.transport = {self.model.transport}, numerics.degree = {self.numerics.degree}, "
+                f"numerics.species_x = {self.numerics.species_x}: use species_scheme auto"
             )
         if self.numerics.mesh is not None:
             from .grids import read_msh
@@ -438,12 +441,14 @@ class Case(_Block):
         return self
 
     def _box_applies(self) -> bool:
-        return self.model.transport == "paper" and self.numerics.degree == 1 and self.scene != "flow"
+        conservative_galerkin_x = self.model.transport == "conservative" and self.numerics.species_x != "euler"
+        return self.numerics.degree == 1 and self.scene != "flow" and not conservative_galerkin_x
 
     @property
     def species_scheme(self) -> str:
         """The FEM species scheme in effect: ``numerics.species_scheme`` with auto resolved
-        (box for the paper transport at degree 1, else galerkin)."""
+        (box at degree 1 with a species field, except the conservative transport with species_x
+        galerkin; else galerkin)."""
         chosen = self.numerics.species_scheme
         if chosen == "auto":
             return "box" if self._box_applies() else "galerkin"

@@ -1,8 +1,9 @@
 """model.transport = conservative in the FEM (docs/model.md, "Transport: paper and conservative").
 
 The mapped vertical velocity W comes from continuity, the species equation is in divergence
-form with its x-term integrated by parts in the column rule (forms.conservative_transport), and
-h follows from the volume flux. Then the volume, heavy and mass fluxes are the same at EVERY
+form (the box scheme's control volumes with their own face velocities, box.conservative_species,
+the default; or the Galerkin form with its x-term integrated by parts in the column rule,
+forms.conservative_transport), and h follows from the volume flux. Then the volume, heavy and mass fluxes are the same at EVERY
 node column to solver tolerance, and the far field is the fully developed state of the inlet
 fluxes. The paper's model run alongside shows that these checks can fail: it drifts by percents.
 """
@@ -16,7 +17,7 @@ from conftest import solve_fem
 
 from chutefem.config import load_case
 from chutefem.model.limits import fully_developed
-from chutefem.model.physics import expit
+from chutefem.fem import forms
 
 COARSE = ["numerics.nx=125", "numerics.nxi=13"]
 # every flux at every column: Newton's last residual (newton_rtol 1e-10) sets the drift, not round-off
@@ -46,8 +47,8 @@ def test_every_flux_conserved_at_every_column(scene, record_property):
     d = _drifts(pb)
     record_property("drifts", d)
     assert d["mass"] <= FLUX_TOL and d["heavy"] <= FLUX_TOL and d["volume"] <= FLUX_TOL, d
-    f = expit(pb.red.gather_component(pb.newton.xr, pb.comps.index("g"))[:, 2])
-    assert f.min() >= 0.0 and f.max() <= 1.0
+    f_min, f_max = pb.f_range()
+    assert f_min >= 0.0 and f_max <= 1.0, (f_min, f_max)
 
 
 def test_paper_model_drifts_where_conservative_does_not(record_property):
@@ -59,30 +60,37 @@ def test_paper_model_drifts_where_conservative_does_not(record_property):
     assert d["heavy"] > 1e-3 and d["volume"] > 1e-3, d  # measured 3.5e-2, 1.7e-2
 
 
-# h(L) - h_inf and max |f - f_inf| at the outlet, measured at commit 8f16d34 (the same to 8 digits
-# on 125 x nxi and 500 x nxi: an error of the xi-discretisation alone); pinned within 1 %
-FAR_FIELD = {25: {"h_defect": 5.529e-3, "f_defect": 1.475e-3}, 50: {"h_defect": 1.392e-3, "f_defect": 3.891e-4}}
+# h(L) - h_inf and max |f - f_inf| at the outlet (an error of the xi-discretisation alone: the
+# galerkin ones the same to 8 digits on 125 x nxi and 500 x nxi, measured at commit 8f16d34), pinned
+# within 1 %. The box scheme (the default since issue 14) has the smaller defects.
+FAR_FIELD = {"galerkin": {25: {"h_defect": 5.529e-3, "f_defect": 1.475e-3},
+                          50: {"h_defect": 1.392e-3, "f_defect": 3.891e-4}},
+             "box": {25: {"h_defect": 4.069e-3, "f_defect": 3.995e-4},
+                     50: {"h_defect": 1.026e-3, "f_defect": 1.017e-4}}}
 
 
 @pytest.mark.slow
-def test_far_field_is_fully_developed_state_of_inlet_fluxes(record_property):
+@pytest.mark.parametrize("scheme", ["box", "galerkin"])
+def test_far_field_is_fully_developed_state_of_inlet_fluxes(scheme, record_property):
     """theta = 31, L = 40000, 250 x 25 and 250 x 50: h and f(xi) at the outlet against
     limits.fully_developed(case), the binary state of the INLET Q and Q_H (exact for conservative
-    transport): the defects at FAR_FIELD within 1 %, both at order 2 in nxi within 0.15 (1.99, 1.92)."""
+    transport): the defects at FAR_FIELD within 1 %, both at order 2 in nxi within 0.15 (box 1.99,
+    1.97; galerkin 1.99, 1.92)."""
     res = {}
-    for nxi in FAR_FIELD:
+    for nxi in FAR_FIELD[scheme]:
         case, pb, _ = _solve(["chute.theta_deg=31", "chute.length=40000", "numerics.nx=250",
-                              "numerics.newton_max_it=150", "model.transport=conservative", f"numerics.nxi={nxi}"])
+                              "numerics.newton_max_it=150", "model.transport=conservative", f"numerics.nxi={nxi}",
+                              f"numerics.species_scheme={scheme}"])
         fd = fully_developed(case)
         h = pb.heights()
         snap = pb.snapshot()
-        f = expit(snap["comps"][pb.comps.index("g")][-1])
+        f = forms.fraction_of(snap["comps"][pb.comps.index(pb.species)][-1], pb.species)
         f_fd = np.interp(snap["xi"] * fd.h_inf, fd.profiles["y"], fd.profiles["f"])
         res[nxi] = {"h_defect": float(h[-1] - fd.h_inf), "f_defect": float(np.max(np.abs(f - f_fd))),
                     "heavy_drift": _drifts(pb)["heavy"]}
     record_property("far_field", res)
     assert res[50]["heavy_drift"] <= FLUX_TOL, res
-    for nxi, stated in FAR_FIELD.items():
+    for nxi, stated in FAR_FIELD[scheme].items():
         for key, value in stated.items():
             assert res[nxi][key] == pytest.approx(value, rel=0.01), (nxi, key, res)
     orders = {k: float(np.log2(res[25][k] / res[50][k])) for k in ("h_defect", "f_defect")}

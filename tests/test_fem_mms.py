@@ -79,14 +79,20 @@ def manufactured(msh, m_top: float = 0.0, thickening: bool = False, kinematic: b
     f = 0.5 + 0.25 * ufl.sin(s + 0.5) * ufl.cos(ufl.pi * xi)
     m = (1.0 - xi) * (1.5 + 0.2 * xi + 0.1 * ufl.cos(s)) + m_top
     # the mapped vertical velocity of continuity: W = -int_0^xi d(h u)/dx dxi'
-    om = -((h * a).dx(0) * (xi**2 - xi**3 / 3) + (h * b).dx(0) * (xi**3 / 3 - xi**4 / 2 + xi**5 / 5))
-    return {"u": u, "f": f, "g": logit(f, ufl), "h": h, "m": m, "xi": xi, "om": om}
+    def W(z):
+        return -((h * a).dx(0) * (z**2 - z**3 / 3) + (h * b).dx(0) * (z**3 / 3 - z**4 / 2 + z**5 / 5))
+
+    # omf: the box scheme's face velocities, W on the face above each node (box.continuity): half a
+    # cell up in xi, and at the surface node W(1) itself (the top control volume is half a cell), the
+    # shift linear in the top cell; the scheme reads om at cell midpoints and om_xi, to O(dxi^2) here
+    omf = W(xi + 0.5 * ufl.min_value(ufl.Jacobian(msh)[1, 1], 1.0 - xi))
+    return {"u": u, "f": f, "g": logit(f, ufl), "h": h, "m": m, "xi": xi, "om": W(xi), "omf": omf}
 
 
 def exact_fields(ex: dict, scene: str, laws, msh, transport: str = "paper") -> forms.Fields:
     """The Fields of the manufactured state, built like forms.split builds them from w."""
     xi, u, h = ex["xi"], ex["u"], ex["h"]
-    cons = dict(om=ex["om"], conservative=True) if transport == "conservative" else {}
+    cons = dict(om=ex["om"], om_faces=ex["omf"], conservative=True) if transport == "conservative" else {}
     if scene == "flow":
         m = 1.0 - xi
         return forms.Fields(u=u, h=h, rho=1.0, P=laws.pressure(h * m), gd=u.dx(1) / h, xi=xi, m=m,
@@ -105,7 +111,7 @@ def mms_solve(scene: str, nx: int, nxi: int, degree: int = 1, m_top: float = 0.0
     msh, tags = create_mesh(MeshSpec(L_MMS, nx, nxi), MPI.COMM_SELF)
     ds_out = forms.outlet_measure(msh, tags, TAGS["outlet"], degree)
     ex = manufactured(msh, m_top, thickening, kinematic=transport == "conservative")
-    comps = COMPONENTS[scene] if scene in SOLO else forms.components(scene, transport)
+    comps = COMPONENTS[scene] if scene in SOLO else forms.components(scene, transport, scheme=scheme)
     shape = (len(comps),) if len(comps) > 1 else ()
     V = fem.functionspace(msh, ("Lagrange", degree, shape))
     w = fem.Function(V)
@@ -138,9 +144,12 @@ def mms_solve(scene: str, nx: int, nxi: int, degree: int = 1, m_top: float = 0.0
         F = forms.residual(w, laws, Q, forms.Discretisation(scene, transport, scheme, degree, supg), tags)
         t = ufl.TestFunction(V)
         dx_, _ = forms.measures(msh, degree)
-        dxq, dxq_f = forms.column_measures(msh, degree, scheme)
+        dxq, dxq_f = forms.column_measures(msh, degree, scheme, transport)
         Fe = forms.momentum(fe, t[0], laws, dx_, supg, degree)
-        if scene == "coupled" and scheme == "box":
+        if scene == "coupled" and scheme == "box" and transport == "conservative":
+            Fe += box.conservative_species(fe, t[1], laws, msh) + forms.overburden(fe, t[2], dx_)
+            Fe += box.continuity(fe, t[comps.index("omf")], msh)
+        elif scene == "coupled" and scheme == "box":
             Fe += box.species(fe, t[1], laws, msh, ds_top) + forms.overburden(fe, t[2], dx_)
         elif scene == "coupled":
             Fe += (forms.segregation(fe, t[1], laws, forms.Measures(dx_, dxq, dxq_f, ds_out), supg, degree)
@@ -214,6 +223,12 @@ def mms_solve(scene: str, nx: int, nxi: int, degree: int = 1, m_top: float = 0.0
         out["m_L2"] = norm(part("m") - ex["m"])
     if "om" in comps:
         out["om_L2"] = norm(part("om") - ex["om"])
+    if "omf" in comps:  # at the cells' midpoints, the faces: the face velocity against W there
+        mid = ufl.Measure("dx", domain=msh, metadata={"quadrature_rule": "custom",
+                                                      "quadrature_points": np.array([[0.5, 0.5]]),
+                                                      "quadrature_weights": np.array([1.0])})
+        e = box.face_velocity(part("omf"), msh) - ex["om"]
+        out["omf_L2"] = float(np.sqrt(fem.assemble_scalar(fem.form(e * e * mid))))
     if has_h:
         out["h_L2"] = norm(part("h") - ex["h"]) / np.sqrt(L_MMS)  # RMS over x (H is column-constant)
         xr_h = red.gather_columns(newton.xr)
@@ -533,3 +548,17 @@ def test_weak_forms_are_the_mapped_physical_equations(operator, record_property)
     # non-polynomial integrands; the bounds add 3x for round-off and the platform's libm
     assert rel < (5e-12 if operator == "momentum" else 1.2e-10), rel
     assert rel_mutant > 1e-3, rel_mutant  # the check is able to fail
+
+
+# -- the conservative transport on the box scheme (fem/box.py, conservative_species) ----------
+#
+# Backward Euler in x: first order in x, the face velocities and f too, whatever xi does; the
+# momentum (Galerkin, its own W) and the overburden stay second order where the first-order f
+# does not feed them (rho(f) does: the coupled u, m and h follow f's order). Measured on
+# 16x8 .. 128x64 (m_top = 0.3): f L2 0.98, 1.00, 1.00; omf L2 1.08, 1.03, 1.01 (W's x-error).
+
+def test_mms_conservative_box_q1(record_property):
+    errs, orders = study("coupled", BOX_COUPLED_MESHES, m_top=0.3, transport="conservative", scheme="box")
+    record_property("errors", errs)
+    print(orders)
+    check_orders(orders, {"f_L2": 1.0}, record_property, "orders", start=1)

@@ -67,8 +67,8 @@ def measures(mesh, x_scheme: str = "galerkin"):
 
 def upstream(v, mesh):
     """At the downstream end of a cell in x, the value of the Q1 function ``v`` at its upstream
-    end (v is linear in x along a cell)."""
-    return v - ufl.Jacobian(mesh)[0, 0] * v.dx(0)
+    end (v is linear in x along a cell; a number, e.g. a frozen flow's h, is its own value)."""
+    return v if isinstance(v, (int, float)) else v - ufl.Jacobian(mesh)[0, 0] * v.dx(0)
 
 
 def species(fl, w, laws: Laws, mesh, ds_top, x_scheme: str = "galerkin"):
@@ -80,22 +80,16 @@ def species(fl, w, laws: Laws, mesh, ds_top, x_scheme: str = "galerkin"):
     downstream end), the transport the difference ((h f)_i - (h f)_{i-1}) / dx and h' the same
     one-sided difference, so the mesh motion keeps f = 1 uniform (the discrete GCL)."""
     dx_node, dx_edge = measures(mesh, x_scheme)
-    dxi = ufl.Jacobian(mesh)[1, 1]  # columns are aligned: the cell height in xi
-    # the two nodes of the cell (the unknown, g = logit f or f itself, is linear in xi)
+    dxi, f_b, f_t, a = _cell_nodes(fl, mesh)
     v = fl.g if fl.g is not None else fl.f
-    to_f = (lambda s: expit(s, ufl)) if fl.g is not None else (lambda s: s)
-    half = 0.5 * dxi * v.dx(1)
-    f_b, f_t = to_f(v - half), to_f(v + half)
-    top = ufl.gt(fl.xi + 0.5 * dxi, 1.0 - 1e-9)
-    a = ufl.conditional(top, 0.75 * dxi, dxi)
+    to_f = _to_f(fl)
     # transport (lumped in xi) and mesh motion (donor cell; surface: packed-top closure)
     c = -fl.xi * fl.hp
     G = c * ufl.conditional(ufl.gt(c, 0.0), f_b, f_t)
     uw = fl.u * w
     receding = ds_top is not None and not isinstance(fl.hp, float)
     if x_scheme == "euler":
-        h_up = fl.h if isinstance(fl.h, (int, float)) else upstream(fl.h, mesh)  # a frozen flow's h: fixed
-        hf_up = h_up * to_f(upstream(v, mesh))
+        hf_up = upstream(fl.h, mesh) * to_f(upstream(v, mesh))
         F = fl.u * (fl.h * fl.f - hf_up) / ufl.Jacobian(mesh)[0, 0] * w * dx_node - G * uw.dx(1) * dx_edge
         if receding:  # at the surface node of column i (the node rule's weight there is dxi / 2)
             at_top = ufl.gt(fl.xi, 1.0 - 1e-9)
@@ -104,13 +98,103 @@ def species(fl, w, laws: Laws, mesh, ds_top, x_scheme: str = "galerkin"):
         F = fl.u * (fl.h * fl.f).dx(0) * w * dx_node - G * uw.dx(1) * dx_edge
         if receding:
             F += -fl.hp * surface_trace(fl.f) * uw * ds_top
-    # segregation-diffusion: int dxi/m from node b to b + a, m linear in the cell
+    return F - segregation_flux(fl, laws, f_b, f_t, a) * w.dx(1) * dx_edge
+
+
+def _cell_nodes(fl, mesh):
+    """(dxi, f_b, f_t, a) of a cell at its xi-midpoint: the cell height, f at its two nodes (the
+    unknown, g = logit f or f itself, is linear in xi), and the length a of the segregation flux's
+    integral (3/4 of the top cell: its upper node stands for [1 - dxi/2, 1] at 1 - dxi/4)."""
+    dxi = ufl.Jacobian(mesh)[1, 1]  # columns are aligned: the cell height in xi
+    v = fl.g if fl.g is not None else fl.f
+    to_f = _to_f(fl)
+    half = 0.5 * dxi * v.dx(1)
+    top = ufl.gt(fl.xi + 0.5 * dxi, 1.0 - 1e-9)
+    return dxi, to_f(v - half), to_f(v + half), ufl.conditional(top, 0.75 * dxi, dxi)
+
+
+def _to_f(fl):
+    return (lambda s: expit(s, ufl)) if fl.g is not None else (lambda s: s)
+
+
+def segregation_flux(fl, laws: Laws, f_b, f_t, a):
+    """The upward heavy flux Phi of segregation-diffusion through a cell's midpoint: the
+    exponentially fitted exclusion flux with Pe from int dxi/m from node b to b + a (m linear
+    in the cell, integrated exactly)."""
     m_xi = fl.m.dx(1)
-    m_b = fl.m - 0.5 * dxi * m_xi
+    m_b = fl.m - 0.5 * ufl.Jacobian(fl.mesh)[1, 1] * m_xi
     log_integral = (ufl.ln(m_b + m_xi * a) - ufl.ln(m_b)) / m_xi
     rho_mu = 0.5 * (laws.rho(f_b) + laws.rho(f_t)) if fl.rho_stress is fl.rho else fl.rho_stress
     mu = laws.friction(fl.gd, fl.P, rho_mu, ufl)
     Pe = peclet(laws, mu, log_integral)
     k = laws.diffusivity(fl.gd, ufl) / (fl.h * a)
-    Phi = exclusion_flux(f_b, f_t, k, Pe, ufl)
-    return F - Phi * w.dx(1) * dx_edge
+    return exclusion_flux(f_b, f_t, k, Pe, ufl)
+
+
+# -- the conservative transport (model.transport = conservative) ------------------------------
+#
+# (h u f)_x + (W f)_xi = (segregation-diffusion)_xi with W from continuity (h u)_x + W_xi = 0,
+# W(0) = 0. The same control volumes, backward Euler in x: node j of column i balances
+#
+#   CV_j [(h u f)_i - (h u f)_{i-1}] / dx + F_{j+1/2} - F_{j-1/2} = 0,   F = W f_donor + Phi,
+#
+# F = 0 at the base and at the free surface (the kinematic condition). W lives on the control
+# volumes' faces: the nodal unknown om_j (the component omf) is W at the upper face of CV j (the
+# midpoint of cell (j, j+1); om_N at the surface), fixed by the same balance with f = 1,
+#
+#   CV_j [(h u)_i - (h u)_{i-1}] / dx + om_j - om_{j-1} = 0,   om_{-1} = 0 (the base).
+#
+# So f = 1 (and f = 0) solve the species equation exactly, the scheme is monotone (donor cell,
+# exponentially fitted flux) with f itself the unknown, and the sum over a column telescopes:
+# with the volume flux imposed in the same nodal rule, om_N = 0 exactly and the column heavy
+# flux sum_j CV_j (h u f)_j is the inlet's at every node column (the paper transport's box
+# scheme cannot have this: its model is not conservative). The inlet column, which has no
+# upstream cell, takes the continuity balance of the first cell (a forward difference).
+# The momentum keeps the Galerkin W (forms.continuity, the field om): a W from these backward
+# differences in the Galerkin momentum let an odd-even mode in x grow near the inlet on meshes
+# with dx < ~5 d (measured: 250 x 50 and 400 x 25 stalled, 200 x 25 converged).
+
+
+def conservative_species(fl, w, laws: Laws, mesh):
+    """The conservative species equation on the control volumes (backward Euler in x)."""
+    dx_node, dx_edge = measures(mesh, "euler")
+    dxi, f_b, f_t, a = _cell_nodes(fl, mesh)
+    v = fl.g if fl.g is not None else fl.f
+    huf_up = upstream(fl.h, mesh) * upstream(fl.u, mesh) * _to_f(fl)(upstream(v, mesh))
+    F = (fl.h * fl.u * fl.f - huf_up) / ufl.Jacobian(mesh)[0, 0] * w * dx_node
+    flux = segregation_flux(fl, laws, f_b, f_t, a)
+    if fl.om_faces is not None:  # None: a prescribed x-independent flow, W = 0
+        W = face_velocity(fl.om_faces, mesh)
+        flux += W * ufl.conditional(ufl.gt(W, 0.0), f_b, f_t)
+    return F - flux * w.dx(1) * dx_edge
+
+
+def face_velocity(om, mesh):
+    """At a cell's xi-midpoint, W on the face there: the value of om at the cell's lower node."""
+    return om - 0.5 * ufl.Jacobian(mesh)[1, 1] * om.dx(1)
+
+
+def continuity(fl, q, mesh):
+    """The face velocities (``fl.om_faces``) from the control-volume balance of the volume (see above)."""
+    J = ufl.Jacobian(mesh)
+    dxi = J[1, 1]
+    om = fl.om_faces
+    X = ufl.SpatialCoordinate(mesh)
+    q_top = q + 0.5 * dxi * q.dx(1)  # at a midpoint: the test function's value at the upper node
+    q_bottom = q - 0.5 * dxi * q.dx(1)
+    at_base = ufl.conditional(ufl.lt(X[1] - 0.5 * dxi, 1e-9), 1.0, 0.0)
+    faces = om.dx(1) * q_top + at_base * face_velocity(om, mesh) * q_bottom / dxi
+    hu = fl.h * fl.u
+    F = (hu - upstream(fl.h, mesh) * upstream(fl.u, mesh)) / J[0, 0] * q * measure(mesh, rules.DOWNSTREAM,
+                                                                                     rules.LOBATTO2)
+    F += faces * measure(mesh, rules.DOWNSTREAM, rules.MIDPOINT)
+    at_inlet = ufl.conditional(ufl.lt(X[0], 1e-9 * J[0, 0]), 1.0, 0.0)
+    down = downstream(fl.h, mesh) * downstream(fl.u, mesh)
+    F += at_inlet * (down - hu) / J[0, 0] * q * measure(mesh, rules.UPSTREAM, rules.LOBATTO2)
+    F += at_inlet * faces * measure(mesh, rules.UPSTREAM, rules.MIDPOINT)
+    return F
+
+
+def downstream(v, mesh):
+    """At the upstream end of a cell in x, the value of the Q1 function ``v`` at its downstream end."""
+    return v if isinstance(v, (int, float)) else v + ufl.Jacobian(mesh)[0, 0] * v.dx(0)

@@ -30,7 +30,7 @@ UNITS = {
 
 def _expressions(pb: ChuteProblem) -> dict:
     laws = pb.laws
-    fl = forms.split(pb.w, pb.scene, laws, pb.kin, pb.transport, pb.species)
+    fl = forms.split(pb.w, pb.scene, laws, pb.kin, pb.transport, pb.species, pb.scheme)
     Pf = fl.P + P_OUTPUT_FLOOR
     out = {"u": fl.u, "P": fl.P, "gd": fl.gd,
            "I": laws.inertial_number(fl.gd, Pf, fl.rho_stress, ufl),

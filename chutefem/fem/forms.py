@@ -63,6 +63,7 @@ class Fields:
     mesh: object = None
     om: object = None  # mapped vertical velocity as an unknown (conservative transport)
     conservative: bool = False
+    om_faces: object = None  # W on the box scheme's control-volume faces (conservative box: box.continuity)
 
     @property
     def W(self):
@@ -101,22 +102,33 @@ def fraction_of(values, species: str):
     return expit(values) if species == "g" else np.asarray(values)
 
 
-def components(scene: str, transport: str = "paper", species: str = "g") -> tuple[str, ...]:
+def components(scene: str, transport: str = "paper", species: str = "g", scheme: str = "galerkin") -> tuple[str, ...]:
     """Names of the blocked unknown's components; conservative transport adds om = W as a field
-    (a segregation scene's prescribed flow is x-independent: W = 0, no field). ``species``: the
-    species unknown, g = logit f (the default) or f itself (Discretisation.species_unknown)."""
+    (a segregation scene's prescribed flow is x-independent: W = 0, no field), and with the box
+    scheme also omf, W on the control volumes' faces (box.continuity). ``species``: the species
+    unknown, g = logit f (the default) or f itself (Discretisation.species_unknown)."""
     base = {"flow": ("u", "h"), "coupled": ("u", species, "m", "h"), "segregation": (species,)}[scene]
     if transport == "conservative" and scene != "segregation":
-        return base[:-1] + ("om", "h")
+        faces = ("omf",) if scheme == "box" and scene == "coupled" else ()
+        return base[:-1] + ("om",) + faces + ("h",)
     return base
 
 
-def split(w, scene: str, laws: Laws, kin=None, transport: str = "paper", species: str = "g") -> Fields:
+def split(w, scene: str, laws: Laws, kin=None, transport: str = "paper", species: str = "g",
+          scheme: str = "galerkin") -> Fields:
     """Components of the blocked unknown w, named by ``components(scene, transport, species)``
-    (``species`` f: Fields.g is None)."""
+    (``species`` f: Fields.g is None; ``scheme`` box with the conservative transport: the face
+    velocities omf of box.continuity as Fields.om_faces)."""
+    names = components(scene, transport, species, scheme)
+    fl = _split(w, scene, laws, kin, transport, species, names)
+    if "omf" in names:  # (a segregation scene's prescribed flow is x-independent: W = 0, None)
+        return dataclasses.replace(fl, om_faces=w[names.index("omf")])
+    return fl
+
+
+def _split(w, scene: str, laws: Laws, kin, transport: str, species: str, names) -> Fields:
     mesh = w.ufl_function_space().mesh
     xi = ufl.SpatialCoordinate(mesh)[1]
-    names = components(scene, transport, species)
     c = {n: (w[i] if w.ufl_shape else w) for i, n in enumerate(names)}
     cons = transport == "conservative"
     if scene == "flow":
@@ -234,8 +246,12 @@ def column_points(degree: int) -> int:
     return (volume_degree(degree) + 2) // 2
 
 
-def column_xi_rule(degree: int):
-    """The column rule's rule in xi: Gauss, as many points as the volume rule has."""
+def column_xi_rule(degree: int, scheme: str = "galerkin", transport: str = "paper"):
+    """The column rule's rule in xi: Gauss, as many points as the volume rule has; the box
+    scheme's nodal rule with the conservative transport (its continuity balances the control
+    volumes, so the volume flux it conserves is the nodal one: box.continuity)."""
+    if scheme == "box" and transport == "conservative":
+        return rules.LOBATTO2
     return rules.gauss(column_points(degree))
 
 
@@ -256,17 +272,17 @@ def column_rule(degree: int, n_gauss: int | None = None):
     return rules.tensor(rules.lagrange_nodes(degree), xi_rule)
 
 
-def measures(mesh, degree: int):
+def measures(mesh, degree: int, scheme: str = "galerkin", transport: str = "paper"):
     """(dx for the volume terms, dxq for the column terms)."""
     dx = ufl.Measure("dx", domain=mesh, metadata={"quadrature_degree": volume_degree(degree)})
-    return dx, measure(mesh, rules.lagrange_nodes(degree), column_xi_rule(degree))
+    return dx, measure(mesh, rules.lagrange_nodes(degree), column_xi_rule(degree, scheme, transport))
 
 
-def column_measures(mesh, degree: int, scheme: str):
+def column_measures(mesh, degree: int, scheme: str, transport: str = "paper"):
     """(dxq, dxq_f): the column rule, and the one of the column integrals of f
     (``species_xi_rule``; the same measure object unless the scheme is box)."""
-    dxq = measures(mesh, degree)[1]
-    if scheme != "box":
+    dxq = measures(mesh, degree, scheme, transport)[1]
+    if scheme != "box" or transport == "conservative":  # conservative box: both nodal
         return dxq, dxq
     return dxq, measure(mesh, rules.lagrange_nodes(degree), species_xi_rule(degree, scheme))
 
@@ -320,7 +336,7 @@ class Measures:
 
 def problem_measures(mesh, facet_tags, disc: Discretisation) -> Measures:
     dx, _ = measures(mesh, disc.degree)
-    dxq, dxq_f = column_measures(mesh, disc.degree, disc.scheme)
+    dxq, dxq_f = column_measures(mesh, disc.degree, disc.scheme, disc.transport)
     return Measures(dx, dxq, dxq_f, outlet_measure(mesh, facet_tags, TAGS["outlet"], disc.degree),
                     surface_measure(mesh, facet_tags, TAGS["surface"]))
 
@@ -334,15 +350,19 @@ def residual(w, laws: Laws, Q, disc: Discretisation, facet_tags, kin=None):
     ms = problem_measures(V.mesh, facet_tags, disc)
     scene = disc.scene
     t = ufl.TestFunction(V)
-    names = components(scene, disc.transport, disc.species_unknown)
+    names = components(scene, disc.transport, disc.species_unknown, disc.scheme)
     test = {n: (t[i] if t.ufl_shape else t) for i, n in enumerate(names)}
-    fl = split(w, scene, laws, kin, disc.transport, disc.species_unknown)
+    fl = split(w, scene, laws, kin, disc.transport, disc.species_unknown, disc.scheme)
     sp = disc.species_unknown
     species = None
-    if sp in test and disc.scheme == "box":
+    box_ = disc.scheme == "box"
+    if sp in test and box_:
         if scene == "segregation":  # the frozen flow's overburden, for the Peclet integral
             fl = dataclasses.replace(fl, m=fl.P / (laws.K * laws.phi * fl.h))
-        species = box.species(fl, test[sp], laws, V.mesh, ms.ds_top, disc.species_x)
+        if fl.conservative:
+            species = box.conservative_species(fl, test[sp], laws, V.mesh)
+        else:
+            species = box.species(fl, test[sp], laws, V.mesh, ms.ds_top, disc.species_x)
     elif sp in test:
         species = segregation(fl, test[sp], laws, ms, disc.supg, disc.degree)
     if scene == "segregation":
@@ -352,6 +372,8 @@ def residual(w, laws: Laws, Q, disc: Discretisation, facet_tags, kin=None):
         F += species + overburden(fl, test["m"], ms.dx)
     if "om" in test:
         F += continuity(fl, test["om"], ms.dx)
+    if "omf" in test:
+        F += box.continuity(fl, test["omf"], V.mesh)
     return F + flux_constraint(fl, test["h"], laws, Q, ms.dxq, ms.dxq_f)
 
 

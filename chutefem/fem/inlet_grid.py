@@ -45,13 +45,13 @@ FINE = 4000       # points of the fine grid in xi on which the density is built
 MIN_GAIN = 10.0   # short of the target, a blend is kept only if it cuts the flux error this much
 
 
-def column_integrals(u_at, s_at, species: str, edges, degree: int, scheme: str) -> tuple:
+def column_integrals(u_at, s_at, species: str, edges, degree: int, scheme: str, transport: str = "paper") -> tuple:
     """(int_0^1 u_I dxi, int_0^1 f_I u_I dxi) of the inlet column whose nodal u and species unknown
     (``species``: g = logit f, or f) are ``u_at(xi)``, ``s_at(xi)`` (None: monodisperse): Lagrange
     interpolants per cell on the cells ``edges`` in xi, the constraint's rules in xi (the heavy part
     the species rule, as forms.flux_constraint). Complex-safe: a complex step of the nodal data
     differentiates it exactly (problem.ChuteProblem.flux_derivative)."""
-    gy, wy = forms.column_xi_rule(degree)
+    gy, wy = forms.column_xi_rule(degree, scheme, transport)
     fy, fw = forms.species_xi_rule(degree, scheme)
     ref = np.linspace(0.0, 1.0, degree + 1)  # equispaced Lagrange nodes per cell
 

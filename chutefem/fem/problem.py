@@ -74,7 +74,7 @@ class ChuteProblem:
         self.transport = case.model.transport
         self.disc = forms.Discretisation.of_case(case)
         self.species = self.disc.species_unknown  # "g" (logit f) | "f"
-        self.comps = forms.components(self.scene, self.transport, self.species)
+        self.comps = forms.components(self.scene, self.transport, self.species, self.scheme)
         ncomp = len(self.comps)
         shape = (ncomp,) if ncomp > 1 else ()
         self.V = fem.functionspace(self.mesh, ("Lagrange", self.degree, shape))  # the blocked space
@@ -123,7 +123,8 @@ class ChuteProblem:
     def _inlet_column(self, u_at, s_at=None) -> tuple:
         """(int_0^1 u_I dxi, int_0^1 f_I u_I dxi) of the inlet column whose nodal u and species
         unknown are ``u_at(xi)``, ``s_at(xi)`` (inlet_grid.column_integrals; complex-safe)."""
-        return inlet_grid.column_integrals(u_at, s_at, self.species, self.spec.xi_nodes(), self.degree, self.scheme)
+        return inlet_grid.column_integrals(u_at, s_at, self.species, self.spec.xi_nodes(), self.degree, self.scheme,
+                                           self.transport)
 
     def flux_derivative(self, key: str) -> float:
         """dQ/d(key) of the flux the constraint imposes (``flux``): Q = phi h0 (q_v + (r - 1) q_f)
@@ -343,8 +344,8 @@ class ChuteProblem:
     def column_forms_ufl(self, lam) -> dict:
         """The UFL column integrals (forms.column_forms) of the state, tested by ``lam`` (a test
         function of the scalar space, or a Function of it: a weighted sum over the columns)."""
-        dxq, dxq_f = forms.column_measures(self.mesh, self.degree, self.scheme)
-        fl = forms.split(self.w, self.scene, self.laws, self.kin, self.transport, self.species)
+        dxq, dxq_f = forms.column_measures(self.mesh, self.degree, self.scheme, self.transport)
+        fl = forms.split(self.w, self.scene, self.laws, self.kin, self.transport, self.species, self.scheme)
         return forms.column_forms(fl, self.laws, lam, dxq, dxq_f)
 
     def column_sums(self, parts) -> np.ndarray:

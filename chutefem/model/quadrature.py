@@ -15,6 +15,7 @@ import numpy as np
 LOBATTO2 = (np.array([0.0, 1.0]), np.array([0.5, 0.5]))  # the two nodes of a Q1 cell (trapezoid)
 MIDPOINT = (np.array([0.5]), np.array([1.0]))
 DOWNSTREAM = (np.array([1.0]), np.array([1.0]))  # the cell's end in x: backward Euler in x (fem/box.py)
+UPSTREAM = (np.array([0.0]), np.array([1.0]))  # the cell's start in x: the inlet column's forward difference
 
 
 def legendre(n: int):
