@@ -550,15 +550,34 @@ def test_weak_forms_are_the_mapped_physical_equations(operator, record_property)
     assert rel_mutant > 1e-3, rel_mutant  # the check is able to fail
 
 
-# -- the conservative transport on the box scheme (fem/box.py, conservative_species) ----------
+# -- backward Euler in x (numerics.species_x: euler, the default) ----------------------------
 #
-# Backward Euler in x: first order in x, the face velocities and f too, whatever xi does; the
-# momentum (Galerkin, its own W) and the overburden stay second order where the first-order f
-# does not feed them (rho(f) does: the coupled u, m and h follow f's order). Measured on
-# 16x8 .. 128x64 (m_top = 0.3): f L2 0.98, 1.00, 1.00; omf L2 1.08, 1.03, 1.01 (W's x-error).
+# Both box schemes along x as the solver runs them: first order in x, so order 1 on these meshes
+# (x and xi halved together). Measured, coupled, m_top = 0.3, 16x8 .. 128x64:
+# * conservative transport (box.conservative_species, its face velocities omf): f L2 1.00, 0.99,
+#   0.97; omf L2 0.96, 0.98, 0.99; m L2 0.97, 0.99, 1.00; u L2 1.35, 1.09, 1.01 (rho(f) feeds the
+#   first-order f into u); h L2 2.06, 2.06, 1.72 (falling towards 1). The surface nodes converge
+#   slowly (orders 0.56, 0.41, 0.28: not at order on these meshes; not understood, left open).
+# * paper transport (box.species, euler) with the regular trace f(1) = f_N (as in
+#   test_mms_box_species_regular_surface_trace): f L2 0.89, 0.96, nodes below 0.81, 0.92, surface
+#   nodes 0.90, 0.94 on 16x8 .. 64x32. With the packed-top closure instead, the surface nodes do
+#   not converge in this MMS at all (error 0.258, 0.256, 0.249): the closure, built for a surface
+#   where S is infinite, against a manufactured surface where it is bounded (with Galerkin in x the
+#   same closure gives order 1 there; the physical cases are checked against the marching solver).
 
 def test_mms_conservative_box_q1(record_property):
     errs, orders = study("coupled", BOX_COUPLED_MESHES, m_top=0.3, transport="conservative", scheme="box")
     record_property("errors", errs)
-    print(orders)
-    check_orders(orders, {"f_L2": 1.0}, record_property, "orders", start=1)
+    check_orders(orders, {"f_L2": 1.0, "omf_L2": 1.0, "m_L2": 1.0, "u_L2": 1.0}, record_property, "orders", start=1)
+    assert errs[-1]["f_L2"] < 2e-2
+
+
+def test_mms_box_species_euler_regular_surface_trace(monkeypatch, record_property):
+    euler = box.species
+    monkeypatch.setattr(box, "surface_trace", lambda f_top: f_top)
+    monkeypatch.setattr(box, "species", lambda fl, w, laws, mesh, ds_top, x_scheme="galerkin":
+                        euler(fl, w, laws, mesh, ds_top, "euler"))
+    errs, orders = study("coupled", BOX_COUPLED_MESHES[:-1], m_top=0.3, scheme="box")
+    record_property("errors", errs)
+    check_orders(orders, {"f_L2": 1.0, "f_node_below": 1.0, "f_node_surface": 1.0}, record_property, "orders",
+                 start=1)
