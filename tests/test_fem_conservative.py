@@ -3,8 +3,8 @@
 The mapped vertical velocity W comes from continuity, the species equation is in divergence
 form (the box scheme's control volumes with their own face velocities, box.conservative_species,
 the default; or the Galerkin form with its x-term integrated by parts in the column rule,
-forms.conservative_transport), and h follows from the volume flux. Then the volume, heavy and mass fluxes are the same at EVERY
-node column to solver tolerance, and the far field is the fully developed state of the inlet
+forms.conservative_transport), and h follows from the volume flux. Then the volume, heavy and
+mass fluxes are the same at EVERY node column to solver tolerance, and the far field is the fully developed state of the inlet
 fluxes. The paper's model run alongside shows that these checks can fail: it drifts by percents.
 """
 
@@ -16,8 +16,8 @@ import pytest
 from conftest import solve_fem
 
 from chutefem.config import load_case
-from chutefem.model.limits import fully_developed
 from chutefem.fem import forms
+from chutefem.model.limits import fully_developed
 
 COARSE = ["numerics.nx=125", "numerics.nxi=13"]
 # every flux at every column: Newton's last residual (newton_rtol 1e-10) sets the drift, not round-off
