@@ -4,8 +4,9 @@ The mapped vertical velocity W comes from continuity, the species equation is in
 form (the box scheme's control volumes with their own face velocities, box.conservative_species,
 the default; or the Galerkin form with its x-term integrated by parts in the column rule,
 forms.conservative_transport), and h follows from the volume flux. Then the volume, heavy and
-mass fluxes are the same at EVERY node column to solver tolerance, and the far field is the fully developed state of the inlet
-fluxes. The paper's model run alongside shows that these checks can fail: it drifts by percents.
+mass fluxes are the same at EVERY node column to solver tolerance, and the far field is the
+fully developed state of the inlet fluxes. The paper's model run alongside shows that these
+checks can fail: it drifts by percents.
 """
 
 from __future__ import annotations
