@@ -44,6 +44,10 @@ CONFIGS = {
     "fem-250x100-g10-ig10": ("fem", {"nx": 250, "nxi": 100, "surface_grading": 10, "inlet_grading": 10}),
     "fem-250x50-g10-ig10": ("fem", {"nx": 250, "nxi": 50, "surface_grading": 10, "inlet_grading": 10}),
     "fem-125x25-g10-ig10": ("fem", {"nx": 125, "nxi": 25, "surface_grading": 10, "inlet_grading": 10}),
+    "fem-63x100-g10-ig10": ("fem", {"nx": 63, "nxi": 100, "surface_grading": 10, "inlet_grading": 10}),
+    "fem-32x100-g10-ig10": ("fem", {"nx": 32, "nxi": 100, "surface_grading": 10, "inlet_grading": 10}),
+    "fem-32x50-g10-ig10": ("fem", {"nx": 32, "nxi": 50, "surface_grading": 10, "inlet_grading": 10}),
+    "fem-32x75-g10-ig10": ("fem", {"nx": 32, "nxi": 75, "surface_grading": 10, "inlet_grading": 10}),
     "marching-100-g10": ("marching", {"nxi": 100, "surface_grading": 10}),
     "marching-50-g10": ("marching", {"nxi": 50, "surface_grading": 10}),
     "marching-25-g10": ("marching", {"nxi": 25, "surface_grading": 10}),
@@ -54,6 +58,10 @@ LABELS = {
     "fem-250x100-g10-ig10": "FEM 250 x 100, graded 10 in xi and in x",
     "fem-250x50-g10-ig10": "FEM 250 x 50, graded 10 in xi and in x",
     "fem-125x25-g10-ig10": "FEM 125 x 25, graded 10 in xi and in x",
+    "fem-63x100-g10-ig10": "FEM 63 x 100, graded 10 in xi and in x",
+    "fem-32x100-g10-ig10": "FEM 32 x 100, graded 10 in xi and in x",
+    "fem-32x50-g10-ig10": "FEM 32 x 50, graded 10 in xi and in x",
+    "fem-32x75-g10-ig10": "FEM 32 x 75, graded 10 in xi and in x",
     "marching-100-g10": "marching nxi 100, graded 10",
     "marching-50-g10": "marching nxi 50, graded 10",
     "marching-25-g10": "marching nxi 25, graded 10",
@@ -91,6 +99,24 @@ def errors(run_dir: Path, ref: Path) -> dict:
             "dycom": float(np.max(np.abs(at(z, "dycom") - at(r, "dycom"))))}
 
 
+def equal_accuracy_ratios(results: dict) -> list[str]:
+    """For each marching row: the cheapest FEM row at least as accurate in h, v_avg and Delta y_com
+    (all three), and its wall time over the marching one (measured in the same run)."""
+    lines = []
+    fems = [(w, n, e) for n, (m, w, e) in results.items() if m == "fem"]
+    for name, (method, wall, err) in results.items():
+        if method != "marching":
+            continue
+        ok = sorted((w, n) for w, n, e in fems if all(e[k] <= err[k] for k in ("h", "v_avg", "dycom")))
+        if ok:
+            w, n = ok[0]
+            lines.append(f"- {LABELS[name]}: the cheapest FEM at least as accurate in all three is {LABELS[n]}, "
+                         f"{w:.1f} s against {wall:.1f} s: **{w / wall:.2f}x**")
+        else:
+            lines.append(f"- {LABELS[name]}: no FEM row here is at least as accurate in all three")
+    return lines
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--repeat", type=int, default=3)
@@ -110,6 +136,7 @@ def main() -> None:
           f"{'err h':>9s} {'err v_avg':>9s} {'err dycom':>9s}", flush=True)
     rows = ["| configuration | unknowns | wall s | peak MB | error h | error v_avg | error Delta y_com |",
             "|---|---|---|---|---|---|---|"]
+    results = {}
     for name in a.only.split(","):
         method, numerics = CONFIGS[name]
         walls = []
@@ -121,9 +148,13 @@ def main() -> None:
         print(f"{name:22s} {s.get('unknowns') or 0:9d} {statistics.median(walls):15.2f} "
               f"{mem:8.0f} {e['h']:9.2e} {e['v_avg']:9.2e} {e['dycom']:9.2e}",
               flush=True)
+        results[name] = (method, statistics.median(walls), e)
         unknowns = f"{s['unknowns']}" if method == "fem" else f"{s.get('unknowns') or 0} per column"
         rows.append(f"| {LABELS[name]} | {unknowns} | {statistics.median(walls):.1f} | {mem:.0f} | {e['h']:.1e} | "
                     f"{e['v_avg']:.1e} | {e['dycom']:.1e} |")
+    ratios = equal_accuracy_ratios(results)
+    rows += ["", *ratios]
+    print("\n".join(ratios))
     write_table(a.table, rows, sys.argv, ROOT, (
         f"Cold starts of `chutefem run` (wall: median of {a.repeat}; the baseline once), peak resident memory of "
         "the process; errors max over x = 100, 250, 500, 1000 against marching nxi 800 graded 30, rtol 1e-8 "
