@@ -139,3 +139,23 @@ def test_near_plug_inlet_converges_on_graded_meshes(tmp_path, r):
                    f"inlet.velocity.file={table}", "inlet.velocity.mean=null", f"material.density_ratio={r}")
     s, diff = converged_and_agreeing(res, out)
     assert abs(s["inlet_flux_representation_error"]) <= 1e-4  # the cells resolve the inlet (inlet_grid.py)
+
+
+@pytest.mark.parametrize("sets", [["material.density_ratio=20"], ["material.density_ratio=5", "chute.theta_deg=20.36"],
+                                  ["material.density_ratio=5", "inlet.concentration.value=0.99"]],
+                         ids=["r20", "r5_theta20.36", "r5_fT0.99"])
+def test_conservative_transport_converges_on_graded_meshes(tmp_path, sets):
+    """Issue 14: the conservative transport's stiff rows that its logit-Galerkin form failed (at the
+    paper's resolution) converge on its box scheme at CI size graded 10/10, every flux conserved
+    (check_outcome: f in [0, 1], flux error; the heavy flux too), and agree with the marching solver
+    within the CI class. Except near the lower end of the window: at 20.36 deg the layer grows to
+    ~83 d on the same 20 cells and the two methods' h differ by 3.7e-2 (measured), above the CI
+    bound, which the run's cross-check reports as a warning (asserted: it does not go unmentioned)."""
+    res, out = run(CASES / "default.yaml", tmp_path, FEM_GRADED, "model.transport=conservative", *sets)
+    if "chute.theta_deg=20.36" in sets:
+        s = check_outcome(res, out)
+        assert s is not None, res.stderr
+        assert any("differ by more than documented" in w for w in s["warnings"]), s["warnings"]
+    else:
+        s, diff = converged_and_agreeing(res, out)
+    assert abs(s["species_flux_drift"]) <= 1e-10, s["species_flux_drift"]
