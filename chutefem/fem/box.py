@@ -43,7 +43,7 @@ in Delta y_com (Richardson, nx 63 .. 1000 at order 1.0), below the error in xi a
 and the column rule are the Galerkin ones: a trapezoidal (nodal) rule in xi for the
 column integrals and the overburden's rho was measured too - the same errors in the
 developing flow, but an 8x larger far-field h defect (2.3e-3 d against 3.1e-4 at
-31 deg, nxi 100). The conservative transport keeps its own Galerkin form (forms.py).
+31 deg, nxi 100). The conservative transport has its own control-volume form (below).
 """
 
 from __future__ import annotations
