@@ -21,9 +21,10 @@ holds at every node column exactly, not in an L2 sense.
 
 The species equation has two discretisations across the layer (``numerics.species_scheme``):
 the logit Galerkin form above, and the box scheme (box.py: vertex-centred finite volumes
-in xi on the same nodes, the default for the paper's transport). Both share every other
-form; with the box scheme the column integrals of f (and the heavy part of the flux
-constraint) take its nodal rule in xi (``species_xi_rule``).
+in xi on the same nodes, the default at degree 1; with the conservative transport it has
+its own face velocities, box.continuity). Both share every other form; with the box scheme the
+column integrals of f (and the heavy part of the flux constraint; with the conservative
+transport all of the constraint) take its nodal rule in xi (``species_xi_rule``).
 
 Optional SUPG (``numerics.supg``) adds tau_s (b . grad test) R to the u and f
 equations, b = (h u, -xi h' u) the mapped transport velocity, R the strong
