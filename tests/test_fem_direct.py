@@ -63,8 +63,8 @@ def test_the_difference_operator_is_the_reduced_jacobian(direct):
     x = nw.xr.copy()
     F = nw.Fr.duplicate()
     nw._residual(x, F)
-    nw._update(x)
-    nw._assemble_full()
+    nw.set_state(x)
+    nw.assemble_jacobian()
     rng = np.random.default_rng(1)
     for v_of in (lambda n: np.sin(np.linspace(0.0, 7.0, n)), lambda n: rng.standard_normal(n)):
         v = x.duplicate()
@@ -84,7 +84,7 @@ def test_the_difference_operator_is_the_reduced_jacobian(direct):
             nw._mf = False
         fd.axpy(-1.0, exact)
         assert fd.norm(PETSc.NormType.INFINITY) < 1e-6 * exact.norm(PETSc.NormType.INFINITY)  # 1.6e-7 measured
-    nw._update(nw.xr)
+    nw.set_state(nw.xr)
 
 
 def test_the_finest_level_needed_one_factorisation(direct):

@@ -11,9 +11,11 @@ from __future__ import annotations
 
 import json
 import math
+import sys
 
 import numpy as np
 import pytest
+from conftest import ROOT, central_difference_jacobian
 
 from chutefem.config import load_case
 from chutefem.errors import InputError
@@ -22,17 +24,12 @@ from chutefem.marching.problem import build_problem
 from chutefem.marching.solve import column_profiles, march
 from chutefem.runs.dispatch import run_case
 
+sys.path.insert(0, str(ROOT / "postprocess"))
+from surface_closure import ISSUE_OVERRIDES  # the script's case itself, so that the two cannot drift
+
 QUIET = lambda *a: None
 # the case of issue #19 on its first 200 d, where the layer thins fastest (h' from -0.025 to -0.003)
-RECEDING = [
-    "material.density_ratio=1.8",
-    "chute.theta_deg=27",
-    "material.c=1.5",
-    "inlet.concentration.value=0.3",
-    "inlet.height=20",
-    "inlet.velocity.mean=4.5",
-    "chute.length=200",
-]
+RECEDING = ISSUE_OVERRIDES + ["chute.length=200"]
 # an inlet faster and thinner than the far field: the layer thickens from 10 to 12.4 d in 200 d
 THICKENING = ["chute.theta_deg=25", "inlet.height=10", "inlet.velocity.mean=8", "chute.length=200"]
 
@@ -62,11 +59,7 @@ def test_zero_flux_jacobian_matches_finite_differences(hdot_sign):
     hist = -a0 * col.transported(pb.z0)
     hist[col.size - 1] += hdot_sign * 0.05  # h' = a0 h + hist_h = +-0.05: receding or rising
     J, _ = ColouredJacobian(col)(z, a0, hist)
-    Jfd = np.empty((z.size, z.size))
-    for k in range(z.size):
-        e = np.zeros(z.size)
-        e[k] = 1e-7 * max(1.0, abs(z[k]))
-        Jfd[:, k] = (col.residual(z + e, a0, hist) - col.residual(z - e, a0, hist)) / (2 * e[k])
+    Jfd = central_difference_jacobian(col, z, a0, hist)
     assert np.abs(J.toarray() - Jfd).max() <= 1e-7 * np.abs(Jfd).max()
 
 
