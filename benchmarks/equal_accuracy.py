@@ -40,7 +40,7 @@ from chutefem.provenance import write_table
 STATIONS = np.array([100.0, 250.0, 500.0, 1000.0])
 
 CONFIGS = {
-    "fem-1000x100": ("fem", {"nx": 1000, "nxi": 100}),
+    "fem-1000x100": ("fem", {"nx": 1000, "nxi": 100, "surface_grading": 1, "inlet_grading": 1}),
     "fem-250x100-g10-ig10": ("fem", {"nx": 250, "nxi": 100, "surface_grading": 10, "inlet_grading": 10}),
     "fem-250x50-g10-ig10": ("fem", {"nx": 250, "nxi": 50, "surface_grading": 10, "inlet_grading": 10}),
     "fem-125x25-g10-ig10": ("fem", {"nx": 125, "nxi": 25, "surface_grading": 10, "inlet_grading": 10}),

@@ -38,7 +38,8 @@ from chutefem.provenance import write_table
 
 def run_once(nx: int, nxi: int, ranks: int, out: Path, src: Path = ROOT) -> dict:
     cmd = [sys.executable, "-m", "chutefem.cli", "run", str(src / "cases" / "default.yaml"),
-           "--set", f"numerics.nx={nx}", "--set", f"numerics.nxi={nxi}", "--out", str(out), "--force"]
+           "--set", f"numerics.nx={nx}", "--set", f"numerics.nxi={nxi}",
+           "--set", "numerics.surface_grading=1", "--set", "numerics.inlet_grading=1", "--out", str(out), "--force"]
     if ranks > 1:
         mpiexec = shutil.which("mpiexec", path=str(Path(sys.executable).parent)) or "mpiexec"
         cmd = [mpiexec, "-n", str(ranks)] + cmd
