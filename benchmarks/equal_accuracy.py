@@ -44,6 +44,9 @@ CONFIGS = {
     "fem-250x100-g10-ig10": ("fem", {"nx": 250, "nxi": 100, "surface_grading": 10, "inlet_grading": 10}),
     "fem-250x50-g10-ig10": ("fem", {"nx": 250, "nxi": 50, "surface_grading": 10, "inlet_grading": 10}),
     "fem-125x25-g10-ig10": ("fem", {"nx": 125, "nxi": 25, "surface_grading": 10, "inlet_grading": 10}),
+    "fem-250x25": ("fem", {"nx": 250, "nxi": 25, "surface_grading": 1, "inlet_grading": 1}),
+    "fem-250x25-g10-ig10": ("fem", {"nx": 250, "nxi": 25, "surface_grading": 10, "inlet_grading": 10}),
+    "fem-125x50-g10-ig10": ("fem", {"nx": 125, "nxi": 50, "surface_grading": 10, "inlet_grading": 10}),
     "fem-63x100-g10-ig10": ("fem", {"nx": 63, "nxi": 100, "surface_grading": 10, "inlet_grading": 10}),
     "fem-32x100-g10-ig10": ("fem", {"nx": 32, "nxi": 100, "surface_grading": 10, "inlet_grading": 10}),
     "fem-32x50-g10-ig10": ("fem", {"nx": 32, "nxi": 50, "surface_grading": 10, "inlet_grading": 10}),
@@ -51,6 +54,7 @@ CONFIGS = {
     "marching-100-g10": ("marching", {"nxi": 100, "surface_grading": 10}),
     "marching-50-g10": ("marching", {"nxi": 50, "surface_grading": 10}),
     "marching-25-g10": ("marching", {"nxi": 25, "surface_grading": 10}),
+    "marching-25": ("marching", {"nxi": 25, "surface_grading": 1}),
     "baseline": ("baseline", {}),
 }
 LABELS = {
@@ -58,6 +62,9 @@ LABELS = {
     "fem-250x100-g10-ig10": "FEM 250 x 100, graded 10 in xi and in x",
     "fem-250x50-g10-ig10": "FEM 250 x 50, graded 10 in xi and in x",
     "fem-125x25-g10-ig10": "FEM 125 x 25, graded 10 in xi and in x",
+    "fem-250x25": "FEM 250 x 25, uniform",
+    "fem-250x25-g10-ig10": "FEM 250 x 25, graded 10 in xi and in x",
+    "fem-125x50-g10-ig10": "FEM 125 x 50, graded 10 in xi and in x",
     "fem-63x100-g10-ig10": "FEM 63 x 100, graded 10 in xi and in x",
     "fem-32x100-g10-ig10": "FEM 32 x 100, graded 10 in xi and in x",
     "fem-32x50-g10-ig10": "FEM 32 x 50, graded 10 in xi and in x",
@@ -65,6 +72,7 @@ LABELS = {
     "marching-100-g10": "marching nxi 100, graded 10",
     "marching-50-g10": "marching nxi 50, graded 10",
     "marching-25-g10": "marching nxi 25, graded 10",
+    "marching-25": "marching nxi 25, uniform",
     "baseline": "baseline, the paper's algorithm (dx = 1, N = 200, uniform)",
 }
 
