@@ -6,6 +6,7 @@ import pytest
 import yaml
 from conftest import CASES, mpiexec, run_cli
 
+from chutefem.errors import InputError
 from chutefem.runs.sweep import load_sweep
 
 
@@ -142,3 +143,17 @@ def test_sweep_name_defaults_to_the_file_stem_and_grid_values_are_checked(tmp_pa
     bad.write_text(f"base: {CASES / 'flow.yaml'}\ngrid:\n  chute.theta_deg: [25]\n")
     res = run_cli("validate", bad)
     assert res.returncode == 2 and "has no 'name:'" in " ".join(res.stderr.split())
+
+
+def test_set_applies_to_every_point_and_stays_out_of_the_names(tmp_path):
+    p = tmp_path / "s.yaml"
+    p.write_text(f"base: {CASES / 'default.yaml'}\nset: {{numerics.nxi: 30, numerics.surface_grading: 1.0}}\n"
+                 "grid: {chute.theta_deg: [25.0, 29.0], numerics.nxi: [40]}\n")
+    _, _, _, points = load_sweep(p)
+    assert [name for name, _, _ in points] == ["theta_deg-25__nxi-40", "theta_deg-29__nxi-40"]
+    # set under every point, the grid over set; the coupled scene's other defaults stay
+    assert {(c.numerics.nxi, c.numerics.surface_grading, c.numerics.inlet_grading) for _, _, c in points} == {
+        (40, 1.0, 10.0)}
+    p.write_text(f"base: {CASES / 'default.yaml'}\nset: {{numerics.nxii: 30}}\ngrid: {{chute.theta_deg: [25.0]}}\n")
+    with pytest.raises(InputError, match="nxii"):
+        load_sweep(p)

@@ -8,6 +8,7 @@ A sweep file is YAML::
     grid:                           # key path -> list of values; points = product
       material.density_ratio: [1.1, 1.5, 1.9, 2.3, 2.7]
       inlet.concentration.value: [0.1, 0.3, 0.5, 0.7]
+    set: {numerics.nxi: 100}        # optional: key path -> value for every point (not in the point names)
 
 Each point is an ordinary run in ``<out>/<point>/`` (runs/folder.py), run by the
 batch engine (runs/batch.py): a killed sweep restarted with the same command skips
@@ -53,6 +54,8 @@ class SweepSpec(BaseModel):
     base: str | dict = Field(description="a case file path (relative to the sweep file) or an inline case")
     method: Literal[METHODS] = "fem"
     grid: dict[str, list[Any]] = Field(description="key path -> list of values")
+    set: dict[str, Any] = Field({}, description="key path -> value applied to every point before its grid values "
+                                "(not part of the point names)")
 
     @field_validator("method", mode="before")
     @classmethod
@@ -101,6 +104,8 @@ def load_sweep(path: Path):
         base, base_dir = read_case_dict(base_path), base_path.parent
     else:
         base, base_dir = dict(spec.base), path.parent.resolve()
+    if spec.set:
+        base = apply_overrides(base, [f"{k}={json.dumps(v)}" for k, v in spec.set.items()])
     keys = list(spec.grid)
     points = []
     # every point is validated up front: a typo in the grid fails before any solve
