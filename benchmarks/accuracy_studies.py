@@ -6,7 +6,7 @@ the page includes:
 
 - ``graded``: cells graded 10 towards the surface and 10 towards the inlet, FEM from
   250 x 25 (box species scheme and logit Galerkin) and marching, 3 levels each (about 3 min);
-- ``uniform``: the case's own uniform cells, the default ladders (about 2 min).
+- ``uniform``: the former defaults' uniform 250 x 25 cells, the default ladders from them (about 2 min).
 
     python benchmarks/accuracy_studies.py [--only graded,uniform] [--force]
 """
@@ -24,8 +24,11 @@ from chutefem.provenance import write_table
 
 STUDIES = {
     "graded": ["--methods", "fem,fem-logit,marching", "--levels", "3", "--fem-coarse", "250x25",
-               "--set", "numerics.surface_grading=10", "--set", "numerics.inlet_grading=10"],
-    "uniform": ["--methods", "fem,fem-logit,marching"],
+               "--set", "numerics.nxi=25", "--set", "numerics.surface_grading=10",
+               "--set", "numerics.inlet_grading=10"],
+    "uniform": ["--methods", "fem,fem-logit,marching",
+                "--set", "numerics.nx=250", "--set", "numerics.nxi=25",
+                "--set", "numerics.surface_grading=1", "--set", "numerics.inlet_grading=1"],
 }
 EXPLAINED = ("Errors are max over x against the study's marching reference (relative for h and v_avg, absolute "
              "in d for y_com and Delta y_com; f at the stations 0.1 L .. L); observed orders in brackets; wall "

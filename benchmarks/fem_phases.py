@@ -53,7 +53,8 @@ def main():
     ap.add_argument("--table", type=Path, default=None)
     a = ap.parse_args()
     comm = MPI.COMM_WORLD
-    case = load_case(a.case, overrides=[f"numerics.nx={a.nx}", f"numerics.nxi={a.nxi}"])
+    case = load_case(a.case, overrides=[f"numerics.nx={a.nx}", f"numerics.nxi={a.nxi}",
+                                                  "numerics.surface_grading=1", "numerics.inlet_grading=1"])
     timed(fproblem, "create_mesh", lambda args: f"{args[0].label} mesh")
     CP = fproblem.ChuteProblem
     orig_init, orig_solve = CP.__init__, CP.solve

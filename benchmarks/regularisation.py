@@ -41,9 +41,10 @@ def solve(case: Path, method: str, delta: float, out: Path, extra: list[str]) ->
 
 
 def _mesh(m: dict) -> str:
-    if "nx" in m:
-        return f"{m['nx']}x{m['nxi']}"
     grading = m.get("surface_grading", 1.0)
+    if "nx" in m:
+        return f"{m['nx']}x{m['nxi']}" + (f", graded {grading:.3g}/{m.get('inlet_grading', 1.0):.3g}"
+                                          if grading != 1.0 or m.get("inlet_grading", 1.0) != 1.0 else "")
     return f"nxi {m.get('nxi')}" + (f", graded {grading:.3g}" if grading != 1.0 else "")
 
 

@@ -36,19 +36,22 @@ FLOW = REPO / "cases" / "flow.yaml"
 
 # FEM mesh of most rows, of the L = 20000 and L = 10 rows, and the marching cells, per resolution.
 # "paper": at least as accurate as the paper's 1000 x 100 on the default case (docs/accuracy-and-cost.md).
+# the coarse rows were measured on uniform cells (the coupled scene defaults to graded ones)
+UNIFORM = ["numerics.surface_grading=1", "numerics.inlet_grading=1"]
 RESOLUTIONS = {
     "paper": {"fem": ["numerics.nx=250", "numerics.nxi=50", "numerics.surface_grading=10", "numerics.inlet_grading=10"],
               "L20000": ["numerics.nx=500", "numerics.nxi=50", "numerics.surface_grading=10",
                          "numerics.inlet_grading=100"],
-              "L10": ["numerics.nx=20", "numerics.nxi=50", "numerics.surface_grading=10"],
+              "L10": ["numerics.nx=20", "numerics.nxi=50", "numerics.surface_grading=10", "numerics.inlet_grading=1"],
               "marching": ["numerics.nxi=100", "numerics.surface_grading=10"],
               "text": "FEM 250 x 50, surface_grading 10, inlet_grading 10 (L = 20000: 500 x 50, inlet_grading 100; "
                       "L = 10: 20 x 50), marching nxi = 100, surface_grading = 10"},
-    "coarse": {"fem": ["numerics.nx=100", "numerics.nxi=20"],
-               "L20000": ["numerics.nx=150", "numerics.nxi=20"],
-               "L10": ["numerics.nx=10", "numerics.nxi=20"],
+    "coarse": {"fem": ["numerics.nx=100", "numerics.nxi=20", *UNIFORM],
+               "L20000": ["numerics.nx=150", "numerics.nxi=20", *UNIFORM],
+               "L10": ["numerics.nx=10", "numerics.nxi=20", *UNIFORM],
                "marching": ["numerics.nxi=40", "numerics.surface_grading=10"],
-               "text": "FEM 100 x 20 (L = 20000: 150 x 20, L = 10: 10 x 20), marching nxi = 40, surface_grading = 10"},
+               "text": "FEM 100 x 20 uniform (L = 20000: 150 x 20, L = 10: 10 x 20), marching nxi = 40, "
+                       "surface_grading = 10"},
 }
 
 

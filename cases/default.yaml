@@ -12,7 +12,7 @@ inlet:
   concentration: {profile: uniform, value: 0.5}  # uniform | table (file: CSV y,f)
 base:     {slip_velocity: 0.0}
 model:    {transport: paper}  # paper | conservative (cases/conservative.yaml)
-numerics: {nx: 250, nxi: 25, degree: 1, supg: false, species_scheme: auto, surface_closure: trace,
-           surface_grading: 1.0, inlet_grading: 1.0,
+numerics: {nx: 125, nxi: 50, degree: 1, supg: false, species_scheme: auto, surface_closure: trace,
+           surface_grading: 10.0, inlet_grading: 10.0,
            newton_rtol: 1.0e-10, newton_max_it: 50, shear_rate_floor: 1.0e-6,
            rtol: 1.0e-6, petsc_options: {}}

@@ -41,6 +41,14 @@ PHI_MAX = 0.74  # densest sphere packing
 
 Scene = Literal["flow", "segregation", "coupled"]
 
+# The coupled scene's mesh defaults, chosen from benchmarks/equal_accuracy.py (docs/benchmarks.md,
+# "Cost at equal accuracy"): under a receding free surface the accuracy is set by the cells across
+# the layer and their grading towards the surface, so 125 x 50 cells graded 10 in xi and in x are
+# 5-10x more accurate in h than 250 x 25 uniform at the same unknowns and cost. The flow and
+# segregation scenes have no such layer (graded cells there were measured less accurate: the
+# Bagnold far field's h defect 9.6e-4 against 5.4e-4 at nxi 25) and keep the Numerics defaults.
+COUPLED_NUMERICS = {"nx": 125, "nxi": 50, "surface_grading": 10.0, "inlet_grading": 10.0}
+
 
 class _Block(BaseModel):
     # strict: no string-to-number (or number-to-string, or 1-to-true) coercion; an int for a float stays
@@ -238,8 +246,10 @@ class Numerics(_Block):
     """Discretisation and solver settings (docs/numerics.md). nx, degree, supg, species_scheme and
     inlet_grading are the FEM's; rtol, dx and surface_closure the marching solver's; the rest are shared."""
 
-    nx: int = Field(250, ge=2, le=100_000, description="cells along the chute, >= 2")
-    nxi: int = Field(25, ge=2, le=10_000, description="cells across the layer (FEM and marching), >= 2")
+    nx: int = Field(250, ge=2, le=100_000, description="cells along the chute, >= 2 (scene coupled: 125)")
+    nxi: int = Field(
+        25, ge=2, le=10_000, description="cells across the layer (FEM and marching), >= 2 (scene coupled: 50)"
+    )
     degree: int = Field(1, ge=1, le=2, description="Lagrange degree of the FEM fields, 1 or 2")
     supg: bool = Field(
         False, description="SUPG stabilisation of the x-transport (FEM; off by default, see docs/numerics.md)"
@@ -269,11 +279,13 @@ class Numerics(_Block):
         "in [0, 1]) | logit (g = logit f, which saturates where the surface is depleted; kept for comparison)",
     )
     surface_grading: float = Field(
-        1.0, ge=1.0, le=100.0, description="ratio of the base-most to the surface-most cell height in xi, >= 1"
+        1.0, ge=1.0, le=100.0, description="ratio of the base-most to the surface-most cell height in xi, >= 1 "
+        "(1: uniform; scene coupled: 10, which resolves the layer under a receding free surface)"
     )
     inlet_grading: float = Field(
         1.0, ge=1.0, le=10_000.0,
-        description="FEM: ratio of the outlet-most to the inlet-most cell length along x, >= 1",
+        description="FEM: ratio of the outlet-most to the inlet-most cell length along x, >= 1 (1: uniform; "
+        "scene coupled: 10)",
     )
     resolve_inlet: bool = Field(
         True, description="FEM: move cells across the layer to where the inlet profile bends when the "
@@ -383,6 +395,9 @@ class Case(_Block):
             data["material"] = mat
         if scene == "segregation":
             data.setdefault("flow", {})
+        num = data.get("numerics")
+        if scene == "coupled" and (num is None or isinstance(num, dict)) and (num or {}).get("mesh") is None:
+            data["numerics"] = {**COUPLED_NUMERICS, **(num or {})}
         return data
 
     @model_validator(mode="after")

@@ -5,7 +5,7 @@ finite differences, and the (a, c) calibration against profiles by scanning and 
                                               [--tables docs/results] [--figures postprocess/figures]
                                               [--repeats 3]
 
-Parts (all by default), each on cases/default.yaml as it is (coupled, r = 2, 25 deg, 250 x 25):
+Parts (all by default), each on cases/default.yaml as it is (coupled, r = 2, 25 deg, 125 x 50 graded):
 
 * ``sensitivities``: the derivatives of h, v_avg and Delta y_com at the outlet with respect to
   a, b, c, r, theta and the inlet mean velocity U (6 parameters), as ``chutefem sensitivity``

@@ -46,7 +46,8 @@ def solve(r, theta, transport, a, runs: Path) -> Path:
     if not (out / "summary.json").exists():
         sets = [f"material.density_ratio={r}", f"chute.theta_deg={theta}", f"chute.length={a.length}",
                 f"model.transport={transport}", f"numerics.nxi={a.nxi}", f"numerics.surface_grading={a.grading}",
-                f"numerics.nx={a.nx}", f"name=r{r:g}_theta{theta:g}_{transport}"]
+                f"numerics.nx={a.nx}", f"numerics.inlet_grading={a.inlet_grading}",
+                f"name=r{r:g}_theta{theta:g}_{transport}"]
         run_case(load_case(None, sets), a.method, out, force=True, log=lambda *x, **k: None)
     return out
 
@@ -58,6 +59,7 @@ def main() -> None:
     ap.add_argument("--nxi", type=int, default=50)
     ap.add_argument("--nx", type=int, default=500, help="FEM cells along the chute")
     ap.add_argument("--grading", type=float, default=10.0)
+    ap.add_argument("--inlet-grading", type=float, default=1.0, help="FEM: numerics.inlet_grading")
     ap.add_argument("--out", type=Path, default=HERE / "figures")
     ap.add_argument("--tables", type=Path, default=ROOT / "docs" / "results")
     ap.add_argument("--runs", type=Path, default=ROOT / "runs" / "transport")

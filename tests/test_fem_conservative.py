@@ -81,7 +81,8 @@ def test_far_field_is_fully_developed_state_of_inlet_fluxes(scheme, record_prope
     for nxi in FAR_FIELD[scheme]:
         case, pb, _ = _solve(["chute.theta_deg=31", "chute.length=40000", "numerics.nx=250",
                               "numerics.newton_max_it=150", "model.transport=conservative", f"numerics.nxi={nxi}",
-                              f"numerics.species_scheme={scheme}"])
+                              f"numerics.species_scheme={scheme}",
+                              "numerics.surface_grading=1", "numerics.inlet_grading=1"])  # uniform, as pinned
         fd = fully_developed(case)
         h = pb.heights()
         snap = pb.snapshot()

@@ -6,7 +6,6 @@ import dolfinx_solver  # noqa: F401
 import numpy as np
 import pytest
 from conftest import CASES, solve_fem
-from mpi4py import MPI
 from petsc4py import PETSc
 
 from chutefem.config import load_case

@@ -95,7 +95,9 @@ def test_flow_reaches_bagnold_state_far_downstream(record_property):
 
 # -- (b) coupled: fully developed state of the outlet heavy flux --------------------
 
-COUPLED_LONG = ["chute.theta_deg=31", "chute.length=40000", "numerics.nx=125", "numerics.newton_max_it=150"]
+# uniform cells, as the pins were measured (the coupled scene's default grading would change them)
+COUPLED_LONG = ["chute.theta_deg=31", "chute.length=40000", "numerics.nx=125", "numerics.newton_max_it=150",
+                "numerics.surface_grading=1", "numerics.inlet_grading=1"]
 
 
 def _coupled_far_field(nxi, scheme="box"):

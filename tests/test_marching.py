@@ -118,7 +118,8 @@ def test_flow_tends_to_bagnold_state():
 def test_coupled_tends_to_fully_developed_state_of_the_outlet_heavy_flux():
     """29 deg, L = 1e5, nxi = 50, against the fully developed state of the outlet heavy flux: h
     relative -5.65e-5, max |f - f_inf| 8.71e-5, Delta y_com relative -2.86e-4, pinned within 1 %."""
-    case = load_case(None, ["chute.theta_deg=29", "chute.length=100000", "numerics.nxi=50"])
+    case = load_case(None, ["chute.theta_deg=29", "chute.length=100000", "numerics.nxi=50",
+                            "numerics.surface_grading=1"])  # uniform cells, as pinned
     pb, res, c = _outlet(case)
     fd = binary_state(case.laws(), pb.column.Q, float(c.q_H[-1]))
     f = pb.column.split(res.z[-1])[0]["f"]

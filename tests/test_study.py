@@ -14,16 +14,19 @@ def test_default_ladder_and_reference():
     spec = StudySpec(methods=["fem", "fem-p2", "marching", "marching-dx"])
     ladder = build_ladder(case, spec)
     labels = {s: [lv.label for lv in ladder if lv.series == s] for s in ("fem", "fem-p2", "marching")}
-    assert labels["fem"] == ["125x12", "250x25", "500x50"]
-    assert labels["fem-p2"] == ["62x6", "125x12", "250x25"]  # same unknowns as the degree-1 ladder
-    assert labels["marching"] == ["nxi25", "nxi50", "nxi100", "nxi200"]
+    assert labels["fem"] == ["62x25", "125x50", "250x100"]  # the coupled scene's 125 x 50 at level 1
+    assert labels["fem-p2"] == ["31x12", "62x25", "125x50"]  # same unknowns as the degree-1 ladder
+    assert labels["marching"] == ["nxi50", "nxi100", "nxi200", "nxi400"]
     march = [lv for lv in ladder if lv.series == "marching"]
     assert [lv.overrides["rtol"] for lv in march] == [1e-6, 2.5e-7, 6.25e-8, 1.5625e-8]
-    assert all(lv.overrides["surface_grading"] == 30.0 for lv in march)  # binary: graded
+    assert all(lv.overrides["surface_grading"] == 10.0 for lv in march)  # the case's own grading
+    uniform = load_case(CASES / "default.yaml", ["numerics.surface_grading=1"])
+    assert all(lv.overrides["surface_grading"] == 30.0  # binary on uniform cells: graded 30
+               for lv in build_ladder(uniform, spec) if lv.series == "marching")
     dxs = [lv.overrides["dx"] for lv in ladder if lv.series == "marching-dx"]
     assert dxs == [2.5, 1.25, 0.625, 0.3125]  # h0/10, halved
     ref = reference_level(case, ladder, spec)
-    assert ref.overrides["nxi"] == 800 and ref.overrides["rtol"] < march[-1].overrides["rtol"]
+    assert ref.overrides["nxi"] == 1600 and ref.overrides["rtol"] < march[-1].overrides["rtol"]
     assert "f" in error_keys("coupled") and "f" not in error_keys("flow") and "L_seg" not in error_keys("flow")
 
 

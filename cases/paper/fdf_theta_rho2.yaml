@@ -6,6 +6,8 @@
 name: fdf_theta_rho2
 base: ../default.yaml
 method: fem
+# the cells these figures were published on (the coupled scene's defaults before 2026-12-17)
+set: {numerics.nxi: 25, numerics.surface_grading: 1.0, numerics.inlet_grading: 1.0}
 grid:
   chute.length: [40000.0]
   numerics.nx: [400]

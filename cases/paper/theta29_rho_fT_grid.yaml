@@ -4,6 +4,8 @@
 name: theta29_rho_fT
 base: ../default.yaml
 method: fem
+# the cells these figures were published on (the coupled scene's defaults before 2026-12-17)
+set: {numerics.nx: 250, numerics.nxi: 25, numerics.surface_grading: 1.0, numerics.inlet_grading: 1.0}
 grid:
   chute.theta_deg: [29.0]
   material.density_ratio: [1.1, 1.5, 1.9, 2.3, 2.7]

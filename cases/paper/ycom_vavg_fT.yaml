@@ -5,6 +5,8 @@
 name: ycom_vavg_fT
 base: ../default.yaml
 method: fem
+# the cells these figures were published on (the coupled scene's defaults before 2026-12-17)
+set: {numerics.nxi: 25, numerics.surface_grading: 1.0, numerics.inlet_grading: 1.0}
 grid:
   chute.theta_deg: [29.0]
   chute.length: [20000.0]

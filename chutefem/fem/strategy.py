@@ -170,7 +170,7 @@ def first_start_nxi(case: Case) -> int:
     return target.nxi if direct_first(case, target) else sequencing_levels(target)[0].nxi
 
 
-def _direct(case: Case, target: Grid, comm, starts: "StartCache", report: SolveReport, log, monitor,
+def _direct(case: Case, target: Grid, comm, starts: StartCache, report: SolveReport, log, monitor,
             parameters) -> ChuteProblem | None:
     """The finest level's problem converged from the marching solution at its own nxi, or None
     (released: the mesh sequencing follows, and its last resort is this same start again).

@@ -8,8 +8,8 @@ against one stated reference:
 ========== ==============================================================
 series     ladder (level k = 0, 1, ...; doubling)
 ========== ==============================================================
-fem        nx x nxi = (nx, nxi) * 2^(k-1) of the case (125x12, 250x25,
-           500x50 for the default case) or ``--fem-coarse`` * 2^k;
+fem        nx x nxi = (nx, nxi) * 2^(k-1) of the case (62x25, 125x50,
+           250x100 for the default case) or ``--fem-coarse`` * 2^k;
            the case's degree, SUPG and grading
 fem-p2     degree 2 on the fem ladder halved in each direction (the same
            unknowns as fem, level by level)
