@@ -52,6 +52,15 @@ from chutefem.runs.dispatch import quiet
 from chutefem.runs.dispatch import solve as solve_case
 
 CASE = ROOT / "cases" / "default.yaml"
+
+
+def cells(case) -> str:
+    """The case's mesh as the tables name it."""
+    n = case.numerics
+    uniform = (n.surface_grading, n.inlet_grading) == (1, 1)
+    return f"{n.nx} x {n.nxi} cells" + ("" if uniform else f" graded {n.surface_grading:g}/{n.inlet_grading:g}")
+
+
 SIX = ("material.a", "material.b", "material.c", "material.density_ratio", "chute.theta_deg",
        "inlet.velocity.mean")
 FD_KEYS = ("material.c", "material.density_ratio", "chute.theta_deg")
@@ -103,7 +112,7 @@ def part_sensitivities(args, argv) -> None:
     agree = float(np.max(np.abs(fwd.derivatives - adj.derivatives) / np.max(np.abs(fwd.derivatives), axis=0)))
     D, V = first["outlet"], first["values"]
     p = np.array([params.value(case, k) for k in SIX])
-    lines = [note(argv) + f" Case {CASE.relative_to(ROOT)} (coupled, r = 2, θ = 25°, 250 x 25 cells), "
+    lines = [note(argv) + f" Case {CASE.relative_to(ROOT)} (coupled, r = 2, θ = 25°, {cells(case)}), "
              "derivatives at the outlet x = L = 1000 d, per unit of the parameter as the case writes it "
              "(θ per degree); the last column is the change per 1 % of the parameter (a: per 0.01).", "",
              "| parameter | value | ∂h/∂p | ∂v_avg/∂p | ∂Δy_com/∂p | Δh, Δv_avg, Δy_com per 1 % |",
@@ -257,7 +266,7 @@ def part_calibration(args, argv) -> None:
         shutil.rmtree(work, ignore_errors=True)
     a_true, c_true = TRUE["material.a"], TRUE["material.c"]
     fa, fc = fit["fitted"]["material.a"], fit["fitted"]["material.c"]
-    lines = [note(argv) + f" Case {CASE.relative_to(ROOT)} (250 x 25 cells); data: h, v_avg and Δy_com at 20 stations "
+    lines = [note(argv) + f" Case {CASE.relative_to(ROOT)} ({cells(case)}); data: h, v_avg and Δy_com at 20 stations "
              f"each, from a solve at (a, c) = ({a_true:g}, {c_true:g}); start (a, c) = (0, 3). Wall times on a shared "
              "machine (indicative); the solve counts are exact.", "",
              "| method | solves | wall time (s) | fitted a | fitted c | relative error a, c | misfit (cost) |",
