@@ -24,7 +24,8 @@ code that computes the profiles (Profiles), exact to round-off.
 Linear solves: J_r at the converged state, applied matrix free (T^T J T from the full Jacobian
 assembled there: the Newton solver's own operator), by GMRES preconditioned with the Newton
 solver's last LU factors, which are of a J_r at most a few O(|F|) steps away, so a few
-iterations reach SOLVE_RTOL; only if GMRES stalls is J_r at the state factorised (once).
+iterations reach SOLVE_RTOL; when one solve needs more than REFRESH_ITS (the lagged Newton's
+last LU can be from its first step) or GMRES stalls, J_r at the state is factorised (once).
 Transposed solves use the transposed solve of the same MUMPS factors.
 
 ``tangent`` (dx/dp for one key) is the general piece: a continuation predictor in any
@@ -55,6 +56,10 @@ from .newton import by_rule
 SOLVE_RTOL = 1e-14   # relative (true) residual of every tangent and adjoint solve (1e-13 left forward and
 # adjoint 1.2e-11 apart with the box scheme's f unknown; 1e-14: 5.1e-14, no more factorisations)
 SOLVE_MAX_IT = 40    # GMRES iterations before J_r at the state is factorised afresh
+# A solve that needed more GMRES iterations than this factorises J_r at the state for the solves
+# after it: the lagged Newton's LU can be from its first step (default case: 25 iterations per
+# solve with it, 1-2 with the LU at the state; at 1000 x 100 a factorisation costs ~20 LU solves)
+REFRESH_ITS = 10
 COMPLEX_STEP = 1e-30
 COLUMN_KEYS = ("U", "f_mean", "xif_mean")  # the column integrals the outputs read (besides h)
 
@@ -310,18 +315,26 @@ class _StateSolver:
         self._saved = self.ksp.getTolerances()
         newton.set_krylov(self.ksp, lagged=True)
         self.ksp.setTolerances(rtol=SOLVE_RTOL, atol=0.0, max_it=SOLVE_MAX_IT)
+        self.fresh = False  # the LU is of J_r at this state
+
+    def _factorise(self) -> None:
+        self.nw._reduce()
+        self.cost.factorisations += 1
+        self.fresh = True
 
     def solve(self, b, transpose: bool = False):
         x = b.duplicate()
         for attempt in range(2):
             x.set(0.0)
             (self.ksp.solveTranspose if transpose else self.ksp.solve)(b, x)
-            self.cost.krylov_iterations += self.ksp.getIterationNumber()
+            its = self.ksp.getIterationNumber()
+            self.cost.krylov_iterations += its
             if self.ksp.getConvergedReason() > 0:
+                if its > REFRESH_ITS and not self.fresh:
+                    self._factorise()
                 break
             if attempt == 0:  # the factors are too far from the state: factorise J_r there
-                self.nw._reduce()
-                self.cost.factorisations += 1
+                self._factorise()
         else:
             raise RuntimeError(f"tangent solve did not converge (KSP reason {self.ksp.getConvergedReason()})")
         if transpose:
