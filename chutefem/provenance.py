@@ -123,7 +123,10 @@ def provenance(ranks: int, argv: list[str] | None = None, started: datetime | No
 
 def _shown_arg(arg: str, root: Path) -> str:
     """A command-line argument as a results table may show it: paths inside the repository relative to it,
-    absolute paths outside it by their name only (a committed table never carries a machine's path)."""
+    absolute paths outside it by their name only (a committed table never carries a machine's path);
+    a comma-separated list (``--src A,B``) item by item."""
+    if "," in arg:
+        return ",".join(_shown_arg(part, root) for part in arg.split(","))
     p = Path(arg)
     if not p.is_absolute():
         return arg

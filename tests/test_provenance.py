@@ -73,9 +73,10 @@ def test_commit_and_dirty_flag_only_for_a_checkout_holding_the_package(tmp_path)
 def test_table_note_names_the_command_without_machine_paths():
     when = datetime(2026, 12, 1, 23, 30, tzinfo=timezone(timedelta(hours=-2)))
     note = table_note([str(ROOT / "benchmarks" / "x.py"), "--case", str(ROOT / "cases" / "default.yaml"),
-                       "--ref", "/somewhere/else/ref_run", "--repeat", "3"], ROOT, when)
+                       "--ref", "/somewhere/else/ref_run", "--repeat", "3",
+                       "--src", f"/somewhere/a,{ROOT / 'cases'}"], ROOT, when)
     assert note.startswith("Written by `python benchmarks/x.py --case cases/default.yaml --ref .../ref_run "
-                           "--repeat 3` on 2026-12-02 (UTC), chutefem ")
+                           "--repeat 3 --src .../a,cases` on 2026-12-02 (UTC), chutefem ")
     assert str(ROOT) not in note and "/somewhere" not in note
 
 
