@@ -98,13 +98,14 @@ def part_sensitivities(args, argv) -> None:
     for _ in range(args.repeats):
         pb, report, wall = solve_for_derivatives(case, SIX, comm_self(), quiet)
         solve_walls.append(wall)
+        solve_factorisations = pb.newton.n_factor  # the solve's own (the derivatives may add one)
         sens = Sensitivity(pb)
         fwd = sens.sensitivities(all_requests, SIX, "forward")
         fwd_walls.append(fwd.cost.wall_s)
         adj = sens.sensitivities(all_requests, SIX, "adjoint")
         adj_walls.append(adj.cost.wall_s - fwd.cost.wall_s)
         if first is None:
-            first = {"report": report, "factorisations": pb.newton.n_factor, "unknowns": pb.unknowns(),
+            first = {"report": report, "factorisations": solve_factorisations, "unknowns": pb.unknowns(),
                      "fwd": fwd, "adj": adj, "values": sens.outputs(requests),
                      "outlet": sens.sensitivities(requests, SIX, "forward").derivatives}
         pb.release()
