@@ -164,12 +164,6 @@ def direct_first(case: Case, target: Grid) -> bool:
     return case.scene == "coupled" and case.laws().r > 1.0 and len(sequencing_levels(target)) > 1
 
 
-def first_start_nxi(case: Case) -> int:
-    """The nxi of the first marching start a coupled solve asks for (runs/dispatch.py solves it first)."""
-    target = target_grid(case)
-    return target.nxi if direct_first(case, target) else sequencing_levels(target)[0].nxi
-
-
 def _direct(case: Case, target: Grid, comm, starts: StartCache, report: SolveReport, log, monitor,
             parameters) -> ChuteProblem | None:
     """The finest level's problem converged from the marching solution at its own nxi, or None

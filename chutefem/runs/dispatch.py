@@ -70,11 +70,9 @@ def solve(case: Case, method: str, log: Callable = print, comm=None, warm: list[
         from ..fem.solve import solve as solve_fem
 
         start = marching_start(case, log)
-        checking = case.scene == "coupled" and case.numerics.cross_check
-        holder = presolve_marching(case, start, comm, checking) if warm is None else 0
         sol = solve_fem(case, comm, log=log, start=start, warm=warm)
-        if checking:
-            cross_check(sol, start, comm, holder)
+        if case.scene == "coupled" and case.numerics.cross_check:
+            cross_check(sol, start, comm)
         return sol
     if method == "marching":
         from ..marching.solve import solve as solve_marching
@@ -120,45 +118,22 @@ def run_case_state(case: Case, method: str, out_dir: Path | None, force: bool, l
     return target, sol.state
 
 
-def presolve_marching(case: Case, start, comm, checking: bool) -> int:
-    """On 2 or more ranks, the two marching solves of a coupled FEM run that rank 0 would make one
-    after the other while the other ranks wait, the first start (fem/strategy.py: on the finest or
-    the coarsest level) and the cross-check at the case's nxi, made at the same time: rank 0 the start, the last rank
-    the cross-check's (each cached in its rank's ``start``). Returns the rank that holds the
-    cross-check's solution (0 when there is one rank, no cross-check, or the two nxi agree).
-
-    Measured at 1000 x 100 on 2 ranks: 2.5 s (nxi 25) and 2.8 s (nxi 100) on rank 0, serial."""
-    from ..fem import strategy
-
-    if comm is None or comm.size < 2 or not checking or case.laws().r <= 1.0:
-        return 0
-    coarse = strategy.first_start_nxi(case)
-    if coarse == case.numerics.nxi:
-        return 0  # one marching solve serves both (rank 0)
-    holder = comm.size - 1
-    if comm.rank == 0:
-        start(coarse)
-    elif comm.rank == holder:
-        start(case.numerics.nxi)
-    return holder
-
-
-def cross_check(sol: Solution, start, comm=None, holder: int = 0) -> None:
+def cross_check(sol: Solution, start, comm=None) -> None:
     """Put the FEM solution's difference from the marching solution at its own nxi into its stats
     (summary.json ``marching_difference``, runs/crosscheck.py); the marching solve the FEM's start
-    made at that nxi is reused (``start`` caches per nxi). Rank ``holder`` (presolve_marching) solves,
-    every rank gets the record."""
+    made at that nxi is reused (``start`` caches per nxi: a coupled solve's first start is at the
+    case's nxi, fem/strategy.py). Rank 0 solves, every rank gets the record."""
     from .crosscheck import marching_difference
 
     record = None
-    if comm is None or comm.rank == holder:
+    if comm is None or comm.rank == 0:
         nxi = sol.case.numerics.nxi
         reused = start.has(nxi)
         march = start(nxi)
         record, warnings = marching_difference(sol, march, reused, start.error(nxi))
         record["warnings"] = warnings
     if comm is not None and comm.size > 1:
-        record = comm.bcast(record, root=holder)
+        record = comm.bcast(record, root=0)
     sol.stats["marching_difference"] = record
 
 
