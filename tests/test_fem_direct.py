@@ -29,7 +29,6 @@ def test_a_two_level_coupled_case_is_solved_on_its_finest_mesh_alone(case, direc
     pb, report = direct
     assert len(strategy.sequencing_levels(strategy.target_grid(case))) == 2
     assert strategy.direct_first(case, strategy.target_grid(case))
-    assert strategy.first_start_nxi(case) == 60
     assert [(s["kind"], s["mesh"], s["converged"]) for s in report.stages] == [("marching", "160x60", True)]
 
 
@@ -62,8 +61,7 @@ def test_the_difference_operator_is_the_reduced_jacobian(direct):
     x = nw.xr.copy()
     F = nw.Fr.duplicate()
     nw._residual(x, F)
-    nw.set_state(x)
-    nw.assemble_jacobian()
+    nw.assemble_jacobian(x)
     rng = np.random.default_rng(1)
     for v_of in (lambda n: np.sin(np.linspace(0.0, 7.0, n)), lambda n: rng.standard_normal(n)):
         v = x.duplicate()

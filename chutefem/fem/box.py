@@ -106,11 +106,17 @@ def _cell_nodes(fl, mesh):
     unknown, g = logit f or f itself, is linear in xi), and the length a of the segregation flux's
     integral (3/4 of the top cell: its upper node stands for [1 - dxi/2, 1] at 1 - dxi/4)."""
     dxi = ufl.Jacobian(mesh)[1, 1]  # columns are aligned: the cell height in xi
-    v = fl.g if fl.g is not None else fl.f
     to_f = _to_f(fl)
-    half = 0.5 * dxi * v.dx(1)
+    v_b, v_t = xi_ends(fl.g if fl.g is not None else fl.f, mesh)
     top = ufl.gt(fl.xi + 0.5 * dxi, 1.0 - 1e-9)
-    return dxi, to_f(v - half), to_f(v + half), ufl.conditional(top, 0.75 * dxi, dxi)
+    return dxi, to_f(v_b), to_f(v_t), ufl.conditional(top, 0.75 * dxi, dxi)
+
+
+def xi_ends(v, mesh):
+    """At a cell's xi-midpoint, the values of the Q1 function ``v`` at the cell's lower and upper
+    nodes (v is linear in xi along a cell; the counterpart in x of upstream and downstream)."""
+    half = 0.5 * ufl.Jacobian(mesh)[1, 1] * v.dx(1)
+    return v - half, v + half
 
 
 def _to_f(fl):
@@ -122,7 +128,7 @@ def segregation_flux(fl, laws: Laws, f_b, f_t, a):
     exponentially fitted exclusion flux with Pe from int dxi/m from node b to b + a (m linear
     in the cell, integrated exactly)."""
     m_xi = fl.m.dx(1)
-    m_b = fl.m - 0.5 * ufl.Jacobian(fl.mesh)[1, 1] * m_xi
+    m_b = xi_ends(fl.m, fl.mesh)[0]
     log_integral = (ufl.ln(m_b + m_xi * a) - ufl.ln(m_b)) / m_xi
     rho_mu = 0.5 * (laws.rho(f_b) + laws.rho(f_t)) if fl.rho_stress is fl.rho else fl.rho_stress
     mu = laws.friction(fl.gd, fl.P, rho_mu, ufl)
@@ -171,7 +177,7 @@ def conservative_species(fl, w, laws: Laws, mesh):
 
 def face_velocity(om, mesh):
     """At a cell's xi-midpoint, W on the face there: the value of om at the cell's lower node."""
-    return om - 0.5 * ufl.Jacobian(mesh)[1, 1] * om.dx(1)
+    return xi_ends(om, mesh)[0]
 
 
 def continuity(fl, q, mesh):
@@ -180,8 +186,7 @@ def continuity(fl, q, mesh):
     dxi = J[1, 1]
     om = fl.om_faces
     X = ufl.SpatialCoordinate(mesh)
-    q_top = q + 0.5 * dxi * q.dx(1)  # at a midpoint: the test function's value at the upper node
-    q_bottom = q - 0.5 * dxi * q.dx(1)
+    q_bottom, q_top = xi_ends(q, mesh)  # the test function at the cell's two nodes
     at_base = ufl.conditional(ufl.lt(X[1] - 0.5 * dxi, 1e-9), 1.0, 0.0)
     faces = om.dx(1) * q_top + at_base * face_velocity(om, mesh) * q_bottom / dxi
     hu = fl.h * fl.u

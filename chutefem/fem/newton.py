@@ -288,8 +288,7 @@ class ReducedNewton:
             snes.getFunction()[0].copy(self._mf_F)  # F at x: the right-hand side of this step
             return
         t0 = time.perf_counter()
-        self.set_state(x)
-        self.assemble_jacobian()
+        self.assemble_jacobian(x)
         t1 = time.perf_counter()
         if fresh:
             self._reduce()        # P's state changes -> PETSc refactors (numeric phase only)
@@ -297,8 +296,9 @@ class ReducedNewton:
         self.t_ptap += time.perf_counter() - t1
         self.n_J += 1
 
-    def assemble_jacobian(self):
-        """Assemble the full Jacobian ``A`` at the state last set (:meth:`set_state`)."""
+    def assemble_jacobian(self, x):
+        """Assemble the full Jacobian ``A`` at the reduced state ``x`` (which the fields are left at)."""
+        self.set_state(x)
         self.A.zeroEntries()
         for J in self.Jf:
             fpetsc.assemble_matrix(self.A, J)
@@ -451,8 +451,7 @@ class ReducedNewton:
         xr0.getArray()[self.bc_idx] = self.bc_val
         xr0.copy(self.xr)
         if self.red.Jr is None:
-            self.set_state(self.xr)
-            self.assemble_jacobian()
+            self.assemble_jacobian(self.xr)
             self._reduce()         # creates J_r: the symbolic PtAP, once per level
             self.snes.setJacobian(self._J, self._operator(), self.red.Jr)
             self._prebuilt = True  # SNES's first Jacobian is at this very x: reuse it

@@ -42,8 +42,7 @@ def tangent(pb, x):
     nw = pb.newton
     b = residual_derivative(pb, x)
     b.scale(-1.0)
-    nw.set_state(x)
-    nw.assemble_jacobian()
+    nw.assemble_jacobian(x)
     ksp = nw.snes.getKSP()
     t = x.duplicate()
     ksp.solve(b, t)

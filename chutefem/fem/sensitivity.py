@@ -309,8 +309,7 @@ class _StateSolver:
 
     def __init__(self, newton, cost: Cost):
         self.nw, self.cost = newton, cost
-        newton.set_state(newton.xr)
-        newton.assemble_jacobian()
+        newton.assemble_jacobian(newton.xr)
         self.ksp = newton.snes.getKSP()
         self._saved = self.ksp.getTolerances()
         newton.set_krylov(self.ksp, lagged=True)
