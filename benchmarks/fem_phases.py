@@ -2,7 +2,7 @@
 
 Wraps the strategy's building blocks with time.perf_counter and reports, per
 mesh level: mesh generation, problem set-up (space, Reduction, forms),
-Newton (split into residual assembly, Jacobian assembly + PtAP, and the rest
+Newton (split into residual and Jacobian assembly, the reduction T^T (J T), and the rest
 = MUMPS analysis/factorisation/solve; with the number of LU factorisations),
 snapshot/interpolation. Extra PETSc options may be passed with PETSC_OPTIONS.
 Prints the phases and writes them as Markdown to docs/results/fem_phases_<nx>x<nxi>_<ranks>ranks.md
@@ -73,7 +73,7 @@ def main():
         T[f"{lab} newton total"] += time.perf_counter() - t0
         T[f"{lab} newton total (cpu)"] += time.process_time() - c0
         T[f"{lab}   assembly (F+J)"] += nw.t_asm - a0
-        T[f"{lab}   ptap"] += nw.t_ptap - p0
+        T[f"{lab}   reduction T^T (J T)"] += nw.t_ptap - p0
         T[f"{lab}   its"] += r[0]
         T[f"{lab}   LU factorisations"] += nw.n_factor - f0
         return r

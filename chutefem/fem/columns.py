@@ -3,7 +3,7 @@
 All fields live in one blocked Lagrange space V; when the scene has a layer
 height, its LAST component H is the 2D stand-in for h(x). E maps the 1D column
 dofs h_j onto every 2D H-node of column j, so the reduced unknowns are
-(all other dofs, h_j). Residual T^T R and Jacobian T^T J T (PETSc PtAP) are
+(all other dofs, h_j). Residual T^T R and Jacobian T^T (J T) (two PETSc products) are
 exact: T^T sums each column's H-rows, i.e. tests the constraint rows with
 column-constant functions, and no dense column coupling is ever formed.
 This is the smallest exact system (a Lagrange-multiplier formulation in pure
@@ -102,6 +102,7 @@ class Reduction:
                                        csr=(ia, ja, a), comm=comm)
         self.T.assemble()
         self.Jr = None
+        self._JT = None  # J T, the first product of the reduction (ptap), kept for its reuse
 
     # ---- index helpers (local indices into the reduced vector's owned array) ----
     def red_local(self, nodes, comp):
@@ -126,23 +127,39 @@ class Reduction:
         """br = T^T b (b must be reverse-scatter assembled)."""
         self.T.multTranspose(b, br)
 
-    def ptap(self, J):
-        if self.Jr is None:
-            key = None
-            if self.comm.size == 1:
-                # serial: the "rap" algorithm (T^T (J T)) is 3x faster than the default
-                # "scalable" here, symbolic and numeric (T has one entry per row)
-                prefix = f"chute_red{id(self)}_"
-                J.setOptionsPrefix(prefix)
-                key = prefix + "matptap_via"
-                PETSc.Options()[key] = "rap"
-            self.Jr = J.PtAP(self.T)
-            if key is not None:
-                PETSc.Options().delValue(key)  # read by the symbolic product just made
-            self.Jr.setOption(PETSc.Mat.Option.KEEP_NONZERO_PATTERN, True)
+    def ptap(self, J, detached: bool = False):
+        """J_r = T^T J T (``Jr``, kept: its nonzero pattern and the KSP's operators stay the same),
+        as T^T (J T), two products. Why: 0.48 s at 1000 x 100 for the first (symbolic) product
+        against 1.38 s for PETSc's PtAP (its fastest algorithm here, "rap"), 0.11 s against 0.17 s
+        for the numeric one; bitwise the same J_r (measured).
+
+        ``detached``: J_r holds no reference to J (a PETSc product keeps its factors alive for
+        its numeric phase, and J T is as large as J), so that J can be freed; each later
+        reduction is then a new product whose values are copied into J_r."""
+        if self.Jr is not None and not detached:
+            J.matMult(self.T, result=self._JT)
+            self.T.transposeMatMult(self._JT, result=self.Jr)
+            return self.Jr
+        JT = J.matMult(self.T)
+        product = self.T.transposeMatMult(JT)
+        if not detached:
+            self._JT, self.Jr = JT, product
+        elif self.Jr is None:
+            self.Jr = product.duplicate(copy=True)
         else:
-            J.PtAP(self.T, result=self.Jr)
+            product.copy(self.Jr, structure=PETSc.Mat.Structure.SAME_NONZERO_PATTERN)
+        if detached:
+            product.destroy()
+            JT.destroy()
+        self.Jr.setOption(PETSc.Mat.Option.KEEP_NONZERO_PATTERN, True)
         return self.Jr
+
+    def release(self) -> None:
+        """Free J_r and the product J T kept for the next reduction."""
+        for m in (self.Jr, self._JT):
+            if m is not None:
+                m.destroy()
+        self.Jr = self._JT = None
 
     def gather_columns(self, xr):
         """All-gathered 1D array of the column part of a reduced vector."""

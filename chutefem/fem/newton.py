@@ -1,4 +1,4 @@
-"""Newton (PETSc SNES) on the reduced system  T^T R(T x) = 0,  J_r = T^T J T (PtAP).
+"""Newton (PETSc SNES) on the reduced system  T^T R(T x) = 0,  J_r = T^T J T (columns.Reduction.ptap).
 
 Exact Jacobian (ufl.derivative), backtracking line search. PETSc options: the
 module defaults PETSC_OPTIONS merged with the problem's overrides, set under a
@@ -9,7 +9,7 @@ ones (read at every symbolic factorisation: the first, and after an SNES reset)
 when the solver is released.
 
 Linear solves: a MUMPS LU (PORD ordering) of J_r. A factorisation (with the
-Jacobian's assembly and PtAP before it) costs as much as ~14 residuals at
+Jacobian's assembly and reduction before it) costs as much as ~14 residuals at
 1000 x 100, so J_r and its LU are *lagged* where that is safe: after a Newton
 step that cut |F| by 1/LAG_CONTRACTION (J moved by O(|F|) only) and while GMRES
 converges in a few iterations; every stage starts with a fresh LU. A fresh LU
@@ -32,7 +32,10 @@ last factors).
 
 Dirichlet conditions are imposed in the reduced space: x0 carries the values,
 the residual rows are replaced by x - x_D and the Jacobian rows by identity
-(MatZeroRows with KEEP_NONZERO_PATTERN so the PtAP result can be reused).
+(MatZeroRows with KEEP_NONZERO_PATTERN so the product's pattern can be reused).
+
+Large systems (LEAN_MIN_UNKNOWNS) factorise in single precision and free the full J once
+reduced (_single_precision).
 """
 from __future__ import annotations
 
@@ -49,6 +52,7 @@ from mpi4py import MPI
 from petsc4py import PETSc
 
 from . import stopping
+from .assembly import FullJacobian
 
 LAG_CONTRACTION = 0.2   # lag the LU only after a Newton step that cut |F| by 5x
 LAG_MAX_KSP_ITS = 12    # ... and while GMRES needs at most this many iterations
@@ -58,6 +62,7 @@ EW_MAX = 0.1            # ... of a lagged step's GMRES: at most this relative li
 EW_FINAL = 1e-6         # ... and at most this on the step that is to end the stage:
 EW_FINAL_MARGIN = 100.0  # ... where eta |F_k| is predicted below this times the stage's target
 MF_STEP = 1e-8          # forward-difference step of J_r v: this much (times max(1, |x|_inf)) in the largest unknown
+LEAN_MIN_UNKNOWNS = 100_000  # from this many reduced unknowns: single-precision LU, no full J beside it (lean)
 
 
 FRACTION_TO_BOUNDARY = 0.9  # a Newton step may take at most 90 % of a positive unknown
@@ -93,7 +98,7 @@ def by_rule(F_ufl) -> list:
     return [ufl.Form(groups[k]) for k in sorted(groups)]
 
 
-LATE_OPTIONS = ("mat_mumps_",)  # read at factorisation time, not by setFromOptions
+LATE_OPTIONS = ("mat_mumps_", "pc_precision")  # read at factorisation time, not by setFromOptions
 PETSC_OPTIONS = {
     "snes_type": "newtonls", "snes_linesearch_type": "bt",
     "snes_rtol": 1e-10, "snes_atol": 1e-9, "snes_stol": 0.0, "snes_max_it": 50,
@@ -138,7 +143,9 @@ class ReducedNewton:
         self.test = stopping.StageTest(lambda: self.history, self.fields, red.comm)
         self._forms(F_ufl, V)
         self.b = fpetsc.create_vector(V)                 # 0.11: takes a FunctionSpace
-        self.A = fpetsc.create_matrix(self.Jf[0])  # the first part is a cell integral: the full pattern
+        self.lean = red.nred_global >= LEAN_MIN_UNKNOWNS
+        self.J = FullJacobian(self.Jf, V.mesh.comm, fast=self.lean)
+        self._wf, self._yf = self.A.createVecs()   # full-space work vectors of the products T^T A T
         self.Fr = red.create_reduced_vector()
         self.xr = red.create_reduced_vector()
         self.bc_idx = np.asarray(constraints.bc_idx, dtype=PETSc.IntType)
@@ -155,10 +162,37 @@ class ReducedNewton:
         self._mf = False  # the operator differences F (a lagged step) instead of multiplying by J
         self._final = False  # the lagged step is predicted to end the stage (_forcing)
         self.n_Fmf = 0    # residuals evaluated for those differences
-        self.prefix, self.options = prefix, {**PETSC_OPTIONS, **(options or {})}
+        # a prefix of this solver's own: the late options (read at each factorisation, PETSc's
+        # precision among them) of a solver not yet released must not be another's (same name)
+        self.prefix, self.options = f"{prefix}{id(self):x}_", {**PETSC_OPTIONS, **(options or {})}
+        self.single = self._single_precision(options or {})
+        self._fresh_last = False  # the last linear solve had a fresh LU
+        self._jr_current = False  # J_r is the Jacobian at the state A was assembled at (products by J_r)
         self.snes = self._create_snes(V.mesh.comm)
         self.snes.setMonitor(self._monitor)
         self._set_callbacks()
+
+    def _single_precision(self, user: dict) -> bool:
+        """Whether MUMPS factorises J_r in single precision (``pc_precision``; default: single on a
+        lean system, when the LU is MUMPS's).
+
+        A lean system (LEAN_MIN_UNKNOWNS reduced unknowns or more) keeps its memory to the factors
+        and J_r: the factors in single precision, and the full Jacobian A freed once reduced (every
+        lagged step, the last one included, takes its products from differences of F; A is
+        assembled again only where a fresh LU or a tangent needs it).
+        Why: at 1000 x 100 (3.0e5 unknowns) double factors take 714 MB, single ones 427 MB, A 174 MB,
+        and the peak of a run fell from 1.39 GB to 0.86 GB (measured, default case); each Newton step
+        then runs GMRES behind the LU, 2-3 iterations to ksp_rtol behind a fresh single one (on J_r
+        itself), so the steps converge as with the double LU. Below that size the factors are small
+        and a fresh double LU is an exact Newton step (preonly). A fresh single LU that leaves GMRES
+        unconverged (an ill-conditioned J_r, where single-precision pivots lose too much) falls back
+        to double for the rest of the solve (_refresh_wanted)."""
+        o = self.options
+        if o.get("pc_type") != "lu" or o.get("pc_factor_mat_solver_type") != "mumps":
+            return False
+        if "pc_precision" not in user and self.lean:
+            o["pc_precision"] = "single"  # (double, PETSc's default, is left unset: its plain path)
+        return o.get("pc_precision") == "single"
 
     def _forms(self, F_ufl, V) -> None:
         """The residual and Jacobian forms, one per quadrature rule (by_rule), compiled."""
@@ -273,49 +307,80 @@ class ReducedNewton:
         del fa
 
     def _J(self, snes, x, Jop, P):
-        if self._prebuilt:        # J and J_r were just built at this x by solve()
-            self._prebuilt = False
-            return
         ksp = snes.getKSP()
-        fresh = self._refresh_wanted(ksp)
-        self.set_krylov(ksp, lagged=not fresh)
+        fresh = self._prebuilt or self._refresh_wanted(ksp)
+        self._fresh_last = fresh
+        # a single-precision LU is never an exact step: GMRES behind it, to ksp_rtol when fresh
+        self.set_krylov(ksp, lagged=not fresh or self.single)
         if not fresh:
             ksp.setTolerances(rtol=self._forcing(snes))
+        elif self.single:
+            ksp.setTolerances(rtol=float(self.options["ksp_rtol"]))
+        if self._prebuilt:        # J and J_r were just built at this x by solve()
+            self._prebuilt = False
+            self._mf = False
+            return
         # GMRES on J_r v by differences of F at x, no J assembled; but not on the stage's last step
-        self._mf = not fresh and not self._final
+        # (unless lean: no full J beside the factors)
+        self._mf = not fresh and (self.lean or not self._final)
         if self._mf:
             x.copy(self._mf_x)
             snes.getFunction()[0].copy(self._mf_F)  # F at x: the right-hand side of this step
             return
-        t0 = time.perf_counter()
         self.assemble_jacobian(x)
-        t1 = time.perf_counter()
         if fresh:
             self._reduce()        # P's state changes -> PETSc refactors (numeric phase only)
-        self.t_asm += t1 - t0
-        self.t_ptap += time.perf_counter() - t1
-        self.n_J += 1
 
     def assemble_jacobian(self, x):
         """Assemble the full Jacobian ``A`` at the reduced state ``x`` (which the fields are left at)."""
+        t0 = time.perf_counter()
         self.set_state(x)
-        self.A.zeroEntries()
-        for J in self.Jf:
-            fpetsc.assemble_matrix(self.A, J)
-        self.A.assemble()
+        if self.J is None:  # a lean system freed it (_reduce)
+            self.J = FullJacobian(self.Jf, self.red.comm, fast=self.lean)
+        self._jr_current = False  # products by this A until it is reduced
+        self.J.assemble()
+        self.t_asm += time.perf_counter() - t0
+        self.n_J += 1
+
+    @property
+    def A(self):
+        """The full-space Jacobian's PETSc matrix (None while a lean system has freed it)."""
+        return None if self.J is None else self.J.mat
 
     def _reduce(self):
         """J_r = T^T J T with identity Dirichlet rows (the preconditioning matrix)."""
-        self.red.ptap(self.A).zeroRows(self.bc_glob, diag=1.0)
+        t0 = time.perf_counter()
+        self.red.ptap(self.A, detached=self.lean).zeroRows(self.bc_glob, diag=1.0)
+        self.t_ptap += time.perf_counter() - t0
         self.n_factor += 1
+        self._jr_current = True
+        if self.lean:
+            self.J.destroy()
+            self.J = None
 
     def _refresh_wanted(self, ksp) -> bool:
         """A new LU unless Newton converges quadratically and GMRES stays cheap.
 
-        Only global quantities (|F| history, KSP counts) decide: all ranks agree."""
+        Only global quantities (|F| history, KSP counts) decide: all ranks agree. A fresh
+        single-precision LU behind which GMRES failed or needed more than LAG_MAX_KSP_ITS
+        iterations switches the factorisation to double precision (_use_double)."""
         h = self.history
+        failed = ksp.getConvergedReason() < 0 or ksp.getIterationNumber() > LAG_MAX_KSP_ITS
+        if self.single and self._fresh_last and failed and self.n_factor > 0:
+            self._use_double(ksp)
         return (self.n_factor == 0 or len(h) < 2 or h[-1] > LAG_CONTRACTION * h[-2]
                 or ksp.getConvergedReason() < 0 or ksp.getIterationNumber() > LAG_MAX_KSP_ITS)
+
+    def _use_double(self, ksp) -> None:
+        """Factorise in double precision from now on (the next factorisation, with a new analysis)."""
+        opts = PETSc.Options()
+        if opts.hasName(self.prefix + "pc_precision"):
+            opts.delValue(self.prefix + "pc_precision")  # PETSc's default: double
+        self.options.pop("pc_precision", None)
+        pc = ksp.getPC()
+        pc.reset()  # drops the single factors; SNES sets the operators again before the next solve
+        pc.setFromOptions()
+        self.single = False
 
     def _forcing(self, snes) -> float:
         """The relative linear residual a lagged step's GMRES must reach: Eisenstat and Walker's
@@ -368,6 +433,9 @@ class ReducedNewton:
         if self._mf:
             self._mf_mult(x, y)
             return
+        if self._jr_current:  # J_r was reduced from A at this state: one product instead of three
+            self.red.Jr.mult(x, y)
+            return
         self.red.T.mult(x, self._wf)
         self.A.mult(self._wf, self._yf)
         self.red.T.multTranspose(self._yf, y)
@@ -408,6 +476,9 @@ class ReducedNewton:
     def multTranspose(self, mat, x, y):
         """y = J_r^T x. J_r = Z (T^T J T) + E (Z zeroes the Dirichlet rows, E puts 1 on their
         diagonal), so J_r^T x = T^T J^T T (Z x) + E x (the adjoint solves, fem/sensitivity.py)."""
+        if self._jr_current:
+            self.red.Jr.multTranspose(x, y)
+            return
         xz = x.copy()
         xz.getArray()[self.bc_idx] = 0.0
         self.red.T.mult(xz, self._wf)
@@ -429,7 +500,6 @@ class ReducedNewton:
         self._prebuilt = False
 
     def _operator(self):
-        self._wf, self._yf = self.A.createVecs()
         self._mf_x, self._mf_xp, self._mf_F = (self.xr.duplicate() for _ in range(3))
         op = PETSc.Mat().createPython(self.red.Jr.getSizes(), context=self, comm=self.red.comm)
         op.setUp()
@@ -439,10 +509,13 @@ class ReducedNewton:
         """Free the PETSc objects (MUMPS factors, J, J_r) now, not at garbage collection:
         an abandoned mesh level would otherwise stay resident during the next one; and
         remove this solver's options from PETSc's global database."""
-        for obj in (self.snes, self.A, self.red.Jr, self.b):
+        for obj in (self.snes, self.b):
             if obj is not None:
                 obj.destroy()
-        self.red.Jr = None
+        if self.J is not None:
+            self.J.destroy()
+            self.J = None
+        self.red.release()
         self._remove_options()
 
     def solve(self, xr0, max_it: int | None = None):

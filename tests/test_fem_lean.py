@@ -1,0 +1,74 @@
+"""A large system's solve on a small case (the thresholds lowered): the lean Newton (single-precision
+LU, no full Jacobian beside its factors, every lagged step on differences of F) and its fallback to
+a double-precision LU reach the discrete solution of the default path, to its tolerance."""
+
+import dolfinx_solver  # noqa: F401
+import numpy as np
+import pytest
+from conftest import CASES, solve_fem
+
+from chutefem.config import load_case
+from chutefem.fem import newton, strategy
+
+# 160 x 60: two sequencing levels, so the finest mesh is tried first (strategy._direct)
+MESH = ["numerics.nx=160", "numerics.nxi=60"]
+
+
+@pytest.fixture(scope="module")
+def case():
+    return load_case(CASES / "default.yaml", MESH)
+
+
+@pytest.fixture(scope="module")
+def reference(case):
+    pb, report = solve_fem(case)
+    assert not pb.newton.lean and not pb.newton.single
+    state, h = pb.newton.xr.getArray().copy(), pb.heights()
+    pb.release()
+    return state, h
+
+
+def _agrees(pb, reference):
+    state, h = reference
+    assert np.max(np.abs(pb.newton.xr.getArray() - state)) < 1e-8
+    assert np.max(np.abs(pb.heights() - h)) < 1e-9
+
+
+def test_the_lean_newton_reaches_the_default_solution(case, reference, monkeypatch):
+    monkeypatch.setattr(newton, "LEAN_MIN_UNKNOWNS", 1)
+    pb, report = solve_fem(case)
+    nw = pb.newton
+    assert nw.lean and nw.single and nw.A is None  # the full J freed once reduced
+    assert report.stages[-1]["converged"]
+    F = nw.snes.getKSP().getPC().getFactorMatrix()
+    assert F.getMumpsInfog(22) > 0  # a MUMPS factorisation ran
+    _agrees(pb, reference)
+    # a tangent solve after Newton assembles J again and solves with the single factors (GMRES)
+    x = nw.xr.copy()
+    nw.assemble_jacobian(x)
+    assert nw.A is not None
+    pb.release()
+
+
+def test_a_single_lu_that_gmres_cannot_use_falls_back_to_double(case, reference, monkeypatch):
+    """GMRES behind a fresh single-precision LU needs 2-3 iterations; allowing one (the refresh
+    rule's limit at 1) makes every such solve a failure, which must switch the factorisation to
+    double precision and still converge to the same solution."""
+    monkeypatch.setattr(newton, "LEAN_MIN_UNKNOWNS", 1)
+    monkeypatch.setattr(newton, "LAG_MAX_KSP_ITS", 1)
+    pb, report = solve_fem(case)
+    assert not pb.newton.single and "pc_precision" not in pb.newton.options
+    assert report.stages[-1]["converged"]
+    _agrees(pb, reference)
+    pb.release()
+
+
+def test_a_user_precision_is_kept(case):
+    from mpi4py import MPI
+
+    from chutefem.fem.problem import ChuteProblem
+
+    c = load_case(CASES / "default.yaml", MESH + ["numerics.petsc_options={pc_precision: single}"])
+    pb = ChuteProblem(c, strategy.target_grid(c), MPI.COMM_SELF, prefix="lean_test_")
+    assert pb.newton.single and not pb.newton.lean
+    pb.release()
