@@ -1,6 +1,7 @@
 """A large system's solve on a small case (the thresholds lowered): the lean Newton (single-precision
-LU, no full Jacobian beside its factors, every lagged step on differences of F) and its fallback to
-a double-precision LU reach the discrete solution of the default path, to its tolerance."""
+LU, no full Jacobian beside its factors, every lagged step on differences of F), its fallback to a
+double-precision LU, and the start from fewer columns (fem/strategy.py _column_coarse) reach the
+discrete solution of the default path, to its tolerance."""
 
 import dolfinx_solver  # noqa: F401
 import numpy as np
@@ -71,4 +72,29 @@ def test_a_user_precision_is_kept(case):
     c = load_case(CASES / "default.yaml", MESH + ["numerics.petsc_options={pc_precision: single}"])
     pb = ChuteProblem(c, strategy.target_grid(c), MPI.COMM_SELF, prefix="lean_test_")
     assert pb.newton.single and not pb.newton.lean
+    pb.release()
+
+
+def test_a_large_case_starts_from_fewer_columns(case, reference, monkeypatch):
+    target = strategy.target_grid(case)
+    assert strategy.column_coarse_grid(target) is None  # 9600 cells: below the threshold
+    monkeypatch.setattr(strategy, "COLUMN_COARSE_MIN_CELLS", 1000)
+    coarse = strategy.column_coarse_grid(target)
+    assert (coarse.nx, coarse.nxi) == (20, 60)
+    assert np.array_equal(coarse.xi_nodes(), target.xi_nodes())
+    pb, report = solve_fem(case)
+    assert [(s["kind"], s["mesh"], s["converged"]) for s in report.stages] == [
+        ("marching", "20x60", True), ("columns", "160x60", True)]
+    _agrees(pb, reference)
+    pb.release()
+
+
+def test_a_column_coarse_start_that_fails_hands_over_to_the_marching_start(case, reference, monkeypatch):
+    monkeypatch.setattr(strategy, "COLUMN_COARSE_MIN_CELLS", 1000)
+    monkeypatch.setattr(strategy, "DIRECT_MAX_IT", 1)  # nothing converges in one step: all the way down
+    pb, report = solve_fem(case)
+    kinds = [(s["kind"], s["converged"]) for s in report.stages]
+    assert kinds[:2] == [("marching", False), ("marching", False)]  # the coarse columns, then the fine
+    assert report.stages[-1]["converged"]
+    _agrees(pb, reference)
     pb.release()

@@ -37,6 +37,7 @@ The user never tunes this; what was done is reported (stages, iterations).
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -60,6 +61,9 @@ DELTA_START = 1e-3  # shear-rate floor of the regularisation continuation's firs
 MIN_DELTA_STEP = 1.0 / 8  # its smallest step, in decades of delta
 DIRECT_MAX_IT = 12  # Newton on the finest mesh from the marching start (5 on the default case): else sequencing
 NEIGHBOUR_MAX_IT = 12  # Newton from a neighbouring case's state (3-11 where it works): else the cold path
+COLUMN_COARSENING = 8  # a large case's finest mesh starts from its solution on 8x fewer columns ...
+COLUMN_COARSE_MIN_CELLS = 50_000  # ... from this many cells (nx nxi), ...
+MIN_COARSE_NX = 16  # ... keeping at least this many columns
 
 StartProvider = Callable[[int], "Solution | None"]  # nxi -> a start on that many cells per column
 
@@ -175,10 +179,13 @@ def _direct(case: Case, target: Grid, comm, starts: StartCache, report: SolveRep
     against 6 from the 500 x 50 level, which itself took 6 after 5 on 250 x 25 (17 in all, 13
     factorisations). Capped at DIRECT_MAX_IT so that a start that converges slowly hands over
     to the sequencing early."""
+    snap = _column_coarse(case, target, comm, starts, report, log, monitor)
     pb = ChuteProblem(case, target, comm, prefix="chute_direct_", monitor=monitor, parameters=parameters)
     try:
-        guess = starts.guess(pb, target.nxi)
-        ok = guess is not None and _attempt(pb, guess, "marching", report, log, max_it=DIRECT_MAX_IT)
+        ok = snap is not None and _attempt(pb, pb.guess_from(snap), "columns", report, log, max_it=DIRECT_MAX_IT)
+        if not ok:
+            guess = starts.guess(pb, target.nxi)
+            ok = guess is not None and _attempt(pb, guess, "marching", report, log, max_it=DIRECT_MAX_IT)
     except BaseException:
         pb.release()
         raise
@@ -187,6 +194,41 @@ def _direct(case: Case, target: Grid, comm, starts: StartCache, report: SolveRep
     log("  the marching start on the finest mesh did not converge: mesh sequencing")
     pb.release()
     return None
+
+
+def column_coarse_grid(target: Grid) -> Grid | None:
+    """The target's rows (its xi nodes) on COLUMN_COARSENING times fewer columns, for a target of at
+    least COLUMN_COARSE_MIN_CELLS cells; else None."""
+    nx_c = target.nx // COLUMN_COARSENING
+    if target.nx * target.nxi < COLUMN_COARSE_MIN_CELLS or nx_c < MIN_COARSE_NX:
+        return None
+    if isinstance(target, NodeGrid):
+        keep = np.unique(np.append(np.arange(0, target.nx + 1, COLUMN_COARSENING), target.nx))
+        return NodeGrid(tuple(np.asarray(target.x)[keep]), target.xi, target.source)
+    return dataclasses.replace(target, nx=nx_c)
+
+
+def _column_coarse(case: Case, target: Grid, comm, starts: StartCache, report: SolveReport, log,
+                   monitor) -> dict | None:
+    """The snapshot of the case solved from the marching start on ``column_coarse_grid(target)``
+    (the same rows, fewer columns), or None (no such grid, or no convergence there).
+
+    Why: the solution is smooth along x at the scale of the columns but the marching solution is
+    another discretisation; on the same rows, the coarse columns' FEM solution interpolated is a
+    closer start. Measured on the default case at 1000 x 100: from the marching start 5 Newton
+    iterations on the finest mesh (|F_0| = 1.4), from 125 x 100 (5 iterations, 1.7 s) 3 (|F_0| = 0.07),
+    the whole solve 2.7 s shorter. (Stopping the coarse solve at a relative residual of 1e-4,
+    3 iterations instead of 5, saved 0.1 s: the same start for the finest mesh, |F_0| = 0.07.)"""
+    grid = column_coarse_grid(target)
+    if grid is None:
+        return None
+    pb = ChuteProblem(case, grid, comm, prefix="chute_columns_", monitor=monitor)
+    try:
+        guess = starts.guess(pb, target.nxi)
+        ok = guess is not None and _attempt(pb, guess, "marching", report, log, max_it=DIRECT_MAX_IT)
+        return pb.snapshot() if ok else None
+    finally:
+        pb.release()
 
 
 ADAPTED = "cells in xi adapted to the inlet profile"  # NodeGrid.source of such a grid
