@@ -63,6 +63,8 @@ EW_FINAL = 1e-6         # ... and at most this on the step that is to end the st
 EW_FINAL_MARGIN = 100.0  # ... where eta |F_k| is predicted below this times the stage's target
 MF_STEP = 1e-8          # forward-difference step of J_r v: this much (times max(1, |x|_inf)) in the largest unknown
 LEAN_MIN_UNKNOWNS = 100_000  # from this many reduced unknowns: single-precision LU, no full J beside it (lean)
+LEAN_ORDERING = 2            # ... and MUMPS's AMF ordering (ICNTL(7)), see _single_precision
+FRESH_SINGLE_RTOL = 1e-4     # GMRES behind a fresh single LU at a stage's first step: this relative residual
 
 
 FRACTION_TO_BOUNDARY = 0.9  # a Newton step may take at most 90 % of a positive unknown
@@ -165,6 +167,8 @@ class ReducedNewton:
         # a prefix of this solver's own: the late options (read at each factorisation, PETSc's
         # precision among them) of a solver not yet released must not be another's (same name)
         self.prefix, self.options = f"{prefix}{id(self):x}_", {**PETSC_OPTIONS, **(options or {})}
+        if self.lean and "mat_mumps_icntl_7" not in (options or {}):
+            self.options["mat_mumps_icntl_7"] = LEAN_ORDERING
         self.single = self._single_precision(options or {})
         self._fresh_last = False  # the last linear solve had a fresh LU
         self._jr_current = False  # J_r is the Jacobian at the state A was assembled at (products by J_r)
@@ -181,12 +185,16 @@ class ReducedNewton:
         lagged step, the last one included, takes its products from differences of F; A is
         assembled again only where a fresh LU or a tangent needs it).
         Why: at 1000 x 100 (3.0e5 unknowns) double factors take 714 MB, single ones 427 MB, A 174 MB,
-        and the peak of a run fell from 1.39 GB to 0.86 GB (measured, default case); each Newton step
+        and the peak of a run fell from 1.39 GB to 0.94 GB (measured, default case); each Newton step
         then runs GMRES behind the LU, 2-3 iterations to ksp_rtol behind a fresh single one (on J_r
-        itself), so the steps converge as with the double LU. Below that size the factors are small
-        and a fresh double LU is an exact Newton step (preonly). A fresh single LU that leaves GMRES
-        unconverged (an ill-conditioned J_r, where single-precision pivots lose too much) falls back
-        to double for the rest of the solve (_refresh_wanted)."""
+        itself), so the steps converge as with the double LU. Its ordering is AMF (LEAN_ORDERING):
+        analysis and factorisation 1.55 s against 1.84 s with PORD, 81 M factor entries against 78 M,
+        the run 0.5 s shorter (medians of 4, interleaved); small systems keep PORD. Behind a fresh
+        single LU at a stage's first step GMRES stops at FRESH_SINGLE_RTOL (1 iteration instead of 3,
+        the same |F_1|: that far from the solution the step's own error is Newton's, not GMRES's).
+        Below that size the factors are small and a fresh double LU is an exact Newton step (preonly).
+        A fresh single LU that leaves GMRES unconverged (an ill-conditioned J_r, where single-precision
+        pivots lose too much) falls back to double for the rest of the solve (_refresh_wanted)."""
         o = self.options
         if o.get("pc_type") != "lu" or o.get("pc_factor_mat_solver_type") != "mumps":
             return False
@@ -314,8 +322,9 @@ class ReducedNewton:
         self.set_krylov(ksp, lagged=not fresh or self.single)
         if not fresh:
             ksp.setTolerances(rtol=self._forcing(snes))
-        elif self.single:
-            ksp.setTolerances(rtol=float(self.options["ksp_rtol"]))
+        elif self.single:  # a stage's first step is far from its end: an inexact step (1 GMRES iteration)
+            first = len(self.history) < 2
+            ksp.setTolerances(rtol=max(FRESH_SINGLE_RTOL if first else 0.0, float(self.options["ksp_rtol"])))
         if self._prebuilt:        # J and J_r were just built at this x by solve()
             self._prebuilt = False
             self._mf = False
