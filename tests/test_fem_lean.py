@@ -43,6 +43,7 @@ def test_the_lean_newton_reaches_the_default_solution(case, reference, monkeypat
     assert report.stages[-1]["converged"]
     F = nw.snes.getKSP().getPC().getFactorMatrix()
     assert F.getMumpsInfog(22) > 0  # a MUMPS factorisation ran
+    assert F.getMumpsIcntl(7) == newton.LEAN_ORDERING
     _agrees(pb, reference)
     # a tangent solve after Newton assembles J again and solves with the single factors (GMRES)
     x = nw.xr.copy()
