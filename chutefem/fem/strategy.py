@@ -64,6 +64,7 @@ NEIGHBOUR_MAX_IT = 12  # Newton from a neighbouring case's state (3-11 where it 
 COLUMN_COARSENING = 8  # a large case's finest mesh starts from its solution on 8x fewer columns ...
 COLUMN_COARSE_MIN_CELLS = 50_000  # ... from this many cells (nx nxi), ...
 MIN_COARSE_NX = 16  # ... keeping at least this many columns
+COLUMNS_MAX_IT = 8  # Newton from that start (3-4 where it works): else the marching start
 
 StartProvider = Callable[[int], "Solution | None"]  # nxi -> a start on that many cells per column
 
@@ -179,10 +180,11 @@ def _direct(case: Case, target: Grid, comm, starts: StartCache, report: SolveRep
     against 6 from the 500 x 50 level, which itself took 6 after 5 on 250 x 25 (17 in all, 13
     factorisations). Capped at DIRECT_MAX_IT so that a start that converges slowly hands over
     to the sequencing early."""
-    snap = _column_coarse(case, target, comm, starts, report, log, monitor)
+    defect = _column_coarse(case, target, comm, starts, report, log, monitor)
     pb = ChuteProblem(case, target, comm, prefix="chute_direct_", monitor=monitor, parameters=parameters)
     try:
-        ok = snap is not None and _attempt(pb, pb.guess_from(snap), "columns", report, log, max_it=DIRECT_MAX_IT)
+        guess = None if defect is None else _corrected_start(pb, starts, defect)
+        ok = guess is not None and _attempt(pb, guess, "columns", report, log, max_it=COLUMNS_MAX_IT)
         if not ok:
             guess = starts.guess(pb, target.nxi)
             ok = guess is not None and _attempt(pb, guess, "marching", report, log, max_it=DIRECT_MAX_IT)
@@ -210,25 +212,53 @@ def column_coarse_grid(target: Grid) -> Grid | None:
 
 def _column_coarse(case: Case, target: Grid, comm, starts: StartCache, report: SolveReport, log,
                    monitor) -> dict | None:
-    """The snapshot of the case solved from the marching start on ``column_coarse_grid(target)``
-    (the same rows, fewer columns), or None (no such grid, or no convergence there).
+    """On ``column_coarse_grid(target)`` (the same rows, fewer columns): the FEM solution from the
+    marching start, minus that start, as a snapshot (the defect of the marching solution as a
+    start), or None (no such grid, or no convergence there).
 
-    Why: the solution is smooth along x at the scale of the columns but the marching solution is
-    another discretisation; on the same rows, the coarse columns' FEM solution interpolated is a
-    closer start. Measured on the default case at 1000 x 100: from the marching start 5 Newton
-    iterations on the finest mesh (|F_0| = 1.4), from 125 x 100 (5 iterations, 1.7 s) 3 (|F_0| = 0.07),
-    the whole solve 2.7 s shorter. (Stopping the coarse solve at a relative residual of 1e-4,
-    3 iterations instead of 5, saved 0.1 s: the same start for the finest mesh, |F_0| = 0.07.)"""
+    Why: the two discretisations differ across the layer, a difference smooth along x, while the
+    marching solution resolves x finely (its own steps); so the finest mesh starts from the marching
+    solution plus the coarse columns' difference, interpolated along x (_corrected_start).
+    Measured on the default case at 1000 x 100 (125 x 100 in 5 iterations, 1.7 s): from the marching
+    start 5 Newton iterations on the finest mesh (|F_0| = 1.4), from the corrected one 3 (|F_0| =
+    0.06), the solve 2.9 s shorter; at 29 deg 4 against 5 (|F_0| 0.42 against 1.2). The coarse
+    columns' solution itself as the start failed there (|F_0| = 0.44, damped steps, 12 iterations
+    without converging: 125 columns do not resolve the inlet region, the marching solution does).
+    (Stopping the coarse solve at a relative residual of 1e-4 saved 0.1 s.)"""
     grid = column_coarse_grid(target)
     if grid is None:
         return None
     pb = ChuteProblem(case, grid, comm, prefix="chute_columns_", monitor=monitor)
     try:
         guess = starts.guess(pb, target.nxi)
-        ok = guess is not None and _attempt(pb, guess, "marching", report, log, max_it=DIRECT_MAX_IT)
-        return pb.snapshot() if ok else None
+        if guess is None:
+            return None
+        marching = pb.snapshot(guess)
+        if not _attempt(pb, guess, "marching", report, log, max_it=DIRECT_MAX_IT):
+            return None
+        fem = pb.snapshot()
+        out = {"x": fem["x"], "xi": fem["xi"], "comps": [a - b for a, b in zip(fem["comps"], marching["comps"])]}
+        if "h" in fem:
+            out["h"] = fem["h"] - marching["h"]
+        return out
     finally:
         pb.release()
+
+
+def _corrected_start(pb: ChuteProblem, starts: StartCache, defect: dict):
+    """The marching start on ``pb`` plus ``defect`` interpolated (_column_coarse), f kept in [0, 1]."""
+    guess = starts.guess(pb, pb.spec.nxi)
+    if guess is None:
+        return None
+    correction = pb.guess_from(defect)
+    guess.axpy(1.0, correction)
+    correction.destroy()
+    if "f" in pb.comps:  # f itself the unknown (the box scheme): a sum may leave [0, 1] by round-off
+        red, c = pb.red, pb.comps.index("f")
+        a = guess.getArray()[: red.nnon].reshape(-1, red.bs - red.nh)
+        a[:, c] = np.clip(a[:, c], 0.0, 1.0)
+        del a
+    return guess
 
 
 ADAPTED = "cells in xi adapted to the inlet profile"  # NodeGrid.source of such a grid
