@@ -43,6 +43,7 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
+from scipy.interpolate import RegularGridInterpolator
 
 from ..config import Case
 from ..errors import SolverError
@@ -246,19 +247,29 @@ def _column_coarse(case: Case, target: Grid, comm, starts: StartCache, report: S
 
 
 def _corrected_start(pb: ChuteProblem, starts: StartCache, defect: dict):
-    """The marching start on ``pb`` plus ``defect`` interpolated (_column_coarse), f kept in [0, 1]."""
-    guess = starts.guess(pb, pb.spec.nxi)
-    if guess is None:
+    """The marching start on ``pb`` plus ``defect`` (_column_coarse), f kept in [0, 1]: the defect is
+    added on the marching snapshot's grid, then one interpolation onto the mesh (0.15 s at 1000 x 100)."""
+    snap = starts.snapshot(pb, pb.spec.nxi)
+    if snap is None:
         return None
-    correction = pb.guess_from(defect)
-    guess.axpy(1.0, correction)
-    correction.destroy()
+    guess = pb.guess_from(shifted(snap, defect))
     if "f" in pb.comps:  # f itself the unknown (the box scheme): a sum may leave [0, 1] by round-off
         red, c = pb.red, pb.comps.index("f")
         a = guess.getArray()[: red.nnon].reshape(-1, red.bs - red.nh)
         a[:, c] = np.clip(a[:, c], 0.0, 1.0)
         del a
     return guess
+
+
+def shifted(snap: dict, defect: dict) -> dict:
+    """``snap`` plus ``defect`` (snapshots of the same unknowns on any grids), on ``snap``'s grid."""
+    X = np.stack(np.meshgrid(np.clip(snap["x"], defect["x"][0], defect["x"][-1]), snap["xi"], indexing="ij"), axis=-1)
+    comps = [a + RegularGridInterpolator((defect["x"], defect["xi"]), d, bounds_error=False, fill_value=None)(X)
+             for a, d in zip(snap["comps"], defect["comps"])]
+    out = {**snap, "comps": comps}
+    if "h" in snap:
+        out["h"] = snap["h"] + np.interp(snap["x"], defect["x"], defect["h"])
+    return out
 
 
 ADAPTED = "cells in xi adapted to the inlet profile"  # NodeGrid.source of such a grid
@@ -396,17 +407,21 @@ class StartCache:
         return any(v is not None for v in self.snapshots.values())
 
     def guess(self, pb: ChuteProblem, nxi: int):
+        snap = self.snapshot(pb, nxi)
+        if snap is None:
+            return None
+        self.log("  starting from the marching solution")
+        return pb.guess_from(snap)
+
+    def snapshot(self, pb: ChuteProblem, nxi: int) -> dict | None:
+        """The start at ``nxi`` as a snapshot of ``pb``'s unknowns (None: no start)."""
         if nxi not in self.snapshots:
             snap = None
             if self.comm.rank == 0 and self.provider is not None:
                 sol = self.provider(nxi)
                 snap = None if sol is None else start_snapshot(sol, pb.scene, pb.case, pb.species)
             self.snapshots[nxi] = self.comm.bcast(snap, root=0)
-        snap = self.snapshots[nxi]
-        if snap is None:
-            return None
-        self.log("  starting from the marching solution")
-        return pb.guess_from(snap)
+        return self.snapshots[nxi]
 
 
 def start_snapshot(sol: Solution, scene: str, case: Case, species: str = "g") -> dict:
