@@ -6,13 +6,12 @@ import dolfinx_solver  # noqa: F401  (before dolfinx)
 import numpy as np
 import ufl
 from conftest import CASES
-from dolfinx import fem
 from dolfinx.fem import petsc as fpetsc
 from mpi4py import MPI
 
 from chutefem.config import load_case
+from chutefem.fem.jit import compile_form
 from chutefem.fem.mesh import case_grid
-from chutefem.fem.newton import by_rule
 from chutefem.fem.problem import ChuteProblem
 
 
@@ -24,7 +23,7 @@ def species_coupling(species_x: str) -> np.ndarray:
     pb = ChuteProblem(case, case_grid(case), MPI.COMM_SELF, prefix=f"causal_{species_x}_")
     pb.red.expand(pb.naive_guess(), pb.w.x.petsc_vec)
     pb.w.x.scatter_forward()
-    J = sum(_dense(fpetsc.assemble_matrix(fem.form(ufl.derivative(part, pb.w)))) for part in by_rule(pb.F_ufl))
+    J = _dense(fpetsc.assemble_matrix(compile_form(ufl.derivative(pb.F_ufl, pb.w))))
     bs = pb.V.dofmap.index_map_bs
     c = pb.comps.index("f")
     x = pb.V.tabulate_dof_coordinates()[:, 0]

@@ -1,14 +1,15 @@
-"""The full-space Jacobian J as a PETSc matrix, assembled from its forms (one per quadrature rule).
+"""The full-space Jacobian J as a PETSc matrix, assembled from its compiled form.
 
 ``fast`` (a large system on one rank): J is assembled by dolfinx into its own CSR matrix (scalar
 rows: node-major, the component within the node, the PETSc layout of a blocked space) whose
 arrays a PETSc AIJ matrix shares without a copy; else into a PETSc matrix through its
 local-to-global map. Why: dolfinx's insertion is the cheaper one (measured at 1000 x 100 on the
-box scheme's five forms: 0.56 s against 1.19 s through MatSetValuesBlockedLocal), but its CSR
-matrix has no distributed PETSc counterpart without a copy, and it holds three MPI communicators
-for as long as it lives: MPICH has 2048, and a process that keeps ~700 problems unreleased (the
-test suite did) runs out of them, after which MUMPS fails to start. A large system's solver frees
-its J after each reduction (newton.py, lean), so only there is the fast path taken.
+box scheme, then five forms, one per quadrature rule: 0.56 s against 1.19 s through
+MatSetValuesBlockedLocal), but its CSR matrix has no distributed PETSc counterpart without a
+copy, and it holds three MPI communicators for as long as it lives: MPICH has 2048, and a
+process that keeps ~700 problems unreleased (the test suite did) runs out of them, after which
+MUMPS fails to start. A large system's solver frees its J after each reduction (newton.py,
+lean), so only there is the fast path taken.
 """
 
 from __future__ import annotations
@@ -21,12 +22,12 @@ from petsc4py import PETSc
 
 
 class FullJacobian:
-    def __init__(self, forms: list, comm, fast: bool = False):
-        """``forms``: the compiled Jacobian forms, the first a cell integral (the full pattern)."""
-        self.forms = forms
+    def __init__(self, form, comm, fast: bool = False):
+        """``form``: the compiled Jacobian form."""
+        self.form = form
         self.serial = fast and comm.size == 1
         if self.serial:
-            self._csr = fem.create_matrix(forms[0], la.BlockMode.expanded)
+            self._csr = fem.create_matrix(form, la.BlockMode.expanded)
             self._indptr = np.asarray(self._csr.indptr, dtype=PETSc.IntType)
             n = self._indptr.size - 1  # one rank: no ghost rows
             self.mat = PETSc.Mat().createAIJWithArrays((n, n), (self._indptr, self._csr.indices, self._csr.data),
@@ -36,19 +37,17 @@ class FullJacobian:
             self.mat.setAttr("dolfinx_csr", self._csr)
         else:
             self._csr = None
-            self.mat = fpetsc.create_matrix(forms[0])
+            self.mat = fpetsc.create_matrix(form)
 
     def assemble(self) -> None:
         """J at the state the forms' coefficients hold now."""
         if self.serial:
             self._csr.data[:] = 0.0
-            for form in self.forms:
-                fem.assemble_matrix(self._csr, form)
+            fem.assemble_matrix(self._csr, self.form)
             self.mat.stateIncrease()  # PETSc reads the shared values: tell it they changed
             return
         self.mat.zeroEntries()
-        for form in self.forms:
-            fpetsc.assemble_matrix(self.mat, form)
+        fpetsc.assemble_matrix(self.mat, self.form)
         self.mat.assemble()
 
     def destroy(self) -> None:

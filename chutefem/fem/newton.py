@@ -46,13 +46,13 @@ import dolfinx_solver  # noqa: F401
 import numpy as np
 import ufl
 import ufl.algorithms
-from dolfinx import fem
 from dolfinx.fem import petsc as fpetsc
 from mpi4py import MPI
 from petsc4py import PETSc
 
 from . import stopping
 from .assembly import FullJacobian
+from .jit import compile_form
 
 LAG_CONTRACTION = 0.2   # lag the LU only after a Newton step that cut |F| by 5x
 LAG_MAX_KSP_ITS = 12    # ... and while GMRES needs at most this many iterations
@@ -71,33 +71,6 @@ FRACTION_TO_BOUNDARY = 0.9  # a Newton step may take at most 90 % of a positive 
 LOGIT_FLOOR = -100.0        # no Newton step takes g = logit f below this (f = 3.7e-44), see _precheck
 
 LINEAR_SOLVER_FAILURE = -100  # our reason code: PETSc raised inside SNESSolve
-
-
-def _rule_key(itg):
-    md = itg.metadata()
-    return (itg.integral_type() != "cell", itg.integral_type(), str(itg.subdomain_id()),
-            repr(sorted((k, np.asarray(v).tolist() if isinstance(v, np.ndarray) else v) for k, v in md.items())))
-
-
-def by_rule(F_ufl) -> list:
-    """F as one form, or, when it mixes several custom quadrature rules, as one form per
-    measure and rule (cell integrals first), compiled and assembled separately.
-
-    Why: FFCx (dolfinx 0.11) puts all cell integrals of a form into one kernel, and with
-    three custom rules plus a Gauss rule in it (the box scheme) that kernel evaluates the
-    Gauss-rule momentum terms wrongly, state-dependently (measured: the momentum rows of
-    the combined residual differ from the momentum form assembled alone by 1e-3 relative
-    at a converged state, 0 at an x-independent one; residual and Jacobian then disagree
-    and Newton converges linearly). Each part alone is exact (finite differences to 1e-8);
-    the Galerkin forms (one custom rule and one Gauss rule) assemble bitwise identically
-    either way and stay one form (one assembly pass)."""
-    customs = {_rule_key(i) for i in F_ufl.integrals() if i.metadata().get("quadrature_rule") == "custom"}
-    if len(customs) <= 1:
-        return [F_ufl]
-    groups: dict = {}
-    for itg in F_ufl.integrals():
-        groups.setdefault(_rule_key(itg), []).append(itg)
-    return [ufl.Form(groups[k]) for k in sorted(groups)]
 
 
 LATE_OPTIONS = ("mat_mumps_", "pc_precision")  # read at factorisation time, not by setFromOptions
@@ -203,13 +176,11 @@ class ReducedNewton:
         return o.get("pc_precision") == "single"
 
     def _forms(self, F_ufl, V) -> None:
-        """The residual and Jacobian forms, one per quadrature rule (by_rule), compiled."""
+        """The residual and Jacobian forms, compiled (one assembly pass each: fem/quadrature.py)."""
         dw = ufl.TrialFunction(V)
         t0 = time.perf_counter()
-        parts = by_rule(F_ufl)
-        self.F = [fem.form(part) for part in parts]
-        jac = [ufl.algorithms.expand_derivatives(ufl.derivative(part, self.w, dw)) for part in parts]
-        self.Jf = [fem.form(J) for J in jac if not J.empty()]  # cell parts first
+        self.F = compile_form(F_ufl)
+        self.Jf = compile_form(ufl.algorithms.expand_derivatives(ufl.derivative(F_ufl, self.w, dw)))
         self.t_compile = time.perf_counter() - t0
 
     def _create_snes(self, comm):
@@ -305,8 +276,7 @@ class ReducedNewton:
         self.set_state(x)
         with self.b.localForm() as bl:
             bl.set(0.0)
-        for F in self.F:
-            fpetsc.assemble_vector(self.b, F)
+        fpetsc.assemble_vector(self.b, self.F)
         self.b.ghostUpdate(addv=PETSc.InsertMode.ADD, mode=PETSc.ScatterMode.REVERSE)
         self.red.restrict(self.b, Fr)
         xa = x.getArray(readonly=True)

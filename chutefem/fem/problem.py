@@ -26,8 +26,9 @@ from ..model.parameters import PARAMETERS, law_names
 from ..model.physics import mixture_density
 from . import forms, inlet_grid
 from .columns import Reduction, cluster_centres, nearest
+from .jit import compile_form
 from .mesh import Grid, create_mesh
-from .newton import Constraints, ReducedNewton, by_rule
+from .newton import Constraints, ReducedNewton
 from .parameters import ParameterFields
 
 
@@ -337,9 +338,7 @@ class ChuteProblem:
         V1 = fem.functionspace(self.mesh, ("Lagrange", self.degree))
         self._colsum = Reduction(V1, has_h=True)
         self.V1 = V1
-        # one form per quadrature rule (newton.by_rule: FFCx mixes custom rules up)
-        self._col_forms = {k: [fem.form(p) for p in by_rule(F)]
-                           for k, F in self.column_forms_ufl(ufl.TestFunction(V1)).items()}
+        self._col_forms = {k: [compile_form(F)] for k, F in self.column_forms_ufl(ufl.TestFunction(V1)).items()}
 
     def column_forms_ufl(self, lam) -> dict:
         """The UFL column integrals (forms.column_forms) of the state, tested by ``lam`` (a test

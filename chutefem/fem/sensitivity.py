@@ -51,7 +51,7 @@ from petsc4py import PETSc
 from ..model.parameters import PARAMETERS
 from ..solution import Profiles
 from .columns import nearest
-from .newton import by_rule
+from .jit import compile_form
 
 SOLVE_RTOL = 1e-14   # relative (true) residual of every tangent and adjoint solve (1e-13 left forward and
 # adjoint 1.2e-11 apart with the box scheme's f unknown; 1e-14: 5.1e-14, no more factorisations)
@@ -94,9 +94,9 @@ class Result:
 
 
 def _compiled(form) -> list:
-    """The compiled parts (newton.by_rule) of a UFL form after expanding derivatives; [] if empty."""
+    """A UFL form compiled after expanding derivatives, as a list of parts ([] if empty)."""
     form = ufl.algorithms.expand_derivatives(form)
-    return [] if form.empty() else [fem.form(p) for p in by_rule(form)]
+    return [] if form.empty() else [compile_form(form)]
 
 
 def _assemble(parts, V):
@@ -123,7 +123,7 @@ class Sensitivity:
         cols = pb.column_forms_ufl(ufl.TestFunction(V1))
         self._check_no_parameters(cols)
         self._keys = [k for k in COLUMN_KEYS if k in cols]
-        self._weight = pb.column_sums([fem.form(cols["weight"])])
+        self._weight = pb.column_sums([compile_form(cols["weight"])])
         self._dw = fem.Function(V, name="dw")
         self._c = {k: fem.Function(V1, name=f"c_{k}") for k in self._keys}
         self._col_of_dof = nearest(V1.tabulate_dof_coordinates()[:, 0], pb.red.xcol)
