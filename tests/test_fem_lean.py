@@ -81,11 +81,14 @@ def test_a_large_case_starts_from_fewer_columns(case, reference, monkeypatch):
     assert strategy.column_coarse_grid(target) is None  # 9600 cells: below the threshold
     monkeypatch.setattr(strategy, "COLUMN_COARSE_MIN_CELLS", 1000)
     coarse = strategy.column_coarse_grid(target)
-    assert (coarse.nx, coarse.nxi) == (20, 60)
     assert np.array_equal(coarse.xi_nodes(), target.xi_nodes())
+    x, xc = target.x_nodes(), coarse.x_nodes()
+    assert np.isin(xc, x).all() and np.array_equal(xc[:17], x[:17]) and xc[-1] == x[-1]  # the inlet's all kept
+    steps = np.diff(np.searchsorted(x, xc))
+    assert steps.max() == strategy.COLUMN_COARSENING and (np.diff(steps) >= 0).all()  # strides 1, 2, 4, 8
     pb, report = solve_fem(case)
     assert [(s["kind"], s["mesh"], s["converged"]) for s in report.stages] == [
-        ("marching", "20x60", True), ("columns", "160x60", True)]
+        ("marching", coarse.label, True), ("columns", "160x60", True)]
     _agrees(pb, reference)
     pb.release()
 

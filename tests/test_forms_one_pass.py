@@ -81,7 +81,8 @@ def test_ffcx_shares_a_one_point_rules_values_with_the_next():
         return ufl.Measure("dx", domain=m, metadata={"quadrature_rule": "custom", "quadrature_points": pts,
                                                      "quadrature_weights": wts})
 
-    a, b = (g * v * raw(rules.DOWNSTREAM, rules.MIDPOINT), 2 * g * v * raw(rules.UPSTREAM, rules.MIDPOINT))
+    a, b = g * v * raw(rules.DOWNSTREAM, rules.MIDPOINT), 2 * g * v * raw(rules.UPSTREAM, rules.MIDPOINT)
     assert np.abs(_vec([a + b]) - _vec([a]) - _vec([b])).max() > 1e-2  # the bug
-    a, b = (g * v * measure(m, rules.DOWNSTREAM, rules.MIDPOINT), 2 * g * v * measure(m, rules.UPSTREAM, rules.MIDPOINT))
+    a = g * v * measure(m, rules.DOWNSTREAM, rules.MIDPOINT)
+    b = 2 * g * v * measure(m, rules.UPSTREAM, rules.MIDPOINT)
     assert np.abs(_vec([a + b]) - _vec([a]) - _vec([b])).max() < 1e-14

@@ -37,13 +37,11 @@ The user never tunes this; what was done is reported (stages, iterations).
 
 from __future__ import annotations
 
-import dataclasses
 import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
-from scipy.interpolate import RegularGridInterpolator
 
 from ..config import Case
 from ..errors import SolverError
@@ -65,7 +63,9 @@ NEIGHBOUR_MAX_IT = 12  # Newton from a neighbouring case's state (3-11 where it 
 COLUMN_COARSENING = 8  # a large case's finest mesh starts from its solution on 8x fewer columns ...
 COLUMN_COARSE_MIN_CELLS = 50_000  # ... from this many cells (nx nxi), ...
 MIN_COARSE_NX = 16  # ... keeping at least this many columns
+INLET_COLUMNS = 16  # ... and the first this many columns, where the inlet region needs them
 COLUMNS_MAX_IT = 8  # Newton from that start (3-4 where it works): else the marching start
+COLUMNS_COARSE_RTOL = 1e-6  # the coarse columns' solve stops at this relative residual (its state is only a start)
 
 StartProvider = Callable[[int], "Solution | None"]  # nxi -> a start on that many cells per column
 
@@ -199,16 +199,28 @@ def _direct(case: Case, target: Grid, comm, starts: StartCache, report: SolveRep
     return None
 
 
+def coarse_columns(nx: int, stride: int, width: int) -> np.ndarray:
+    """Indices of the columns kept out of 0..nx: ``width`` columns at stride 1 from the inlet, then
+    ``width`` at stride 2, 4, ... until ``stride``, which continues to the outlet (always kept)."""
+    keep, i, s = [0], 0, 1
+    while i < nx:
+        if s < stride and len(keep) > width * s.bit_length():
+            s *= 2
+        i = min(nx, i + s)
+        keep.append(i)
+    return np.asarray(keep)
+
+
 def column_coarse_grid(target: Grid) -> Grid | None:
-    """The target's rows (its xi nodes) on COLUMN_COARSENING times fewer columns, for a target of at
-    least COLUMN_COARSE_MIN_CELLS cells; else None."""
-    nx_c = target.nx // COLUMN_COARSENING
-    if target.nx * target.nxi < COLUMN_COARSE_MIN_CELLS or nx_c < MIN_COARSE_NX:
+    """The target's rows (its xi nodes) on about COLUMN_COARSENING times fewer columns, its first
+    INLET_COLUMNS columns all kept (coarsening by 2, 4, ... after them), for a target of at least
+    COLUMN_COARSE_MIN_CELLS cells; else None."""
+    if target.nx * target.nxi < COLUMN_COARSE_MIN_CELLS or target.nx // COLUMN_COARSENING < MIN_COARSE_NX:
         return None
-    if isinstance(target, NodeGrid):
-        keep = np.unique(np.append(np.arange(0, target.nx + 1, COLUMN_COARSENING), target.nx))
-        return NodeGrid(tuple(np.asarray(target.x)[keep]), target.xi, target.source)
-    return dataclasses.replace(target, nx=nx_c)
+    keep = coarse_columns(target.nx, COLUMN_COARSENING, INLET_COLUMNS)
+    x = target.x_nodes()[keep]
+    return NodeGrid(tuple(float(v) for v in x), tuple(float(v) for v in target.xi_nodes()),
+                    getattr(target, "source", "node vectors"))
 
 
 def _column_coarse(case: Case, target: Grid, comm, starts: StartCache, report: SolveReport, log,
@@ -225,7 +237,9 @@ def _column_coarse(case: Case, target: Grid, comm, starts: StartCache, report: S
     0.06), the solve 2.9 s shorter; at 29 deg 4 against 5 (|F_0| 0.42 against 1.2). The coarse
     columns' solution itself as the start failed there (|F_0| = 0.44, damped steps, 12 iterations
     without converging: 125 columns do not resolve the inlet region, the marching solution does).
-    (Stopping the coarse solve at a relative residual of 1e-4 saved 0.1 s.)"""
+    The coarse solve stops at COLUMNS_COARSE_RTOL: 4 Newton iterations there instead of 5 (|F| 8.5e-7
+    instead of 9e-12, the last step's 13 GMRES iterations saved, ~0.3 s), the finest mesh's |F_0|
+    the same to four digits and its iterations the same."""
     grid = column_coarse_grid(target)
     if grid is None:
         return None
@@ -235,6 +249,7 @@ def _column_coarse(case: Case, target: Grid, comm, starts: StartCache, report: S
         if guess is None:
             return None
         marching = pb.snapshot(guess)
+        pb.newton.snes.setTolerances(rtol=COLUMNS_COARSE_RTOL)
         if not _attempt(pb, guess, "marching", report, log, max_it=DIRECT_MAX_IT):
             return None
         fem = pb.snapshot()
@@ -247,29 +262,25 @@ def _column_coarse(case: Case, target: Grid, comm, starts: StartCache, report: S
 
 
 def _corrected_start(pb: ChuteProblem, starts: StartCache, defect: dict):
-    """The marching start on ``pb`` plus ``defect`` (_column_coarse), f kept in [0, 1]: the defect is
-    added on the marching snapshot's grid, then one interpolation onto the mesh (0.15 s at 1000 x 100)."""
-    snap = starts.snapshot(pb, pb.spec.nxi)
-    if snap is None:
+    """The marching start on ``pb`` plus ``defect`` (_column_coarse), each interpolated onto the mesh,
+    f kept in [0, 1].
+
+    Why two interpolations: the defect lives on the FEM's nodes in xi, the marching snapshot on
+    the marching solver's; adding the defect on the snapshot's grid first (one interpolation,
+    0.15 s less at 1000 x 100) left |F_0| at 1.2 instead of 0.06 on the default case (the overburden
+    rows below the free surface) and cost 3 more GMRES iterations."""
+    guess = starts.guess(pb, pb.spec.nxi)
+    if guess is None:
         return None
-    guess = pb.guess_from(shifted(snap, defect))
+    correction = pb.guess_from(defect)
+    guess.axpy(1.0, correction)
+    correction.destroy()
     if "f" in pb.comps:  # f itself the unknown (the box scheme): a sum may leave [0, 1] by round-off
         red, c = pb.red, pb.comps.index("f")
         a = guess.getArray()[: red.nnon].reshape(-1, red.bs - red.nh)
         a[:, c] = np.clip(a[:, c], 0.0, 1.0)
         del a
     return guess
-
-
-def shifted(snap: dict, defect: dict) -> dict:
-    """``snap`` plus ``defect`` (snapshots of the same unknowns on any grids), on ``snap``'s grid."""
-    X = np.stack(np.meshgrid(np.clip(snap["x"], defect["x"][0], defect["x"][-1]), snap["xi"], indexing="ij"), axis=-1)
-    comps = [a + RegularGridInterpolator((defect["x"], defect["xi"]), d, bounds_error=False, fill_value=None)(X)
-             for a, d in zip(snap["comps"], defect["comps"])]
-    out = {**snap, "comps": comps}
-    if "h" in snap:
-        out["h"] = snap["h"] + np.interp(snap["x"], defect["x"], defect["h"])
-    return out
 
 
 ADAPTED = "cells in xi adapted to the inlet profile"  # NodeGrid.source of such a grid
