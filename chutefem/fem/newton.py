@@ -14,7 +14,7 @@ Jacobian's assembly and reduction before it) costs as much as ~14 residuals at
 step that cut |F| by 1/LAG_CONTRACTION (J moved by O(|F|) only) and while GMRES
 converges in a few iterations; every stage starts with a fresh LU. A fresh LU
 is applied once (preonly, an exact Newton step); a lagged one preconditions
-right-preconditioned GMRES (which measures the true linear residual) on the
+right-preconditioned FGMRES (which measures the true linear residual) on the
 reduced Jacobian at the new iterate, applied matrix-free by forward differences
 of the reduced residual (no Jacobian is assembled in a lagged step, except the
 one predicted to end the stage: _forcing), to the Eisenstat-Walker forcing (an
@@ -390,19 +390,21 @@ class ReducedNewton:
         return self._eta
 
     @staticmethod
-    def set_krylov(ksp, lagged: bool):
-        """Make ``ksp`` apply a fresh LU (preonly) or a lagged one (GMRES preconditioned by it).
+    def set_krylov(ksp, lagged: bool, krylov: str = PETSc.KSP.Type.FGMRES):
+        """Make ``ksp`` apply a fresh LU (preonly) or a lagged one (right-preconditioned ``krylov``).
 
-        preonly applies a fresh LU once; right-preconditioned GMRES would apply it
-        twice (the final x = M^-1 V y), 0.2 s per Newton step at 1000 x 100."""
+        preonly applies a fresh LU once. Newton's steps take FGMRES: it keeps the preconditioned
+        directions Z = M^-1 V, so that x = Z y costs no further LU solve, where GMRES's x = M^-1 V y
+        costs one per step (measured at 1000 x 100: the same iterations, the finest mesh's three
+        steps 0.3 s shorter). The transposed solves of fem/sensitivity.py take GMRES (FGMRES has none)."""
         if not lagged:
             if ksp.getType() != PETSc.KSP.Type.PREONLY:
                 ksp.setType(PETSc.KSP.Type.PREONLY)
             return
-        if ksp.getType() != PETSc.KSP.Type.GMRES:
-            ksp.setType(PETSc.KSP.Type.GMRES)
+        if ksp.getType() != krylov:
+            ksp.setType(krylov)
             ksp.setGMRESRestart(2 * LAG_MAX_KSP_ITS)
-            ksp.setPCSide(PETSc.PC.Side.RIGHT)  # GMRES then measures the true residual
+            ksp.setPCSide(PETSc.PC.Side.RIGHT)  # the true residual is what it measures
             ksp.setNormType(PETSc.KSP.NormType.UNPRECONDITIONED)
 
     # -- the matrix-free reduced Jacobian (context of a petsc4py Python Mat) --

@@ -312,7 +312,7 @@ class _StateSolver:
         newton.assemble_jacobian(newton.xr)
         self.ksp = newton.snes.getKSP()
         self._saved = self.ksp.getTolerances()
-        newton.set_krylov(self.ksp, lagged=True)
+        newton.set_krylov(self.ksp, lagged=True, krylov=PETSc.KSP.Type.GMRES)
         self.ksp.setTolerances(rtol=SOLVE_RTOL, atol=0.0, max_it=SOLVE_MAX_IT)
         self.fresh = False  # the LU is of J_r at this state
 
