@@ -136,6 +136,9 @@ class ReducedNewton:
         self._eta = None  # the last lagged step's forcing (_forcing)
         self._mf = False  # the operator differences F (a lagged step) instead of multiplying by J
         self._final = False  # the lagged step is predicted to end the stage (_forcing)
+        # ... and is then solved to EW_FINAL with the assembled J (False: a stage whose state is only a
+        # start, as the coarse columns' of fem/strategy.py, ends at the plain forcing)
+        self.exact_last_step = True
         self.n_Fmf = 0    # residuals evaluated for those differences
         # a prefix of this solver's own: the late options (read at each factorisation, PETSc's
         # precision among them) of a solver not yet released must not be another's (same name)
@@ -383,7 +386,7 @@ class ReducedNewton:
             eta = max(eta, EW_GAMMA * self._eta**EW_ALPHA)
         eta = min(EW_MAX, eta)
         rtol, atol = snes.getTolerances()[:2]
-        self._final = eta * h[-1] <= EW_FINAL_MARGIN * max(atol, rtol * h[0])
+        self._final = self.exact_last_step and eta * h[-1] <= EW_FINAL_MARGIN * max(atol, rtol * h[0])
         if self._final:
             eta = min(eta, EW_FINAL)
         self._eta = max(eta, float(self.options["ksp_rtol"]))

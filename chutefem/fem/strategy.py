@@ -250,6 +250,7 @@ def _column_coarse(case: Case, target: Grid, comm, starts: StartCache, report: S
             return None
         marching = pb.snapshot(guess)
         pb.newton.snes.setTolerances(rtol=COLUMNS_COARSE_RTOL)
+        pb.newton.exact_last_step = False
         if not _attempt(pb, guess, "marching", report, log, max_it=DIRECT_MAX_IT):
             return None
         fem = pb.snapshot()
