@@ -162,7 +162,7 @@ class ReducedNewton:
         assembled again only where a fresh LU or a tangent needs it).
         Why: at 1000 x 100 (3.0e5 unknowns) double factors take 714 MB, single ones 427 MB, A 174 MB,
         and the peak of a run fell from 1.39 GB to 0.94 GB (measured, default case); each Newton step
-        then runs GMRES behind the LU, 2-3 iterations to ksp_rtol behind a fresh single one (on J_r
+        then runs FGMRES behind the LU, 2-3 iterations to ksp_rtol behind a fresh single one (on J_r
         itself), so the steps converge as with the double LU. Its ordering is AMF (LEAN_ORDERING):
         analysis and factorisation 1.55 s against 1.84 s with PORD, 81 M factor entries against 78 M,
         the run 0.5 s shorter (medians of 4, interleaved); small systems keep PORD. Behind a fresh

@@ -232,14 +232,15 @@ def _column_coarse(case: Case, target: Grid, comm, starts: StartCache, report: S
     Why: the two discretisations differ across the layer, a difference smooth along x, while the
     marching solution resolves x finely (its own steps); so the finest mesh starts from the marching
     solution plus the coarse columns' difference, interpolated along x (_corrected_start).
-    Measured on the default case at 1000 x 100 (125 x 100 in 5 iterations, 1.7 s): from the marching
-    start 5 Newton iterations on the finest mesh (|F_0| = 1.4), from the corrected one 3 (|F_0| =
-    0.06), the solve 2.9 s shorter; at 29 deg 4 against 5 (|F_0| 0.42 against 1.2). The coarse
-    columns' solution itself as the start failed there (|F_0| = 0.44, damped steps, 12 iterations
-    without converging: 125 columns do not resolve the inlet region, the marching solution does).
-    The coarse solve stops at COLUMNS_COARSE_RTOL: 4 Newton iterations there instead of 5 (|F| 8.5e-7
-    instead of 9e-12, the last step's 13 GMRES iterations saved, ~0.3 s), the finest mesh's |F_0|
-    the same to four digits and its iterations the same."""
+    Measured on the default case at 1000 x 100, 159 x 100 columns (column_coarse_grid) in 4
+    iterations (0.9 s): 3 Newton iterations on the finest mesh at 25 and at 29 deg (|F_0| 8.9e-3 and
+    1.5e-2), against 5 and 5 from the marching start (|F_0| 1.4 and 1.2). With uniform coarse columns
+    (125 x 100) the start's residual sat at x < 10 (29 deg: |F_0| 0.42, 4 iterations). The coarse
+    columns' solution itself as the start failed at 29 deg (|F_0| = 0.44, damped steps, 12 iterations
+    without converging: they do not resolve the inlet region, the marching solution does).
+    The coarse solve stops at COLUMNS_COARSE_RTOL with plain inexact steps (exact_last_step off):
+    its state is only a start, and the finest mesh's |F_0| is the same to four digits as from a
+    solve to 1e-10 (which took a step more, 0.5 s)."""
     grid = column_coarse_grid(target)
     if grid is None:
         return None
