@@ -55,9 +55,13 @@ def test_coloured_complex_step_jacobian_matches_finite_differences(scene):
     rng = np.random.default_rng(1)
     z = pb.z0 * (1 + 0.01 * rng.standard_normal(pb.z0.size))
     a0, hist = 0.7, -0.7 * col.transported(pb.z0)
-    J, R = ColouredJacobian(col)(z, a0, hist)
+    jac = ColouredJacobian(col)
+    J, R = jac(z, a0, hist)
     Jfd = central_difference_jacobian(col, z, a0, hist)
     assert np.abs(J.toarray() - Jfd).max() <= 1e-7 * np.abs(Jfd).max()
+    jac._csc = None  # the matrix from its pattern's CSC arrays is the COO -> CSC conversion's, bit for bit
+    J_coo, _ = jac(z, a0, hist)
+    assert all(np.array_equal(getattr(J, k), getattr(J_coo, k)) for k in ("indptr", "indices", "data"))
 
 
 def test_species_flux_detailed_balance_and_bounds():

@@ -60,6 +60,12 @@ class ColouredJacobian:
             c_all += [np.full(n, n - 1), np.arange(nb)]
         self.rows = np.concatenate(r_all)
         self.cols = np.concatenate(c_all)
+        # the CSC arrays of that pattern, once: each call then only permutes its values (the pattern
+        # has no duplicate entries, so this is the matrix a COO -> CSC conversion would build)
+        pattern = sp.csc_matrix((np.arange(1.0, self.rows.size + 1.0), (self.rows, self.cols)), shape=(n, n))
+        self._csc = None
+        if pattern.nnz == self.rows.size:
+            self._csc = (pattern.data.astype(np.int64) - 1, pattern.indices, pattern.indptr)
 
     def __call__(self, z, a0, hist) -> tuple[sp.csc_matrix, np.ndarray]:
         """(J, R): the sparse Jacobian at z and the real residual (from the same call)."""
@@ -72,5 +78,7 @@ class ColouredJacobian:
             data += [D[self.ncol], self.col.constraint_gradient(z)]
             # the colouring rows never include the constraint row (index nb), so no overlap
         n = self.col.size
-        J = sp.csc_matrix((np.concatenate(data), (self.rows, self.cols)), shape=(n, n))
-        return J, R
+        if self._csc is None:  # a pattern with repeated entries (the colouring has none)
+            return sp.csc_matrix((np.concatenate(data), (self.rows, self.cols)), shape=(n, n)), R
+        perm, indices, indptr = self._csc
+        return sp.csc_matrix((np.concatenate(data)[perm], indices, indptr), shape=(n, n)), R
