@@ -350,8 +350,7 @@ class ReducedNewton:
         failed = ksp.getConvergedReason() < 0 or ksp.getIterationNumber() > LAG_MAX_KSP_ITS
         if self.single and self._fresh_last and failed and self.n_factor > 0:
             self._use_double(ksp)
-        return (self.n_factor == 0 or len(h) < 2 or h[-1] > LAG_CONTRACTION * h[-2]
-                or ksp.getConvergedReason() < 0 or ksp.getIterationNumber() > LAG_MAX_KSP_ITS)
+        return self.n_factor == 0 or len(h) < 2 or h[-1] > LAG_CONTRACTION * h[-2] or failed
 
     def _use_double(self, ksp) -> None:
         """Factorise in double precision from now on (the next factorisation, with a new analysis)."""

@@ -338,7 +338,7 @@ class ChuteProblem:
         V1 = fem.functionspace(self.mesh, ("Lagrange", self.degree))
         self._colsum = Reduction(V1, has_h=True)
         self.V1 = V1
-        self._col_forms = {k: [compile_form(F)] for k, F in self.column_forms_ufl(ufl.TestFunction(V1)).items()}
+        self._col_forms = {k: compile_form(F) for k, F in self.column_forms_ufl(ufl.TestFunction(V1)).items()}
 
     def column_forms_ufl(self, lam) -> dict:
         """The UFL column integrals (forms.column_forms) of the state, tested by ``lam`` (a test
@@ -347,13 +347,12 @@ class ChuteProblem:
         fl = forms.split(self.w, self.scene, self.laws, self.kin, self.transport, self.species, self.scheme)
         return forms.column_forms(fl, self.laws, lam, dxq, dxq_f)
 
-    def column_sums(self, parts) -> np.ndarray:
-        """Per-column sums T^T b of the vector b of the compiled forms ``parts`` (tested by the
-        scalar space's test function): one value per column, gathered (all ranks)."""
+    def column_sums(self, form) -> np.ndarray:
+        """Per-column sums T^T b of the vector b of the compiled ``form`` (tested by the scalar
+        space's test function): one value per column, gathered (all ranks)."""
         b = fpetsc.create_vector(self.V1)
         br = self._colsum.create_reduced_vector()
-        for f in parts:
-            fpetsc.assemble_vector(b, f)
+        fpetsc.assemble_vector(b, form)
         b.ghostUpdate(addv=PETSc.InsertMode.ADD, mode=PETSc.ScatterMode.REVERSE)
         self._colsum.restrict(b, br)
         out = self._colsum.gather_columns(br)
@@ -363,7 +362,7 @@ class ChuteProblem:
 
     def column_integrals(self) -> dict:
         """name -> per-column int_0^1 (.) dxi, gathered (all ranks)."""
-        out = {k: self.column_sums(parts) for k, parts in self._col_forms.items()}
+        out = {k: self.column_sums(form) for k, form in self._col_forms.items()}
         wgt = out.pop("weight")
         return {k: v / wgt for k, v in out.items()}
 

@@ -93,16 +93,17 @@ class Result:
     cost: Cost = field(default_factory=Cost)
 
 
-def _compiled(form) -> list:
-    """A UFL form compiled after expanding derivatives, as a list of parts ([] if empty)."""
+def _compiled(form):
+    """A UFL form compiled after expanding derivatives (None if that leaves it empty)."""
     form = ufl.algorithms.expand_derivatives(form)
-    return [] if form.empty() else [compile_form(form)]
+    return None if form.empty() else compile_form(form)
 
 
-def _assemble(parts, V):
+def _assemble(form, V):
+    """The vector of a compiled ``form`` (zero for None), reverse-scattered."""
     b = fpetsc.create_vector(V)
-    for f in parts:
-        fpetsc.assemble_vector(b, f)
+    if form is not None:
+        fpetsc.assemble_vector(b, form)
     b.ghostUpdate(addv=PETSc.InsertMode.ADD, mode=PETSc.ScatterMode.REVERSE)
     return b
 
@@ -123,7 +124,7 @@ class Sensitivity:
         cols = pb.column_forms_ufl(ufl.TestFunction(V1))
         self._check_no_parameters(cols)
         self._keys = [k for k in COLUMN_KEYS if k in cols]
-        self._weight = pb.column_sums([compile_form(cols["weight"])])
+        self._weight = pb.column_sums(compile_form(cols["weight"]))
         self._dw = fem.Function(V, name="dw")
         self._c = {k: fem.Function(V1, name=f"c_{k}") for k in self._keys}
         self._col_of_dof = nearest(V1.tabulate_dof_coordinates()[:, 0], pb.red.xcol)
@@ -141,7 +142,7 @@ class Sensitivity:
         return out
 
     @functools.cached_property
-    def _grad(self) -> list:
+    def _grad(self):
         """sum_k of the gradients of the column integrals k weighted per column by c_k (adjoint
         right-hand sides; compiled once)."""
         t0 = time.perf_counter()
@@ -218,8 +219,8 @@ class Sensitivity:
         pb = self.pb
         pb.red.expand(dx, self._dw.x.petsc_vec)
         out = {"h": pb.red.gather_columns(dx) if pb.has_h else np.zeros(pb.red.xcol.size)}
-        for k, parts in self._dC.items():
-            out[k] = pb.column_sums(parts) / self._weight if parts else np.zeros(pb.red.xcol.size)
+        for k, form in self._dC.items():
+            out[k] = pb.column_sums(form) / self._weight if form is not None else np.zeros(pb.red.xcol.size)
             self.cost.assemblies += 1
         for k in self.columns():
             out.setdefault(k, np.zeros(pb.red.xcol.size))  # U of a prescribed flow: no state in it

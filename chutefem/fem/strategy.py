@@ -420,21 +420,17 @@ class StartCache:
         return any(v is not None for v in self.snapshots.values())
 
     def guess(self, pb: ChuteProblem, nxi: int):
-        snap = self.snapshot(pb, nxi)
-        if snap is None:
-            return None
-        self.log("  starting from the marching solution")
-        return pb.guess_from(snap)
-
-    def snapshot(self, pb: ChuteProblem, nxi: int) -> dict | None:
-        """The start at ``nxi`` as a snapshot of ``pb``'s unknowns (None: no start)."""
         if nxi not in self.snapshots:
             snap = None
             if self.comm.rank == 0 and self.provider is not None:
                 sol = self.provider(nxi)
                 snap = None if sol is None else start_snapshot(sol, pb.scene, pb.case, pb.species)
             self.snapshots[nxi] = self.comm.bcast(snap, root=0)
-        return self.snapshots[nxi]
+        snap = self.snapshots[nxi]
+        if snap is None:
+            return None
+        self.log("  starting from the marching solution")
+        return pb.guess_from(snap)
 
 
 def start_snapshot(sol: Solution, scene: str, case: Case, species: str = "g") -> dict:
