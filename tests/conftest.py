@@ -50,6 +50,19 @@ def cli():
     return run_cli
 
 
+# 160 x 60 = 9600 cells: two sequencing levels (strategy.MAX_COARSE_CELLS = 8000), so that the
+# finest mesh is tried first (strategy._direct); below the columns start's and the lean thresholds
+TWO_LEVELS = ["numerics.nx=160", "numerics.nxi=60"]
+
+
+@pytest.fixture(scope="session")
+def two_level_case():
+    """The default case on TWO_LEVELS cells."""
+    from chutefem.config import load_case
+
+    return load_case(CASES / "default.yaml", TWO_LEVELS)
+
+
 def solve_fem(case, comm=None):
     """The FEM strategy on ``case`` with the marching start, quietly: (problem, report)."""
     from mpi4py import MPI

@@ -5,37 +5,28 @@ sequencing and as the assembled Jacobian."""
 import dolfinx_solver  # noqa: F401
 import numpy as np
 import pytest
-from conftest import CASES, solve_fem
+from conftest import solve_fem
 from petsc4py import PETSc
 
-from chutefem.config import load_case
 from chutefem.fem import strategy
 
-# 160 x 60 = 9600 cells: two sequencing levels (MAX_COARSE_CELLS = 8000), so the direct path is taken
-TWO_LEVELS = ["numerics.nx=160", "numerics.nxi=60"]
-
 
 @pytest.fixture(scope="module")
-def case():
-    return load_case(CASES / "default.yaml", TWO_LEVELS)
+def direct(two_level_case):
+    return solve_fem(two_level_case)
 
 
-@pytest.fixture(scope="module")
-def direct(case):
-    return solve_fem(case)
-
-
-def test_a_two_level_coupled_case_is_solved_on_its_finest_mesh_alone(case, direct):
+def test_a_two_level_coupled_case_is_solved_on_its_finest_mesh_alone(two_level_case, direct):
     pb, report = direct
-    assert len(strategy.sequencing_levels(strategy.target_grid(case))) == 2
-    assert strategy.direct_first(case, strategy.target_grid(case))
+    assert len(strategy.sequencing_levels(strategy.target_grid(two_level_case))) == 2
+    assert strategy.direct_first(two_level_case, strategy.target_grid(two_level_case))
     assert [(s["kind"], s["mesh"], s["converged"]) for s in report.stages] == [("marching", "160x60", True)]
 
 
-def test_the_direct_path_and_the_sequencing_reach_the_same_solution(case, direct, monkeypatch):
+def test_the_direct_path_and_the_sequencing_reach_the_same_solution(two_level_case, direct, monkeypatch):
     """Newton's solution does not depend on the path: h and every unknown agree to its tolerance."""
     monkeypatch.setattr(strategy, "direct_first", lambda *a: False)
-    seq, report = solve_fem(case)
+    seq, report = solve_fem(two_level_case)
     assert [s["kind"] for s in report.stages] == ["marching", "sequencing"]
     a, b = direct[0].newton.xr.getArray(), seq.newton.xr.getArray()
     assert np.max(np.abs(a - b)) < 1e-8
@@ -43,9 +34,9 @@ def test_the_direct_path_and_the_sequencing_reach_the_same_solution(case, direct
     seq.release()
 
 
-def test_a_direct_start_that_does_not_converge_hands_over_to_the_sequencing(case, direct, monkeypatch):
+def test_a_direct_start_that_does_not_converge_hands_over_to_the_sequencing(two_level_case, direct, monkeypatch):
     monkeypatch.setattr(strategy, "DIRECT_MAX_IT", 1)  # one Newton step cannot converge from the start
-    pb, report = solve_fem(case)
+    pb, report = solve_fem(two_level_case)
     kinds = [(s["kind"], s["converged"]) for s in report.stages]
     assert kinds == [("marching", False), ("marching", True), ("sequencing", True)]
     assert np.max(np.abs(direct[0].heights() - pb.heights())) < 1e-9

@@ -6,23 +6,15 @@ discrete solution of the default path, to its tolerance."""
 import dolfinx_solver  # noqa: F401
 import numpy as np
 import pytest
-from conftest import CASES, solve_fem
+from conftest import CASES, TWO_LEVELS, solve_fem
 
 from chutefem.config import load_case
 from chutefem.fem import newton, strategy
 
-# 160 x 60: two sequencing levels, so the finest mesh is tried first (strategy._direct)
-MESH = ["numerics.nx=160", "numerics.nxi=60"]
-
 
 @pytest.fixture(scope="module")
-def case():
-    return load_case(CASES / "default.yaml", MESH)
-
-
-@pytest.fixture(scope="module")
-def reference(case):
-    pb, report = solve_fem(case)
+def reference(two_level_case):
+    pb, report = solve_fem(two_level_case)
     assert not pb.newton.lean and not pb.newton.single
     state, h = pb.newton.xr.getArray().copy(), pb.heights()
     pb.release()
@@ -35,9 +27,9 @@ def _agrees(pb, reference):
     assert np.max(np.abs(pb.heights() - h)) < 1e-9
 
 
-def test_the_lean_newton_reaches_the_default_solution(case, reference, monkeypatch):
+def test_the_lean_newton_reaches_the_default_solution(two_level_case, reference, monkeypatch):
     monkeypatch.setattr(newton, "LEAN_MIN_UNKNOWNS", 1)
-    pb, report = solve_fem(case)
+    pb, report = solve_fem(two_level_case)
     nw = pb.newton
     assert nw.lean and nw.single and nw.A is None  # the full J freed once reduced
     assert report.stages[-1]["converged"]
@@ -52,32 +44,32 @@ def test_the_lean_newton_reaches_the_default_solution(case, reference, monkeypat
     pb.release()
 
 
-def test_a_single_lu_that_gmres_cannot_use_falls_back_to_double(case, reference, monkeypatch):
+def test_a_single_lu_that_gmres_cannot_use_falls_back_to_double(two_level_case, reference, monkeypatch):
     """GMRES behind a fresh single-precision LU needs 2-3 iterations; allowing one (the refresh
     rule's limit at 1) makes every such solve a failure, which must switch the factorisation to
     double precision and still converge to the same solution."""
     monkeypatch.setattr(newton, "LEAN_MIN_UNKNOWNS", 1)
     monkeypatch.setattr(newton, "LAG_MAX_KSP_ITS", 1)
-    pb, report = solve_fem(case)
+    pb, report = solve_fem(two_level_case)
     assert not pb.newton.single and "pc_precision" not in pb.newton.options
     assert report.stages[-1]["converged"]
     _agrees(pb, reference)
     pb.release()
 
 
-def test_a_user_precision_is_kept(case):
+def test_a_user_precision_is_kept(two_level_case):
     from mpi4py import MPI
 
     from chutefem.fem.problem import ChuteProblem
 
-    c = load_case(CASES / "default.yaml", MESH + ["numerics.petsc_options={pc_precision: single}"])
+    c = load_case(CASES / "default.yaml", TWO_LEVELS + ["numerics.petsc_options={pc_precision: single}"])
     pb = ChuteProblem(c, strategy.target_grid(c), MPI.COMM_SELF, prefix="lean_test_")
     assert pb.newton.single and not pb.newton.lean
     pb.release()
 
 
-def test_a_large_case_starts_from_fewer_columns(case, reference, monkeypatch):
-    target = strategy.target_grid(case)
+def test_a_large_case_starts_from_fewer_columns(two_level_case, reference, monkeypatch):
+    target = strategy.target_grid(two_level_case)
     assert strategy.column_coarse_grid(target) is None  # 9600 cells: below the threshold
     monkeypatch.setattr(strategy, "COLUMN_COARSE_MIN_CELLS", 1000)
     coarse = strategy.column_coarse_grid(target)
@@ -86,17 +78,17 @@ def test_a_large_case_starts_from_fewer_columns(case, reference, monkeypatch):
     assert np.isin(xc, x).all() and np.array_equal(xc[:17], x[:17]) and xc[-1] == x[-1]  # the inlet's all kept
     steps = np.diff(np.searchsorted(x, xc))
     assert steps.max() == strategy.COLUMN_COARSENING and (np.diff(steps) >= 0).all()  # strides 1, 2, 4, 8
-    pb, report = solve_fem(case)
+    pb, report = solve_fem(two_level_case)
     assert [(s["kind"], s["mesh"], s["converged"]) for s in report.stages] == [
         ("marching", coarse.label, True), ("columns", "160x60", True)]
     _agrees(pb, reference)
     pb.release()
 
 
-def test_a_column_coarse_start_that_fails_hands_over_to_the_marching_start(case, reference, monkeypatch):
+def test_a_column_coarse_start_that_fails_hands_over_to_the_marching_start(two_level_case, reference, monkeypatch):
     monkeypatch.setattr(strategy, "COLUMN_COARSE_MIN_CELLS", 1000)
     monkeypatch.setattr(strategy, "DIRECT_MAX_IT", 1)  # nothing converges in one step: all the way down
-    pb, report = solve_fem(case)
+    pb, report = solve_fem(two_level_case)
     kinds = [(s["kind"], s["converged"]) for s in report.stages]
     assert kinds[:2] == [("marching", False), ("marching", False)]  # the coarse columns, then the fine
     assert report.stages[-1]["converged"]
