@@ -1,8 +1,8 @@
 """The convergence studies of docs/accuracy-and-cost.md, and their tables.
 
 Runs ``chutefem study`` on the default case twice (each resumable: finished levels are
-reused), and writes the Markdown table each prints to docs/results/study_<name>.md, which
-the page includes:
+reused), and writes the Markdown table each prints to docs/results/study_<name>.md and its
+work-precision plot to postprocess/figures/work_precision_<name>.png, which the page includes:
 
 - ``graded``: cells graded 10 towards the surface and 10 towards the inlet, FEM from
   250 x 25 (box species scheme and logit Galerkin) and marching, 3 levels each (about 3 min);
@@ -14,6 +14,7 @@ the page includes:
 from __future__ import annotations
 
 import argparse
+import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -53,7 +54,10 @@ def main() -> None:
         command = ["chutefem study cases/default.yaml", *STUDIES[name]]
         target = ROOT / "docs" / "results" / f"study_{name}.md"
         write_table(target, table, sys.argv, ROOT, f"It ran `{' '.join(command)}`. {EXPLAINED}")
-        print(f"wrote {target}")
+        # the page's work-precision figure plots these run times: it is rewritten with the table
+        figure = ROOT / "postprocess" / "figures" / f"work_precision_{name}.png"  # docs/figures links here
+        shutil.copyfile(out / "work_precision.png", figure)
+        print(f"wrote {target} and {figure}")
 
 
 if __name__ == "__main__":
