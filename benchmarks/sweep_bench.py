@@ -9,7 +9,11 @@ h(L), v_avg(L), Delta y_com(L) and the nodal fields from the first source's resu
 to max(1, |value|)): warm and cold starts must give the same solution to Newton's tolerance.
 
     python benchmarks/sweep_bench.py [--repeat 2] [--jobs 1] [--sweep cases/paper/theta29_rho_fT_grid.yaml]
-                                     [--src DIR[,DIR...]] [--no-cold]
+                                     [--src DIR[,DIR...]] [--no-cold] [--fresh-cache]
+
+``--fresh-cache`` gives every run an empty JIT cache (XDG_CACHE_HOME), so that each compiles its
+forms from scratch: what a sweep over parameter values never solved before costs (with the
+machine's warm cache, a tree that compiles per parameter value looks as fast as one that does not).
 
 Writes the table as Markdown to docs/results/sweep_bench.md (``--table FILE`` writes elsewhere).
 """
@@ -36,11 +40,14 @@ from chutefem.provenance import write_table
 KEYS = ("h_outlet", "v_avg_outlet", "dycom_outlet")
 
 
-def run_once(src: Path, sweep: str, out: Path, jobs: int, cold: bool) -> dict:
+def run_once(src: Path, sweep: str, out: Path, jobs: int, cold: bool, cache: Path | None = None) -> dict:
     cmd = [sys.executable, "-m", "chutefem.cli", "sweep", str(src / sweep), "--out", str(out), "-j", str(jobs)]
     cmd += ["--cold"] if cold else []
     others = [p for p in os.environ.get("PYTHONPATH", "").split(os.pathsep) if p and Path(p).resolve() != ROOT]
     env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(src), *others]))
+    if cache is not None:  # an empty JIT cache of its own
+        shutil.rmtree(cache, ignore_errors=True)
+        env["XDG_CACHE_HOME"] = str(cache)
     shutil.rmtree(out, ignore_errors=True)
     t0 = time.perf_counter()
     res = subprocess.run(cmd, capture_output=True, text=True, cwd=src, env=env)
@@ -76,6 +83,7 @@ def main() -> None:
     ap.add_argument("--sweep", default="cases/paper/theta29_rho_fT_grid.yaml")
     ap.add_argument("--src", default="", help="other source trees to time alongside this one (comma-separated)")
     ap.add_argument("--no-cold", action="store_true", help="skip this tree's --cold runs")
+    ap.add_argument("--fresh-cache", action="store_true", help="every run with an empty JIT cache")
     ap.add_argument("--table", type=Path, default=ROOT / "docs" / "results" / "sweep_bench.md")
     a = ap.parse_args()
     variants = [("this tree", ROOT, False)] + ([] if a.no_cold else [("this tree --cold", ROOT, True)])
@@ -84,7 +92,8 @@ def main() -> None:
     runs: dict[str, list[dict]] = {name: [] for name, _, _ in variants}
     for i in range(a.repeat):  # interleaved: load changes hit every variant alike
         for k, (name, src, cold) in enumerate(variants):
-            runs[name].append(run_once(src, a.sweep, tmp / f"{k}_{i}", a.jobs, cold))
+            cache = tmp / "cache" if a.fresh_cache else None
+            runs[name].append(run_once(src, a.sweep, tmp / f"{k}_{i}", a.jobs, cold, cache))
             print(f"  {name} run {i + 1}: {runs[name][-1]['wall']:.1f} s", flush=True)
     first = runs[variants[0][0]][-1]["points"]
     rows = ["| source | points | wall s (median) | Newton its (sum) | points solved cold after a neighbour failed "
@@ -103,9 +112,10 @@ def main() -> None:
         ratio = statistics.median(r["wall"] for r in runs[name]) / base
         print(f"{name} / this tree: {ratio:.2f}x")
         rows.append(f"| {name} / this tree | | {ratio:.2f}x | | | |")
+    fresh = ", each with an empty JIT cache (every form compiled in the run)" if a.fresh_cache else ""
     write_table(a.table, rows, sys.argv, ROOT, (
         f"`chutefem sweep {a.sweep} -j {a.jobs}` timed from outside, median of {a.repeat}, variants interleaved "
-        "run by run; Newton iterations summed over the points (the last run); differences relative to "
+        f"run by run{fresh}; Newton iterations summed over the points (the last run); differences relative to "
         "max(1, |value|) over h(L), v_avg(L), Delta y_com(L) and the nodal fields."))
     print(f"wrote {a.table}")
     shutil.rmtree(tmp, ignore_errors=True)

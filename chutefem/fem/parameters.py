@@ -7,19 +7,28 @@ a DG0 Function equal to 1, is the linear form dR/dp. The mass flux Q the constra
 such a field too (it moves with the inlet data, phi and r). Values change by assignment (a
 calibration updates them between solves): no form is rebuilt or recompiled.
 
-The fields exist only in a problem built for differentiation (``ChuteProblem(parameters=...)``):
-a plain solve keeps the parameters as numbers, and its kernels and results as they were.
+The fields exist only in a problem built for differentiation (``ChuteProblem(parameters=...)``);
+every other law parameter is a ``fem.Constant`` (held_constants), so that the compiled kernels do
+not depend on any parameter's value: a sweep in theta, mu_s, ... compiles its forms once.
 """
 
 from __future__ import annotations
 
 import dolfinx_solver  # noqa: F401  (before dolfinx)
 from dolfinx import fem
+from petsc4py import PETSc
 
+from ..model.parameters import PARAMETERS, law_names
 from ..model.physics import Laws
 from . import forms
 
 RHEOLOGY = ("mu_s", "mu_m", "I0")
+LAW_PARAMETERS = law_names(PARAMETERS)  # the Laws attributes a case parameter sets
+
+
+def held_constants(mesh, laws: Laws, exclude=()) -> dict:
+    """A ``fem.Constant`` per law parameter (LAW_PARAMETERS) not in ``exclude``, valued from ``laws``."""
+    return {n: fem.Constant(mesh, PETSc.ScalarType(law_value(laws, n))) for n in LAW_PARAMETERS if n not in exclude}
 
 
 def law_value(laws: Laws, name: str) -> float:

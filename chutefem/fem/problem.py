@@ -29,7 +29,7 @@ from .columns import Reduction, cluster_centres, nearest
 from .jit import compile_form
 from .mesh import Grid, create_mesh
 from .newton import Constraints, ReducedNewton
-from .parameters import ParameterFields
+from .parameters import ParameterFields, held_constants, law_value
 
 
 def newton_options(case: Case) -> dict:
@@ -96,7 +96,11 @@ class ChuteProblem:
         # the shear-rate floor of the regularisation, continued by strategy.regularisation_continuation
         self.delta_target = base_laws.delta
         self.delta_c = fem.Constant(self.mesh, PETSc.ScalarType(base_laws.delta))
-        params = {"delta": self.delta_c, **({"r": self.r_c} if self.scene == "coupled" else {})}
+        # every other law parameter a Constant: one compiled kernel serves all its values (as
+        # numbers baked into the kernels, each new theta or mu_s of a sweep compiled the forms
+        # anew: ~2.5 s a point on the default case, more than its solve)
+        self.constants = held_constants(self.mesh, base_laws, exclude=(*fields, "r"))
+        params = {"delta": self.delta_c, **self.constants, **({"r": self.r_c} if self.scene == "coupled" else {})}
         self.laws = forms.with_parameters(laws, **params)
         self._fluxes_per_r()
         self.set_r(self.r_target)
@@ -185,6 +189,8 @@ class ChuteProblem:
         laws = case.laws()
         if self.fields is not None:
             self.fields.set_laws(laws)
+        for n, c in self.constants.items():
+            c.value = law_value(laws, n)
         self.r_target = laws.r
         self._fluxes_per_r()
         self.set_r(self.r_target)

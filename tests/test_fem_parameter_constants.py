@@ -1,0 +1,59 @@
+"""A plain problem holds every law parameter as a fem.Constant: its forms, hence its compiled
+kernels, are the same for all parameter values (a sweep in theta or mu_s compiled them anew at
+every point while the values were numbers in the forms: ~2.5 s a point on the default case),
+and the Constants carry the case's values. A problem built for differentiation holds the asked
+parameters as fields and the others as Constants. (A segregation scene's prescribed flow is data
+computed from theta, phi, mu(I), a and r: only b and c are coefficients of its forms.)"""
+
+import math
+
+import pytest
+
+from chutefem.config import load_case
+
+TINY = ["numerics.nx=12", "numerics.nxi=4", "chute.length=100.0"]
+OTHER = ["chute.theta_deg=27.5", "material.solids_fraction=0.6", "material.mu_s=0.38", "material.mu_m=0.75",
+         "material.I0=0.4", "material.a=0.01", "material.b=0.05", "material.c=2.5", "material.density_ratio=2.5"]
+
+
+def _problem(extra=(), parameters=()):
+    import dolfinx_solver  # noqa: F401
+    from mpi4py import MPI
+
+    from chutefem.fem.mesh import case_grid
+    from chutefem.fem.problem import ChuteProblem
+
+    case = load_case(None, TINY + list(extra))
+    return ChuteProblem(case, case_grid(case), MPI.COMM_SELF, prefix="constants_test_", parameters=parameters)
+
+
+COEFFICIENTS = {"coupled": OTHER, "flow": [o for o in OTHER if not o.startswith("material.density_ratio")],
+                "segregation": ["material.b=0.05", "material.c=2.5"]}
+
+
+@pytest.mark.parametrize("scene", sorted(COEFFICIENTS))
+def test_forms_do_not_depend_on_the_parameter_values(scene):
+    a, b = _problem([f"scene={scene}"]), _problem([f"scene={scene}", *COEFFICIENTS[scene]])
+    try:
+        assert a.F_ufl.signature() == b.F_ufl.signature()
+        assert a.newton.Jf.ufcx_form.signature == b.newton.Jf.ufcx_form.signature
+    finally:
+        a.release()
+        b.release()
+
+
+def test_constants_carry_the_case_values_and_follow_update():
+    from chutefem.fem.parameters import law_value
+
+    pb = _problem(OTHER, parameters=("material.c",))
+    try:
+        laws = pb.case.laws()
+        assert "c" not in pb.constants and "c" in pb.fields  # the differentiated one is a field
+        assert math.isclose(float(pb.constants["theta"].value), math.radians(27.5), rel_tol=1e-15)
+        for n, c in pb.constants.items():
+            assert float(c.value) == law_value(laws, n), n
+        pb.update(load_case(None, TINY + OTHER[:-2] + ["material.c=2.0", OTHER[-1]]))
+        assert pb.fields.value("c") == 2.0
+        assert float(pb.constants["b"].value) == 0.05
+    finally:
+        pb.release()
