@@ -61,7 +61,7 @@ def run_once(src: Path, sweep: str, out: Path, jobs: int, cold: bool, cache: Pat
         with np.load(s.parent / "fields.npz") as z:
             fields = {k: z[k] for k in z.files}
         points[s.parent.name] = {"its": d["newton_iterations"], "kinds": kinds, "fields": fields,
-                                 **{k: d[k] for k in KEYS}}
+                                 **{k: d.get(k) for k in KEYS}}  # a flow scene has no Delta y_com
     return {"wall": wall, "points": points}
 
 
@@ -70,7 +70,7 @@ def difference(a: dict, b: dict) -> float:
     worst = 0.0
     for name, p in a.items():
         q = b[name]
-        worst = max([worst] + [abs(p[k] - q[k]) / max(1.0, abs(q[k])) for k in KEYS])
+        worst = max([worst] + [abs(p[k] - q[k]) / max(1.0, abs(q[k])) for k in KEYS if q[k] is not None])
         for k, v in p["fields"].items():
             worst = max(worst, float(np.max(np.abs(v - q["fields"][k])) / max(1.0, np.max(np.abs(q["fields"][k])))))
     return worst
