@@ -19,10 +19,11 @@ def snes(rtol=1e-10, atol=1e-9):
     return s
 
 
-def run(history, steps=None, **tol):
+def run(history, steps=None, stall=None, **tol):
     """Feed a residual history through a StageTest; the reason at each iteration."""
     s, seen = snes(**tol), []
     test = stopping.StageTest(lambda: seen, {}, MPI.COMM_SELF)
+    test.stall = stall
     out = []
     for it, f in enumerate(history):
         seen.append(f)
@@ -89,3 +90,17 @@ def test_a_step_with_inf_or_nan_is_infinite_not_a_warning():
         warnings.simplefilter("error")
         for bad in (np.inf, np.nan):
             assert stopping.physical_step(x, np.array([bad, 0.0]), fields, {"u": 1.0}) == np.inf
+
+
+def test_a_warm_start_that_has_not_halved_its_residual_in_six_iterations_is_given_up():
+    """The flow scene's neighbour at 1 deg (24 -> 15.7 in 6): diverged at the sixth iteration with
+    the warm start's rule, iterating without it; the slowest working neighbour start of the
+    29 deg grid (3.6 -> 1.4 in 6, then quadratic) passes."""
+    from chutefem.fem.strategy import NEIGHBOUR_STALL
+
+    crawl = [24.0, 21.8, 20.2, 18.9, 17.7, 16.7, 15.7, 14.7]
+    works = [3.6, 3.3, 2.9, 2.6, 2.4, 1.9, 1.4, 3.9e-1, 6.7e-2, 5.3e-3, 3.5e-5, 4.2e-10]
+    assert run(crawl, stall=NEIGHBOUR_STALL).index(R.DIVERGED_DTOL) == 6
+    assert R.DIVERGED_DTOL not in run(crawl)
+    reasons = run(works, stall=NEIGHBOUR_STALL)
+    assert R.DIVERGED_DTOL not in reasons and reasons[-1] > 0  # converged

@@ -85,6 +85,9 @@ class StageTest:
         self.history, self.fields, self.comm = history, fields, comm  # history: () -> list
         self.f0 = None
         self.step = None
+        # (k, q): from iteration k on, a residual above q times the first one ends the stage as
+        # diverged; None: no such test (set for a warm start only, fem/strategy.py: _warm)
+        self.stall: tuple[int, float] | None = None
 
     def record_step(self, x, y) -> None:
         """Called with the full Newton step y (before any limiter shortens it) at the iterate x
@@ -113,6 +116,8 @@ class StageTest:
             return R.CONVERGED_SNORM_RELATIVE
         divtol = snes.getDivergenceTolerance()
         if divtol > 0 and fnorm > divtol * self.f0:
+            return R.DIVERGED_DTOL
+        if self.stall is not None and it >= self.stall[0] and fnorm > self.stall[1] * self.f0:
             return R.DIVERGED_DTOL
         h = self.history()
         slow = len(h) >= 2 and h[-1] > FLOOR_RATE * h[-2]

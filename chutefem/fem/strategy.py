@@ -60,6 +60,7 @@ DELTA_START = 1e-3  # shear-rate floor of the regularisation continuation's firs
 MIN_DELTA_STEP = 1.0 / 8  # its smallest step, in decades of delta
 DIRECT_MAX_IT = 12  # Newton on the finest mesh from the marching start (5 on the default case): else sequencing
 NEIGHBOUR_MAX_IT = 12  # Newton from a neighbouring case's state (3-11 where it works): else the cold path
+NEIGHBOUR_STALL = (6, 0.5)  # ... and given up once 6 iterations have not halved |F| (see _warm)
 COLUMN_COARSENING = 8  # a large case's finest mesh starts from its solution on 8x fewer columns ...
 COLUMN_COARSE_MIN_CELLS = 50_000  # ... from this many cells (nx nxi), ...
 MIN_COARSE_NX = 16  # ... keeping at least this many columns
@@ -305,13 +306,23 @@ def target_is_adapted(grid: Grid) -> bool:
 
 def _warm(case: Case, target: Grid, comm, warm: dict, report: SolveReport, log, monitor,
           parameters) -> ChuteProblem | None:
-    """The finest level's problem converged from the snapshot ``warm``, or None (released)."""
+    """The finest level's problem converged from the snapshot ``warm``, or None (released).
+
+    A start that has not halved |F| in NEIGHBOUR_STALL's 6 iterations is given up: measured on the
+    flow scene's theta sweep (cases/paper/mono_theta_sweep.yaml, 1 deg apart), the neighbour's layer
+    is wrong over most of the 10000 d chute and Newton crawls (24 -> 15.7 in 6, 10.2 in 12), so
+    each point spent 2 x 12 iterations on its two neighbours before its cold path (14 on 250 x 13
+    and 4 on 500 x 25); where a neighbour's start works (the theta = 29 deg r x f_T grid, 19 of
+    19 points) |F_6| was at most 0.39 |F_0|, most converged in 3-5."""
     pb = ChuteProblem(case, target, comm, prefix="chute_warm_", monitor=monitor, parameters=parameters)
+    pb.newton.test.stall = NEIGHBOUR_STALL
     try:
         ok = _attempt(pb, neighbour_guess(pb, warm), "neighbour", report, log, max_it=NEIGHBOUR_MAX_IT)
     except BaseException:
         pb.release()
         raise
+    finally:
+        pb.newton.test.stall = None
     if ok:
         return pb
     log("  the neighbour's state is no start for this case")
