@@ -42,6 +42,33 @@ def test_serial_walk_starts_every_point_from_a_neighbour_one_step_away(tmp_path)
     assert all("state" not in r for r in records.values())  # states stay in the engine
 
 
+class _NoWarmStartWorks(_Recorder):
+    """A runner whose neighbours' states never converge (the flow scene's theta sweep)."""
+
+    def __call__(self, job, replace, start=None):
+        rec = super().__call__(job, replace, start)
+        return {**rec, "warm": None if start is None else False}
+
+
+def test_after_two_points_whose_neighbours_all_failed_the_rest_start_cold(tmp_path):
+    run = _NoWarmStartWorks()
+    batch._walk([(j, False) for j in _jobs(tmp_path, (1, 6))], run, batch._Serial(), 1, {}, lambda *a: None)
+    starts = [start for _, start in run.calls]
+    assert starts[0] is None and all(s is not None for s in starts[1:1 + batch.NEIGHBOUR_MISSES])
+    assert all(s is None for s in starts[1 + batch.NEIGHBOUR_MISSES:])  # no more neighbours' states
+
+
+def test_a_neighbour_start_that_works_keeps_them_coming(tmp_path):
+    class Alternating(_Recorder):
+        def __call__(self, job, replace, start=None):
+            rec = super().__call__(job, replace, start)
+            return {**rec, "warm": None if start is None else job.point[1] % 2 == 0}
+
+    run = Alternating()
+    batch._walk([(j, False) for j in _jobs(tmp_path, (1, 6))], run, batch._Serial(), 1, {}, lambda *a: None)
+    assert all(start is not None for _, start in run.calls[1:])  # never two misses in a row
+
+
 class _TwoWorkers:
     """A pool of two workers whose jobs finish only when the walk waits for them (in order)."""
 

@@ -30,7 +30,10 @@ before the causal box scheme) the point r = 1.9, f_T = 0.5 does not converge fro
 (nor cold from the marching start: 233 Newton iterations of continuation in r) but does
 from f_T = 0.3 in 7. A resumed (finished) point has no state in memory and starts nobody. A warm start changes
 the path, not the result: the solution is the same discrete solution to Newton's
-tolerance (tests/test_sweep_warm.py).
+tolerance (tests/test_sweep_warm.py). Once NEIGHBOUR_MISSES jobs in a row found no start in
+their neighbours' states, the batch's remaining jobs start cold: on the flow scene's theta sweep
+(cases/paper/mono_theta_sweep.yaml, 1 deg steps over a 10000 d chute) no neighbour's state
+converges and trying two per point made the sweep 1.7x slower than ``--cold``.
 """
 
 from __future__ import annotations
@@ -154,6 +157,8 @@ def _walk(todo: list[tuple[Job, bool]], runner, pool, slots: int, records: dict,
     def gap(a: np.ndarray, others: list[np.ndarray]) -> float:
         return min((float(np.linalg.norm(a - b)) if a.shape == b.shape else np.inf for b in others), default=np.inf)
 
+    misses = [0]  # jobs in a row whose neighbours' states were no start (the runner's "warm": False)
+
     def take() -> tuple[Job, bool, dict | None]:
         if solved:  # nearest to a solved point; ties: the batch's own order
             k = min(range(len(left)), key=lambda i: gap(where(left[i][0]), [p for p, _ in solved]))
@@ -162,6 +167,8 @@ def _walk(todo: list[tuple[Job, bool]], runner, pool, slots: int, records: dict,
             k = max(range(len(left)), key=lambda i: (gap(where(left[i][0]), busy), -i)) if busy else 0
         job, replace = left.pop(k)
         p = where(job)
+        if misses[0] >= NEIGHBOUR_MISSES:  # the grid's steps are too large for neighbours' starts
+            return job, replace, None
         near = sorted(solved, key=lambda s: gap(p, [s[0]]))[:NEIGHBOURS]  # stable: the older first
         return job, replace, [state for _, state in near] or None
 
@@ -170,6 +177,9 @@ def _walk(todo: list[tuple[Job, bool]], runner, pool, slots: int, records: dict,
         state = rec.pop("state", None)
         if state is not None:
             solved.append((where(job), state))
+        warm = rec.pop("warm", None)
+        if warm is not None:
+            misses[0] = 0 if warm else misses[0] + 1
         records[job.name] = rec
         report(job.name, rec.get("summary_line") or rec["status"])
 
@@ -189,6 +199,7 @@ def _walk(todo: list[tuple[Job, bool]], runner, pool, slots: int, records: dict,
 
 
 NEIGHBOURS = 2  # states handed to a job, nearest first (measured: the second rescued a point, see below)
+NEIGHBOUR_MISSES = 2  # after this many jobs in a row whose neighbours' states all failed, the rest start cold
 
 
 def _slots(parallel: int) -> int:
@@ -196,6 +207,15 @@ def _slots(parallel: int) -> int:
     from mpi4py import MPI
 
     return max(1, MPI.COMM_WORLD.size - 1) if MPI.COMM_WORLD.size > 1 else max(1, parallel)
+
+
+def _warm_outcome(folder: Path, start) -> bool | None:
+    """Whether one of the neighbours' states ``start`` converged (the run's last stage is a
+    neighbour's, summary.json); None when there were none (or the method has no stages)."""
+    if not start:
+        return None
+    stages = json.loads((Path(folder) / SUMMARY).read_text()).get("stages")
+    return None if not stages else stages[-1].get("kind") == "neighbour"
 
 
 def run_here(job: Job, replace: bool, start: list[dict] | None = None) -> dict:
@@ -206,9 +226,9 @@ def run_here(job: Job, replace: bool, start: list[dict] | None = None) -> dict:
     from .dispatch import run_case_state
 
     try:
-        _, state = run_case_state(job.case, job.method, job.folder, force=replace, log=lambda *a, **k: None,
-                                  comm=MPI.COMM_SELF, warm=start)
-        return {"status": "ok", "state": state}
+        folder, state = run_case_state(job.case, job.method, job.folder, force=replace, log=lambda *a, **k: None,
+                                       comm=MPI.COMM_SELF, warm=start)
+        return {"status": "ok", "state": state, "warm": _warm_outcome(folder, start)}
     except ChutefemError as exc:
         return {"status": "failed", "error": str(exc)}
     except Exception as exc:
