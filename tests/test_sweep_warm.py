@@ -69,6 +69,20 @@ def test_a_neighbour_start_that_works_keeps_them_coming(tmp_path):
     assert all(start is not None for _, start in run.calls[1:])  # never two misses in a row
 
 
+def test_the_runner_reads_whether_a_neighbour_start_converged_from_the_run_summary(tmp_path):
+    def folder(kinds):
+        d = tmp_path / "_".join(kinds or ["none"])
+        d.mkdir()
+        (d / batch.SUMMARY).write_text(json.dumps({"stages": [{"kind": k} for k in kinds]}))
+        return d
+
+    start = [{"point": (0.0, 0.0)}]
+    assert batch._warm_outcome(folder(["neighbour"]), start) is True
+    assert batch._warm_outcome(folder(["neighbour", "neighbour", "direct", "sequencing"]), start) is False
+    assert batch._warm_outcome(folder(["direct"]), None) is None  # no states handed: nothing to count
+    assert batch._warm_outcome(folder([]), start) is None           # a method without stages
+
+
 class _TwoWorkers:
     """A pool of two workers whose jobs finish only when the walk waits for them (in order)."""
 
