@@ -10,6 +10,7 @@ import json
 
 import numpy as np
 import pytest
+import scipy.sparse as sp
 from conftest import central_difference_jacobian
 
 from chutefem.config import load_case
@@ -59,8 +60,11 @@ def test_coloured_complex_step_jacobian_matches_finite_differences(scene):
     J, R = jac(z, a0, hist)
     Jfd = central_difference_jacobian(col, z, a0, hist)
     assert np.abs(J.toarray() - Jfd).max() <= 1e-7 * np.abs(Jfd).max()
-    jac._csc = None  # the matrix from its pattern's CSC arrays is the COO -> CSC conversion's, bit for bit
-    J_coo, _ = jac(z, a0, hist)
+    # the matrix from its pattern's CSC arrays is the COO -> CSC conversion's of the same values, bit for bit
+    perm = jac._csc[0]
+    values = np.empty_like(J.data)
+    values[perm] = J.data  # back in the pattern's (rows, cols) order
+    J_coo = sp.csc_matrix((values, (jac.rows, jac.cols)), shape=J.shape)
     assert all(np.array_equal(getattr(J, k), getattr(J_coo, k)) for k in ("indptr", "indices", "data"))
 
 

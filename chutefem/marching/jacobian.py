@@ -60,12 +60,13 @@ class ColouredJacobian:
             c_all += [np.full(n, n - 1), np.arange(nb)]
         self.rows = np.concatenate(r_all)
         self.cols = np.concatenate(c_all)
-        # the CSC arrays of that pattern, once: each call then only permutes its values (the pattern
-        # has no duplicate entries, so this is the matrix a COO -> CSC conversion would build)
+        # the CSC arrays of that pattern, once: each call then only permutes its values (each column
+        # is in one colour, whose cells' row ranges are apart, and the colours' rows miss the h
+        # column and the constraint row: no entry repeats, so this is the matrix a COO -> CSC
+        # conversion would build)
         pattern = sp.csc_matrix((np.arange(1.0, self.rows.size + 1.0), (self.rows, self.cols)), shape=(n, n))
-        self._csc = None
-        if pattern.nnz == self.rows.size:
-            self._csc = (pattern.data.astype(np.int64) - 1, pattern.indices, pattern.indptr)
+        assert pattern.nnz == self.rows.size, "the coloured Jacobian's pattern repeats an entry"
+        self._csc = (pattern.data.astype(np.int64) - 1, pattern.indices, pattern.indptr)
 
     def __call__(self, z, a0, hist) -> tuple[sp.csc_matrix, np.ndarray]:
         """(J, R): the sparse Jacobian at z and the real residual (from the same call)."""
@@ -78,7 +79,5 @@ class ColouredJacobian:
             data += [D[self.ncol], self.col.constraint_gradient(z)]
             # the colouring rows never include the constraint row (index nb), so no overlap
         n = self.col.size
-        if self._csc is None:  # a pattern with repeated entries (the colouring has none)
-            return sp.csc_matrix((np.concatenate(data), (self.rows, self.cols)), shape=(n, n)), R
         perm, indices, indptr = self._csc
         return sp.csc_matrix((np.concatenate(data)[perm], indices, indptr), shape=(n, n)), R
