@@ -501,9 +501,10 @@ class ReducedNewton:
         self.red.release()
         self._remove_options()
 
-    def solve(self, xr0, max_it: int | None = None):
+    def solve(self, xr0, max_it: int | None = None, stall: tuple[int, float] | None = None):
         """xr0: reduced initial guess (Dirichlet values are enforced in it); ``max_it``
-        caps the Newton iterations of this solve only (default: snes_max_it)."""
+        caps the Newton iterations of this solve only (default: snes_max_it); ``stall`` = (k, q)
+        ends it as diverged once |F_k| > q |F_0| (stopping.StageTest.stall; default: no such test)."""
         xr0.getArray()[self.bc_idx] = self.bc_val
         xr0.copy(self.xr)
         if self.red.Jr is None:
@@ -517,6 +518,7 @@ class ReducedNewton:
         default_max_it = self.snes.getTolerances()[3]
         if max_it is not None:
             self.snes.setTolerances(max_it=min(max_it, default_max_it))
+        self.test.stall = stall
         try:
             self.snes.solve(None, self.xr)
             reason = self.snes.getConvergedReason()
@@ -530,6 +532,7 @@ class ReducedNewton:
             self._restart_snes()
         finally:
             self.snes.setTolerances(max_it=default_max_it)
+            self.test.stall = None
             # the KSP serves the tangent and sensitivity solves after Newton: not at a lagged step's eta
             self.snes.getKSP().setTolerances(rtol=float(self.options["ksp_rtol"]))
             self._mf = False  # ... with the operator of the assembled J (they assemble it)

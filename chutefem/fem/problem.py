@@ -329,8 +329,8 @@ class ChuteProblem:
         del a
         return xr
 
-    def solve(self, xr0, max_it: int | None = None):
-        return self.newton.solve(xr0, max_it=max_it)
+    def solve(self, xr0, max_it: int | None = None, stall: tuple[int, float] | None = None):
+        return self.newton.solve(xr0, max_it=max_it, stall=stall)
 
     def release(self) -> None:
         """Free the solver's PETSc memory (call once the level's snapshot is taken)."""

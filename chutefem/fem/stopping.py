@@ -86,7 +86,7 @@ class StageTest:
         self.f0 = None
         self.step = None
         # (k, q): from iteration k on, a residual above q times the first one ends the stage as
-        # diverged; None: no such test (set for a warm start only, fem/strategy.py: _warm)
+        # diverged; None: no such test (ReducedNewton.solve sets it per solve: a warm start's)
         self.stall: tuple[int, float] | None = None
 
     def record_step(self, x, y) -> None:

@@ -92,8 +92,9 @@ def sequencing_levels(target: Grid) -> list[Grid]:
     return [target.coarsened(j) for j in range(k, -1, -1)]
 
 
-def _attempt(pb: ChuteProblem, xr0, kind: str, report: SolveReport, log, max_it: int | None = None) -> bool:
-    its, reason = pb.solve(xr0, max_it=max_it)
+def _attempt(pb: ChuteProblem, xr0, kind: str, report: SolveReport, log, max_it: int | None = None,
+             stall: tuple[int, float] | None = None) -> bool:
+    its, reason = pb.solve(xr0, max_it=max_it, stall=stall)
     ok = reason > 0
     report.stages.append({"kind": kind, "mesh": pb.spec.label, "r": pb.r, "delta": pb.delta, "iterations": int(its),
                           "converged": ok, "reason": int(reason),
@@ -315,14 +316,12 @@ def _warm(case: Case, target: Grid, comm, warm: dict, report: SolveReport, log, 
     and 4 on 500 x 25); where a neighbour's start works (the theta = 29 deg r x f_T grid, 19 of
     19 points) |F_6| was at most 0.39 |F_0|, most converged in 3-5."""
     pb = ChuteProblem(case, target, comm, prefix="chute_warm_", monitor=monitor, parameters=parameters)
-    pb.newton.test.stall = NEIGHBOUR_STALL
     try:
-        ok = _attempt(pb, neighbour_guess(pb, warm), "neighbour", report, log, max_it=NEIGHBOUR_MAX_IT)
+        ok = _attempt(pb, neighbour_guess(pb, warm), "neighbour", report, log, max_it=NEIGHBOUR_MAX_IT,
+                      stall=NEIGHBOUR_STALL)
     except BaseException:
         pb.release()
         raise
-    finally:
-        pb.newton.test.stall = None
     if ok:
         return pb
     log("  the neighbour's state is no start for this case")

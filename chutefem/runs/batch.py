@@ -157,7 +157,7 @@ def _walk(todo: list[tuple[Job, bool]], runner, pool, slots: int, records: dict,
     def gap(a: np.ndarray, others: list[np.ndarray]) -> float:
         return min((float(np.linalg.norm(a - b)) if a.shape == b.shape else np.inf for b in others), default=np.inf)
 
-    misses = [0]  # jobs in a row whose neighbours' states were no start (the runner's "warm": False)
+    misses = 0  # jobs in a row whose neighbours' states were no start (the runner's "warm": False)
 
     def take() -> tuple[Job, bool, dict | None]:
         if solved:  # nearest to a solved point; ties: the batch's own order
@@ -167,19 +167,20 @@ def _walk(todo: list[tuple[Job, bool]], runner, pool, slots: int, records: dict,
             k = max(range(len(left)), key=lambda i: (gap(where(left[i][0]), busy), -i)) if busy else 0
         job, replace = left.pop(k)
         p = where(job)
-        if misses[0] >= NEIGHBOUR_MISSES:  # the grid's steps are too large for neighbours' starts
+        if misses >= NEIGHBOUR_MISSES:  # the grid's steps are too large for neighbours' starts
             return job, replace, None
         near = sorted(solved, key=lambda s: gap(p, [s[0]]))[:NEIGHBOURS]  # stable: the older first
         return job, replace, [state for _, state in near] or None
 
     def finish(fut: Future, job: Job) -> None:
+        nonlocal misses
         rec = fut.result()
         state = rec.pop("state", None)
         if state is not None:
             solved.append((where(job), state))
         warm = rec.pop("warm", None)
         if warm is not None:
-            misses[0] = 0 if warm else misses[0] + 1
+            misses = 0 if warm else misses + 1
         records[job.name] = rec
         report(job.name, rec.get("summary_line") or rec["status"])
 
