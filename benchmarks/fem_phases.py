@@ -22,9 +22,9 @@ from pathlib import Path
 import dolfinx_solver  # noqa: F401  (before dolfinx)
 from mpi4py import MPI
 
-from chutefem.config import load_case
 from chutefem.fem import problem as fproblem
 from chutefem.fem import strategy
+from chutefem.loading import load_case
 from chutefem.provenance import write_table
 from chutefem.runs.dispatch import marching_start
 

@@ -1,7 +1,7 @@
 """Benchmark: marching solver vs the paper's algorithm (``--method baseline``) on one case.
 
 Case: coupled, r = 2, theta = 29 deg, L = 1000, h0 = 25, linear inlet of mean 5,
-f0 = 0.5 (``config.load_case(None, ["chute.theta_deg=29"])``). Prints wall time
+f0 = 0.5 (``loading.load_case(None, ["chute.theta_deg=29"])``). Prints wall time
 and the outlet values h, v_avg, Delta y_com with their errors against a fine
 marching reference (nxi and rtol below). The baseline (dx = 1, N_y = 200,
 h by increments) is run once; pass --skip-baseline to leave it out. Prints the table
@@ -21,7 +21,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from chutefem.config import load_case
+from chutefem.loading import load_case
 from chutefem.marching.baseline import BaselineMarcher, baseline_profiles
 from chutefem.marching.solve import column_profiles, march
 from chutefem.provenance import write_table

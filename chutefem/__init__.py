@@ -3,8 +3,8 @@
 Layers, from the bottom up (each imports only those below it):
 
 - ``errors``, ``model/`` (the laws, the discrete closures both solvers share, inlet
-  data, prescribed flows and fully developed states) and ``config`` (case files:
-  Case in) and ``solution`` (the result of any solver: Solution out);
+  data, prescribed flows and fully developed states), ``schema`` and ``loading``
+  (case files: Case in) and ``solution`` (the result of any solver: Solution out);
 - ``fem/`` and ``marching/`` (two independent discretisations, each with its
   solution strategy; neither imports the other);
 - ``runs/`` (everything after the solve: dispatch to a solver, the run folder's

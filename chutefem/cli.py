@@ -120,7 +120,7 @@ def validate(
     set_: SetOpt = None,
 ) -> None:
     """Check case files without solving (schema, scene rules, flowing window)."""
-    from .config import load_case, read_case_dict
+    from .loading import load_case, read_case_dict
     from .runs.sweep import load_sweep
 
     for path in cases:
@@ -142,7 +142,7 @@ def validate(
 @guarded
 def limit(case_file: CaseArg = None, out_dir: OutOpt = None, set_: SetOpt = None, force: ForceOpt = False) -> None:
     """Print and write the fully developed state the case tends to."""
-    from .config import load_case
+    from .loading import load_case
     from .runs.dispatch import write_limit
 
     case = load_case(case_file, set_ or [])
@@ -161,7 +161,7 @@ def mesh(
     force: Annotated[bool, typer.Option("--force", help="replace an existing mesh file")] = False,
 ) -> None:
     """Write the mesh a case is solved on as a gmsh file (run a case on it with numerics.mesh)."""
-    from .config import load_case
+    from .loading import load_case
     from .runs.dispatch import write_case_mesh
 
     case = load_case(case_file, set_ or [])
@@ -180,7 +180,7 @@ def run(
     force: ForceOpt = False,
 ) -> None:
     """Solve a case and write summary.json, profiles.csv and ParaView fields."""
-    from .config import load_case
+    from .loading import load_case
     from .runs.dispatch import run_case
 
     case = load_case(case_file, set_ or [])
@@ -199,7 +199,7 @@ def compare(
     tol_abs: Annotated[float | None, typer.Option("--tol-abs", help="max absolute difference in y_com, fields")] = None,
 ) -> None:
     """Solve with FEM and marching and tabulate their differences (exit 1 beyond tolerance)."""
-    from .config import load_case
+    from .loading import load_case
     from .runs.compare import compare_case
     from .runs.difference import RELATIVE
 
@@ -265,7 +265,7 @@ def study(
     force: Annotated[bool, typer.Option("--force", help="rerun every level (default: reuse finished ones)")] = False,
 ) -> None:
     """Convergence study: the case on a ladder of resolutions per method, error against wall time (resumable)."""
-    from .config import load_case
+    from .loading import load_case
     from .runs.study import StudySpec, markdown_table, orders_table, run_study
 
     spec = StudySpec.from_options(methods=methods, levels=levels, reference=reference, reference_nxi=reference_nxi,
@@ -303,7 +303,7 @@ def sensitivity(
     force: ForceOpt = False,
 ) -> None:
     """Exact derivatives of h, v_avg, y_com at x = 0.1 L, 0.25 L, 0.5 L, L with respect to case parameters (FEM)."""
-    from .config import load_case
+    from .loading import load_case
     from .runs.sensitivity import run_sensitivity
 
     case = load_case(case_file, set_ or [])
@@ -339,8 +339,8 @@ def calibrate(
     force: ForceOpt = False,
 ) -> None:
     """Fit case parameters to measured profiles: bounded least squares with the exact Jacobian (FEM)."""
-    from .config import load_case
     from .errors import InputError
+    from .loading import load_case
     from .runs.calibration import run_calibration
 
     if data is None:

@@ -130,7 +130,7 @@ def _every(nodes, step: int) -> np.ndarray:
 
 
 def case_grid(case) -> MeshSpec | NodeGrid:
-    """The grid a case (config.Case) is solved on: its mesh file (numerics.mesh), else the built-in one."""
+    """The grid a case (schema.Case) is solved on: its mesh file (numerics.mesh), else the built-in one."""
     n = case.numerics
     if n.mesh is not None:
         return read_msh(n.mesh)

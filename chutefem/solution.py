@@ -1,11 +1,11 @@
 """The result of a solve, whichever method: what every solver returns and a run folder holds.
 
-Case in (config.py), Solution out: the two contracts between the layers. A solver
+Case in (schema.py), Solution out: the two contracts between the layers. A solver
 (``fem``, ``marching``, ``baseline``) returns a :class:`Solution` on its own grid;
 ``runs/folder.py`` turns it into a run folder (summary.json, profiles.csv, fields.npz
 and the method's ParaView files) and reads a folder back into one, so that compare,
 study, sweep and the post-processing scripts read results one way. The type lives
-beside config.py rather than in runs/ because the solvers build it: were it defined
+beside schema.py rather than in runs/ because the solvers build it: were it defined
 in the layer above them, fem/ and marching/ would import runs/.
 """
 
@@ -17,8 +17,8 @@ from pathlib import Path
 
 import numpy as np
 
-from .config import Case
 from .model.closures import centres_of_mass
+from .schema import Case
 
 PROFILE_COLUMNS = ("x", "h", "v_avg", "ycom_H", "ycom_L", "dycom", "q", "q_H")
 

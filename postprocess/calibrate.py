@@ -120,8 +120,8 @@ def first_x_reaching(fields, level):
 
 def solve_one(out: str, base: str, sets: list[str], kind: str, L: float, numerics: list[str]) -> dict:
     """Run one case (resumable: an existing summary.json is reused), doubling L until measured."""
-    from chutefem.config import load_case
     from chutefem.errors import ChutefemError, NoSteadyFlowError
+    from chutefem.loading import load_case
     from chutefem.runs.dispatch import run_case
     from chutefem.runs.folder import read_run, read_summary
 

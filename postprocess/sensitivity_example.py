@@ -44,8 +44,8 @@ HERE = Path(__file__).resolve().parent
 ROOT = HERE.parent
 sys.path.insert(0, str(ROOT))
 
-from chutefem.config import load_case
 from chutefem.errors import ChutefemError
+from chutefem.loading import load_case
 from chutefem.model import parameters as params
 from chutefem.provenance import table_note
 from chutefem.runs.dispatch import quiet

@@ -51,8 +51,8 @@ HERE = Path(__file__).resolve().parent
 ROOT = HERE.parent
 sys.path.insert(0, str(ROOT))
 
-from chutefem.config import load_case
 from chutefem.errors import SolverError
+from chutefem.loading import load_case
 from chutefem.marching.column import Column
 from chutefem.marching.problem import build_problem
 from chutefem.marching.solve import column_profiles, march

@@ -30,7 +30,7 @@ HERE = Path(__file__).resolve().parent
 ROOT = HERE.parent
 sys.path.insert(0, str(ROOT))
 
-from chutefem.config import load_case
+from chutefem.loading import load_case
 from chutefem.provenance import table_note
 from chutefem.runs.dispatch import run_case
 from chutefem.runs.folder import read_run

@@ -58,7 +58,7 @@ TWO_LEVELS = ["numerics.nx=160", "numerics.nxi=60"]
 @pytest.fixture(scope="session")
 def two_level_case():
     """The default case on TWO_LEVELS cells."""
-    from chutefem.config import load_case
+    from chutefem.loading import load_case
 
     return load_case(CASES / "default.yaml", TWO_LEVELS)
 

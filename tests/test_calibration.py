@@ -13,8 +13,8 @@ import numpy as np
 import pytest
 from mpi4py import MPI
 
-from chutefem.config import load_case
 from chutefem.errors import InputError
+from chutefem.loading import load_case
 from chutefem.model import parameters as params
 from chutefem.runs import calibration as cal
 from chutefem.runs.dispatch import quiet

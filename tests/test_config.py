@@ -6,7 +6,8 @@ import pytest
 import yaml
 from conftest import CASES, run_cli
 
-from chutefem.config import Case, load_case
+from chutefem.loading import load_case
+from chutefem.schema import Case
 
 GOOD = textwrap.dedent("""\
     name: t

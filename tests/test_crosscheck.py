@@ -7,7 +7,7 @@ import dolfinx_solver  # noqa: F401
 import pytest
 from conftest import CASES, run_cli
 
-from chutefem.config import load_case
+from chutefem.loading import load_case
 from chutefem.runs import crosscheck
 from chutefem.runs.difference import differences
 from chutefem.runs.dispatch import quiet, solve

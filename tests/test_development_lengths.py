@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import pytest
 
-from chutefem.config import load_case
+from chutefem.loading import load_case
 from chutefem.runs.dispatch import quiet, solve
 from chutefem.runs.summary import summary_of
 

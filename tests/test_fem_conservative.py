@@ -16,8 +16,8 @@ import numpy as np
 import pytest
 from conftest import solve_fem
 
-from chutefem.config import load_case
 from chutefem.fem import forms
+from chutefem.loading import load_case
 from chutefem.model.limits import fully_developed
 
 COARSE = ["numerics.nx=125", "numerics.nxi=13"]

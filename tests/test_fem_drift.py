@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 from conftest import solve_fem
 
-from chutefem.config import load_case
+from chutefem.loading import load_case
 from chutefem.marching.solve import column_profiles, march
 
 

@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 from conftest import CASES, TWO_LEVELS, solve_fem
 
-from chutefem.config import load_case
 from chutefem.fem import newton, strategy
+from chutefem.loading import load_case
 
 
 @pytest.fixture(scope="module")

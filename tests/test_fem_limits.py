@@ -22,8 +22,8 @@ import pytest
 from conftest import solve_fem
 from mpi4py import MPI
 
-from chutefem.config import load_case
 from chutefem.fem import forms
+from chutefem.loading import load_case
 from chutefem.model.bagnold import bagnold_velocity
 from chutefem.model.limits import binary_state, fully_developed
 from chutefem.runs.dispatch import run_case

@@ -12,10 +12,10 @@ import numpy as np
 import pytest
 from conftest import CASES, ROOT, run_cli
 
-from chutefem.config import load_case
 from chutefem.errors import InputError
 from chutefem.fem.mesh import create_mesh
 from chutefem.grids import MeshSpec, NodeGrid, grid_from_quads, read_msh, tensor_cells, write_msh
+from chutefem.loading import load_case
 
 
 @pytest.mark.parametrize("grading", [1.0, 4.0])

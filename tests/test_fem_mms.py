@@ -47,11 +47,11 @@ import ufl
 from dolfinx import fem
 from mpi4py import MPI
 
-from chutefem.config import load_case
 from chutefem.fem import box, forms
 from chutefem.fem.columns import Reduction
 from chutefem.fem.mesh import TAGS, MeshSpec, create_mesh
 from chutefem.fem.newton import Constraints, ReducedNewton
+from chutefem.loading import load_case
 from chutefem.model.physics import expit, logit
 
 L_MMS = 20.0

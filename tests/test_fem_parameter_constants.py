@@ -9,7 +9,7 @@ import math
 
 import pytest
 
-from chutefem.config import load_case
+from chutefem.loading import load_case
 
 TINY = ["numerics.nx=12", "numerics.nxi=4", "chute.length=100.0"]
 OTHER = ["chute.theta_deg=27.5", "material.solids_fraction=0.6", "material.mu_s=0.38", "material.mu_m=0.75",

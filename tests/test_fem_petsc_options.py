@@ -5,7 +5,7 @@ GMRES ran at PETSc's defaults rtol 1e-5, max_it 10000 until newton.py set them i
 import numpy as np
 import pytest
 
-from chutefem.config import load_case
+from chutefem.loading import load_case
 
 TINY = ["scene=flow", "numerics.nx=12", "numerics.nxi=4", "chute.length=100.0"]
 

@@ -24,7 +24,7 @@ import numpy as np
 import pytest
 from conftest import solve_fem
 
-from chutefem.config import load_case
+from chutefem.loading import load_case
 from chutefem.marching.solve import column_profiles, march
 
 STATIONS = np.array([100.0, 250.0, 500.0, 1000.0])  # 0.1 L .. L, as chutefem compare

@@ -10,10 +10,10 @@ from conftest import CASES
 from dolfinx import fem, mesh
 from mpi4py import MPI
 
-from chutefem.config import load_case
 from chutefem.fem.jit import compile_form
 from chutefem.fem.mesh import case_grid
 from chutefem.fem.problem import ChuteProblem
+from chutefem.loading import load_case
 from chutefem.model import quadrature as rules
 
 

@@ -8,11 +8,11 @@ import pytest
 from conftest import CASES
 from mpi4py import MPI
 
-from chutefem.config import load_case
 from chutefem.fem import inlet_grid
 from chutefem.fem.mesh import MeshSpec, case_grid, create_mesh
 from chutefem.fem.problem import ChuteProblem
 from chutefem.fem.strategy import target_grid, target_is_adapted
+from chutefem.loading import load_case
 from chutefem.model.inlet import inlet_fluxes, inlet_state
 
 # the stiff matrix's near-plug inlet (benchmarks/stiff_matrix.py plug_table): u = 5 above a 1 d

@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 from scipy.integrate import quad, solve_ivp
 
-from chutefem.config import load_case
 from chutefem.errors import NoSteadyFlowError
+from chutefem.loading import load_case
 from chutefem.model.bagnold import bagnold_flux, bagnold_height, bagnold_velocity
 from chutefem.model.inlet import inlet_fluxes
 from chutefem.model.limits import binary_state, fully_developed, monodisperse_state

@@ -13,8 +13,8 @@ import pytest
 import scipy.sparse as sp
 from conftest import central_difference_jacobian
 
-from chutefem.config import load_case
 from chutefem.errors import SolverError
+from chutefem.loading import load_case
 from chutefem.marching.jacobian import ColouredJacobian
 from chutefem.marching.problem import build_problem
 from chutefem.marching.solve import column_profiles, march

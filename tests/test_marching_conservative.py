@@ -15,8 +15,8 @@ import numpy as np
 import pytest
 from conftest import central_difference_jacobian
 
-from chutefem.config import load_case
 from chutefem.errors import InputError
+from chutefem.loading import load_case
 from chutefem.marching.jacobian import ColouredJacobian
 from chutefem.marching.problem import build_problem
 from chutefem.marching.solve import column_profiles, march

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 import ufl
 
-from chutefem.config import load_case
+from chutefem.loading import load_case
 from chutefem.model.physics import expit, logit
 
 

@@ -5,8 +5,8 @@ import pytest
 from conftest import CASES
 from mpi4py import MPI
 
-from chutefem.config import load_case
 from chutefem.fem import predictor, strategy
+from chutefem.loading import load_case
 
 
 @pytest.fixture(scope="module")

@@ -69,8 +69,8 @@ def test_ctrl_c_mid_solve_leaves_nothing_that_looks_finished(tmp_path):
 def test_failure_advice_follows_what_the_failure_looked_like():
     import dolfinx_solver  # noqa: F401  (before dolfinx / petsc4py)
 
-    from chutefem.config import load_case
     from chutefem.fem.strategy import _advice
+    from chutefem.loading import load_case
 
     case = load_case(None, ["numerics.newton_max_it=7"])
     still = {"residuals": [1e2, 1.0, 1e-3]}    # quadratic to the end: out of budget

@@ -5,7 +5,7 @@ import json
 
 from conftest import CASES, run_cli
 
-from chutefem.config import load_case
+from chutefem.loading import load_case
 from chutefem.runs.study import Richardson, StudySpec, build_ladder, error_keys, observed_order, reference_level
 
 

@@ -155,8 +155,8 @@ def test_warm_started_sweep_point_equals_its_cold_twin(tmp_path):
 def test_a_start_newton_cannot_use_falls_back_to_the_cold_strategy():
     from mpi4py import MPI
 
-    from chutefem.config import load_case
     from chutefem.fem.solve import solve
+    from chutefem.loading import load_case
     from chutefem.runs.dispatch import marching_start, quiet
 
     case = load_case(None, [f"{k}={v}" for k, v in SMALL.items()])

@@ -19,11 +19,11 @@ from mpi4py import MPI
 from petsc4py import PETSc
 from scipy.interpolate import RegularGridInterpolator
 
-from ..config import Case
 from ..model.inlet import InletTangent, inlet_state, inlet_tangent
 from ..model.kinematics import prescribed_flow
 from ..model.parameters import PARAMETERS, law_names
 from ..model.physics import mixture_density
+from ..schema import Case
 from . import forms, inlet_grid
 from .columns import Reduction, cluster_centres, nearest
 from .jit import compile_form
@@ -34,7 +34,7 @@ from .parameters import ParameterFields, held_constants, law_value
 
 def newton_options(case: Case) -> dict:
     """The case's overrides of newton.PETSC_OPTIONS: Newton's tolerance and cap, then the
-    case's own numerics.petsc_options (which may not repeat those two: config.py)."""
+    case's own numerics.petsc_options (which may not repeat those two: schema.py)."""
     n = case.numerics
     return {"snes_rtol": n.newton_rtol, "snes_max_it": n.newton_max_it, **n.petsc_options}
 

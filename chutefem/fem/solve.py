@@ -14,8 +14,8 @@ from collections.abc import Callable
 import dolfinx_solver  # noqa: F401  (before dolfinx)
 from mpi4py import MPI
 
-from ..config import Case
 from ..errors import SolverError
+from ..schema import Case
 from ..solution import Profiles, Solution
 from . import strategy
 from .fields import nodal_fields, write_paraview

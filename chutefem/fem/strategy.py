@@ -43,10 +43,10 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..config import Case
 from ..errors import SolverError
 from ..model.closures import from_top
 from ..model.physics import expit, logit
+from ..schema import Case
 from ..solution import Solution
 from . import forms, inlet_grid, predictor
 from .mesh import Grid, NodeGrid, case_grid

@@ -47,10 +47,10 @@ from pathlib import Path
 import numpy as np
 from scipy.sparse.linalg import splu
 
-from ..config import Case
 from ..errors import SolverError
 from ..model.closures import from_top
 from ..model.inlet import inlet_fluxes, inlet_state
+from ..schema import Case
 from ..solution import Profiles, Solution
 from .fields import write_structured
 from .jacobian import ColouredJacobian

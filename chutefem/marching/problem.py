@@ -15,11 +15,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..config import Case
 from ..grids import read_msh
 from ..model import quadrature
 from ..model.closures import peclet
 from ..model.inlet import inlet_fluxes, inlet_state
+from ..schema import Case
 from .column import Column, Frozen
 from .fluxes import overburden_log_integral
 from .grid import XiGrid, grid_of_faces, make_grid

@@ -13,7 +13,7 @@ from collections.abc import Callable
 
 import numpy as np
 
-from ..config import Case
+from ..schema import Case
 from ..solution import Profiles, Solution
 from .column import Column
 from .fields import write_vts

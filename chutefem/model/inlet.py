@@ -21,7 +21,8 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.interpolate import PchipInterpolator
 
-from ..config import Case, read_table
+from ..schema import Case
+from ..tables import read_table
 from . import quadrature
 from .physics import Laws
 

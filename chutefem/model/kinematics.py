@@ -22,7 +22,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.integrate import simpson
 
-from ..config import Case, PrescribedFlow
+from ..schema import Case, PrescribedFlow
 from .bagnold import bagnold_coefficient, bagnold_height
 from .inlet import InletState, inlet_state
 from .physics import Laws

@@ -28,8 +28,8 @@ from scipy.integrate import cumulative_simpson, ode, simpson, solve_ivp
 from scipy.interpolate import CubicSpline
 from scipy.optimize import brentq, root
 
-from ..config import Case
 from ..errors import SolverError
+from ..schema import Case
 from .bagnold import bagnold_coefficient, bagnold_height, bagnold_velocity
 from .closures import centres_of_mass
 from .inlet import inlet_fluxes

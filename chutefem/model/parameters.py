@@ -26,8 +26,10 @@ import difflib
 import math
 from dataclasses import dataclass
 
-from ..config import Case, case_from_dict, read_table
 from ..errors import InputError
+from ..loading import case_from_dict
+from ..schema import Case
+from ..tables import read_table
 
 BOTH = ("flow", "coupled")
 QUANTITIES = ("h", "v_avg", "ycom_H", "ycom_L", "dycom")

@@ -52,8 +52,8 @@ from pathlib import Path
 import numpy as np
 import yaml
 
-from ..config import Case
 from ..errors import ChutefemError
+from ..schema import Case
 from .folder import SUMMARY, resume_key, write_json
 
 

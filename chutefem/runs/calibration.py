@@ -35,10 +35,10 @@ from pathlib import Path
 
 import numpy as np
 
-from ..config import Case
 from ..errors import InputError, SolverError
 from ..model import parameters as params
 from ..provenance import provenance
+from ..schema import Case
 from ..solution import Profiles
 from .dispatch import quiet
 from .folder import check_target, collective_run_dir, default_run_dir, write_json, write_run

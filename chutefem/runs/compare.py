@@ -15,7 +15,7 @@ where both methods are least resolved.
 
 from __future__ import annotations
 
-from ..config import Case
+from ..schema import Case
 from .batch import Job, state
 from .difference import RELATIVE, differences
 from .dispatch import run_case

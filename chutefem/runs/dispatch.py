@@ -12,9 +12,9 @@ import time
 from collections.abc import Callable
 from pathlib import Path
 
-from ..config import Case
 from ..errors import ChutefemError, InputError, SolverError
 from ..model.limits import FullyDevelopedState, fully_developed
+from ..schema import Case
 from ..solution import Solution
 from .folder import (
     atomic_run_dir,

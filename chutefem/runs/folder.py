@@ -35,9 +35,9 @@ from pathlib import Path
 
 import numpy as np
 
-from ..config import Case
 from ..errors import InputError
 from ..provenance import provenance
+from ..schema import Case
 from ..solution import PROFILE_COLUMNS, Profiles, Solution
 from .summary import summary_of
 

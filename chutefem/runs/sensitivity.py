@@ -19,9 +19,9 @@ import time
 from collections.abc import Callable
 from pathlib import Path
 
-from ..config import Case
 from ..model import parameters as params
 from ..provenance import provenance
+from ..schema import Case
 from .dispatch import marching_start, quiet
 from .folder import check_target, collective_run_dir, default_run_dir, write_json, write_text
 

@@ -77,8 +77,9 @@ from pathlib import Path
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
-from ..config import Case, case_from_dict
 from ..errors import InputError, SolverError
+from ..loading import case_from_dict
+from ..schema import Case
 from ..solution import Solution
 from .batch import Job, process_file, run_child, run_jobs, state
 from .difference import STATIONS

@@ -14,9 +14,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..config import Case
 from ..errors import SolverError
 from ..model.limits import FullyDevelopedState, binary_state, fully_developed
+from ..schema import Case
 from ..solution import Profiles, Solution
 
 DEVELOPED = 0.95

@@ -38,8 +38,8 @@ from typing import Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
 
-from ..config import apply_overrides, case_from_dict, format_validation_error, read_case_dict
 from ..errors import InputError
+from ..loading import apply_overrides, case_from_dict, format_validation_error, read_case_dict
 from .batch import Job, run_here, run_jobs
 from .dispatch import METHODS, RENAMED
 from .folder import SUMMARY, write_json, write_text
