@@ -22,7 +22,10 @@ from pathlib import Path
 import dolfinx_solver  # noqa: F401  (before dolfinx)
 from mpi4py import MPI
 
+from chutefem.case_model import build_model
+from chutefem.fem import newton as fnewton
 from chutefem.fem import problem as fproblem
+from chutefem.fem import states as fstates
 from chutefem.fem import strategy
 from chutefem.loading import load_case
 from chutefem.provenance import write_table
@@ -56,34 +59,35 @@ def main():
     case = load_case(a.case, overrides=[f"numerics.nx={a.nx}", f"numerics.nxi={a.nxi}",
                                                   "numerics.surface_grading=1", "numerics.inlet_grading=1"])
     timed(fproblem, "create_mesh", lambda args: f"{args[0].label} mesh")
-    CP = fproblem.ChuteProblem
-    orig_init, orig_solve = CP.__init__, CP.solve
+    CP, NS = fproblem.ChuteProblem, fnewton.NewtonSolver
+    orig_init, orig_solve = CP.__init__, NS.solve
 
-    def init(self, case, spec, *args, **kw):
+    def init(self, model, disc, grid, *args, **kw):
         t0 = time.perf_counter()
-        orig_init(self, case, spec, *args, **kw)
-        T[f"{spec.label} setup(incl. mesh)"] += time.perf_counter() - t0
+        orig_init(self, model, disc, grid, *args, **kw)
+        T[f"{grid.label} setup(incl. mesh)"] += time.perf_counter() - t0
 
-    def solve(self, xr0, **kw):
-        nw = self.newton
-        a0, p0, f0 = nw.t_asm, nw.t_ptap, nw.n_factor
+    def solve(self, x0, **kw):
+        st = self.stats
+        a0, p0, f0 = st.assembly_s, st.reduction_s, st.factorisations
         t0, c0 = time.perf_counter(), time.process_time()
-        r = orig_solve(self, xr0, **kw)
-        lab = self.spec.label
+        r = orig_solve(self, x0, **kw)
+        lab = self.problem.grid.label
         T[f"{lab} newton total"] += time.perf_counter() - t0
         T[f"{lab} newton total (cpu)"] += time.process_time() - c0
-        T[f"{lab}   assembly (F+J)"] += nw.t_asm - a0
-        T[f"{lab}   reduction T^T (J T)"] += nw.t_ptap - p0
+        T[f"{lab}   assembly (F+J)"] += st.assembly_s - a0
+        T[f"{lab}   reduction T^T (J T)"] += st.reduction_s - p0
         T[f"{lab}   its"] += r[0]
-        T[f"{lab}   LU factorisations"] += nw.n_factor - f0
+        T[f"{lab}   LU factorisations"] += st.factorisations - f0
         return r
-    CP.__init__, CP.solve = init, solve
-    timed(CP, "snapshot", "snapshot")
-    timed(CP, "guess_from", "guess_from")
+    CP.__init__, NS.solve = init, solve
+    timed(fstates, "snapshot", "snapshot")
+    timed(fstates, "guess_from", "guess_from")
     t0, c0 = time.perf_counter(), time.process_time()
-    strategy.solve(case, comm, log=lambda *x: None, start=marching_start(case, lambda *x: None))
-    T["TOTAL strategy.solve"] = time.perf_counter() - t0
-    T["TOTAL strategy.solve (cpu)"] = time.process_time() - c0
+    model = build_model(case)
+    strategy.Strategy(case, model, comm, log=lambda *x: None, start=marching_start(case, model, lambda *x: None)).run()
+    T["TOTAL strategy"] = time.perf_counter() - t0
+    T["TOTAL strategy (cpu)"] = time.process_time() - c0
     if comm.rank == 0:
         rows = ["| phase | seconds (a count for its and factorisations) |", "|---|---|"]
         for k in sorted(T):

@@ -17,6 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .model.chute import ChuteModel
 from .model.closures import centres_of_mass
 from .schema import Case
 
@@ -69,14 +70,21 @@ class Solution:
     summary.json). ``paraview`` writes the method's ParaView files into a folder and
     names them (collective under MPI; the FEM's need its dolfinx mesh).
 
-    ``profiles`` is None for the last state of a failed solve (no valid column integrals).
-    A folder read back has ``case`` None (its case is ``summary["case"]`` as stored: a
-    result stays readable when the schema or a table file moves on) and ``summary`` set.
+    ``case`` and ``model`` are the validated case and its model (model/chute.py) the solve
+    was of. ``profiles`` is None for the last state of a failed solve (no valid column
+    integrals). A folder read back has ``case`` and ``model`` None (its case is
+    ``summary["case"]`` as stored: a result stays readable when the schema or a table file
+    moves on) and ``summary`` set.
 
     ``state`` is the method's converged discrete state in its own terms (the FEM: the
-    snapshot of its unknowns, fem/problem.ChuteProblem.snapshot), a start for the solve of a
+    snapshot of its unknowns, fem/states.warm_state), a start for the solve of a
     neighbouring case (runs/batch.py); None where the method takes no start (and in a folder
-    read back: it is not written)."""
+    read back: it is not written).
+
+    ``summary`` is what summary.json holds (every derived result, runs/summary.py): set on a
+    solution returned by ``chutefem.solve`` and on one read back from a run folder. ``writer``
+    writes the solution as a run folder (``write``); the layer that finishes a solve sets it
+    (runs/dispatch.py), as the solver sets ``paraview``."""
 
     method: str
     scene: str
@@ -87,9 +95,19 @@ class Solution:
     profiles: Profiles | None
     stats: dict = field(default_factory=dict)
     case: Case | None = None
+    model: ChuteModel | None = None
     summary: dict | None = None
     paraview: Callable[[Path], list[str]] | None = None
     state: dict | None = None
+    writer: Callable[..., Path] | None = None
+
+    def write(self, folder: Path | str, force: bool = False, comm=None) -> Path:
+        """Write this solution as a run folder (summary.json, profiles.csv, fields); refuses an existing
+        folder unless ``force``. Collective under MPI (``comm``: the solve's)."""
+        if self.writer is None:
+            raise ValueError("this solution cannot be written: it was read from a run folder or is the last "
+                             "state of a failed solve (write a solution that chutefem.solve returned)")
+        return self.writer(self, Path(folder), force, comm)
 
     @property
     def f_range(self) -> tuple[float, float] | None:

@@ -44,9 +44,9 @@ HERE = Path(__file__).resolve().parent
 ROOT = HERE.parent
 sys.path.insert(0, str(ROOT))
 
+from chutefem import parameters as params
 from chutefem.errors import ChutefemError
 from chutefem.loading import load_case
-from chutefem.model import parameters as params
 from chutefem.provenance import table_note
 from chutefem.runs.dispatch import quiet
 from chutefem.runs.dispatch import solve as solve_case
@@ -96,19 +96,20 @@ def part_sensitivities(args, argv) -> None:
     all_requests = [(q, f * L) for q in params.quantities(case.scene) for f in (0.1, 0.25, 0.5, 1.0)]
     solve_walls, fwd_walls, adj_walls, first = [], [], [], None
     for _ in range(args.repeats):
-        pb, report, wall = solve_for_derivatives(case, SIX, comm_self(), quiet)
+        nw, report, wall = solve_for_derivatives(case, SIX, comm_self(), quiet)
         solve_walls.append(wall)
-        solve_factorisations = pb.newton.n_factor  # the solve's own (the derivatives may add one)
-        sens = Sensitivity(pb)
+        solve_factorisations = nw.stats.factorisations  # the solve's own (the derivatives may add one)
+        sens = Sensitivity(nw)
         fwd = sens.sensitivities(all_requests, SIX, "forward")
         fwd_walls.append(fwd.cost.wall_s)
         adj = sens.sensitivities(all_requests, SIX, "adjoint")
         adj_walls.append(adj.cost.wall_s - fwd.cost.wall_s)
         if first is None:
-            first = {"report": report, "factorisations": solve_factorisations, "unknowns": pb.unknowns(),
+            first = {"report": report, "factorisations": solve_factorisations, "unknowns": nw.problem.unknowns(),
                      "fwd": fwd, "adj": adj, "values": sens.outputs(requests),
                      "outlet": sens.sensitivities(requests, SIX, "forward").derivatives}
-        pb.release()
+        sens.release()
+        nw.release()
     fwd, adj = first["fwd"], first["adj"]
     agree = float(np.max(np.abs(fwd.derivatives - adj.derivatives) / np.max(np.abs(fwd.derivatives), axis=0)))
     D, V = first["outlet"], first["values"]

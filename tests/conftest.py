@@ -63,17 +63,30 @@ def two_level_case():
     return load_case(CASES / "default.yaml", TWO_LEVELS)
 
 
-def solve_fem(case, comm=None):
-    """The FEM strategy on ``case`` with the marching start, quietly: (problem, report)."""
+def solve_fem(case, comm=None, parameters=()):
+    """The FEM strategy on ``case`` with the marching start, quietly: (the converged solver, its report);
+    the solver's ``problem`` holds the mesh and forms (``parameters`` as fields)."""
     from mpi4py import MPI
 
-    from chutefem.fem import strategy
-    from chutefem.runs.dispatch import marching_start
+    from chutefem.case_model import build_model
+    from chutefem.fem.strategy import Strategy
+    from chutefem.runs.dispatch import marching_start, quiet
 
-    def quiet(*a, **k):
-        return None
+    model = build_model(case)
+    strategy = Strategy(case, model, comm or MPI.COMM_SELF, log=quiet, start=marching_start(case, model, quiet),
+                        parameters=parameters)
+    return strategy.run(), strategy.report
 
-    return strategy.solve(case, comm or MPI.COMM_SELF, log=quiet, start=marching_start(case, quiet))
+
+def fem_problem(case, grid=None, comm=None, parameters=()):
+    """The FEM problem of ``case`` on ``grid`` (default: the case's) and its Newton solver, unsolved."""
+    from mpi4py import MPI
+
+    from chutefem.fem.newton import NewtonSolver, newton_options
+    from chutefem.fem.problem import ChuteProblem
+
+    pb = ChuteProblem.of_case(case, grid, comm or MPI.COMM_SELF, parameters)
+    return NewtonSolver(pb, newton_options(case))
 
 
 def central_difference_jacobian(column, z, a0, hist, rel_step=1e-7):

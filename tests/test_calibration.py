@@ -13,9 +13,9 @@ import numpy as np
 import pytest
 from mpi4py import MPI
 
+from chutefem import parameters as params
 from chutefem.errors import InputError
 from chutefem.loading import load_case
-from chutefem.model import parameters as params
 from chutefem.runs import calibration as cal
 from chutefem.runs.dispatch import quiet
 from chutefem.runs.dispatch import solve as solve_case
@@ -118,7 +118,7 @@ def test_failed_solve_is_reported_and_the_fit_goes_on():
                            np.array([v for _, _, v in rows]))
     fit = cal.Fit(case, keys, data, MPI.COMM_SELF)
     calls = {"n": 0}
-    solve = fit.pb.solve
+    solve = fit.nw.solve
 
     def failing_once(xr0, max_it=None):
         calls["n"] += 1
@@ -126,7 +126,7 @@ def test_failed_solve_is_reported_and_the_fit_goes_on():
             return 0, -5
         return solve(xr0, max_it)
 
-    fit.pb.solve = failing_once
+    fit.nw.solve = failing_once
     try:
         res = cal.least_squares_fit(fit)
     finally:

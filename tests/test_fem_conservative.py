@@ -16,7 +16,9 @@ import numpy as np
 import pytest
 from conftest import solve_fem
 
-from chutefem.fem import forms
+from chutefem.case_model import build_model
+from chutefem.fem.diagnostics import Columns, f_range, heights
+from chutefem.fem.states import snapshot
 from chutefem.loading import load_case
 from chutefem.model.limits import fully_developed
 
@@ -28,13 +30,13 @@ FLUX_TOL = 1e-11
 
 def _solve(overrides):
     case = load_case(None, overrides)
-    pb, report = solve_fem(case)
-    return case, pb, report
+    nw, report = solve_fem(case)
+    return case, nw, report
 
 
-def _drifts(pb) -> dict:
-    c = pb.column_integrals()
-    h = pb.heights()
+def _drifts(nw) -> dict:
+    c = Columns(nw.problem).integrals(nw.x)
+    h = heights(nw.problem, nw.x)
     vol = h * c["U"]
     return {"mass": float(np.max(np.abs(c["q"] / c["q"][0] - 1.0))),
             "heavy": float(np.max(np.abs(c["q_H"] / c["q_H"][0] - 1.0))),
@@ -48,7 +50,7 @@ def test_every_flux_conserved_at_every_column(scene, record_property):
     d = _drifts(pb)
     record_property("drifts", d)
     assert d["mass"] <= FLUX_TOL and d["heavy"] <= FLUX_TOL and d["volume"] <= FLUX_TOL, d
-    f_min, f_max = pb.f_range()
+    f_min, f_max = f_range(pb.problem, pb.x)
     assert f_min >= 0.0 and f_max <= 1.0, (f_min, f_max)
 
 
@@ -83,10 +85,11 @@ def test_far_field_is_fully_developed_state_of_inlet_fluxes(scheme, record_prope
                               "numerics.newton_max_it=150", "model.transport=conservative", f"numerics.nxi={nxi}",
                               f"numerics.species_scheme={scheme}",
                               "numerics.surface_grading=1", "numerics.inlet_grading=1"])  # uniform, as pinned
-        fd = fully_developed(case)
-        h = pb.heights()
-        snap = pb.snapshot()
-        f = forms.fraction_of(snap["comps"][pb.comps.index(pb.species)][-1], pb.species)
+        fd = fully_developed(build_model(case))
+        h = heights(pb.problem, pb.x)
+        snap = snapshot(pb.problem, pb.x)
+        disc = pb.problem.disc
+        f = disc.fraction_of(snap["comps"][disc.components.index(disc.species)][-1])
         f_fd = np.interp(snap["xi"] * fd.h_inf, fd.profiles["y"], fd.profiles["f"])
         res[nxi] = {"h_defect": float(h[-1] - fd.h_inf), "f_defect": float(np.max(np.abs(f - f_fd))),
                     "heavy_drift": _drifts(pb)["heavy"]}
@@ -108,8 +111,9 @@ def test_output_fields_read_the_conservative_components():
 
     from chutefem.fem import fields
 
-    case, pb, _ = _solve(COARSE + ["model.transport=conservative"])
-    ex = fields._expressions(pb)
+    case, nw, _ = _solve(COARSE + ["model.transport=conservative"])
+    pb = nw.problem
+    ex = fields.expressions(pb)
     V = fem.functionspace(pb.mesh, ("Lagrange", 1))
     vals = {}
     for key in ("P", "v"):
@@ -118,8 +122,8 @@ def test_output_fields_read_the_conservative_components():
         vals[key] = fn.x.array
     X = V.tabulate_dof_coordinates()
     base = np.flatnonzero(np.abs(X[:, 1]) < 1e-9)
-    snap = pb.snapshot()
-    m0 = np.interp(X[base, 0], snap["x"], snap["comps"][pb.comps.index("m")][:, 0])
+    snap = snapshot(pb, nw.x)
+    m0 = np.interp(X[base, 0], snap["x"], snap["comps"][pb.components.index("m")][:, 0])
     h = np.interp(X[base, 0], snap["x"], snap["h"])
     assert np.allclose(vals["P"][base], case.laws().pressure(h * m0), rtol=1e-10)
     assert np.max(np.abs(vals["v"][base])) < 1e-12

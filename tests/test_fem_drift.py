@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 from conftest import solve_fem
 
+from chutefem.fem.diagnostics import Columns
 from chutefem.loading import load_case
 from chutefem.marching.solve import column_profiles, march
 
@@ -25,8 +26,8 @@ def test_species_flux_drift_equals_model_prediction(record_property):
     model = _drift(column_profiles(mpb.column, res.x, res.z).q_H)
     case = load_case(None, ["numerics.nx=250", "numerics.nxi=200", "numerics.surface_grading=10",
                             "numerics.inlet_grading=10"])
-    pb, _ = solve_fem(case)
-    fem = _drift(pb.column_integrals()["q_H"])
+    nw, _ = solve_fem(case)
+    fem = _drift(Columns(nw.problem).integrals(nw.x)["q_H"])
     record_property("drift", {"model (marching 400)": model, "fem 250x200": fem})
     assert 0.01 < model < 0.05  # the paper's model drifts by percents here
     assert abs(fem - model) <= 1e-3, (fem, model)

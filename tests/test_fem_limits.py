@@ -22,7 +22,9 @@ import pytest
 from conftest import solve_fem
 from mpi4py import MPI
 
-from chutefem.fem import forms
+from chutefem.case_model import build_model
+from chutefem.fem.diagnostics import Columns, heights
+from chutefem.fem.states import snapshot
 from chutefem.loading import load_case
 from chutefem.model.bagnold import bagnold_velocity
 from chutefem.model.limits import binary_state, fully_developed
@@ -38,17 +40,17 @@ def _quiet(*args, **kwargs):
 
 def solve(path, overrides):
     case = load_case(path, overrides)
-    pb, report = solve_fem(case)
-    return case, pb, report
+    nw, report = solve_fem(case)
+    return case, nw, report
 
 
-def outlet_profile(pb, comp: int):
-    snap = pb.snapshot()
+def outlet_profile(nw, comp: int):
+    snap = snapshot(nw.problem, nw.x)
     return snap["xi"], snap["comps"][comp][-1], snap
 
 
-def column_at(pb, frac: float) -> int:
-    x = pb.red.xcol
+def column_at(nw, frac: float) -> int:
+    x = nw.problem.red.xcol
     return int(np.searchsorted(x, frac * x[-1]))
 
 
@@ -73,8 +75,8 @@ def test_flow_reaches_bagnold_state_far_downstream(record_property):
     defects = {}
     for nxi in FLOW_DEFECTS:
         case, pb, report = solve(CASES / "flow.yaml", FLOW_LONG + [f"numerics.nxi={nxi}"])
-        fd = fully_developed(case)
-        h = pb.heights()
+        fd = fully_developed(build_model(case))
+        h = heights(pb.problem, pb.x)
         defects[nxi] = float(h[-1] - fd.h_inf)
         # the outlet is in the far field (e-folding length ~ 720 d): flat over the last 10 %
         assert abs(h[column_at(pb, 0.9)] - h[-1]) < 2e-5
@@ -89,7 +91,7 @@ def test_flow_reaches_bagnold_state_far_downstream(record_property):
     u_b = bagnold_velocity(xi * fd.h_inf, fd.h_inf, case.laws())
     record_property("u_outlet_max_error", float(np.max(np.abs(u - u_b))))
     assert np.max(np.abs(u - u_b)) < 2e-3 * u_b.max()
-    cols = pb.column_integrals()
+    cols = Columns(pb.problem).integrals(pb.x)
     assert abs(cols["U"][-1] - fd.v_inf) < 1e-4 * fd.v_inf
 
 
@@ -101,23 +103,24 @@ COUPLED_LONG = ["chute.theta_deg=31", "chute.length=40000", "numerics.nx=125", "
 
 
 def _coupled_far_field(nxi, scheme="box"):
-    case, pb, report = solve(None, COUPLED_LONG + [f"numerics.nxi={nxi}", f"numerics.species_scheme={scheme}"])
-    laws = case.laws()
-    cols = pb.column_integrals()
+    case, nw, report = solve(None, COUPLED_LONG + [f"numerics.nxi={nxi}", f"numerics.species_scheme={scheme}"])
+    pb = nw.problem
+    model = build_model(case)
+    cols = Columns(pb).integrals(nw.x)
     Q = pb.flux(pb.r)
-    far = binary_state(laws, Q, float(cols["q_H"][-1]))
-    h = pb.heights()
-    xi, v, snap = outlet_profile(pb, 1)  # the species unknown: f (box) or g = logit f (galerkin)
-    f_out = forms.fraction_of(v, pb.species)
+    far = binary_state(model.laws, Q, float(cols["q_H"][-1]))
+    h = heights(pb, nw.x)
+    xi, v, snap = outlet_profile(nw, 1)  # the species unknown: f (box) or g = logit f (galerkin)
+    f_out = pb.disc.fraction_of(v)
     f_far = np.interp(xi * far.h_inf, far.profiles["y"], far.profiles["f"])
     # saturation: nothing changes over the last 20 % of the chute
-    j = column_at(pb, 0.8)
+    j = column_at(nw, 0.8)
     sat_h = abs(h[j] - h[-1])
-    sat_f = float(np.max(np.abs(forms.fraction_of(snap["comps"][1][j], pb.species) - f_out)))
+    sat_f = float(np.max(np.abs(pb.disc.fraction_of(snap["comps"][1][j]) - f_out)))
     return {
         "h_defect": float(h[-1] - far.h_inf), "f_defect": float(np.max(np.abs(f_out - f_far))),
         "sat_h": float(sat_h), "sat_f": sat_f, "heavy_flux_drift": float(cols["q_H"][-1] / cols["q_H"][0] - 1.0),
-        "h_inf_inlet_flux": fully_developed(case).h_inf, "h_outlet": float(h[-1]),
+        "h_inf_inlet_flux": fully_developed(model).h_inf, "h_outlet": float(h[-1]),
         "flux_error": float(np.max(np.abs(cols["q"] / Q - 1.0))),
     }
 
@@ -211,9 +214,9 @@ def test_mass_flux_every_column_default_case(case_runs):
 ], ids=["default_125x13", "flow_125x13"])
 def test_mass_flux_every_column_coarse(path, overrides):
     """The constraint itself, column by column (coupled and flow scenes)."""
-    case, pb, _ = solve(path, overrides)
-    q = pb.column_integrals()["q"]
-    assert np.max(np.abs(q / pb.flux(pb.r) - 1.0)) <= FLUX_TOL
+    case, nw, _ = solve(path, overrides)
+    q = Columns(nw.problem).integrals(nw.x)["q"]
+    assert np.max(np.abs(q / nw.problem.flux(nw.problem.r) - 1.0)) <= FLUX_TOL
 
 
 @pytest.mark.slow
@@ -236,7 +239,7 @@ def test_segregation_scene_flux_drift_is_a_discretisation_error(record_property)
     for nx in (250, 500, 1000):  # box scheme: 9.0e-8 at nx 125, pre-asymptotic (order 1.1 to 250)
         case, pb, _ = solve(CASES / "segregation.yaml", [f"numerics.nx={nx}", "numerics.species_x=galerkin",
                                                          "numerics.species_unknown=logit"])
-        q = pb.column_integrals()["q"]
+        q = Columns(pb.problem).integrals(pb.x)["q"]
         errs[nx] = float(np.max(np.abs(q / q[0] - 1.0)))
     record_property("flux_error_vs_nx", errs)
     assert errs[250] < 1e-6
@@ -246,8 +249,8 @@ def test_segregation_scene_flux_drift_is_a_discretisation_error(record_property)
 
 
 def test_mass_flux_every_column_table_inlet():
-    case, pb, _ = solve(CASES / "coupled_table_inlet.yaml", [])
-    q = pb.column_integrals()["q"]
-    err = np.abs(q / pb.flux(pb.r) - 1.0)
+    case, nw, _ = solve(CASES / "coupled_table_inlet.yaml", [])
+    q = Columns(nw.problem).integrals(nw.x)["q"]
+    err = np.abs(q / nw.problem.flux(nw.problem.r) - 1.0)
     assert np.max(err[1:]) <= FLUX_TOL  # downstream of the inlet
     assert err[0] <= FLUX_TOL, err[0]

@@ -49,8 +49,10 @@ from mpi4py import MPI
 
 from chutefem.fem import box, forms
 from chutefem.fem.columns import Reduction
+from chutefem.fem.discretisation import Discretisation
 from chutefem.fem.mesh import TAGS, MeshSpec, create_mesh
-from chutefem.fem.newton import Constraints, ReducedNewton
+from chutefem.fem.newton import NewtonSolver
+from chutefem.fem.problem import ReducedProblem
 from chutefem.loading import load_case
 from chutefem.model.physics import expit, logit
 
@@ -108,14 +110,15 @@ def mms_solve(scene: str, nx: int, nxi: int, degree: int = 1, m_top: float = 0.0
               thickening: bool = False, transport: str = "paper", scheme: str = "galerkin") -> dict:
     case = load_case(None, ["scene=flow"] if scene == "flow" else [])
     laws = case.laws()
+    disc = Discretisation("flow" if scene == "flow" else "coupled", transport, scheme, degree, supg)
     msh, tags = create_mesh(MeshSpec(L_MMS, nx, nxi), MPI.COMM_SELF)
-    ds_out = forms.outlet_measure(msh, tags, TAGS["outlet"], degree)
+    ds_out = forms.outlet_measure(msh, tags, TAGS["outlet"], disc)
     ex = manufactured(msh, m_top, thickening, kinematic=transport == "conservative")
-    comps = COMPONENTS[scene] if scene in SOLO else forms.components(scene, transport, scheme=scheme)
+    comps = COMPONENTS[scene] if scene in SOLO else disc.components
     shape = (len(comps),) if len(comps) > 1 else ()
     V = fem.functionspace(msh, ("Lagrange", degree, shape))
     w = fem.Function(V)
-    dx, _ = forms.measures(msh, degree)
+    dx = forms.volume_measure(msh, disc)
     ds_top = forms.surface_measure(msh, tags, TAGS["surface"])
     fe = exact_fields(ex, "flow" if scene == "flow" else "coupled", laws, msh, transport)
     if scene == "momentum":
@@ -141,10 +144,10 @@ def mms_solve(scene: str, nx: int, nxi: int, degree: int = 1, m_top: float = 0.0
     else:
         # the package's full residual of the scene, minus the same pieces at the exact state
         Q = 1.0
-        F = forms.residual(w, laws, Q, forms.Discretisation(scene, transport, scheme, degree, supg), tags)
+        F = forms.residual(w, laws, Q, disc, tags)
         t = ufl.TestFunction(V)
-        dx_, _ = forms.measures(msh, degree)
-        dxq, dxq_f = forms.column_measures(msh, degree, scheme, transport)
+        dx_ = forms.volume_measure(msh, disc)
+        dxq, dxq_f = forms.column_measures(msh, disc)
         Fe = forms.momentum(fe, t[0], laws, dx_, supg, degree)
         if scene == "coupled" and scheme == "box" and transport == "conservative":
             Fe += box.conservative_species(fe, t[1], laws, msh) + forms.overburden(fe, t[2], dx_)
@@ -195,9 +198,9 @@ def mms_solve(scene: str, nx: int, nxi: int, degree: int = 1, m_top: float = 0.0
     if has_h:
         a[red.nnon:] *= 1.01
     del a
-    newton = ReducedNewton(w, F, red, Constraints(idx, val),
-                           prefix=f"mms_{scene}_{degree}_{nx}x{nxi}_{int(1000 * m_top)}_{scheme}_",
-                           options={"snes_rtol": 1e-11, "snes_atol": 1e-12, "snes_max_it": 20})
+    newton = NewtonSolver(ReducedProblem(w, F, red, idx, val),
+                          options={"snes_rtol": 1e-11, "snes_atol": 1e-12, "snes_max_it": 20},
+                          prefix=f"mms_{scene}_{degree}_{nx}x{nxi}_{int(1000 * m_top)}_{scheme}_")
     its, reason = newton.solve(xr)
     if reason <= 0:
         raise MMSNewtonFailure(f"MMS Newton failed ({scene}, {nx}x{nxi}, degree {degree}): reason {reason}")
@@ -231,7 +234,7 @@ def mms_solve(scene: str, nx: int, nxi: int, degree: int = 1, m_top: float = 0.0
         out["omf_L2"] = float(np.sqrt(fem.assemble_scalar(fem.form(e * e * mid))))
     if has_h:
         out["h_L2"] = norm(part("h") - ex["h"]) / np.sqrt(L_MMS)  # RMS over x (H is column-constant)
-        xr_h = red.gather_columns(newton.xr)
+        xr_h = red.gather_columns(newton.x)
         s = np.pi * red.xcol / L_MMS
         out["h_max"] = float(np.max(np.abs(xr_h - 10.0 * (1.0 + (-0.15 if thickening else 0.15) * np.cos(s)))))
     return out
@@ -437,7 +440,7 @@ def test_mms_supg_q1(scene, m_top, keys, record_property):
 
 
 def test_mesh_reference_axes_align_with_x_and_xi():
-    """forms.column_rule (Gauss-Lobatto in reference x) and the SUPG cell sizes (J[0,0], J[1,1])
+    """Discretisation.column_rule (Gauss-Lobatto in reference x) and the SUPG cell sizes (J[0,0], J[1,1])
     assume that the reference axes of every cell are (x, xi). True for the gmsh mesh of
     mesh.py; false e.g. for dolfinx.mesh.create_rectangle (J = [[0, dx], [dxi, 0]]), where the
     column rule would be Lobatto in xi and the SUPG tau would vanish."""

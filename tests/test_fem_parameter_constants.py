@@ -20,11 +20,10 @@ def _problem(extra=(), parameters=()):
     import dolfinx_solver  # noqa: F401
     from mpi4py import MPI
 
-    from chutefem.fem.mesh import case_grid
     from chutefem.fem.problem import ChuteProblem
 
     case = load_case(None, TINY + list(extra))
-    return ChuteProblem(case, case_grid(case), MPI.COMM_SELF, prefix="constants_test_", parameters=parameters)
+    return ChuteProblem.of_case(case, comm=MPI.COMM_SELF, parameters=parameters)
 
 
 COEFFICIENTS = {"coupled": OTHER, "flow": [o for o in OTHER if not o.startswith("material.density_ratio")],
@@ -36,24 +35,25 @@ def test_forms_do_not_depend_on_the_parameter_values(scene):
     a, b = _problem([f"scene={scene}"]), _problem([f"scene={scene}", *COEFFICIENTS[scene]])
     try:
         assert a.F_ufl.signature() == b.F_ufl.signature()
-        assert a.newton.Jf.ufcx_form.signature == b.newton.Jf.ufcx_form.signature
+        assert a.jacobian_form.ufcx_form.signature == b.jacobian_form.ufcx_form.signature
     finally:
         a.release()
         b.release()
 
 
 def test_constants_carry_the_case_values_and_follow_update():
+    from chutefem.case_model import build_model
     from chutefem.fem.parameters import law_value
 
     pb = _problem(OTHER, parameters=("material.c",))
     try:
-        laws = pb.case.laws()
-        assert "c" not in pb.constants and "c" in pb.fields  # the differentiated one is a field
-        assert math.isclose(float(pb.constants["theta"].value), math.radians(27.5), rel_tol=1e-15)
-        for n, c in pb.constants.items():
+        laws, held = pb.model.laws, pb.coefficients
+        assert "c" not in held.constants and "c" in held.fields  # the differentiated one is a field
+        assert math.isclose(float(held.constants["theta"].value), math.radians(27.5), rel_tol=1e-15)
+        for n, c in held.constants.items():
             assert float(c.value) == law_value(laws, n), n
-        pb.update(load_case(None, TINY + OTHER[:-2] + ["material.c=2.0", OTHER[-1]]))
-        assert pb.fields.value("c") == 2.0
-        assert float(pb.constants["b"].value) == 0.05
+        pb.update(build_model(load_case(None, TINY + OTHER[:-2] + ["material.c=2.0", OTHER[-1]])))
+        assert held.fields.value("c") == 2.0
+        assert float(held.constants["b"].value) == 0.05
     finally:
         pb.release()

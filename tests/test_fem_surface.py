@@ -24,6 +24,7 @@ import numpy as np
 import pytest
 from conftest import solve_fem
 
+from chutefem.fem.diagnostics import f_range, heights
 from chutefem.loading import load_case
 from chutefem.marching.solve import column_profiles, march
 
@@ -47,9 +48,10 @@ def test_box_scheme_converges_in_nxi_under_a_receding_surface(record_property):
         case = load_case(None, MESH + [f"numerics.nxi={nxi}"])
         assert case.species_scheme == "box"
         pb, _ = solve_fem(case)
-        lo, hi = pb.f_range()
+        lo, hi = f_range(pb.problem, pb.x)
         assert -1e-6 <= lo and hi <= 1.0 + 1e-6
-        errors[nxi] = float(np.max(np.abs(_h_at_stations(pb.red.xcol, pb.heights()) / h_ref - 1.0)))
+        h = heights(pb.problem, pb.x)
+        errors[nxi] = float(np.max(np.abs(_h_at_stations(pb.problem.red.xcol, h) / h_ref - 1.0)))
     orders = [float(np.log2(errors[a] / errors[b])) for a, b in ((50, 100), (100, 200))]
     record_property("h_error_max_over_stations", errors)
     record_property("orders", orders)

@@ -11,8 +11,8 @@ from dolfinx import fem, mesh
 from mpi4py import MPI
 
 from chutefem.fem.jit import compile_form
-from chutefem.fem.mesh import case_grid
 from chutefem.fem.problem import ChuteProblem
+from chutefem.fem.states import naive_guess
 from chutefem.loading import load_case
 from chutefem.model import quadrature as rules
 
@@ -48,8 +48,8 @@ CONFIGS = {
 def test_one_form_equals_its_rules_assembled_apart(name):
     file, overrides = CONFIGS[name]
     case = load_case(CASES / file, ["numerics.nx=12", "numerics.nxi=6", *overrides])
-    pb = ChuteProblem(case, case_grid(case), MPI.COMM_SELF, prefix=f"onepass_{abs(hash(name))}_")
-    pb.red.expand(pb.naive_guess(), pb.w.x.petsc_vec)
+    pb = ChuteProblem.of_case(case, comm=MPI.COMM_SELF)
+    pb.expand(naive_guess(pb))
     # off any symmetric or x-independent state, where a wrong rule could still give the right sum
     rng = np.random.default_rng(1)
     pb.w.x.array[:] *= 1.0 + 0.05 * rng.standard_normal(pb.w.x.array.size)

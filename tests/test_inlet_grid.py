@@ -8,17 +8,24 @@ import pytest
 from conftest import CASES
 from mpi4py import MPI
 
+from chutefem.case_model import build_model
 from chutefem.fem import inlet_grid
+from chutefem.fem.discretisation import Discretisation
 from chutefem.fem.mesh import MeshSpec, case_grid, create_mesh
 from chutefem.fem.problem import ChuteProblem
-from chutefem.fem.strategy import target_grid, target_is_adapted
+from chutefem.fem.strategy import target_grid as grid_of
+from chutefem.fem.strategy import target_is_adapted
 from chutefem.loading import load_case
-from chutefem.model.inlet import inlet_fluxes, inlet_state
 
 # the stiff matrix's near-plug inlet (benchmarks/stiff_matrix.py plug_table): u = 5 above a 1 d
 # linearly sheared base layer, h0 = 25
 PLUG = "y,u\n0,0\n0.25,1.25\n0.5,2.5\n0.75,3.75\n1,5\n2,5\n25,5\n"
 PAPER = ["numerics.nxi=50", "numerics.surface_grading=10", "numerics.inlet_grading=10"]
+
+
+def target_grid(case):
+    """The finest grid of ``case`` (its xi nodes adapted to the inlet where they miss its flux)."""
+    return grid_of(case, build_model(case), Discretisation.of_case(case))
 
 
 def plug_case(tmp_path: Path, *sets):
@@ -30,9 +37,8 @@ def plug_case(tmp_path: Path, *sets):
 
 def discrete_inlet_error(case, spec) -> float:
     """The FEM's own discrete inlet column (its Dirichlet data on the mesh) against the profile."""
-    pb = ChuteProblem(case, spec, MPI.COMM_SELF, prefix="inletgrid_")
-    Q, _ = inlet_fluxes(case)
-    err = pb.flux(pb.r_target) / Q - 1.0
+    pb = ChuteProblem.of_case(case, spec, MPI.COMM_SELF)
+    err = pb.flux(pb.model.laws.r) / pb.model.Q - 1.0
     pb.release()
     return err
 
@@ -66,9 +72,9 @@ def test_linear_inlet_keeps_the_graded_cells(sets):
     case = load_case(CASES / "default.yaml", sets)
     spec = target_grid(case)
     assert not target_is_adapted(spec)
-    inlet = inlet_state(case)
-    err = inlet_grid.flux_error(inlet, "g", case.material.solids_fraction, case.material.density_ratio,
-                                spec.xi_nodes(), 1, case.species_scheme)
+    model = build_model(case)
+    err = inlet_grid.flux_error(model.inlet, model.laws.phi, model.laws.r, Discretisation.of_case(case),
+                                spec.xi_nodes())
     assert abs(err) < 1e-14
 
 

@@ -6,11 +6,23 @@ import numpy as np
 import pytest
 from scipy.integrate import quad, solve_ivp
 
+from chutefem.case_model import build_model
 from chutefem.errors import NoSteadyFlowError
 from chutefem.loading import load_case
 from chutefem.model.bagnold import bagnold_flux, bagnold_height, bagnold_velocity
-from chutefem.model.inlet import inlet_fluxes
-from chutefem.model.limits import binary_state, fully_developed, monodisperse_state
+from chutefem.model.limits import binary_state, monodisperse_state
+
+
+def inlet_fluxes(case):
+    """(Q, Q_H) of the case's inlet."""
+    model = build_model(case)
+    return model.Q, model.Q_H
+
+
+def fully_developed(case):
+    from chutefem.model.limits import fully_developed as of_model
+
+    return of_model(build_model(case))
 
 
 def test_bagnold_closed_form_against_quadrature():

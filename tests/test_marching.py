@@ -13,13 +13,13 @@ import pytest
 import scipy.sparse as sp
 from conftest import central_difference_jacobian
 
+from chutefem.case_model import build_model
 from chutefem.errors import SolverError
 from chutefem.loading import load_case
 from chutefem.marching.jacobian import ColouredJacobian
 from chutefem.marching.problem import build_problem
 from chutefem.marching.solve import column_profiles, march
 from chutefem.model.closures import bernoulli, exclusion_flux
-from chutefem.model.kinematics import prescribed_flow
 from chutefem.model.limits import binary_state, fully_developed, segregation_limit
 from chutefem.runs.dispatch import run_case
 
@@ -118,7 +118,7 @@ def test_flow_tends_to_bagnold_state():
     pinned within 1 %), saturated."""
     case = load_case(None, ["scene=flow", "chute.length=20000", "numerics.nxi=50"])
     c = _outlet(case)[2]
-    h_inf = fully_developed(case).h_inf
+    h_inf = fully_developed(build_model(case)).h_inf
     assert c.h[-1] / h_inf - 1 == pytest.approx(-4.855e-5, rel=PIN)
     assert abs(c.h[-1] - c.h[-20]) < 1e-8 * h_inf  # saturated, not passing through
 
@@ -141,7 +141,7 @@ def test_segregation_conserves_heavy_flux_and_tends_to_equilibrium():
     case = load_case(None, ["scene=segregation", "chute.length=100000", "numerics.nxi=50"])
     pb, res, c = _outlet(case)
     assert np.abs(c.q_H / c.q_H[0] - 1).max() < 1e-11  # prescribed u: exactly conserved
-    lim = segregation_limit(prescribed_flow(case))
+    lim = segregation_limit(build_model(case).kinematics)
     f = pb.column.split(res.z[-1])[0]["f"]
     f_exact = np.interp(pb.column.grid.xi, lim.profiles["xi"], lim.profiles["f"])
     assert np.abs(f - f_exact).max() < 1e-3

@@ -15,6 +15,7 @@ import numpy as np
 import pytest
 from conftest import central_difference_jacobian
 
+from chutefem.case_model import build_model
 from chutefem.errors import InputError
 from chutefem.loading import load_case
 from chutefem.marching.jacobian import ColouredJacobian
@@ -86,7 +87,7 @@ def test_flow_scene_conserves_and_tends_to_bagnold_state():
     case = load_case(None, ["scene=flow", "chute.length=20000", "numerics.nxi=50", "chute.theta_deg=29", CONS])
     c = _outlet(case)[2]
     assert np.abs(c.h * c.v_avg / (c.h[0] * c.v_avg[0]) - 1).max() <= FLUX_TOL
-    h_inf = fully_developed(case).h_inf
+    h_inf = fully_developed(build_model(case)).h_inf
     assert abs(c.h[-1] / h_inf - 1) < 1e-4
 
 
@@ -116,7 +117,7 @@ def test_far_field_is_fully_developed_state_of_inlet_fluxes():
         case = load_case(None, ["chute.length=100000", f"numerics.nxi={n}", "numerics.surface_grading=10", CONS])
         pb, res, c = _outlet(case)
         assert np.abs(c.q_H / c.q_H[0] - 1).max() <= FLUX_TOL
-        fd = fully_developed(case)
+        fd = fully_developed(build_model(case))
         f = pb.column.split(res.z[-1])[0]["f"]
         f_exact = np.interp(pb.column.grid.xi, fd.profiles["xi"], fd.profiles["f"])
         errs[n] = np.array([c.h[-1] / fd.h_inf - 1, c.dycom[-1] / fd.dycom_inf - 1, np.abs(f - f_exact).max()])

@@ -69,16 +69,14 @@ def test_ctrl_c_mid_solve_leaves_nothing_that_looks_finished(tmp_path):
 def test_failure_advice_follows_what_the_failure_looked_like():
     import dolfinx_solver  # noqa: F401  (before dolfinx / petsc4py)
 
-    from chutefem.fem.strategy import _advice
-    from chutefem.loading import load_case
+    from chutefem.fem.strategy import failure_advice
 
-    case = load_case(None, ["numerics.newton_max_it=7"])
     still = {"residuals": [1e2, 1.0, 1e-3]}    # quadratic to the end: out of budget
     stall = {"residuals": [1e2, 90.0, 89.0]}   # a stall
-    assert "numerics.newton_max_it = 7" in _advice(case, still, -5, steady_found=True)
-    assert "--method marching" in _advice(case, stall, -5, steady_found=True)
-    assert "--method marching" in _advice(case, still, -4, steady_found=True)  # NaN is no budget problem
-    no_state = _advice(case, stall, -6, steady_found=False)
+    assert "numerics.newton_max_it = 7" in failure_advice(7, still, -5, steady_found=True)
+    assert "--method marching" in failure_advice(7, stall, -5, steady_found=True)
+    assert "--method marching" in failure_advice(7, still, -4, steady_found=True)  # NaN is no budget problem
+    no_state = failure_advice(7, stall, -6, steady_found=False)
     assert "steady flowing state" in no_state and "--method marching" not in no_state
 
 

@@ -18,9 +18,9 @@ import numpy as np
 import pytest
 from mpi4py import MPI
 
+from chutefem import parameters as params
 from chutefem.errors import InputError
 from chutefem.loading import load_case
-from chutefem.model import parameters as params
 from chutefem.runs.dispatch import quiet
 from chutefem.runs.dispatch import solve as solve_case
 from chutefem.runs.sensitivity import sensitivity, station_requests
@@ -145,19 +145,22 @@ def test_bounds_come_from_the_schema():
 def test_update_equals_a_fresh_solve():
     """The calibration's warm start: ChuteProblem.update (fields, Dirichlet data, Q) then Newton
     gives the solution a new problem of the new case gives."""
-    from chutefem.fem.solve import solve_problem
+    from conftest import solve_fem
+
+    from chutefem.case_model import build_model
+    from chutefem.fem.diagnostics import Columns, heights
 
     keys = ("material.c", "inlet.velocity.mean", "base.slip_velocity", "inlet.height")
     case = load_case("cases/default.yaml", SMALL + ["base.slip_velocity=0.5"])
-    pb, _ = solve_problem(case, MPI.COMM_SELF, quiet, parameters=keys)
+    nw, _ = solve_fem(case, parameters=keys)
     new = params.with_values(case, {"material.c": 2.0, "inlet.velocity.mean": 5.5, "base.slip_velocity": 0.7,
                                     "inlet.height": 24.0})
-    pb.update(new)
-    _, reason = pb.solve(pb.newton.xr.copy())
+    nw.problem.update(build_model(new))
+    _, reason = nw.solve(nw.x.copy())
     assert reason > 0
-    cols = pb.column_integrals()
-    h = pb.heights()
-    pb.release()
+    cols = Columns(nw.problem).integrals(nw.x)
+    h = heights(nw.problem, nw.x)
+    nw.release()
     ref = solve_case(new, "fem", log=quiet, comm=MPI.COMM_SELF)
     np.testing.assert_allclose(h, ref.h, rtol=1e-9)
     np.testing.assert_allclose(cols["U"], ref.profiles.v_avg, rtol=1e-9)

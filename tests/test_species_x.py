@@ -10,8 +10,8 @@ from dolfinx.fem import petsc as fpetsc
 from mpi4py import MPI
 
 from chutefem.fem.jit import compile_form
-from chutefem.fem.mesh import case_grid
 from chutefem.fem.problem import ChuteProblem
+from chutefem.fem.states import naive_guess
 from chutefem.loading import load_case
 
 
@@ -20,12 +20,11 @@ def species_coupling(species_x: str) -> np.ndarray:
     at the naive start of the default case on 6 x 4 cells (one rank: every dof is local)."""
     case = load_case(CASES / "default.yaml", ["numerics.nx=6", "numerics.nxi=4", f"numerics.species_x={species_x}",
                                               "numerics.species_unknown=fraction", "material.density_ratio=3"])
-    pb = ChuteProblem(case, case_grid(case), MPI.COMM_SELF, prefix=f"causal_{species_x}_")
-    pb.red.expand(pb.naive_guess(), pb.w.x.petsc_vec)
-    pb.w.x.scatter_forward()
+    pb = ChuteProblem.of_case(case, comm=MPI.COMM_SELF)
+    pb.expand(naive_guess(pb))
     J = _dense(fpetsc.assemble_matrix(compile_form(ufl.derivative(pb.F_ufl, pb.w))))
     bs = pb.V.dofmap.index_map_bs
-    c = pb.comps.index("f")
+    c = pb.components.index("f")
     x = pb.V.tabulate_dof_coordinates()[:, 0]
     cols = np.unique(np.round(x, 9))
     col_of = np.searchsorted(cols, np.round(x, 9))

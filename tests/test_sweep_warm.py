@@ -155,14 +155,16 @@ def test_warm_started_sweep_point_equals_its_cold_twin(tmp_path):
 def test_a_start_newton_cannot_use_falls_back_to_the_cold_strategy():
     from mpi4py import MPI
 
+    from chutefem.case_model import build_model
     from chutefem.fem.solve import solve
     from chutefem.loading import load_case
     from chutefem.runs.dispatch import marching_start, quiet
 
     case = load_case(None, [f"{k}={v}" for k, v in SMALL.items()])
-    cold = solve(case, MPI.COMM_SELF, log=quiet, start=marching_start(case, quiet))
+    model = build_model(case)
+    cold = solve(case, model, MPI.COMM_SELF, log=quiet, start=marching_start(case, model, quiet))
     bad = {**cold.state, "comps": [np.full_like(c, np.nan) for c in cold.state["comps"]]}
-    fell = solve(case, MPI.COMM_SELF, log=quiet, start=marching_start(case, quiet), warm=[bad])
+    fell = solve(case, model, MPI.COMM_SELF, log=quiet, start=marching_start(case, model, quiet), warm=[bad])
     kinds = [(s["kind"], s["converged"]) for s in fell.stats["stages"]]
     assert kinds[0] == ("neighbour", False) and kinds[-1][1] is True
     assert [k for k, _ in kinds[1:]] == [s["kind"] for s in cold.stats["stages"]]

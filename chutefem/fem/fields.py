@@ -19,6 +19,7 @@ from dolfinx import fem, io
 
 from . import forms
 from .problem import ChuteProblem
+from .states import snapshot
 
 P_OUTPUT_FLOOR = 1e-12
 UNITS = {
@@ -28,14 +29,15 @@ UNITS = {
 }
 
 
-def _expressions(pb: ChuteProblem) -> dict:
+def expressions(pb: ChuteProblem) -> dict:
+    """The output fields of ``pb``'s state as UFL expressions, by short name."""
     laws = pb.laws
-    fl = forms.split(pb.w, pb.scene, laws, pb.kin, pb.transport, pb.species, pb.scheme)
+    fl = forms.split(pb.w, pb.disc, laws, pb.model.kinematics)
     Pf = fl.P + P_OUTPUT_FLOOR
     out = {"u": fl.u, "P": fl.P, "gd": fl.gd,
            "I": laws.inertial_number(fl.gd, Pf, fl.rho_stress, ufl),
            "eta": laws.viscosity(fl.gd, fl.P, fl.rho_stress, ufl)}
-    if fl.om is not None and pb.scene != "segregation":
+    if fl.om is not None and pb.disc.scene != "segregation":
         out["v"] = fl.om + fl.xi * fl.hp * fl.u  # v = W + xi h' u (conservative transport keeps v_y)
     if fl.f is not None:
         out["f"] = fl.f
@@ -47,8 +49,9 @@ def write_paraview(pb: ChuteProblem, h: np.ndarray, folder: Path) -> list[str]:
     """fields.bp (VTX, the solver's degree) and fields.xdmf/.h5 (Q1) in physical (x, y = xi h);
     ``h``: the column heights. Collective."""
     msh = pb.mesh
-    exprs = _expressions(pb)
-    spaces = {d: fem.functionspace(msh, ("Lagrange", d)) for d in sorted({pb.degree, 1})}
+    exprs = expressions(pb)
+    degree = pb.disc.degree
+    spaces = {d: fem.functionspace(msh, ("Lagrange", d)) for d in sorted({degree, 1})}
     funcs = {}
     for d, V in spaces.items():
         funcs[d] = []
@@ -64,7 +67,7 @@ def write_paraview(pb: ChuteProblem, h: np.ndarray, folder: Path) -> list[str]:
     xi_saved = X[:, 1].copy()
     X[:, 1] = xi_saved * np.interp(X[:, 0], pb.red.xcol, h)
     try:
-        with io.VTXWriter(msh.comm, str(Path(folder) / "fields.bp"), funcs[pb.degree], engine="BP4") as vtx:
+        with io.VTXWriter(msh.comm, str(Path(folder) / "fields.bp"), funcs[degree], engine="BP4") as vtx:
             vtx.write(0.0)
         with io.XDMFFile(msh.comm, str(Path(folder) / "fields.xdmf"), "w") as xf:
             xf.write_mesh(msh)
@@ -75,15 +78,16 @@ def write_paraview(pb: ChuteProblem, h: np.ndarray, folder: Path) -> list[str]:
     return ["fields.bp", "fields.xdmf", "fields.h5"]
 
 
-def nodal_fields(pb: ChuteProblem) -> tuple[np.ndarray, np.ndarray, dict[str, np.ndarray]]:
-    """(x, xi, {u, f}): the nodal values as structured grids (collective; every rank gets them).
-    A segregation scene's u is its prescribed flow at the nodes."""
-    snap = pb.snapshot()
-    comps = pb.comps
+def nodal_fields(pb: ChuteProblem, x) -> tuple[np.ndarray, np.ndarray, dict[str, np.ndarray]]:
+    """(x, xi, {u, f}) of the reduced state ``x``: the nodal values as structured grids (collective;
+    every rank gets them). A segregation scene's u is its prescribed flow at the nodes."""
+    snap = snapshot(pb, x)
+    comps, kin = pb.components, pb.model.kinematics
     if "u" in comps:
         fields = {"u": snap["comps"][comps.index("u")]}
     else:
-        fields = {"u": pb.kin.u(np.outer(np.ones_like(snap["x"]), snap["xi"]) * pb.kin.h)}
-    if pb.species in comps:
-        fields["f"] = forms.fraction_of(snap["comps"][comps.index(pb.species)], pb.species)
+        fields = {"u": kin.u(np.outer(np.ones_like(snap["x"]), snap["xi"]) * kin.h)}
+    sp = pb.disc.species
+    if sp is not None:
+        fields["f"] = pb.disc.fraction_of(snap["comps"][comps.index(sp)])
     return snap["x"], snap["xi"], fields

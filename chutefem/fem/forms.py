@@ -37,12 +37,12 @@ from __future__ import annotations
 import dataclasses
 from dataclasses import dataclass
 
-import numpy as np
 import ufl
 
 from ..model import quadrature as rules
-from ..model.physics import Laws, expit, logit
+from ..model.physics import Laws, expit
 from . import box
+from .discretisation import Discretisation
 from .mesh import TAGS
 from .quadrature import measure
 
@@ -76,58 +76,18 @@ class Fields:
         return self.h.dx(0) if not isinstance(self.h, (int, float)) else 0.0
 
 
-F_CLIP = 1e-12  # data f is clipped to [F_CLIP, 1 - F_CLIP] for its logit
-
-
-def clipped_logit(f):
-    """logit f with f clipped to [F_CLIP, 1 - F_CLIP]: the FEM unknown g of data f in [0, 1]."""
-    return logit(np.clip(f, F_CLIP, 1.0 - F_CLIP))
-
-
-def species_values(f, species: str):
-    """Nodal values of the species unknown (``species``: g = logit f, or f itself) for data f."""
-    return clipped_logit(f) if species == "g" else np.asarray(f, dtype=float)
-
-
-def species_derivative(f, species: str):
-    """d species_values / df: 1/(f (1 - f)) inside the clip (0 where f is clipped), or 1."""
-    f = np.asarray(f, float)
-    if species != "g":
-        return np.ones_like(f)
-    inside = (f > F_CLIP) & (f < 1.0 - F_CLIP)
-    return np.where(inside, 1.0 / np.where(inside, f * (1.0 - f), 1.0), 0.0)
-
-
-def fraction_of(values, species: str):
-    """f from nodal values of the species unknown (numpy; complex-safe: a complex step passes)."""
-    return expit(values) if species == "g" else np.asarray(values)
-
-
-def components(scene: str, transport: str = "paper", species: str = "g", scheme: str = "galerkin") -> tuple[str, ...]:
-    """Names of the blocked unknown's components; conservative transport adds om = W as a field
-    (a segregation scene's prescribed flow is x-independent: W = 0, no field), and with the box
-    scheme also omf, W on the control volumes' faces (box.continuity). ``species``: the species
-    unknown, g = logit f (the default) or f itself (Discretisation.species_unknown)."""
-    base = {"flow": ("u", "h"), "coupled": ("u", species, "m", "h"), "segregation": (species,)}[scene]
-    if transport == "conservative" and scene != "segregation":
-        faces = ("omf",) if scheme == "box" and scene == "coupled" else ()
-        return base[:-1] + ("om",) + faces + ("h",)
-    return base
-
-
-def split(w, scene: str, laws: Laws, kin=None, transport: str = "paper", species: str = "g",
-          scheme: str = "galerkin") -> Fields:
-    """Components of the blocked unknown w, named by ``components(scene, transport, species)``
-    (``species`` f: Fields.g is None; ``scheme`` box with the conservative transport: the face
-    velocities omf of box.continuity as Fields.om_faces)."""
-    names = components(scene, transport, species, scheme)
-    fl = _split(w, scene, laws, kin, transport, species, names)
+def split(w, disc: Discretisation, laws: Laws, kin=None) -> Fields:
+    """Components of the blocked unknown w, named by ``disc.components`` (species unknown f:
+    Fields.g is None; the box scheme with the conservative transport: the face velocities omf of
+    box.continuity as Fields.om_faces). ``kin``: a segregation scene's prescribed flow."""
+    names = disc.components
+    fl = _split(w, disc.scene, laws, kin, disc.transport, names)
     if "omf" in names:  # (a segregation scene's prescribed flow is x-independent: W = 0, None)
         return dataclasses.replace(fl, om_faces=w[names.index("omf")])
     return fl
 
 
-def _split(w, scene: str, laws: Laws, kin, transport: str, species: str, names) -> Fields:
+def _split(w, scene: str, laws: Laws, kin, transport: str, names) -> Fields:
     mesh = w.ufl_function_space().mesh
     xi = ufl.SpatialCoordinate(mesh)[1]
     c = {n: (w[i] if w.ufl_shape else w) for i, n in enumerate(names)}
@@ -235,57 +195,19 @@ def flux_constraint(fl: Fields, lam, laws: Laws, Q, dxq, dxq_f=None):
             + laws.phi * (laws.r - 1.0) * fl.f * fl.u * fl.h * lam * (dxq_f or dxq))
 
 
-def volume_degree(degree: int) -> int:
-    """Quadrature degree of the volume terms: exact for the polynomial parts, 2k + 2."""
-    return 2 * degree + 2
+def volume_measure(mesh, disc: Discretisation):
+    """dx for the volume terms, at ``disc.volume_degree``."""
+    return ufl.Measure("dx", domain=mesh, metadata={"quadrature_degree": disc.volume_degree})
 
 
-def column_points(degree: int) -> int:
-    """Gauss points in xi of the column rule: the same as the volume rule's (basix takes
-    (q + 2) // 2 Gauss-Jacobi points per direction for degree q), so that the column
-    integrals the constraint and the diagnostics use see what the transport terms see."""
-    return (volume_degree(degree) + 2) // 2
-
-
-def column_xi_rule(degree: int, scheme: str = "galerkin", transport: str = "paper"):
-    """The column rule's rule in xi: Gauss, as many points as the volume rule has; the box
-    scheme's nodal rule with the conservative transport (its continuity balances the control
-    volumes, so the volume flux it conserves is the nodal one: box.continuity)."""
-    if scheme == "box" and transport == "conservative":
-        return rules.LOBATTO2
-    return rules.gauss(column_points(degree))
-
-
-def species_xi_rule(degree: int, scheme: str):
-    """The rule in xi of the column integrals of f (the heavy part of the flux constraint,
-    heavy flux, y_com): the box scheme's own, nodal (its control-volume contents, which it
-    transports and, in a segregation scene, conserves exactly), else the column rule's."""
-    return rules.LOBATTO2 if scheme == "box" else column_xi_rule(degree)
-
-
-def column_rule(degree: int, n_gauss: int | None = None):
-    """Reference-cell rule: Gauss-Lobatto in x (at the Lagrange nodes), Gauss in xi.
-
-    With it, a form tested by a column function reduces to its column integral
-    at each node column exactly (the Lagrange basis is Kronecker at the points).
-    """
-    xi_rule = rules.gauss(n_gauss) if n_gauss is not None else column_xi_rule(degree)
-    return rules.tensor(rules.lagrange_nodes(degree), xi_rule)
-
-
-def measures(mesh, degree: int, scheme: str = "galerkin", transport: str = "paper"):
-    """(dx for the volume terms, dxq for the column terms)."""
-    dx = ufl.Measure("dx", domain=mesh, metadata={"quadrature_degree": volume_degree(degree)})
-    return dx, measure(mesh, rules.lagrange_nodes(degree), column_xi_rule(degree, scheme, transport))
-
-
-def column_measures(mesh, degree: int, scheme: str, transport: str = "paper"):
+def column_measures(mesh, disc: Discretisation):
     """(dxq, dxq_f): the column rule, and the one of the column integrals of f
-    (``species_xi_rule``; the same measure object unless the scheme is box)."""
-    dxq = measures(mesh, degree, scheme, transport)[1]
-    if scheme != "box" or transport == "conservative":  # conservative box: both nodal
+    (``disc.species_xi_rule``; the same measure object unless the scheme is box)."""
+    nodes = rules.lagrange_nodes(disc.degree)
+    dxq = measure(mesh, nodes, disc.column_xi_rule())
+    if not disc.box or disc.conservative:  # conservative box: both nodal
         return dxq, dxq
-    return dxq, measure(mesh, rules.lagrange_nodes(degree), species_xi_rule(degree, scheme))
+    return dxq, measure(mesh, nodes, disc.species_xi_rule())
 
 
 def surface_measure(mesh, facet_tags, surface_tag: int):
@@ -294,33 +216,11 @@ def surface_measure(mesh, facet_tags, surface_tag: int):
                        metadata={"quadrature_degree": 2 * box.NX_GAUSS - 1})
 
 
-def outlet_measure(mesh, facet_tags, outlet_tag: int, degree: int):
+def outlet_measure(mesh, facet_tags, outlet_tag: int, disc: Discretisation):
     """ds on the outlet with the column rule's Gauss points in xi (so the outlet term of the
     conservative transport sees the same column integral as the constraint)."""
     return ufl.Measure("ds", domain=mesh, subdomain_data=facet_tags, subdomain_id=outlet_tag,
-                       metadata={"quadrature_degree": 2 * column_points(degree) - 1})
-
-
-@dataclass(frozen=True)
-class Discretisation:
-    """The discrete choices of one problem: scene, transport, species scheme (box | galerkin,
-    ``Case.species_scheme``), Lagrange degree, SUPG."""
-
-    scene: str
-    transport: str = "paper"
-    scheme: str = "galerkin"
-    degree: int = 1
-    supg: bool = False
-    species_x: str = "galerkin"  # the box scheme along x: euler | galerkin (box.species)
-    species_unknown: str = "g"  # g = logit f | f itself (the box scheme's default)
-
-    @classmethod
-    def of_case(cls, case) -> Discretisation:
-        n = case.numerics
-        box_ = case.species_scheme == "box"
-        unknown = "f" if box_ and n.species_unknown == "fraction" else "g"
-        return cls(case.scene, case.model.transport, case.species_scheme, n.degree, n.supg,
-                   n.species_x if box_ else "galerkin", unknown)
+                       metadata={"quadrature_degree": 2 * disc.column_points - 1})
 
 
 @dataclass(frozen=True)
@@ -336,9 +236,8 @@ class Measures:
 
 
 def problem_measures(mesh, facet_tags, disc: Discretisation) -> Measures:
-    dx, _ = measures(mesh, disc.degree)
-    dxq, dxq_f = column_measures(mesh, disc.degree, disc.scheme, disc.transport)
-    return Measures(dx, dxq, dxq_f, outlet_measure(mesh, facet_tags, TAGS["outlet"], disc.degree),
+    dxq, dxq_f = column_measures(mesh, disc)
+    return Measures(volume_measure(mesh, disc), dxq, dxq_f, outlet_measure(mesh, facet_tags, TAGS["outlet"], disc),
                     surface_measure(mesh, facet_tags, TAGS["surface"]))
 
 
@@ -351,9 +250,9 @@ def residual(w, laws: Laws, Q, disc: Discretisation, facet_tags, kin=None):
     ms = problem_measures(V.mesh, facet_tags, disc)
     scene = disc.scene
     t = ufl.TestFunction(V)
-    names = components(scene, disc.transport, disc.species_unknown, disc.scheme)
+    names = disc.components
     test = {n: (t[i] if t.ufl_shape else t) for i, n in enumerate(names)}
-    fl = split(w, scene, laws, kin, disc.transport, disc.species_unknown, disc.scheme)
+    fl = split(w, disc, laws, kin)
     sp = disc.species_unknown
     species = None
     box_ = disc.scheme == "box"

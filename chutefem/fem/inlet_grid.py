@@ -35,8 +35,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..model.inlet import inlet_state
-from . import forms
+from ..model.chute import ChuteModel
+from ..model.inlet import InletState, InletTangent
+from .discretisation import Discretisation
 
 INLET_FLUX_TARGET = 1e-4
 BLENDS = (0.0, 0.05, 0.1, 0.15, 0.2, 0.3, 0.4, 0.5)
@@ -45,15 +46,15 @@ FINE = 4000       # points of the fine grid in xi on which the density is built
 MIN_GAIN = 10.0   # short of the target, a blend is kept only if it cuts the flux error this much
 
 
-def column_integrals(u_at, s_at, species: str, edges, degree: int, scheme: str, transport: str = "paper") -> tuple:
+def column_integrals(u_at, s_at, disc: Discretisation, edges) -> tuple:
     """(int_0^1 u_I dxi, int_0^1 f_I u_I dxi) of the inlet column whose nodal u and species unknown
-    (``species``: g = logit f, or f) are ``u_at(xi)``, ``s_at(xi)`` (None: monodisperse): Lagrange
-    interpolants per cell on the cells ``edges`` in xi, the constraint's rules in xi (the heavy part
-    the species rule, as forms.flux_constraint). Complex-safe: a complex step of the nodal data
-    differentiates it exactly (problem.ChuteProblem.flux_derivative)."""
-    gy, wy = forms.column_xi_rule(degree, scheme, transport)
-    fy, fw = forms.species_xi_rule(degree, scheme)
-    ref = np.linspace(0.0, 1.0, degree + 1)  # equispaced Lagrange nodes per cell
+    are ``u_at(xi)``, ``s_at(xi)`` (None: no f field): Lagrange interpolants of ``disc.degree`` per
+    cell on the cells ``edges`` in xi, the constraint's rules in xi (the heavy part the species rule,
+    as forms.flux_constraint). Complex-safe: a complex step of the nodal data differentiates it
+    exactly (InletColumn.flux_derivative)."""
+    gy, wy = disc.column_xi_rule()
+    fy, fw = disc.species_xi_rule()
+    ref = np.linspace(0.0, 1.0, disc.degree + 1)  # equispaced Lagrange nodes per cell
 
     def lagrange(pts):  # (nodes, points)
         return np.array([np.prod([(pts - ref[m]) / (ref[k] - ref[m]) for m in range(len(ref)) if m != k], axis=0)
@@ -66,27 +67,62 @@ def column_integrals(u_at, s_at, species: str, edges, degree: int, scheme: str, 
         u_n = u_at(xn)
         qv += np.dot((b - a) * wy, u_n @ basis)
         if s_at is not None:
-            qf += np.dot((b - a) * fw, forms.fraction_of(s_at(xn) @ fbasis, species) * (u_n @ fbasis))
+            qf += np.dot((b - a) * fw, disc.fraction_of(s_at(xn) @ fbasis) * (u_n @ fbasis))
     return qv, qf
 
 
-def column_fluxes(u, f, species: str, h0: float, phi: float, edges, degree: int, scheme: str) -> tuple[float, float]:
-    """(Q_vol, Q_f) of the discrete inlet column: Q_vol = phi h0 int u_I, Q_f = phi h0 int f_I u_I,
-    the profiles u(y), f(y) (f None: monodisperse) as FE functions on the cells ``edges`` in xi
-    (f through the FEM's species unknown ``species``: g = logit f, or f), each part in its column rule."""
-    s_at = None if f is None else (lambda xi: forms.species_values(f(xi * h0), species))
-    qv, qf = column_integrals(lambda xi: u(xi * h0), s_at, species, edges, degree, scheme)
-    return phi * h0 * qv, phi * h0 * qf
+class InletColumn:
+    """The discrete inlet column of a problem: the inlet profiles as FE functions on the cells ``edges``
+    in xi, and the fluxes it carries, Q_vol = phi h0 int u_I dxi, Q_f = phi h0 int f_I u_I dxi, each in
+    the constraint's rule (``column_integrals``). Every column carries the flux of this discrete inlet
+    column (a tabulated profile's interpolant differs from the profile by ~1e-4 in flux)."""
+
+    def __init__(self, inlet: InletState, phi: float, disc: Discretisation, edges):
+        self.inlet, self.phi, self.disc, self.edges = inlet, phi, disc, np.asarray(edges, dtype=float)
+        h0, f = inlet.h0, inlet.f
+        s_at = None if f is None or disc.species is None else (lambda xi: disc.species_values(f(xi * h0)))
+        qv, qf = column_integrals(lambda xi: inlet.u(xi * h0), s_at, disc, self.edges)
+        self.Q_vol, self.Q_f = phi * h0 * qv, phi * h0 * qf
+
+    def flux(self, r: float) -> float:
+        """The flux the constraint imposes at density ratio r: the mass flux (paper), the volume flux
+        (conservative: phi int u h; the constraint carries phi either way)."""
+        if self.disc.conservative:
+            return self.Q_vol
+        return self.Q_vol + (r - 1.0) * self.Q_f
+
+    def flux_derivative(self, tangent: InletTangent | None, r: float, dphi: float = 0.0, dr: float = 0.0) -> float:
+        """dQ along the inlet data's derivative ``tangent`` (None: the inlet data do not move), phi's
+        ``dphi`` and r's ``dr``: Q = phi h0 (q_v + (r - 1) q_f) (paper; phi h0 q_v conservative)
+        differentiated exactly, the integrals q_v, q_f by a complex step of their nodal data."""
+        h0, phi, disc = self.inlet.h0, self.phi, self.disc
+        qv, qf = self.Q_vol / (phi * h0), self.Q_f / (phi * h0)
+        dqv = dqf = dh0 = 0.0
+        if tangent is not None:
+            step = 1e-30  # complex step: the derivative to round-off, no cancellation
+            u_at = lambda xi: self.inlet.u(xi * h0) + 1j * step * tangent.u(xi)
+            s_at = None
+            if self.inlet.f is not None and disc.species is not None:
+                f = self.inlet.f
+                s_at = lambda xi: (disc.species_values(f(xi * h0))
+                                   + 1j * step * disc.species_derivative(f(xi * h0)) * tangent.f(xi))
+            cv, cf = column_integrals(u_at, s_at, disc, self.edges)
+            dqv, dqf, dh0 = np.imag(cv) / step, np.imag(cf) / step, tangent.h0
+        if disc.conservative:
+            return dphi * h0 * qv + phi * dh0 * qv + phi * h0 * dqv
+        q = qv + (r - 1.0) * qf
+        return dphi * h0 * q + phi * dh0 * q + phi * h0 * (dqv + (r - 1.0) * dqf + dr * qf)
 
 
-def flux_error(inlet, species: str, phi: float, r: float, edges, degree: int, scheme: str) -> float:
-    """Relative mass-flux error of the discrete inlet column against the profiles' own integral."""
-    qv, qf = column_fluxes(inlet.u, inlet.f, species, inlet.h0, phi, edges, degree, scheme)
+def flux_error(inlet: InletState, phi: float, r: float, disc: Discretisation, edges) -> float:
+    """Relative mass-flux error of the discrete inlet column (its parts in the constraint's rules)
+    against the profiles' own integral."""
+    col = InletColumn(inlet, phi, disc, edges)
     y, w = inlet.column_quadrature()
     u = inlet.u(y)
     f = inlet.f(y) if inlet.f is not None else np.zeros_like(y)
     exact = phi * np.dot(w, (1.0 + (r - 1.0) * f) * u)
-    return float((qv + (r - 1.0) * qf) / exact - 1.0)
+    return float((col.Q_vol + (r - 1.0) * col.Q_f) / exact - 1.0)
 
 
 def _graded(density, xi):
@@ -109,7 +145,7 @@ def _nodes_of(density, xi, ncell: int) -> np.ndarray:
     return nodes
 
 
-def adapted_nodes(inlet, species: str, phi: float, r: float, graded, degree: int, scheme: str):
+def adapted_nodes(inlet: InletState, phi: float, r: float, graded, disc: Discretisation):
     """(nodes, w, error): the graded nodes blended towards the profile's bends with the smallest
     weight w of BLENDS that carries the mass flux to INLET_FLUX_TARGET (else the best one);
     ``graded`` (the surface-graded nodes) itself when it already does (w = 0)."""
@@ -133,29 +169,24 @@ def adapted_nodes(inlet, species: str, phi: float, r: float, graded, degree: int
         else:
             n_bend = ncell * bend / np.trapezoid(bend, xi)
             nodes = _nodes_of(_graded(np.maximum((1.0 - w) * n_graded, w * n_bend), xi), xi, ncell)
-        err = flux_error(inlet, species, phi, r, nodes, degree, scheme)
+        err = flux_error(inlet, phi, r, disc, nodes)
         if abs(err) < abs(best[0]):
             best = (err, nodes, w)
         if abs(err) <= INLET_FLUX_TARGET:
             break
     err, nodes, w = best
-    err_graded = flux_error(inlet, species, phi, r, graded, degree, scheme)
+    err_graded = flux_error(inlet, phi, r, disc, graded)
     if abs(err) > abs(err_graded) / MIN_GAIN:
         return graded, 0.0, err_graded  # a smooth profile's O(nxi^-2) error: redistributing does not help
     return nodes, w, err
 
 
-def adapted_xi_nodes(case, graded) -> np.ndarray | None:
-    """The node vector in xi of a case's finest mesh adapted to its inlet profiles, or None when
+def adapted_xi_nodes(model: ChuteModel, disc: Discretisation, graded, resolve: bool = True) -> np.ndarray | None:
+    """The node vector in xi of a problem's finest mesh adapted to its inlet profiles, or None when
     the ``graded`` nodes (the surface-graded ones numerics asks for) already carry the profiles'
-    mass flux, when ``numerics.resolve_inlet`` is off, or in a segregation scene (a prescribed
+    flux, when ``resolve`` (numerics.resolve_inlet) is off, or in a segregation scene (a prescribed
     flow: no flux constraint)."""
-    n = case.numerics
-    if not n.resolve_inlet or case.scene == "segregation":
+    if not resolve or model.scene == "segregation":
         return None
-    inlet = inlet_state(case)
-    r = case.material.density_ratio if inlet.f is not None else 1.0
-    species = forms.Discretisation.of_case(case).species_unknown
-    nodes, w, _ = adapted_nodes(inlet, species, case.material.solids_fraction, r, graded, n.degree,
-                                case.species_scheme)
+    nodes, w, _ = adapted_nodes(model.inlet, model.laws.phi, model.laws.r, graded, disc)
     return None if w == 0.0 else nodes

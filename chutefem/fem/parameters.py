@@ -18,8 +18,8 @@ import dolfinx_solver  # noqa: F401  (before dolfinx)
 from dolfinx import fem
 from petsc4py import PETSc
 
-from ..model.parameters import PARAMETERS, law_names
 from ..model.physics import Laws
+from ..parameters import PARAMETERS, law_names
 from . import forms
 
 RHEOLOGY = ("mu_s", "mu_m", "I0")

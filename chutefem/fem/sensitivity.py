@@ -1,7 +1,7 @@
 r"""Exact derivatives of a converged FEM solution with respect to case parameters.
 
 The discrete problem is R_r(x; p) = 0 (newton.py: T^T R(T x) off the Dirichlet rows, x - x_D(p)
-on them). At a converged state x, for a parameter p (model/parameters.py):
+on them). At a converged state x, for a parameter p (chutefem/parameters.py):
 
     J_r dx/dp = -dR_r/dp,   dR_r/dp = T^T (dR/dp + dR/dQ dQ/dp)  off the Dirichlet rows,
                                       -dx_D/dp                     on them,
@@ -21,12 +21,10 @@ the column integrals int u, int f, int xi f), has do/dp = grad o . dx/dp:
 (centres of mass, interpolation between columns) is differentiated by a complex step of the
 code that computes the profiles (Profiles), exact to round-off.
 
-Linear solves: J_r at the converged state, applied matrix free (T^T J T from the full Jacobian
-assembled there: the Newton solver's own operator), by GMRES preconditioned with the Newton
-solver's last LU factors, which are of a J_r at most a few O(|F|) steps away, so a few
-iterations reach SOLVE_RTOL; when one solve needs more than REFRESH_ITS (the lagged Newton's
-last LU can be from its first step) or GMRES stalls, J_r at the state is factorised (once).
-Transposed solves use the transposed solve of the same MUMPS factors.
+Linear solves: the Newton solver's ``linear_solve`` at the converged state (J_r applied through the
+full Jacobian assembled there, GMRES preconditioned by the last LU factors, J_r factorised at the
+state when they are too far from it), to SOLVE_RTOL. Transposed solves use the transposed solve of
+the same MUMPS factors.
 
 ``tangent`` (dx/dp for one key) is the general piece: a continuation predictor in any
 parameter (e.g. r) is ``x + dp * tangent(...)``.
@@ -36,6 +34,7 @@ from __future__ import annotations
 
 import contextlib
 import copy
+import dataclasses
 import functools
 import time
 from dataclasses import dataclass, field
@@ -48,18 +47,15 @@ from dolfinx import fem
 from dolfinx.fem import petsc as fpetsc
 from petsc4py import PETSc
 
-from ..model.parameters import PARAMETERS
+from ..parameters import PARAMETERS
 from ..solution import Profiles
 from .columns import nearest
+from .diagnostics import Columns, heights
 from .jit import compile_form
+from .newton import NewtonSolver
 
-SOLVE_RTOL = 1e-14   # relative (true) residual of every tangent and adjoint solve (1e-13 left forward and
-# adjoint 1.2e-11 apart with the box scheme's f unknown; 1e-14: 5.1e-14, no more factorisations)
-SOLVE_MAX_IT = 40    # GMRES iterations before J_r at the state is factorised afresh
-# A solve that needed more GMRES iterations than this factorises J_r at the state for the solves
-# after it: the lagged Newton's LU can be from its first step (default case: 25 iterations per
-# solve with it, 1-2 with the LU at the state; at 1000 x 100 a factorisation costs ~20 LU solves)
-REFRESH_ITS = 10
+SOLVE_RTOL = 1e-14   # relative (true) residual of every tangent and adjoint solve (forward and adjoint agree
+# to ~5e-14 with it)
 COMPLEX_STEP = 1e-30
 COLUMN_KEYS = ("U", "f_mean", "xif_mean")  # the column integrals the outputs read (besides h)
 
@@ -109,34 +105,37 @@ def _assemble(form, V):
 
 
 class Sensitivity:
-    """Derivatives of the outputs of the converged problem ``pb`` (built with ``parameters``)."""
+    """Derivatives of the outputs of the converged solver ``nw`` (its problem built with ``parameters``)."""
 
-    def __init__(self, pb):
-        if pb.fields is None:
+    def __init__(self, nw: NewtonSolver):
+        pb = nw.problem
+        fields = pb.coefficients.fields
+        if fields is None:
             raise ValueError("the problem holds no parameter fields: build it with ChuteProblem(parameters=...)")
-        self.pb, self.cost = pb, Cost()
+        self.nw, self.pb, self.cost = nw, pb, Cost()
         t0 = time.perf_counter()
-        V, V1, V0 = pb.V, pb.V1, pb.fields.V0
+        self.columns_of = Columns(pb)
+        V, V1, V0 = pb.V, self.columns_of.V1, fields.V0
         # dR/dp . v for a direction v of parameter space (one field per parameter and Q)
-        self._dirs = {n: fem.Function(V0, name=f"d_{n}") for n in pb.fields.fields}
-        dR = sum(ufl.derivative(pb.F_ufl, f, self._dirs[n]) for n, f in pb.fields.fields.items())
+        self._dirs = {n: fem.Function(V0, name=f"d_{n}") for n in fields.fields}
+        dR = sum(ufl.derivative(pb.F_ufl, f, self._dirs[n]) for n, f in fields.fields.items())
         self._dR = _compiled(dR)
-        cols = pb.column_forms_ufl(ufl.TestFunction(V1))
-        self._check_no_parameters(cols)
+        cols = self.columns_of.forms_ufl(ufl.TestFunction(V1))
+        self._check_no_parameters(cols, fields)
         self._keys = [k for k in COLUMN_KEYS if k in cols]
-        self._weight = pb.column_sums(compile_form(cols["weight"]))
+        self._weight = self.columns_of.sums(compile_form(cols["weight"]))
         self._dw = fem.Function(V, name="dw")
         self._c = {k: fem.Function(V1, name=f"c_{k}") for k in self._keys}
         self._col_of_dof = nearest(V1.tabulate_dof_coordinates()[:, 0], pb.red.xcol)
         self.cost.compile_s = time.perf_counter() - t0
-        self._solver = None
+        self._inside = False
         self._columns = None
 
     @functools.cached_property
     def _dC(self) -> dict:
         """The column integrals' derivative in the state direction dw (forward mode; compiled once)."""
         t0 = time.perf_counter()
-        cols = self.pb.column_forms_ufl(ufl.TestFunction(self.pb.V1))
+        cols = self.columns_of.forms_ufl(ufl.TestFunction(self.columns_of.V1))
         out = {k: _compiled(ufl.derivative(cols[k], self.pb.w, self._dw)) for k in self._keys}
         self.cost.compile_s += time.perf_counter() - t0
         return out
@@ -147,30 +146,37 @@ class Sensitivity:
         right-hand sides; compiled once)."""
         t0 = time.perf_counter()
         pb, v = self.pb, ufl.TestFunction(self.pb.V)
-        out = _compiled(sum(ufl.derivative(pb.column_forms_ufl(self._c[k])[k], pb.w, v) for k in self._keys))
+        out = _compiled(sum(ufl.derivative(self.columns_of.forms_ufl(self._c[k])[k], pb.w, v) for k in self._keys))
         self.cost.compile_s += time.perf_counter() - t0
         return out
 
     @contextlib.contextmanager
     def at_state(self):
-        """Derivatives at the problem's current (converged) state: J there as the operator, the
-        Newton solver's KSP set for tight GMRES, and restored afterwards (a later Newton solve,
-        e.g. a calibration's next point, finds it as it was). Re-entrant."""
-        if self._solver is not None:
+        """Derivatives at the solver's current (converged) state: the per-column data are kept within
+        the block (where the state cannot change), and what the linear solves cost is counted.
+        Re-entrant."""
+        if self._inside:
             yield
             return
-        self._columns = None
-        self._solver = _StateSolver(self.pb.newton, self.cost)
+        self._inside, self._columns = True, None
+        before = dataclasses.replace(self.nw.stats)
         try:
             yield
         finally:
-            self._solver.restore()
-            self._solver = None
-            self._columns = None  # of this state only
+            after = self.nw.stats
+            self.cost.solves += after.linear_solves - before.linear_solves
+            self.cost.transposed_solves += after.transposed_solves - before.transposed_solves
+            self.cost.krylov_iterations += after.krylov_iterations - before.krylov_iterations
+            self.cost.factorisations += after.factorisations - before.factorisations
+            self._inside, self._columns = False, None  # of this state only
 
-    def _check_no_parameters(self, cols) -> None:
+    def release(self) -> None:
+        """Free the column sums' matrices (the solver is the caller's to release)."""
+        self.columns_of.release()
+
+    def _check_no_parameters(self, cols, fields) -> None:
         """The outputs' column integrals hold the state only (u, f, xi): do/dp has no explicit part."""
-        params = set(self.pb.fields.fields.values())
+        params = set(fields.fields.values())
         for k in COLUMN_KEYS:
             if k in cols and params & set(cols[k].coefficients()):
                 raise ValueError(f"column integral {k} holds a parameter field: its explicit derivative is missing")
@@ -179,17 +185,18 @@ class Sensitivity:
     def residual_derivative(self, key: str):
         """dR_r/d(key) at the state, a reduced vector (per unit of the case's value of key)."""
         pb, p = self.pb, PARAMETERS[key]
+        pb.expand(self.nw.x)  # the forms at the state
         for d in self._dirs.values():
             d.x.array[:] = 0.0
         if p.law is not None:
             self._dirs[p.law].x.array[:] = p.scale
-        if pb.has_h:  # the flux constraint holds Q
+        if pb.disc.has_h:  # the flux constraint holds Q
             self._dirs["Q"].x.array[:] = pb.flux_derivative(key)
         b = _assemble(self._dR, pb.V)
         br = pb.red.create_reduced_vector()
         pb.red.restrict(b, br)
         b.destroy()
-        br.getArray()[pb.newton.bc_idx] = -pb.dirichlet_derivative(key)
+        br.getArray()[pb.bc_idx] = -pb.dirichlet_derivative(key)
         self.cost.assemblies += 1
         return br
 
@@ -198,7 +205,7 @@ class Sensitivity:
         with self.at_state():
             b = self.residual_derivative(key)
             b.scale(-1.0)
-            x = self._solver.solve(b)
+            x = self.nw.linear_solve(b, rtol=SOLVE_RTOL)
             b.destroy()
         return x
 
@@ -208,9 +215,9 @@ class Sensitivity:
         ``at_state``, where the state cannot change)."""
         if self._columns is not None:
             return self._columns
-        ci = self.pb.column_integrals()
-        cols = {"h": self.pb.heights(), "U": ci["U"], **{k: ci[k] for k in ("f_mean", "xif_mean") if k in ci}}
-        if self._solver is not None:
+        ci = self.columns_of.integrals(self.nw.x)
+        cols = {"h": heights(self.pb, self.nw.x), "U": ci["U"], **{k: ci[k] for k in ("f_mean", "xif_mean") if k in ci}}
+        if self._inside:
             self._columns = cols
         return cols
 
@@ -218,9 +225,10 @@ class Sensitivity:
         """The per-column data's derivative along the state direction dx (reduced vector)."""
         pb = self.pb
         pb.red.expand(dx, self._dw.x.petsc_vec)
-        out = {"h": pb.red.gather_columns(dx) if pb.has_h else np.zeros(pb.red.xcol.size)}
+        pb.expand(self.nw.x)  # the column integrals' derivatives at the state
+        out = {"h": pb.red.gather_columns(dx) if pb.disc.has_h else np.zeros(pb.red.xcol.size)}
         for k, form in self._dC.items():
-            out[k] = pb.column_sums(form) / self._weight if form is not None else np.zeros(pb.red.xcol.size)
+            out[k] = self.columns_of.sums(form) / self._weight if form is not None else np.zeros(pb.red.xcol.size)
             self.cost.assemblies += 1
         for k in self.columns():
             out.setdefault(k, np.zeros(pb.red.xcol.size))  # U of a prescribed flow: no state in it
@@ -255,12 +263,13 @@ class Sensitivity:
                 g[k][j] = np.imag(self.outputs([request], pert)[0]) / COMPLEX_STEP
         for k, fn in self._c.items():
             fn.x.array[:] = (g[k] / self._weight)[self._col_of_dof]
+        pb.expand(self.nw.x)
         b = _assemble(self._grad, pb.V)
         gr = pb.red.create_reduced_vector()
         pb.red.restrict(b, gr)
         b.destroy()
         self.cost.assemblies += 1
-        if pb.has_h:
+        if pb.disc.has_h:
             ga = gr.getArray()
             for j in (j0, j0 + 1):
                 ga[pb.red.h_local([j])] += g["h"][j]
@@ -283,7 +292,7 @@ class Sensitivity:
         D = np.zeros((len(requests), len(keys)))
         for i, req in enumerate(requests):
             g = self.output_gradient(req)
-            lam = self._solver.solve(g, transpose=True)
+            lam = self.nw.linear_solve(g, transpose=True, rtol=SOLVE_RTOL)
             D[i] = [-lam.dot(b) for b in dR]
             g.destroy()
             lam.destroy()
@@ -303,46 +312,3 @@ class Sensitivity:
         self.cost.mode = mode
         self.cost.wall_s += time.perf_counter() - t0
         return Result(list(requests), tuple(keys), values, D, copy.copy(self.cost))
-
-
-class _StateSolver:
-    """Linear solves with J_r at the converged state of a ReducedNewton (see the module docstring)."""
-
-    def __init__(self, newton, cost: Cost):
-        self.nw, self.cost = newton, cost
-        newton.assemble_jacobian(newton.xr)
-        self.ksp = newton.snes.getKSP()
-        self._saved = self.ksp.getTolerances()
-        newton.set_krylov(self.ksp, lagged=True, krylov=PETSc.KSP.Type.GMRES)
-        self.ksp.setTolerances(rtol=SOLVE_RTOL, atol=0.0, max_it=SOLVE_MAX_IT)
-        self.fresh = False  # the LU is of J_r at this state
-
-    def _factorise(self) -> None:
-        self.nw._reduce()
-        self.cost.factorisations += 1
-        self.fresh = True
-
-    def solve(self, b, transpose: bool = False):
-        x = b.duplicate()
-        for attempt in range(2):
-            x.set(0.0)
-            (self.ksp.solveTranspose if transpose else self.ksp.solve)(b, x)
-            its = self.ksp.getIterationNumber()
-            self.cost.krylov_iterations += its
-            if self.ksp.getConvergedReason() > 0:
-                if its > REFRESH_ITS and not self.fresh:
-                    self._factorise()
-                break
-            if attempt == 0:  # the factors are too far from the state: factorise J_r there
-                self._factorise()
-        else:
-            raise RuntimeError(f"tangent solve did not converge (KSP reason {self.ksp.getConvergedReason()})")
-        if transpose:
-            self.cost.transposed_solves += 1
-        else:
-            self.cost.solves += 1
-        return x
-
-    def restore(self) -> None:
-        rtol, atol, dtol, max_it = self._saved
-        self.ksp.setTolerances(rtol=rtol, atol=atol, divtol=dtol, max_it=max_it)

@@ -1,9 +1,9 @@
-"""The FEM solver's front: a case in, a :class:`~chutefem.solution.Solution` out.
+"""The FEM's front: a case and its model in, a :class:`~chutefem.solution.Solution` out.
 
-strategy.py finds the discrete solution (mesh sequencing, continuation); this module
-measures it the way the method defines (column integrals with the constraint's own
-quadrature, nodal fields) and hands over the ParaView writer (fields.py), which needs
-the dolfinx mesh. A failed solve carries its last state as ``exc.last_state``.
+strategy.Strategy finds the discrete solution; this module measures it the way the method defines
+(column integrals with the constraint's own quadrature, nodal fields) and hands over the ParaView
+writer (fields.py), which needs the dolfinx mesh. A failed solve carries its last state as
+``exc.last_state``.
 """
 
 from __future__ import annotations
@@ -15,81 +15,92 @@ import dolfinx_solver  # noqa: F401  (before dolfinx)
 from mpi4py import MPI
 
 from ..errors import SolverError
+from ..model.chute import ChuteModel
 from ..schema import Case
 from ..solution import Profiles, Solution
-from . import strategy
+from . import states
+from .diagnostics import Columns, heights
 from .fields import nodal_fields, write_paraview
-from .problem import ChuteProblem
+from .newton import NewtonSolver
+from .strategy import SolveReport, StartProvider, Strategy, target_is_adapted
 
 
-def solve(case: Case, comm=None, log: Callable = print, start: strategy.StartProvider | None = None,
+def solve(case: Case, model: ChuteModel, comm=None, log: Callable = print, start: StartProvider | None = None,
           warm: list[dict] | None = None) -> Solution:
-    """Solve ``case`` on ``comm`` (default COMM_WORLD); ``start``: nxi -> a Solution to start
-    a coupled case from (the marching solution, see runs/dispatch.marching_start); ``warm``:
-    the ``state``s of neighbouring cases' Solutions, tried first in turn (strategy.solve)."""
+    """Solve ``case`` (its ``model``) on ``comm`` (default COMM_WORLD); ``start``: nxi -> a Solution to
+    start a coupled case from (the marching solution, runs/dispatch.marching_start); ``warm``: the
+    ``state``s of neighbouring cases' Solutions, tried first in turn."""
     t0 = time.perf_counter()
-    pb, report = solve_problem(case, comm, log, start, warm=warm)
-    sol = solution_of(pb, report, time.perf_counter() - t0)
-    pb.release()
-    return sol
+    nw, report = converged_solver(case, model, comm, log, start, warm=warm)
+    try:
+        return solution_of(case, nw, report, time.perf_counter() - t0)
+    finally:
+        nw.release()
 
 
-def solve_problem(case: Case, comm=None, log: Callable = print, start: strategy.StartProvider | None = None,
-                  parameters: tuple[str, ...] = (), warm: list[dict] | None = None
-                  ) -> tuple[ChuteProblem, strategy.SolveReport]:
-    """The converged problem of ``case`` (its solver alive, for derivatives or further solves:
-    call ``release``), ``parameters`` held as fields (fem/parameters.py)."""
+def converged_solver(case: Case, model: ChuteModel, comm=None, log: Callable = print,
+                     start: StartProvider | None = None, parameters: tuple[str, ...] = (),
+                     warm: list[dict] | None = None) -> tuple[NewtonSolver, SolveReport]:
+    """The converged solver of ``case`` (alive, for derivatives or further solves: call ``release``),
+    ``parameters`` held as fields of its problem (fem/parameters.py)."""
     comm = comm if comm is not None else MPI.COMM_WORLD
     n = case.numerics
     log(f"chutefem fem: case '{case.name}' ({case.scene}), mesh {n.nx} x {n.nxi}, "
         f"degree {n.degree}, {comm.size} rank(s)")
     monitor = lambda it, r: log(f"    newton {it:2d}  |F| = {r:.3e}")
+    strategy = Strategy(case, model, comm, log=log, monitor=monitor, start=start, parameters=parameters)
     try:
-        return strategy.solve(case, comm, log=log, monitor=monitor, start=start, parameters=parameters, warm=warm)
+        return strategy.run(warm), strategy.report
     except SolverError as exc:
-        if getattr(exc, "problem", None) is not None:
-            exc.last_state = last_state(exc.problem, exc.report)
+        if getattr(exc, "solver", None) is not None:
+            exc.last_state = last_state(case, exc.solver, exc.report)
         raise
 
 
-def solution_of(pb: ChuteProblem, report: strategy.SolveReport, wall: float) -> Solution:
-    """The converged problem as a Solution (collective: every rank gets every array)."""
-    case, n = pb.case, pb.case.numerics
-    cols = pb.column_integrals()
-    h = pb.heights()
+def mesh_stats(case: Case, nw: NewtonSolver) -> dict:
+    n, disc = case.numerics, nw.problem.disc
+    return {"nx": n.nx, "nxi": n.nxi, "degree": n.degree, "surface_grading": n.surface_grading,
+            "inlet_grading": n.inlet_grading, "supg": n.supg, "species_scheme": disc.scheme,
+            "xi_cells": "adapted to the inlet profile" if target_is_adapted(nw.problem.grid) else "graded"}
+
+
+def solution_of(case: Case, nw: NewtonSolver, report: SolveReport, wall: float) -> Solution:
+    """The converged solver's state as a Solution (collective: every rank gets every array)."""
+    pb = nw.problem
+    columns = Columns(pb)
+    cols = columns.integrals(nw.x)
+    columns.release()
+    h = heights(pb, nw.x)
     profiles = Profiles.from_integrals(pb.red.xcol, h, cols["U"], cols["q"], cols.get("q_H"),
                                        cols.get("f_mean"), cols.get("xif_mean"))
-    x, xi, fields = nodal_fields(pb)
+    x, xi, fields = nodal_fields(pb, nw.x)
     stats = {
-        "mesh": {"nx": n.nx, "nxi": n.nxi, "degree": n.degree, "surface_grading": n.surface_grading,
-                 "inlet_grading": n.inlet_grading, "supg": n.supg, "species_scheme": case.species_scheme,
-                 "xi_cells": "adapted to the inlet profile" if strategy.target_is_adapted(pb.spec) else "graded"},
+        "mesh": mesh_stats(case, nw),
         "unknowns": pb.unknowns(), "newton_iterations": report.newton_iterations,
         "continuation_steps": report.continuation_steps,
         "stages": [{k: v for k, v in s.items() if k != "residuals"} for s in report.stages],
-        "wall_time_s": wall, "peak_memory_mb": pb.peak_memory_mb(), "mpi_ranks": pb.comm.size,
+        "wall_time_s": wall, "peak_memory_mb": peak_memory_mb(pb.comm), "mpi_ranks": pb.comm.size,
         # how grains leave a moving surface (docs/surface-closure.md): the box scheme's packed-top
         # trace, or the logit-Galerkin form's own surface node (non-conservative, no surface term)
-        "surface_closure": case.surface_closure and ("trace" if case.species_scheme == "box" else "nodal"),
+        "surface_closure": case.surface_closure and ("trace" if pb.disc.box else "nodal"),
     }
     return Solution(method="fem", scene=case.scene, x=x, xi=xi, h=h, fields=fields, profiles=profiles,
-                    stats=stats, case=case, paraview=lambda folder: write_paraview(pb, h, folder),
-                    state=warm_state(pb))
+                    stats=stats, case=case, model=pb.model,
+                    paraview=lambda folder: write_paraview(pb, h, folder), state=states.warm_state(pb, nw.x))
 
 
-def warm_state(pb: ChuteProblem) -> dict:
-    """The converged state as a start for a neighbouring case (strategy.solve's ``warm``): its
-    snapshot and the snapshot of its naive guess (the inlet data extended along x)."""
-    naive = pb.naive_guess()
-    state = {**pb.snapshot(), "naive": pb.snapshot(naive)}
-    naive.destroy()
-    return state
-
-
-def last_state(pb: ChuteProblem, report: strategy.SolveReport) -> Solution:
+def last_state(case: Case, nw: NewtonSolver, report: SolveReport) -> Solution:
     """The last iterate of a failed solve (no profiles: its column integrals mean nothing)."""
-    h = pb.heights()
-    x, xi, fields = nodal_fields(pb)
-    return Solution(method="fem", scene=pb.scene, x=x, xi=xi, h=h, fields=fields, profiles=None,
-                    stats={"stages": [dict(s) for s in report.stages]}, case=pb.case,
+    pb = nw.problem
+    h = heights(pb, nw.x)
+    x, xi, fields = nodal_fields(pb, nw.x)
+    return Solution(method="fem", scene=case.scene, x=x, xi=xi, h=h, fields=fields, profiles=None,
+                    stats={"stages": [dict(s) for s in report.stages]}, case=case, model=pb.model,
                     paraview=lambda folder: write_paraview(pb, h, folder))
+
+
+def peak_memory_mb(comm) -> float:
+    """The peak resident memory of the processes of ``comm``, summed (MB)."""
+    import resource
+
+    return comm.allreduce(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0, op=MPI.SUM)

@@ -48,8 +48,8 @@ import numpy as np
 from scipy.sparse.linalg import splu
 
 from ..errors import SolverError
+from ..model.chute import ChuteModel
 from ..model.closures import from_top
-from ..model.inlet import inlet_fluxes, inlet_state
 from ..schema import Case
 from ..solution import Profiles, Solution
 from .fields import write_structured
@@ -175,17 +175,14 @@ def _interp(y_new, y_old, v_old, extrapolate: bool):
 
 
 class BaselineMarcher:
-    def __init__(self, case: Case, log: Callable = print):
-        self.case, self.log = case, log
-        self.laws = case.laws()
-        self.scene = case.scene
-        self.kin = None
-        st = inlet_state(case)
+    def __init__(self, model: ChuteModel, log: Callable = print):
+        self.model, self.log = model, log
+        self.laws = model.laws
+        self.scene = model.scene
+        self.kin = model.kinematics
+        st = model.inlet
         self.ub = st.slip
         if self.scene == "segregation":
-            from ..model.kinematics import prescribed_flow
-
-            self.kin = prescribed_flow(case)
             self.h0 = self.kin.h
             y = np.linspace(0.0, self.h0, N_Y)
             self.u0, self.f0 = self.kin.u(y), self.kin.f_inlet(y)
@@ -195,7 +192,7 @@ class BaselineMarcher:
             y = np.linspace(0.0, self.h0, N_Y)
             self.u0 = st.u(y)
             self.f0 = st.f(y) if st.f is not None else None
-            self.Q, _ = inlet_fluxes(case)
+            self.Q = model.Q
         self.newton_iterations = 0
         self.trials = 0
 
@@ -233,7 +230,7 @@ class BaselineMarcher:
 
     def run(self):
         t0 = time.perf_counter()
-        L = self.case.chute.length
+        L = self.model.length
         n = max(1, math.ceil(L / DX - 1e-9))
         xs = np.linspace(0.0, L, n + 1)
         h = self.h0
@@ -311,11 +308,11 @@ def node_fields(pm: BaselineMarcher, H, U, F) -> dict[str, np.ndarray]:
     return {k: np.array(v) for k, v in out.items()}
 
 
-def solve(case: Case, log: Callable = print) -> Solution:
-    """The baseline's Solution of ``case`` (the case's numerics are not used)."""
+def solve(case: Case, model: ChuteModel, log: Callable = print) -> Solution:
+    """The baseline's Solution of ``case`` (its ``model``; the case's numerics are not used)."""
     log(f"baseline (Kumawat et al. Algorithm 1): dx = {DX:g}, N_y = {N_Y}, dh0 = {DH0:g}, "
         f"flux tolerance {FLUX_TOL:g}; the case's numerics are not used")
-    pm = BaselineMarcher(case, log)
+    pm = BaselineMarcher(model, log)
     xs, H, U, F = pm.run()
     stats = {
         "baseline": "re-implementation of the paper's Algorithm 1 (pdepe-like BE step, h by increments)",
@@ -336,4 +333,5 @@ def solve(case: Case, log: Callable = print) -> Solution:
 
     fields = {"u": np.asarray(U, float)} | ({} if F is None else {"f": np.asarray(F, float)})
     return Solution(method="baseline", scene=case.scene, x=xs, xi=np.linspace(0.0, 1.0, N_Y), h=H, fields=fields,
-                    profiles=baseline_profiles(pm, xs, H, U, F), stats=stats, case=case, paraview=paraview)
+                    profiles=baseline_profiles(pm, xs, H, U, F), stats=stats, case=case, model=model,
+                    paraview=paraview)

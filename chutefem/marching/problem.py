@@ -15,10 +15,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..case_model import build_model
 from ..grids import read_msh
 from ..model import quadrature
+from ..model.chute import ChuteModel
 from ..model.closures import peclet
-from ..model.inlet import inlet_fluxes, inlet_state
 from ..schema import Case
 from .column import Column, Frozen
 from .fluxes import overburden_log_integral
@@ -39,18 +40,22 @@ def cell_averages(fn, grid: XiGrid, h: float, npts: int = 4) -> np.ndarray:
     return (fn(xi * h) * rule[1]).sum(axis=1) / 2.0  # the mean: reference weights sum to 2
 
 
-def build_problem(case: Case, n: int | None = None, grading: float | None = None) -> Problem:
-    laws = case.laws()
+def build_problem(case: Case, model: ChuteModel | None = None, n: int | None = None,
+                  grading: float | None = None) -> Problem:
+    """The column and inlet station of ``case`` (its ``model``, built here when not given) on its
+    numerics' cells (``n`` cells, surface ``grading``: a convergence study's override)."""
+    model = model if model is not None else build_model(case)
+    laws = model.laws
     num = case.numerics
     if num.mesh is not None and n is None and grading is None:
         grid = grid_of_faces(read_msh(num.mesh).xi_nodes())  # the mesh file's rows are the cell faces
     else:
         grid = make_grid(num.nxi if n is None else n, num.surface_grading if grading is None else grading)
-    scene = case.scene
+    scene = model.scene
     if scene == "segregation":
-        return _segregation_problem(case, grid)
-    Q, _ = inlet_fluxes(case)
-    st = inlet_state(case)
+        return _segregation_problem(model, grid)
+    Q = model.Q
+    st = model.inlet
     h0 = st.h0
     ub = st.slip
     u = cell_averages(st.u, grid, h0)
@@ -60,10 +65,10 @@ def build_problem(case: Case, n: int | None = None, grading: float | None = None
     qw = laws.phi * h0 * grid.integrate(rho * (u - ub))
     s = (Q - qb) / qw
     u = ub + s * (u - ub)
-    u_scale = case.inlet.velocity.mean or Q / (laws.phi * h0 * float(grid.integrate(rho)))
+    u_scale = st.mean or Q / (laws.phi * h0 * float(grid.integrate(rho)))
     # Q_V: the inlet column's volume flux in the cells' midpoint rule, so that station 0
     # satisfies the conservative constraint exactly (as it does the mass flux Q)
-    col = Column(scene, grid, laws, Q, ub, u_scale, transport=case.model.transport, QV=float(h0 * grid.integrate(u)),
+    col = Column(scene, grid, laws, Q, ub, u_scale, transport=model.transport, QV=float(h0 * grid.integrate(u)),
                  surface_closure=case.numerics.surface_closure)
     fields = {"u": u}
     if scene == "coupled":
@@ -74,11 +79,8 @@ def build_problem(case: Case, n: int | None = None, grading: float | None = None
     return Problem(col, col.join(fields, h0), float(s))
 
 
-def _segregation_problem(case: Case, grid: XiGrid) -> Problem:
-    from ..model.kinematics import prescribed_flow
-
-    laws = case.laws()
-    kin = prescribed_flow(case)
+def _segregation_problem(model: ChuteModel, grid: XiGrid) -> Problem:
+    laws, kin = model.laws, model.kinematics
     h = kin.h
     u = cell_averages(kin.u, grid, h)
     # same convention as the other scenes: the discrete column carries exactly Q
@@ -93,5 +95,5 @@ def _segregation_problem(case: Case, grid: XiGrid) -> Problem:
     frozen = Frozen(h=h, u=u, k=laws.diffusivity(gd) / (h * grid.dface), Pe=peclet(laws, mu, L), rho_T=kin.rho_T)
     u_scale = float(grid.integrate(u))
     col = Column("segregation", grid, laws, kin.Q, float(kin.u(np.array([0.0]))[0]), u_scale, frozen=frozen,
-                 transport=case.model.transport)
+                 transport=model.transport)
     return Problem(col, col.join({"f": f}), float(s), kinematics=kin)

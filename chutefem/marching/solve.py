@@ -13,6 +13,8 @@ from collections.abc import Callable
 
 import numpy as np
 
+from ..case_model import build_model
+from ..model.chute import ChuteModel
 from ..schema import Case
 from ..solution import Profiles, Solution
 from .column import Column
@@ -36,21 +38,23 @@ def column_profiles(col: Column, x: np.ndarray, zs: np.ndarray) -> Profiles:
                                    f_mean=f @ g.dxi, xif_mean=f @ (g.xi * g.dxi))
 
 
-def march(case: Case, log: Callable = print, n: int | None = None, grading: float | None = None,
-          dx: float | None = "case", rtol: float | None = None):
-    """Solve a case; returns (problem, MarchResult). Overrides are for convergence studies."""
-    pb = build_problem(case, n=n, grading=grading)
+def march(case: Case, model: ChuteModel | None = None, log: Callable = print, n: int | None = None,
+          grading: float | None = None, dx: float | None = "case", rtol: float | None = None):
+    """March ``case`` (its ``model``, built here when not given); returns (problem, MarchResult).
+    Overrides are for convergence studies."""
+    model = model if model is not None else build_model(case)
+    pb = build_problem(case, model, n=n, grading=grading)
     settings = MarchSettings.of_case(case, dx=dx, rtol=rtol)
-    return pb, Marcher(pb.column, pb.z0, case.chute.length, settings, log=log).run()
+    return pb, Marcher(pb.column, pb.z0, model.length, settings, log=log).run()
 
 
-def solve(case: Case, log: Callable = print, n: int | None = None) -> Solution:
-    """The marching Solution of ``case`` (``n``: cells per column instead of numerics.nxi)."""
+def solve(case: Case, model: ChuteModel, log: Callable = print, n: int | None = None) -> Solution:
+    """The marching Solution of ``case`` (its ``model``; ``n``: cells per column instead of numerics.nxi)."""
     log(f"marching {case.name}: scene {case.scene}, L = {case.chute.length:g}, nxi = {n or case.numerics.nxi}")
     if case.scene != "flow" and case.numerics.surface_grading == 1.0 and case.model.transport == "paper":
         log("  note: binary scenes converge in nxi at order ~2 only on cells graded toward the surface "
             "(e.g. --set numerics.surface_grading=30); uniform cells give order ~1")
-    pb, res = march(case, log, n=n)
+    pb, res = march(case, model, log, n=n)
     col = pb.column
     u, f, _, _, h = col.state(res.z)
     x = np.asarray(res.x, float)
@@ -60,7 +64,7 @@ def solve(case: Case, log: Callable = print, n: int | None = None) -> Solution:
         f"{res.wall_time_s:.2f} s")
     return Solution(method="marching", scene=case.scene, x=x, xi=col.grid.xi,
                     h=np.broadcast_to(np.asarray(h, float), (len(x),)).copy(), fields=fields, profiles=profiles,
-                    stats=_stats(case, pb, res), case=case,
+                    stats=_stats(case, pb, res), case=case, model=model,
                     paraview=lambda folder: write_vts(folder / "fields.vts", col, res.x, res.z, pb.kinematics))
 
 

@@ -21,46 +21,64 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.interpolate import PchipInterpolator
 
-from ..schema import Case
-from ..tables import read_table
 from . import quadrature
 from .physics import Laws
 
 Profile = Callable[[np.ndarray], np.ndarray]
 
 
-class _TableProfile:
-    """The PCHIP interpolant of a table, constant beyond its range; callable on y, with its derivative."""
+class TableProfile:
+    """The PCHIP interpolant of tabulated points (``data``: rows y, value, y increasing), constant
+    beyond their range; callable on y, with its derivative."""
 
-    def __init__(self, path, lo, hi):
-        data = read_table(path, "value", lo, hi)
+    def __init__(self, data: np.ndarray):
+        data = np.asarray(data, dtype=float)
         self._interp = PchipInterpolator(data[:, 0], data[:, 1], extrapolate=False)
-        self._y0, self._y1, self._v0, self._v1 = data[0, 0], data[-1, 0], data[0, 1], data[-1, 1]
+        self.y_first, self.y_last = float(data[0, 0]), float(data[-1, 0])
+        self._v0, self._v1 = data[0, 1], data[-1, 1]
 
     def __call__(self, y):
         y = np.asarray(y, dtype=float)
-        out = self._interp(np.clip(y, self._y0, self._y1))
-        return np.where(y < self._y0, self._v0, np.where(y > self._y1, self._v1, out))
+        out = self._interp(np.clip(y, self.y_first, self.y_last))
+        return np.where(y < self.y_first, self._v0, np.where(y > self.y_last, self._v1, out))
 
     def derivative(self, y):
         """d/dy of the profile (0 beyond the table's range, where it is constant)."""
         y = np.asarray(y, dtype=float)
-        inside = (y >= self._y0) & (y <= self._y1)
-        return np.where(inside, self._interp.derivative()(np.clip(y, self._y0, self._y1)), 0.0)
+        inside = (y >= self.y_first) & (y <= self.y_last)
+        return np.where(inside, self._interp.derivative()(np.clip(y, self.y_first, self.y_last)), 0.0)
 
 
-def _table_profile(path, lo, hi) -> Profile:
-    return _TableProfile(path, lo, hi)
+def linear_velocity(mean: float, slip: float, h0: float) -> Profile:
+    """u0 = u_b + 2 (U - u_b) y / h0: mean U over [0, h0]."""
+    return lambda y: slip + 2.0 * (mean - slip) * np.asarray(y, float) / h0
+
+
+def bagnold_velocity_profile(mean: float, slip: float, h0: float) -> Profile:
+    """u0 = u_b + (U - u_b) (5/3) [1 - (1 - y/h0)^(3/2)]: Bagnold-shaped with mean U."""
+    return lambda y: slip + (mean - slip) * _bagnold_shape(np.asarray(y, float) / h0)
+
+
+def uniform_fraction(value: float) -> Profile:
+    """f0 = f_T at every height."""
+    return lambda y: np.full_like(np.asarray(y, float), value)
 
 
 @dataclass(frozen=True)
 class InletState:
-    """The inlet data of a case, in physical coordinates."""
+    """The inlet data of a case, in physical coordinates: the layer height h0, the velocity u0(y)
+    and heavy fraction f0(y) (None for a monodisperse flow), the base slip, and the shapes they
+    were built from (``velocity_shape`` linear | bagnold | table, with its ``mean``;
+    ``fraction_shape`` uniform | table), which their derivatives with respect to the data need
+    (``inlet_tangent``)."""
 
     h0: float
     u: Profile
-    f: Profile | None  # None for a monodisperse flow
+    f: Profile | None
     slip: float
+    velocity_shape: str = "linear"
+    mean: float | None = None
+    fraction_shape: str | None = None
 
     def column_quadrature(self, n: int = 400) -> tuple[np.ndarray, np.ndarray]:
         """Gauss points and weights on [0, h0], composite over 8 panels."""
@@ -78,37 +96,9 @@ class InletState:
         return float(Q), float(QH)
 
 
-def inlet_state(case: Case) -> InletState:
-    h0 = case.inlet.height
-    ub = case.base.slip_velocity
-    vel = case.inlet.velocity
-    if vel.profile == "linear":
-        U = vel.mean
-        u = lambda y: ub + 2.0 * (U - ub) * np.asarray(y, float) / h0
-    elif vel.profile == "bagnold":
-        U = vel.mean
-        u = lambda y: ub + (U - ub) * (5.0 / 3.0) * (1.0 - (1.0 - np.clip(np.asarray(y, float) / h0, 0, 1)) ** 1.5)
-    else:
-        u = _table_profile(vel.file, 0.0, np.inf)
-    f = None
-    conc = case.inlet.concentration
-    if conc is not None:
-        if conc.profile == "uniform":
-            fv = conc.value
-            f = lambda y: np.full_like(np.asarray(y, float), fv)
-        else:
-            f = _table_profile(conc.file, 0.0, 1.0)
-    return InletState(h0=h0, u=u, f=f, slip=ub)
-
-
-def inlet_fluxes(case: Case, n: int = 400) -> tuple[float, float | None]:
-    """(Q, Q_H) of the case's inlet (InletState.fluxes)."""
-    return inlet_state(case).fluxes(case.laws(), n)
-
-
 @dataclass(frozen=True)
 class InletTangent:
-    """The derivative of the inlet data with respect to one parameter, at fixed xi = y/h0 (the
+    """The derivative of the inlet data with respect to one datum, at fixed xi = y/h0 (the
     FEM imposes u0(xi h0), f0(xi h0) at the inlet nodes xi): dh0, the base slip's, and those of
     u0 and f0 as functions of xi (f None for a monodisperse flow)."""
 
@@ -122,31 +112,35 @@ def _bagnold_shape(xi):
     return (5.0 / 3.0) * (1.0 - (1.0 - np.clip(np.asarray(xi, float), 0.0, 1.0)) ** 1.5)
 
 
-def inlet_tangent(case: Case, key: str) -> InletTangent:
-    """d/d(key) of the inlet data of ``case`` (zero for a key that is not inlet or base data).
+INLET_DATA = ("height", "mean", "slip", "fraction")  # what inlet_tangent differentiates with respect to
+
+
+def inlet_tangent(st: InletState, datum: str | None) -> InletTangent:
+    """d/d(datum) of the inlet data ``st`` (``datum`` one of INLET_DATA: h0, the mean velocity U, the
+    base slip u_b, the uniform fraction f_T; None: zero, a parameter that is no inlet datum).
 
     The linear and Bagnold profiles are functions of y/h0: at fixed xi they do not move with h0;
-    a table is a function of y, so it moves by xi u0'(xi h0) per unit h0 (model/parameters.py
-    refuses inlet.height when a table ends at y = h0, where that derivative jumps)."""
+    a table is a function of y, so it moves by xi u0'(xi h0) per unit h0 (a table that ends at
+    y = h0 has no derivative there: the parameters module refuses that case)."""
     zero = lambda xi: np.zeros_like(np.asarray(xi, float))
-    st = inlet_state(case)
-    h0, vel, conc = st.h0, case.inlet.velocity, case.inlet.concentration
-    binary = st.f is not None
+    h0, binary = st.h0, st.f is not None
     du, df, dh0, dslip = zero, zero if binary else None, 0.0, 0.0
-    if key == "inlet.height":
+    if datum == "height":
         dh0 = 1.0
-        if vel.profile == "table":
+        if st.velocity_shape == "table":
             du = lambda xi: np.asarray(xi, float) * st.u.derivative(np.asarray(xi, float) * h0)
-        if binary and conc.profile == "table":
+        if binary and st.fraction_shape == "table":
             df = lambda xi: np.asarray(xi, float) * st.f.derivative(np.asarray(xi, float) * h0)
-    elif key == "inlet.velocity.mean":  # u0 = u_b + (U - u_b) shape(xi)
-        du = (lambda xi: 2.0 * np.asarray(xi, float)) if vel.profile == "linear" else _bagnold_shape
-    elif key == "base.slip_velocity":
+    elif datum == "mean":  # u0 = u_b + (U - u_b) shape(xi)
+        du = (lambda xi: 2.0 * np.asarray(xi, float)) if st.velocity_shape == "linear" else _bagnold_shape
+    elif datum == "slip":
         dslip = 1.0
-        if vel.profile == "linear":
+        if st.velocity_shape == "linear":
             du = lambda xi: 1.0 - 2.0 * np.asarray(xi, float)
-        elif vel.profile == "bagnold":
+        elif st.velocity_shape == "bagnold":
             du = lambda xi: 1.0 - _bagnold_shape(xi)
-    elif key == "inlet.concentration.value":
+    elif datum == "fraction":
         df = lambda xi: np.ones_like(np.asarray(xi, float))
+    elif datum is not None:
+        raise ValueError(f"inlet datum {datum!r} is not one of {INLET_DATA}")
     return InletTangent(h0=dh0, slip=dslip, u=du, f=df)

@@ -22,9 +22,8 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.integrate import simpson
 
-from ..schema import Case, PrescribedFlow
 from .bagnold import bagnold_coefficient, bagnold_height
-from .inlet import InletState, inlet_state
+from .inlet import InletState
 from .physics import Laws
 
 
@@ -75,30 +74,28 @@ class PrescribedKinematics:
             return np.where(tau > 0, tau / np.where(gd > 0, gd, 1.0), 0.0)
 
 
-def prescribed_flow(case: Case) -> PrescribedKinematics:
-    """The prescribed kinematics of a segregation case (``frozen_flow`` of its data)."""
-    return frozen_flow(case.laws(), inlet_state(case), case.flow, case.base.slip_velocity)
-
-
-def frozen_flow(laws: Laws, st: InletState, spec: PrescribedFlow, slip: float) -> PrescribedKinematics:
-    """The flow ``spec`` at the well-mixed density of the inlet ``st`` (``slip``: base.slip_velocity,
-    used by a fully developed flow; a uniform shear takes its own from slip_fraction)."""
+def frozen_flow(laws: Laws, st: InletState, kind: str, slip: float, shear_rate: float | None = None,
+                slip_fraction: float | None = None) -> PrescribedKinematics:
+    """The prescribed flow ``kind`` (fully_developed | uniform_shear) at the well-mixed density of the
+    inlet ``st``. ``slip``: the base slip velocity, which a fully developed flow takes; a uniform shear
+    takes its slip from ``slip_fraction`` (of the inlet free-surface velocity) and its rate from
+    ``shear_rate`` (default: the inlet's mean shear rate)."""
     h0 = st.h0
     yq, wq = st.column_quadrature()
     f_T = float(np.dot(wq, st.f(yq)) / h0)
     rho_T = float(laws.rho(f_T))
-    if spec.kind == "fully_developed":
+    if kind == "fully_developed":
         Q, _ = st.fluxes(laws)
         h = bagnold_height(Q, laws, slip, rho_T)
         kin = dict(h=h, slip=slip, C=bagnold_coefficient(laws), Q=Q)
     else:
         u_top = float(st.u(np.array([h0]))[0])
-        gd0 = spec.shear_rate if spec.shear_rate is not None else (u_top - float(st.u(np.array([0.0]))[0])) / h0
-        ub = (spec.slip_fraction or 0.0) * u_top
+        gd0 = shear_rate if shear_rate is not None else (u_top - float(st.u(np.array([0.0]))[0])) / h0
+        ub = (slip_fraction or 0.0) * u_top
         kin = dict(h=h0, slip=ub, gd0=gd0, Q=laws.phi * rho_T * (ub * h0 + 0.5 * gd0 * h0 * h0))
     h = kin["h"]
     f_in = lambda y: st.f(np.asarray(y, float) * h0 / h)
-    pk = PrescribedKinematics(spec.kind, laws, rho_T=rho_T, f_inlet=f_in, **kin)
+    pk = PrescribedKinematics(kind, laws, rho_T=rho_T, f_inlet=f_in, **kin)
     ys = np.linspace(0.0, h, 4001)
     qh = float(simpson(pk.u(ys) * f_in(ys), x=ys))
-    return PrescribedKinematics(spec.kind, laws, rho_T=rho_T, f_inlet=f_in, heavy_volume_flux=qh, **kin)
+    return PrescribedKinematics(kind, laws, rho_T=rho_T, f_inlet=f_in, heavy_volume_flux=qh, **kin)

@@ -29,11 +29,10 @@ from scipy.interpolate import CubicSpline
 from scipy.optimize import brentq, root
 
 from ..errors import SolverError
-from ..schema import Case
 from .bagnold import bagnold_coefficient, bagnold_height, bagnold_velocity
+from .chute import ChuteModel
 from .closures import centres_of_mass
-from .inlet import inlet_fluxes
-from .kinematics import PrescribedKinematics, prescribed_flow
+from .kinematics import PrescribedKinematics
 from .physics import Laws, expit, logit
 
 S_MIN = -60.0  # ln(m/M) at which the surface is reached for all purposes (e^-60)
@@ -227,19 +226,17 @@ def frozen_equilibrium(tau_over_depth, h: float, u, laws: Laws, Q_H_vol: float, 
     return yq, np.append(f, 0.0)
 
 
-# -- per case ----------------------------------------------------------------
+# -- per model ---------------------------------------------------------------
 
-def fully_developed(case: Case) -> FullyDevelopedState:
-    """The fully developed state a case tends to, from its inlet fluxes."""
-    case.check_flowing_window()
-    laws = case.laws()
-    Q, Q_H = inlet_fluxes(case)
-    slip = case.base.slip_velocity
-    if case.scene == "flow":
-        return monodisperse_state(laws, Q, slip)
-    if case.scene == "coupled":
-        return binary_state(laws, Q, Q_H, slip)
-    return segregation_limit(prescribed_flow(case))
+def fully_developed(model: ChuteModel) -> FullyDevelopedState:
+    """The fully developed state a case tends to, from its inlet fluxes (the flowing window is
+    the schema's to check: Case.check_flowing_window)."""
+    laws, slip = model.laws, model.inlet.slip
+    if model.scene == "flow":
+        return monodisperse_state(laws, model.Q, slip)
+    if model.scene == "coupled":
+        return binary_state(laws, model.Q, model.Q_H, slip)
+    return segregation_limit(model.kinematics)
 
 
 def segregation_limit(kin: PrescribedKinematics) -> FullyDevelopedState:

@@ -4,7 +4,7 @@ The data, a CSV with the columns ``quantity,x,value`` and optionally ``sigma`` (
 h, v_avg, ycom_H, ycom_L, dycom; x anywhere in [0, L], where the model's profiles are
 interpolated linearly between columns, as profiles.csv is), are fitted by scipy's
 ``least_squares`` (trust-region reflective, bounds from the schema's constraints:
-model/parameters.bounds) from the case's values, with the residuals (model - value) / sigma
+parameters.bounds) from the case's values, with the residuals (model - value) / sigma
 (sigma = 1 without the column) and their exact Jacobian (fem/sensitivity.py: forward or adjoint,
 the cheaper). Every evaluation is a Newton solve on the same problem object, warm-started from
 the last converged state: ChuteProblem.update sets the parameter fields, the Dirichlet data and
@@ -35,8 +35,9 @@ from pathlib import Path
 
 import numpy as np
 
+from .. import parameters as params
+from ..case_model import build_model
 from ..errors import InputError, SolverError
-from ..model import parameters as params
 from ..provenance import provenance
 from ..schema import Case
 from ..solution import Profiles
@@ -131,11 +132,11 @@ class Fit:
         from ..fem.sensitivity import Sensitivity
 
         self.case0, self.keys, self.data, self.log = case, keys, data, log
-        self.pb, self.report, self.solve_wall = solve_for_derivatives(case, keys, comm, log)
-        self.sens = Sensitivity(self.pb)
+        self.nw, self.report, self.solve_wall = solve_for_derivatives(case, keys, comm, log)
+        self.sens = Sensitivity(self.nw)
         self.p0 = np.array([params.value(case, k) for k in keys])
         self.current = tuple(self.p0)
-        self.states = {self.current: self.pb.newton.xr.copy()}
+        self.states = {self.current: self.nw.x.copy()}
         self.last_good = self.current
         self.solves, self.newton_iterations, self.failed = 1, self.report.newton_iterations, []
         self.initial_profiles = self.profiles()
@@ -150,15 +151,14 @@ class Fit:
             return True
         point = dict(zip(self.keys, p))
         try:
-            case = self.case_at(p)
-            case.check_flowing_window()
+            model = build_model(self.case_at(p))  # (refuses a point outside the flowing window)
         except InputError as exc:
             self.failed.append({"point": point, "reason": str(exc)})
             self.log(f"  calibrate: {point} refused: {exc}")
             return False
-        self.pb.update(case)
+        self.nw.problem.update(model)
         start = self.states.get(p, self.states[self.last_good]).copy()
-        its, reason = self.pb.solve(start)
+        its, reason = self.nw.solve(start)
         start.destroy()
         self.solves += 1
         self.newton_iterations += int(its)
@@ -169,7 +169,7 @@ class Fit:
             self.log(f"  calibrate: Newton failed at {point} (reason {reason}); the step is rejected")
             return False
         self.current = self.last_good = p
-        self.states.setdefault(p, self.pb.newton.xr.copy())
+        self.states.setdefault(p, self.nw.x.copy())
         self.log(f"  calibrate: {', '.join(f'{k} = {v:.10g}' for k, v in point.items())}: "
                  f"converged in {its} Newton iterations")
         return True
@@ -189,13 +189,14 @@ class Fit:
         """The profiles of the current state (all columns), for the figure."""
         c = self.sens.columns()
         zero = np.zeros_like(c["h"])
-        return Profiles.from_integrals(self.pb.red.xcol, c["h"], c["U"], zero, None, c.get("f_mean"),
+        return Profiles.from_integrals(self.nw.problem.red.xcol, c["h"], c["U"], zero, None, c.get("f_mean"),
                                        c.get("xif_mean"))
 
     def release(self) -> None:
         for v in self.states.values():
             v.destroy()
-        self.pb.release()
+        self.sens.release()
+        self.nw.release()
 
 
 def covariance(J: np.ndarray, cost: float, scaled_by_sigma: bool) -> np.ndarray:
@@ -291,11 +292,11 @@ def run_calibration(case: Case, data_file: Path, keys, out_dir: Path | None = No
         result["run"] = FITTED
         result["figure"] = FIGURE
         result["provenance"] = provenance(comm.size)
-        pb = fit.pb
-        stages = [*fit.report.stages, {"kind": "calibration", "mesh": pb.spec.label, "r": pb.r,
+        pb = fit.nw.problem
+        stages = [*fit.report.stages, {"kind": "calibration", "mesh": pb.grid.label, "r": pb.r,
                                        "iterations": fit.newton_iterations - fit.report.newton_iterations,
                                        "converged": True, "reason": 0, "residuals": []}]
-        sol = solution_of(pb, SolveReport(stages), result["wall_time_s"])
+        sol = solution_of(fit.case_at(fit.current), fit.nw, SolveReport(stages), result["wall_time_s"])
         fitted_profiles = fit.profiles()
         with collective_run_dir(target, force, comm) as tmp:
             write_run(sol, tmp / FITTED, False, comm, started=started)

@@ -8,11 +8,14 @@ never import each other: the cross-check stays independent.
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from collections.abc import Callable
 from pathlib import Path
 
+from ..case_model import build_model
 from ..errors import ChutefemError, InputError, SolverError
+from ..model.chute import ChuteModel
 from ..model.limits import FullyDevelopedState, fully_developed
 from ..schema import Case
 from ..solution import Solution
@@ -24,7 +27,9 @@ from .folder import (
     write_failed,
     write_json,
     write_run,
+    write_solution,
 )
+from .summary import summary_of
 
 METHODS = ("fem", "marching", "baseline")
 RENAMED = {"paper": "baseline"}  # old spelling -> new: refused with a hint
@@ -59,28 +64,36 @@ def check_method(method: str, case: Case | None = None, option: str = "--method"
         )
 
 
-def solve(case: Case, method: str, log: Callable = print, comm=None, warm: list[dict] | None = None) -> Solution:
+def solve(case: Case, method: str, log: Callable = print, comm=None, warm: list[dict] | None = None,
+          model: ChuteModel | None = None) -> Solution:
     """Solve ``case`` with ``method``; ``comm`` (MPI) for the FEM; ``warm``: the ``state``s of
     neighbouring cases' Solutions by the same method, tried first in turn (the FEM; the
-    marching solvers march from the inlet and take none)."""
+    marching solvers march from the inlet and take none); ``model``: the case's model, if built
+    already (case_model.build_model, which refuses a case outside the flowing window)."""
     check_method(method, case)
-    case.check_flowing_window()
+    model = model if model is not None else build_model(case)
     # solvers are imported here: the marching solver must not pay for dolfinx
     if method == "fem":
         from ..fem.solve import solve as solve_fem
 
-        start = marching_start(case, log)
-        sol = solve_fem(case, comm, log=log, start=start, warm=warm)
+        start = marching_start(case, model, log)
+        sol = solve_fem(case, model, comm, log=log, start=start, warm=warm)
         if case.scene == "coupled" and case.numerics.cross_check:
             cross_check(sol, start, comm)
-        return sol
-    if method == "marching":
+    elif method == "marching":
         from ..marching.solve import solve as solve_marching
 
-        return solve_marching(case, log)
-    from ..marching.baseline import solve as solve_baseline
+        sol = solve_marching(case, model, log)
+    else:
+        from ..marching.baseline import solve as solve_baseline
 
-    return solve_baseline(case, log)
+        sol = solve_baseline(case, model, log)
+    return finished(sol)
+
+
+def finished(sol: Solution) -> Solution:
+    """A converged solve with its summary (runs/summary.py) and its writer (Solution.write)."""
+    return dataclasses.replace(sol, summary=summary_of(sol), writer=write_solution)
 
 
 def run_case(case: Case, method: str, out_dir: Path | None, force: bool, log: Callable = print, comm=None) -> Path:
@@ -94,7 +107,7 @@ def run_case_state(case: Case, method: str, out_dir: Path | None, force: bool, l
     solution's ``state``, a start for the next neighbours)."""
     started = time.perf_counter()
     check_method(method, case)
-    case.check_flowing_window()
+    model = build_model(case)
     if method == "fem" and comm is None:
         from mpi4py import MPI
 
@@ -104,7 +117,7 @@ def run_case_state(case: Case, method: str, out_dir: Path | None, force: bool, l
     target = Path(out_dir) if out_dir is not None else default_run_dir(case.name, method)
     check_target(target, force, comm)  # before any solve
     try:
-        sol = solve(case, method, log=say, comm=comm, warm=warm)
+        sol = solve(case, method, log=say, comm=comm, warm=warm, model=model)
     except SolverError as exc:
         state = getattr(exc, "last_state", None)
         if state is not None:
@@ -137,7 +150,7 @@ def cross_check(sol: Solution, start, comm=None) -> None:
     sol.stats["marching_difference"] = record
 
 
-def marching_start(case: Case, log: Callable = print) -> Callable[[int], Solution | None]:
+def marching_start(case: Case, model: ChuteModel, log: Callable = print) -> Callable[[int], Solution | None]:
     """The FEM's start provider: nxi -> the marching solution of ``case`` with nxi cells per
     column (None when the marching solver fails on it), solved once per nxi.
 
@@ -152,7 +165,7 @@ def marching_start(case: Case, log: Callable = print) -> Callable[[int], Solutio
     def start(nxi: int) -> Solution | None:
         if nxi not in cache:
             try:
-                cache[nxi] = solve_marching(case, quiet, n=nxi)
+                cache[nxi] = solve_marching(case, model, quiet, n=nxi)
             except ChutefemError as exc:
                 log(f"  marching start unavailable: {exc}")
                 cache[nxi], errors[nxi] = None, str(exc)
@@ -165,7 +178,7 @@ def marching_start(case: Case, log: Callable = print) -> Callable[[int], Solutio
 
 def write_limit(case: Case, out_dir: Path | None = None, force: bool = False) -> tuple[Path, FullyDevelopedState]:
     """Compute the fully developed state and write summary.json + profiles.csv (across the layer)."""
-    state = fully_developed(case)
+    state = fully_developed(build_model(case))
     target = Path(out_dir) if out_dir is not None else default_run_dir(case.name, "limit")
     with atomic_run_dir(target, force) as tmp:
         write_json(tmp / "summary.json", {

@@ -230,7 +230,8 @@ def write_run(sol: Solution, target: Path, force: bool = False, comm=None, start
 
     Collective under MPI: every rank writes the ParaView files, rank 0 the rest.
     ``started``: perf_counter() at the start of the run, for ``wall_time_total_s``."""
-    summary = summary_of(sol)  # on every rank: a non-finite result fails on all of them
+    # on every rank: a non-finite result fails on all of them
+    summary = dict(sol.summary) if sol.summary is not None else summary_of(sol)
     summary["resume_key"] = resume_key(sol.case, sol.method)
     summary["provenance"] = provenance(comm.size if comm is not None else 1, started=_utc_start(started))
     with collective_run_dir(Path(target), force, comm) as tmp:
@@ -243,6 +244,12 @@ def write_run(sol: Solution, target: Path, force: bool = False, comm=None, start
                 summary["wall_time_total_s"] = time.perf_counter() - started
             write_json(tmp / SUMMARY, summary)
     return summary
+
+
+def write_solution(sol: Solution, target: Path, force: bool = False, comm=None) -> Path:
+    """Solution.write: ``sol`` into the run folder ``target`` (runs/folder.write_run); returns it."""
+    write_run(sol, target, force, comm)
+    return Path(target)
 
 
 def write_failed(sol: Solution, target: Path, error: Exception, comm=None) -> Path:

@@ -19,7 +19,8 @@ import time
 from collections.abc import Callable
 from pathlib import Path
 
-from ..model import parameters as params
+from .. import parameters as params
+from ..case_model import build_model
 from ..provenance import provenance
 from ..schema import Case
 from .dispatch import marching_start, quiet
@@ -37,15 +38,15 @@ def station_requests(case: Case) -> list[tuple[str, float]]:
 
 
 def solve_for_derivatives(case: Case, keys: tuple[str, ...], comm, log: Callable = print):
-    """(converged problem with ``keys`` as fields, solve report, solve wall time): the FEM strategy
-    with the marching start, as ``chutefem run``."""
-    from ..fem.solve import solve_problem
+    """(converged solver, its problem holding ``keys`` as fields; solve report; solve wall time): the FEM
+    strategy with the marching start, as ``chutefem run``."""
+    from ..fem.solve import converged_solver
 
-    case.check_flowing_window()
+    model = build_model(case)
     t0 = time.perf_counter()
-    start = marching_start(case, log) if comm.rank == 0 else None
-    pb, report = solve_problem(case, comm, log=log, start=start, parameters=keys)
-    return pb, report, time.perf_counter() - t0
+    start = marching_start(case, model, log) if comm.rank == 0 else None
+    nw, report = converged_solver(case, model, comm, log=log, start=start, parameters=keys)
+    return nw, report, time.perf_counter() - t0
 
 
 def sensitivity(case: Case, keys, mode: str = "auto", comm=None, log: Callable = print) -> dict:
@@ -60,13 +61,14 @@ def sensitivity(case: Case, keys, mode: str = "auto", comm=None, log: Callable =
         raise InputError(f"--mode {mode!r} is not known; use one of {', '.join(MODES)}")
     comm = comm if comm is not None else MPI.COMM_WORLD
     keys = params.check_all(case, keys)
-    pb, report, solve_wall = solve_for_derivatives(case, keys, comm, log)
+    nw, report, solve_wall = solve_for_derivatives(case, keys, comm, log)
     try:
-        sens = Sensitivity(pb)
+        sens = Sensitivity(nw)
         requests = station_requests(case)
         res = sens.sensitivities(requests, keys, mode)
+        sens.release()
     finally:
-        pb.release()
+        nw.release()
     rows = [{"quantity": q, "x": x, "parameter": k, "value": float(res.values[i]),
              "derivative": float(res.derivatives[i, j])}
             for i, (q, x) in enumerate(requests) for j, k in enumerate(keys)]
@@ -77,7 +79,7 @@ def sensitivity(case: Case, keys, mode: str = "auto", comm=None, log: Callable =
         "units": {k: ("per degree" if k == "chute.theta_deg" else "per unit of the case value") for k in keys},
         "mode": res.cost.mode,
         "cost": {"solve": {"wall_s": solve_wall, "newton_iterations": report.newton_iterations,
-                           "stages": len(report.stages), "unknowns": pb.unknowns()},
+                           "stages": len(report.stages), "unknowns": nw.problem.unknowns()},
                  "derivatives": cost,
                  "derivatives_over_solve": cost["wall_s"] / solve_wall if solve_wall > 0 else None},
         "rows": rows,

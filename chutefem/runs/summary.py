@@ -15,8 +15,8 @@ from __future__ import annotations
 import numpy as np
 
 from ..errors import SolverError
+from ..model.chute import ChuteModel
 from ..model.limits import FullyDevelopedState, binary_state, fully_developed
-from ..schema import Case
 from ..solution import Profiles, Solution
 
 DEVELOPED = 0.95
@@ -28,7 +28,7 @@ INLET_FLUX_TOLERANCE = 1e-3  # tabulated profiles' interpolants are off by ~1e-4
 def summary_of(sol: Solution) -> dict:
     """summary.json of a converged solve: the case, the method's statistics, every result."""
     out = {"case": sol.case.model_dump(mode="json"), "scene": sol.scene, "method": sol.method, **sol.stats,
-           "converged": True, **summarize(sol.case, sol.profiles, sol.f_range)}
+           "converged": True, **summarize(sol.model, sol.profiles, sol.f_range)}
     cross = sol.stats.get("marching_difference")  # the FEM's built-in cross-check (runs/crosscheck.py)
     if cross:
         out["warnings"] = out["warnings"] + list(cross.get("warnings", []))
@@ -88,11 +88,11 @@ def inlet_warnings(err: float) -> list[str]:
             "profile's flux."]
 
 
-def summarize(case: Case, p: Profiles, f_range: tuple[float, float] | None = None) -> dict:
-    """The result keys shared by every method (summary.json)."""
+def summarize(model: ChuteModel, p: Profiles, f_range: tuple[float, float] | None = None) -> dict:
+    """The result keys shared by every method (summary.json), from the profiles of a solve of ``model``."""
     check_finite("h", p.h, p.x)
     check_finite("v_avg", p.v_avg, p.x)
-    fd = fully_developed(case)
+    fd = fully_developed(model)
     out: dict = {
         "h_inlet": float(p.h[0]), "h_outlet": float(p.h[-1]),
         "v_avg_inlet": float(p.v_avg[0]), "v_avg_outlet": float(p.v_avg[-1]),
@@ -104,16 +104,16 @@ def summarize(case: Case, p: Profiles, f_range: tuple[float, float] | None = Non
         "inlet_flux_representation_error": float(p.q[0] / fd.Q - 1.0),
         # the volume flux h v_avg: imposed by conservative transport, drifting in the paper's model
         "volume_flux_error": float(np.max(np.abs(p.h * p.v_avg / (p.h[0] * p.v_avg[0]) - 1.0))),
-        "transport": case.model.transport,
+        "transport": model.transport,
     }
     out["warnings"] = inlet_warnings(out["inlet_flux_representation_error"])
-    if case.scene == "flow":
+    if model.scene == "flow":
         out.update(species_flux_drift=None, f_min=None, f_max=None)
         _length(out, "L_flow", p.x, p.v_avg, fd.v_inf)
         out["L_flow_basis"] = "Bagnold state of the inlet mass flux"
         out["L_seg"], out["L_seg_reason"] = None, "monodisperse flow: no segregation"
         return out
-    out.update(_segregation(case, p, fd, f_range))
+    out.update(_segregation(model, p, fd, f_range))
     return out
 
 
@@ -124,7 +124,7 @@ def _length(out: dict, key: str, x, y, y_inf: float) -> None:
         out[f"{key}_reason"] = reason
 
 
-def _segregation(case: Case, p: Profiles, fd: FullyDevelopedState, f_range) -> dict:
+def _segregation(model: ChuteModel, p: Profiles, fd: FullyDevelopedState, f_range) -> dict:
     """The keys of a binary scene: the heavy flux, y_com, and L_flow and L_seg against the far
     field each transport model can state (exact, or estimated from the outlet heavy flux)."""
     drift = p.q_H / p.q_H[0] - 1.0
@@ -133,28 +133,28 @@ def _segregation(case: Case, p: Profiles, fd: FullyDevelopedState, f_range) -> d
     out["f_min"], out["f_max"] = (float(f_range[0]), float(f_range[1])) if f_range else (None, None)
     out.update({"ycom_H_outlet": float(p.ycom_H[-1]), "ycom_L_outlet": float(p.ycom_L[-1]),
                 "dycom_inlet": float(dy[0]), "dycom_outlet": float(dy[-1])})
-    if case.scene == "segregation":
+    if model.scene == "segregation":
         # frozen flow: the heavy flux is conserved, the far field is exact
         ref_dy, basis = fd.dycom_inf, "equilibrium of the prescribed flow (exact)"
         out["L_flow"], out["L_flow_reason"] = None, "prescribed flow: no flow development"
-    elif case.model.transport == "conservative":
+    elif model.transport == "conservative":
         # both fluxes are conserved: the far field is the fully developed state of the inlet fluxes
         ref_dy, basis = fd.dycom_inf, "fully developed state of the inlet fluxes (exact: conservative transport)"
         _length(out, "L_flow", p.x, p.v_avg, fd.v_inf)
         out["L_flow_basis"], out["v_inf_reference"] = basis, fd.v_inf
     else:
-        ref_dy, basis = _paper_far_field(case, p, fd, out)
+        ref_dy, basis = _paper_far_field(model, p, fd, out)
     out["dycom_inf_reference"], out["L_seg_basis"] = ref_dy, basis
     out["dycom_inf"] = fd.dycom_inf
     _length(out, "L_seg", p.x, dy, ref_dy)
     return out
 
 
-def _paper_far_field(case: Case, p: Profiles, fd: FullyDevelopedState, out: dict) -> tuple[float, str]:
+def _paper_far_field(model: ChuteModel, p: Profiles, fd: FullyDevelopedState, out: dict) -> tuple[float, str]:
     """The paper's model conserves neither flux: the far field is the run's own saturated value
     where it has one, else the fully developed state of the outlet heavy flux (an estimate).
     Sets L_flow; returns the reference of L_seg and its basis."""
-    far = binary_state(case.laws(), fd.Q, float(p.q_H[-1]), case.base.slip_velocity)
+    far = binary_state(model.laws, fd.Q, float(p.q_H[-1]), model.inlet.slip)
     out["dycom_inf_outlet_flux"] = far.dycom_inf
     estimate = "fully developed state of the outlet heavy flux (estimate)"
     if saturated(p.x, p.v_avg):

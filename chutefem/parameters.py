@@ -7,7 +7,8 @@ A *parameter* is a real-valued case field that enters the equations: a constant 
   only through the boundary data;
 * ``scale``: the law value per unit of the case value (the inclination: radians per degree, so
   that derivatives are per degree, as the case writes theta);
-* ``inlet``: it enters the inlet data (u0, f0, h0, the base slip) and the flux Q they carry;
+* ``inlet``: the inlet datum it is (model/inlet.INLET_DATA: height, mean, slip, fraction), when it
+  enters the inlet data (u0, f0, h0, the base slip) and the flux Q they carry; else None;
 * ``scenes``: where it applies. In a ``segregation`` scene the flow is prescribed data computed
   from the case (its height, velocity and stresses are numpy functions of theta, a, mu(I), r,
   the inlet), frozen and not differentiated: only b and c, which enter the species equation
@@ -26,10 +27,10 @@ import difflib
 import math
 from dataclasses import dataclass
 
-from ..errors import InputError
-from ..loading import case_from_dict
-from ..schema import Case
-from ..tables import read_table
+from .errors import InputError
+from .loading import case_from_dict
+from .schema import Case
+from .tables import read_table
 
 BOTH = ("flow", "coupled")
 QUANTITIES = ("h", "v_avg", "ycom_H", "ycom_L", "dycom")
@@ -41,7 +42,7 @@ class Parameter:
     key: str
     law: str | None = None
     scale: float = 1.0
-    inlet: bool = False
+    inlet: str | None = None
     scenes: tuple[str, ...] = BOTH
 
 
@@ -55,10 +56,10 @@ PARAMETERS = {p.key: p for p in (
     Parameter("material.b", "b", scenes=("coupled", "segregation")),
     Parameter("material.c", "c", scenes=("coupled", "segregation")),
     Parameter("chute.theta_deg", "theta", scale=math.pi / 180.0),
-    Parameter("inlet.height", inlet=True),
-    Parameter("inlet.velocity.mean", inlet=True),
-    Parameter("inlet.concentration.value", inlet=True, scenes=("coupled",)),
-    Parameter("base.slip_velocity", inlet=True),
+    Parameter("inlet.height", inlet="height"),
+    Parameter("inlet.velocity.mean", inlet="mean"),
+    Parameter("inlet.concentration.value", inlet="fraction", scenes=("coupled",)),
+    Parameter("base.slip_velocity", inlet="slip"),
 )}
 
 NOT_PARAMETERS = {
