@@ -50,6 +50,7 @@ nav:
       - Commands and outputs: usage.md
       - Case files: case-files.md
       - Case-file reference: case-reference.md
+      - Python API: api.md
       - Sensitivities and calibration: sensitivity.md
   - The model: model.md
   - Numerics:
