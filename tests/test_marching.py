@@ -61,7 +61,7 @@ def test_coloured_complex_step_jacobian_matches_finite_differences(scene):
     Jfd = central_difference_jacobian(col, z, a0, hist)
     assert np.abs(J.toarray() - Jfd).max() <= 1e-7 * np.abs(Jfd).max()
     # the matrix from its pattern's CSC arrays is the COO -> CSC conversion's of the same values, bit for bit
-    perm = jac._csc[0]
+    perm = jac.csc[0]
     values = np.empty_like(J.data)
     values[perm] = J.data  # back in the pattern's (rows, cols) order
     J_coo = sp.csc_matrix((values, (jac.rows, jac.cols)), shape=J.shape)

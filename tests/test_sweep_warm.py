@@ -33,7 +33,7 @@ def _jobs(tmp_path, shape):
 def test_serial_walk_starts_every_point_from_a_neighbour_one_step_away(tmp_path):
     run = _Recorder()
     records = {}
-    batch._walk([(j, False) for j in _jobs(tmp_path, (3, 4))], run, batch._Serial(), 1, records,
+    batch.walk([(j, False) for j in _jobs(tmp_path, (3, 4))], run, batch.Serial(), 1, records,
                 lambda *a: None)
     assert len(run.calls) == 12 and len(records) == 12
     assert run.calls[0] == ((0.0, 0.0), None)  # the first point starts cold
@@ -52,7 +52,7 @@ class _NoWarmStartWorks(_Recorder):
 
 def test_after_two_points_whose_neighbours_all_failed_the_rest_start_cold(tmp_path):
     run = _NoWarmStartWorks()
-    batch._walk([(j, False) for j in _jobs(tmp_path, (1, 6))], run, batch._Serial(), 1, {}, lambda *a: None)
+    batch.walk([(j, False) for j in _jobs(tmp_path, (1, 6))], run, batch.Serial(), 1, {}, lambda *a: None)
     starts = [start for _, start in run.calls]
     assert starts[0] is None and all(s is not None for s in starts[1:1 + batch.NEIGHBOUR_MISSES])
     assert all(s is None for s in starts[1 + batch.NEIGHBOUR_MISSES:])  # no more neighbours' states
@@ -65,7 +65,7 @@ def test_a_neighbour_start_that_works_keeps_them_coming(tmp_path):
             return {**rec, "warm": None if start is None else job.point[1] % 2 == 0}
 
     run = Alternating()
-    batch._walk([(j, False) for j in _jobs(tmp_path, (1, 6))], run, batch._Serial(), 1, {}, lambda *a: None)
+    batch.walk([(j, False) for j in _jobs(tmp_path, (1, 6))], run, batch.Serial(), 1, {}, lambda *a: None)
     assert all(start is not None for _, start in run.calls[1:])  # never two misses in a row
 
 
@@ -77,10 +77,10 @@ def test_the_runner_reads_whether_a_neighbour_start_converged_from_the_run_summa
         return d
 
     start = [{"point": (0.0, 0.0)}]
-    assert batch._warm_outcome(folder(["neighbour"]), start) is True
-    assert batch._warm_outcome(folder(["neighbour", "neighbour", "direct", "sequencing"]), start) is False
-    assert batch._warm_outcome(folder(["direct"]), None) is None  # no states handed: nothing to count
-    assert batch._warm_outcome(folder([]), start) is None           # a method without stages
+    assert batch.warm_outcome(folder(["neighbour"]), start) is True
+    assert batch.warm_outcome(folder(["neighbour", "neighbour", "direct", "sequencing"]), start) is False
+    assert batch.warm_outcome(folder(["direct"]), None) is None  # no states handed: nothing to count
+    assert batch.warm_outcome(folder([]), start) is None           # a method without stages
 
 
 class _TwoWorkers:
@@ -110,7 +110,7 @@ def test_parallel_walk_seeds_far_apart_then_hands_out_neighbours(tmp_path, monke
         return real_wait(fs, return_when=return_when)
 
     monkeypatch.setattr(batch, "wait", wait)
-    batch._walk([(j, False) for j in _jobs(tmp_path, (3, 3))], run, pool, 2, {}, lambda *a: None)
+    batch.walk([(j, False) for j in _jobs(tmp_path, (3, 3))], run, pool, 2, {}, lambda *a: None)
     assert len(run.calls) == 9
     (p0, s0), (p1, s1) = run.calls[:2]
     assert s0 is None and s1 is None and p1 == (2.0, 2.0)  # the second seed: the farthest point

@@ -60,13 +60,13 @@ class ColouredJacobian:
             c_all += [np.full(n, n - 1), np.arange(nb)]
         self.rows = np.concatenate(r_all)
         self.cols = np.concatenate(c_all)
-        # the CSC arrays of that pattern, once: each call then only permutes its values (each column
-        # is in one colour, whose cells' row ranges are apart, and the colours' rows miss the h
-        # column and the constraint row: no entry repeats, so this is the matrix a COO -> CSC
-        # conversion would build)
+        # the CSC arrays of that pattern (permutation of the values, indices, indptr), once: each call
+        # then only permutes its values (each column is in one colour, whose cells' row ranges are
+        # apart, and the colours' rows miss the h column and the constraint row: no entry repeats, so
+        # this is the matrix a COO -> CSC conversion would build)
         pattern = sp.csc_matrix((np.arange(1.0, self.rows.size + 1.0), (self.rows, self.cols)), shape=(n, n))
         assert pattern.nnz == self.rows.size, "the coloured Jacobian's pattern repeats an entry"
-        self._csc = (pattern.data.astype(np.int64) - 1, pattern.indices, pattern.indptr)
+        self.csc = (pattern.data.astype(np.int64) - 1, pattern.indices, pattern.indptr)
 
     def __call__(self, z, a0, hist) -> tuple[sp.csc_matrix, np.ndarray]:
         """(J, R): the sparse Jacobian at z and the real residual (from the same call)."""
@@ -79,5 +79,5 @@ class ColouredJacobian:
             data += [D[self.ncol], self.col.constraint_gradient(z)]
             # the colouring rows never include the constraint row (index nb), so no overlap
         n = self.col.size
-        perm, indices, indptr = self._csc
+        perm, indices, indptr = self.csc
         return sp.csc_matrix((np.concatenate(data)[perm], indices, indptr), shape=(n, n)), R

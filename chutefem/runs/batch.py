@@ -129,7 +129,7 @@ def run_jobs(jobs: list[Job], runner: Callable[..., dict], *, parallel: int = 1,
             report(name, records[name].get("summary_line") or records[name]["status"])
 
         if neighbours:
-            _walk(todo, runner, pool, _slots(parallel), records, report)
+            walk(todo, runner, pool, _slots(parallel), records, report)
             return records
         pending: dict[Future, str] = {}
         for job, replace in todo:
@@ -144,7 +144,7 @@ def run_jobs(jobs: list[Job], runner: Callable[..., dict], *, parallel: int = 1,
     return records
 
 
-def _walk(todo: list[tuple[Job, bool]], runner, pool, slots: int, records: dict, report) -> None:
+def walk(todo: list[tuple[Job, bool]], runner, pool, slots: int, records: dict, report) -> None:
     """Run ``todo`` on ``pool`` (``slots`` jobs at a time), each job the one nearest to a point
     solved here and started from that point's state (the module docstring)."""
     left = list(todo)
@@ -210,7 +210,7 @@ def _slots(parallel: int) -> int:
     return max(1, MPI.COMM_WORLD.size - 1) if MPI.COMM_WORLD.size > 1 else max(1, parallel)
 
 
-def _warm_outcome(folder: Path, start) -> bool | None:
+def warm_outcome(folder: Path, start) -> bool | None:
     """Whether one of the neighbours' states ``start`` converged (the run's last stage is a
     neighbour's, summary.json); None when there were none (or the method has no stages)."""
     if not start:
@@ -229,7 +229,7 @@ def run_here(job: Job, replace: bool, start: list[dict] | None = None) -> dict:
     try:
         folder, state = run_case_state(job.case, job.method, job.folder, force=replace, log=lambda *a, **k: None,
                                        comm=MPI.COMM_SELF, warm=start)
-        return {"status": "ok", "state": state, "warm": _warm_outcome(folder, start)}
+        return {"status": "ok", "state": state, "warm": warm_outcome(folder, start)}
     except ChutefemError as exc:
         return {"status": "failed", "error": str(exc)}
     except Exception as exc:
@@ -281,7 +281,7 @@ def _wait(proc: subprocess.Popen):
     return code, usage
 
 
-class _Serial:
+class Serial:
     """A stand-in executor that runs jobs in this process (parallel = 1)."""
 
     def __enter__(self):
@@ -315,7 +315,7 @@ def _executor(parallel: int):
         import multiprocessing as mp
 
         return ProcessPoolExecutor(max_workers=parallel, mp_context=mp.get_context("spawn"))
-    return _Serial()
+    return Serial()
 
 
 class null_progress:
