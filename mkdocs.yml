@@ -62,3 +62,5 @@ nav:
       - Benchmarks: benchmarks.md
       - Stiff and extreme cases: stiff-cases.md
       - The paper's figures: paper-figures.md
+  - Development:
+      - Design notes: design-notes.md
