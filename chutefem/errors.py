@@ -26,3 +26,15 @@ class SolverError(ChutefemError):
     """A solve that did not converge or produced a non-physical state (exit 1)."""
 
     exit_code = 1
+
+
+ECHO_LIMIT = 80  # characters of a user's value that an error message repeats
+
+
+def clip(text: str, limit: int = ECHO_LIMIT) -> str:
+    """``text`` cut to ``limit`` characters for an error message, saying how long it was: a
+    value pasted by mistake (a whole file as a name) must not flood the terminal."""
+    text = str(text)
+    if len(text) <= limit:
+        return text
+    return f"{text[:limit]}... ({len(text)} characters)"

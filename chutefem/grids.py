@@ -28,7 +28,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .errors import InputError
+from .errors import InputError, clip
 from .model.grading import geometric_sizes
 
 TAGS = {"base": 2, "outlet": 3, "surface": 4, "inlet": 1}  # boundary tags: the files' physical groups
@@ -160,12 +160,15 @@ def _refuse(path: Path, why: str) -> InputError:
 
 
 def _quads(path: Path) -> tuple[np.ndarray, np.ndarray]:
-    import meshio
+    from meshio import gmsh
 
+    # meshio.read would print each reader's complaint and call sys.exit(1) when none reads the
+    # file; its gmsh reader raises instead, so the refusal below names the file (exit 2)
     try:
-        m = meshio.read(path)
+        m = gmsh.read(str(path))
     except Exception as exc:
-        raise _refuse(path, f"the file cannot be read as a gmsh mesh ({type(exc).__name__}: {exc})") from None
+        raise _refuse(path, f"the file cannot be read as a gmsh mesh ({type(exc).__name__}: "
+                            f"{clip(str(exc) or 'not in the .msh format')})") from None
     kinds = {c.type for c in m.cells}
     other2d = kinds & {"triangle", "triangle6", "quad8", "quad9", "polygon"}
     if other2d:
@@ -216,6 +219,8 @@ def grid_from_quads(points: np.ndarray, cells: np.ndarray, path: Path) -> NodeGr
 def read_msh(path: Path) -> NodeGrid:
     """The column-structured grid stored in a gmsh file (exit 2 with the reason if it is not one)."""
     path = Path(path)
+    if path.is_dir():
+        raise InputError(f"numerics.mesh = {path} is a folder; give a gmsh .msh file")
     if not path.is_file():
         raise InputError(f"numerics.mesh = {path}: no such file (a path in a case file is relative to the case "
                          "file; one given with --set is relative to the current folder)")

@@ -10,7 +10,12 @@ that would otherwise pass silently:
   of the model is infinite, and ``chute.length: .inf`` would march forever;
 - numbers in exponent form without a dot (``1e-6``, ``2E5``) are numbers, as in
   YAML 1.2; PyYAML follows YAML 1.1 and reads them as strings, which the
-  case schema's strict types would then refuse.
+  case schema's strict types would then refuse;
+- an integer of more than MAX_INT_DIGITS digits is refused like a non-finite
+  number (it is beyond every double; Python would refuse to convert one of more
+  than 4300 digits with an error that names no key).
+
+Messages repeat a value or key cut to 80 characters (errors.clip).
 
 The checks run on the composed node tree, before anything is constructed, so
 that every message can name the line.
@@ -24,9 +29,11 @@ from typing import Any
 
 import yaml
 
-from .errors import InputError
+from .errors import InputError, clip
 
 _FLOAT_TAG = "tag:yaml.org,2002:float"
+_INT_TAG = "tag:yaml.org,2002:int"
+MAX_INT_DIGITS = 309  # 10**309 > the largest double
 
 
 class _Loader(yaml.SafeLoader):
@@ -45,7 +52,7 @@ def key_path(parts: tuple) -> str:
     out = ""
     for p in parts:
         out += f"[{p}]" if isinstance(p, int) else (f".{p}" if out else str(p))
-    return out or "(top level)"
+    return clip(out) if out else "(top level)"
 
 
 def _line(mark, lines: bool) -> str:
@@ -72,13 +79,21 @@ def _check(node: yaml.Node, path: tuple, loader: _Loader, source: str, seen: set
     elif isinstance(node, yaml.SequenceNode):
         for i, item in enumerate(node.value):
             _check(item, path + (i,), loader, source, seen, lines)
-    elif isinstance(node, yaml.ScalarNode) and node.tag == _FLOAT_TAG:
-        if not math.isfinite(loader.construct_yaml_float(node)):
-            raise InputError(
-                f"{source}: {key_path(path)} = {node.value}{_line(node.start_mark, lines)} is not a finite "
-                "number; every number in a case or sweep file must be finite (.inf and .nan are refused, and so "
-                "is a number too large for a double). Give a finite value and retry."
-            )
+    elif isinstance(node, yaml.ScalarNode) and _is_infinite(node, loader):
+        raise InputError(
+            f"{source}: {key_path(path)} = {clip(node.value)}{_line(node.start_mark, lines)} is not a finite "
+            "number; every number in a case or sweep file must be finite (.inf and .nan are refused, and so "
+            "is a number too large for a double). Give a finite value and retry."
+        )
+
+
+def _is_infinite(node: yaml.ScalarNode, loader: _Loader) -> bool:
+    """A float that is not finite, or an integer too long for any double (counted, not converted)."""
+    if node.tag == _FLOAT_TAG:
+        return not math.isfinite(loader.construct_yaml_float(node))
+    if node.tag == _INT_TAG:
+        return sum(c.isdigit() for c in node.value) > MAX_INT_DIGITS
+    return False
 
 
 def parse(text: str, source: str, prefix: tuple = (), lines: bool = True) -> Any:
