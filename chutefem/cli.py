@@ -1,18 +1,23 @@
 """Command line (typer): the commands only parse, call runs/ and print.
 
 - ``chutefem run CASE [--method fem|marching|baseline]``: solve, write the run folder;
-- ``chutefem validate CASE...``: check case (and sweep) files without solving;
+- ``chutefem validate CASE...``: check case and sweep files without solving;
 - ``chutefem limit CASE``: the fully developed state the case tends to;
 - ``chutefem compare CASE``: FEM against marching, station by station;
-- ``chutefem sweep SWEEP``: a base case times a grid of overrides, resumable;
-- ``chutefem study CASE``: a convergence study, error against wall time, resumable;
+- ``chutefem sweep SWEEP``: a base case times a grid of overrides;
+- ``chutefem study CASE``: a convergence study, error against wall time;
 - ``chutefem mesh CASE``: the mesh a case is solved on, as a gmsh file (``numerics.mesh`` reads one);
 - ``chutefem sensitivity CASE --wrt KEY``: exact derivatives of the profiles (FEM);
-- ``chutefem calibrate CASE --data FILE --fit KEY``: a least-squares fit of parameters to profiles.
+- ``chutefem calibrate CASE --data FILE --fit KEY``: a least-squares fit of parameters to profiles;
+- ``chutefem plot RUN...``: the overview figure of one run, or several overlaid.
 
-Every command turns a :class:`~chutefem.errors.ChutefemError` into a
-one-paragraph message on stderr and its exit code (2: input, 1: solver);
-Ctrl-C exits 130 and leaves no result folder behind (see runs/folder.py).
+Every command writes only the folder (or file) it names, by default one derived from the
+case's name and its ``--set`` overrides (runs/folder.default_run_dir, variant_name), and
+replaces nothing there without ``--force``. Every command turns a
+:class:`~chutefem.errors.ChutefemError` into a one-paragraph message on stderr and its
+exit code (2: input, 1: solver); Ctrl-C exits 130 and leaves no result folder behind
+(see runs/folder.py). Help is click's plain layout (``rich_markup_mode=None``): typer's
+rich panels label every flag with a type (``--force <bool>``).
 """
 
 from __future__ import annotations
@@ -34,17 +39,26 @@ app = typer.Typer(
     add_completion=False,
     no_args_is_help=True,
     pretty_exceptions_enable=False,
+    rich_markup_mode=None,
+    context_settings={"help_option_names": ["-h", "--help"], "max_content_width": 100},
     help="chutefem: steady 2D dense binary granular chute flows (mu(I) rheology + segregation).",
 )
 out = Console(highlight=False, soft_wrap=True)
 err = Console(stderr=True, highlight=False, soft_wrap=True)
 
-CaseArg = Annotated[Path | None, typer.Argument(help="case file (YAML); omitted: the built-in default case")]
-SetOpt = Annotated[
-    list[str] | None, typer.Option("--set", help="override a field: key.path=value (repeatable)")
-]
-OutOpt = Annotated[Path | None, typer.Option("--out", help="output folder (default runs/<name>/<method>/)")]
+CaseArg = Annotated[Path | None, typer.Argument(
+    metavar="CASE", show_default=False, help="case file (YAML); omitted: the built-in default case")]
+SetOpt = Annotated[list[str] | None, typer.Option(
+    "--set", metavar="KEY=VALUE", show_default=False,
+    help="override a field of the case, e.g. --set chute.theta_deg=29 (repeatable); the result then goes "
+         "to its own folder, <method>__<overrides>_<hash>, unless --out is given")]
+OutOpt = Annotated[Path | None, typer.Option(
+    "--out", metavar="DIR", show_default=False, help="output folder (default runs/<name>/<method>/)")]
 ForceOpt = Annotated[bool, typer.Option("--force", help="replace an existing output folder")]
+ReuseOpt = Annotated[bool, typer.Option(
+    "--reuse", help="keep the finished runs in an existing output folder that hold this very case (a killed "
+                    "batch resumes this way) and solve only the rest")]
+METHOD_CHOICES = "[fem|marching|baseline]"
 
 
 def _print_version(value: bool) -> None:
@@ -102,9 +116,11 @@ def guarded(fn):
                 _fail("interrupted: no result was written (partial output removed).", 130)
             if os.environ.get("CHUTEFEM_DEBUG"):
                 raise
+            from .errors import clip
+
             _fail(
-                f"internal error ({type(exc).__name__}: {exc}). This is a bug in chutefem; rerun with "
-                "CHUTEFEM_DEBUG=1 for the traceback and report it with the case file.",
+                f"internal error ({type(exc).__name__}: {clip(str(exc), 300)}). This is a bug in chutefem; rerun "
+                "with CHUTEFEM_DEBUG=1 for the traceback and report it with the case file.",
                 1,
             )
         finally:
@@ -113,23 +129,44 @@ def guarded(fn):
     return wrapper
 
 
+def _load(case_file: Path | None, set_: list[str] | None):
+    from .loading import load_case
+
+    return load_case(case_file, set_ or [])
+
+
+def _variant(case, set_: list[str] | None) -> str | None:
+    """The folder suffix of the case's --set overrides (runs/folder.variant_name)."""
+    from .loading import override_keys
+    from .runs.folder import variant_name
+
+    return variant_name(case, override_keys(set_ or []))
+
+
+def _folder(out_dir: Path | None, case, kind: str, set_: list[str] | None) -> Path:
+    """--out, or runs/<name>/<kind>/ (with overrides: <kind>__<variant>)."""
+    from .runs.folder import default_run_dir
+
+    return Path(out_dir) if out_dir is not None else default_run_dir(case.name, kind, variant=_variant(case, set_))
+
+
 @app.command()
 @guarded
 def validate(
-    cases: Annotated[list[Path], typer.Argument(help="one or more case files")],
+    cases: Annotated[list[Path], typer.Argument(metavar="FILE", help="case or sweep files")],
     set_: SetOpt = None,
 ) -> None:
-    """Check case files without solving (schema, scene rules, flowing window)."""
-    from .loading import load_case, read_case_dict
+    """Check case and sweep files without solving (schema, scene rules, flowing window; every point of a sweep)."""
+    from .loading import is_sweep, read_case_dict
     from .runs.sweep import load_sweep
 
     for path in cases:
-        raw = read_case_dict(path)
-        if isinstance(raw, dict) and "grid" in raw and "base" in raw:  # a sweep file: check every point
+        if is_sweep(read_case_dict(path)):
             spec, _, _, points = load_sweep(path)
-            out.print(f"{path}: valid sweep '{spec.name}' ({len(points)} points, method {spec.method})")
+            out.print(f"{path}: valid sweep '{spec.name}' ({len(points)} points, method {spec.method}; every point "
+                      "checked: schema, scene rules, flowing window)")
             continue
-        case = load_case(path, set_ or [])
+        case = _load(path, set_)
         case.check_flowing_window()
         notes = []
         if case.scene == "flow":
@@ -138,33 +175,52 @@ def validate(
         out.print(f"{path}: valid ({case.scene} scene '{case.name}')" + note)
 
 
+# what `limit` prints: (meaning, unit) of each quantity of the fully developed state
+LIMIT_QUANTITIES = {
+    "I_star": ("inertial number (uniform across the layer)", "1"),
+    "h_inf": ("layer thickness", "d"),
+    "v_inf": ("depth-averaged velocity", "sqrt(g d)"),
+    "u_surface": ("free-surface velocity", "sqrt(g d)"),
+    "Q": ("mass flux per unit width", "rho_L d sqrt(g d)"),
+    "Q_H": ("heavy grains' mass flux per unit width", "rho_L d sqrt(g d)"),
+    "ycom_H_inf": ("centre of mass of the heavy grains", "d"),
+    "ycom_L_inf": ("centre of mass of the light grains", "d"),
+    "dycom_inf": ("Delta y_com = y_com,L - y_com,H", "d"),
+    "f_base": ("heavy fraction at the base", "1"),
+}
+
+
 @app.command()
 @guarded
 def limit(case_file: CaseArg = None, out_dir: OutOpt = None, set_: SetOpt = None, force: ForceOpt = False) -> None:
-    """Print and write the fully developed state the case tends to."""
-    from .loading import load_case
+    """Print and write the fully developed state the case tends to (runs/<name>/limit/)."""
     from .runs.dispatch import write_limit
 
-    case = load_case(case_file, set_ or [])
-    target, state = write_limit(case, out_dir, force)
+    case = _load(case_file, set_)
+    target, state = write_limit(case, _folder(out_dir, case, "limit", set_), force)
+    out.print(f"fully developed state of '{case.name}' ({case.scene}; lengths in d, velocities in sqrt(g d)):")
     for k, v in state.summary().items():
-        out.print(f"  {k:12s} = {v:.10g}")
-    out.print(f"fully developed state written to {target}/ (summary.json, profiles.csv)")
+        meaning, unit = LIMIT_QUANTITIES.get(k, (k, ""))
+        out.print(f"  {k:11s} = {v:<14.10g} {'' if unit == '1' else unit:18s} {meaning}")
+    out.print(f"written to {target}/ (summary.json, profiles.csv)")
 
 
 @app.command()
 @guarded
 def mesh(
     case_file: CaseArg = None,
-    out_path: Annotated[Path | None, typer.Option("--out", help="the .msh file (default meshes/<name>.msh)")] = None,
+    out_path: Annotated[Path | None, typer.Option(
+        "--out", metavar="FILE.msh", show_default=False, help="the .msh file (default meshes/<name>.msh)")] = None,
     set_: SetOpt = None,
     force: Annotated[bool, typer.Option("--force", help="replace an existing mesh file")] = False,
 ) -> None:
     """Write the mesh a case is solved on as a gmsh file (run a case on it with numerics.mesh)."""
-    from .loading import load_case
     from .runs.dispatch import write_case_mesh
 
-    case = load_case(case_file, set_ or [])
+    case = _load(case_file, set_)
+    if out_path is None:
+        variant = _variant(case, set_)
+        out_path = Path("meshes") / (f"{case.name}__{variant}.msh" if variant else f"{case.name}.msh")
     target, grid = write_case_mesh(case, out_path, force)
     out.print(f"mesh {grid.label} (nx x nxi) of [0, {grid.length:g}] x [0, 1] written to {target}; "
               f"solve on it with --set numerics.mesh={target}")
@@ -175,16 +231,18 @@ def mesh(
 def run(
     case_file: CaseArg = None,
     out_dir: OutOpt = None,
-    method: Annotated[str, typer.Option(help="fem (default) | marching | baseline (the paper's Algorithm 1)")] = "fem",
+    method: Annotated[str, typer.Option(
+        metavar=METHOD_CHOICES, help="the solver: fem, marching (the cross-check) or baseline (the paper's "
+                                     "Algorithm 1)")] = "fem",
     set_: SetOpt = None,
     force: ForceOpt = False,
 ) -> None:
-    """Solve a case and write summary.json, profiles.csv and ParaView fields."""
-    from .loading import load_case
-    from .runs.dispatch import run_case
+    """Solve a case and write summary.json, profiles.csv and the fields (fields.vtu, fields.npz)."""
+    from .runs.dispatch import check_method, run_case
 
-    case = load_case(case_file, set_ or [])
-    target = run_case(case, method, out_dir, force, log=out.print)
+    check_method(method)
+    case = _load(case_file, set_)
+    target = run_case(case, method, _folder(out_dir, case, method, set_), force, log=out.print)
     out.print(f"outputs written to {target}/")
 
 
@@ -192,48 +250,56 @@ def run(
 @guarded
 def compare(
     case_file: CaseArg = None,
+    out_dir: Annotated[Path | None, typer.Option(
+        "--out", metavar="DIR", show_default=False, help="output folder (default runs/<name>/compare/)")] = None,
     set_: SetOpt = None,
     reuse: Annotated[bool, typer.Option(
-        "--reuse", help="reuse runs/<name>/{fem,marching} when they hold this very case (else solve)")] = False,
-    tol_rel: Annotated[float | None, typer.Option("--tol-rel", help="max relative difference in h, v_avg")] = None,
-    tol_abs: Annotated[float | None, typer.Option("--tol-abs", help="max absolute difference in y_com, fields")] = None,
+        "--reuse", help="use finished runs of this very case (resume key) instead of solving: those in the "
+                        "output folder, then those of 'chutefem run' (runs/<name>/fem, .../marching), read only")
+    ] = False,
+    force: ForceOpt = False,
+    tol_rel: Annotated[float | None, typer.Option(
+        "--tol-rel", metavar="R", show_default=False, help="max relative difference in h, v_avg")] = None,
+    tol_abs: Annotated[float | None, typer.Option(
+        "--tol-abs", metavar="A", show_default=False, help="max absolute difference in y_com, Delta y_com, u, f")
+    ] = None,
 ) -> None:
-    """Solve with FEM and marching and tabulate their differences (exit 1 beyond tolerance)."""
-    from .loading import load_case
-    from .runs.compare import compare_case
-    from .runs.difference import RELATIVE
+    """Solve with FEM and marching and tabulate their differences (exit 1 beyond a given tolerance)."""
+    from .runs.compare import compare_case, table_lines
 
-    case = load_case(case_file, set_ or [])
-    report, ok = compare_case(case, reuse, tol_rel, tol_abs, log=out.print)
-    out.print(f"FEM {report['resolution']['fem']}  vs  marching {report['resolution']['marching']}")
-    out.print("at x = 0.1 L, 0.25 L, 0.5 L, L (the tolerances apply here):")
-    for k, v in report["differences"].items():
-        out.print(f"  {k:12s} {'max rel' if k in RELATIVE else 'max abs'} difference {v:.3e}")
-    out.print("over the whole chute (every FEM column; information):")
-    for k, v in report["differences_whole_chute"].items():
-        name = k.removesuffix("_all_x")
-        out.print(f"  {name:12s} {'max rel' if name in RELATIVE else 'max abs'} difference {v:.3e}")
-    out.print(f"written to runs/{case.name}/compare/ (compare.json, compare.csv)")
-    if not ok:
-        _fail("differences exceed the given tolerance (see the table above).", 1)
+    case = _load(case_file, set_)
+    target = _folder(out_dir, case, "compare", set_)
+    sources = {m: _folder(None, case, m, set_) for m in ("fem", "marching")}
+    report = compare_case(case, target, reuse, force, tol_rel, tol_abs, sources, log=out.print)
+    for line in table_lines(report):
+        out.print(line, markup=False)
+    out.print(f"written to {target}/ (compare.json, compare.csv, compare.png)")
+    if report["within_tolerance"] is False:
+        _fail(f"differences exceed the given tolerance in {', '.join(report['failed'])} (marked FAIL above).", 1)
 
 
 @app.command()
 @guarded
 def sweep(
-    sweep_file: Annotated[Path, typer.Argument(help="sweep file (YAML: name, base, method, grid)")],
-    out_dir: Annotated[Path | None, typer.Option("--out", help="output folder (default runs/sweeps/<name>/)")] = None,
-    jobs: Annotated[int, typer.Option("--jobs", "-j", min=1, help="parallel processes on this machine")] = 1,
-    cold: Annotated[bool, typer.Option("--cold",
-        help="solve every point from the beginning (default: from its nearest solved neighbour's state)")] = False,
+    sweep_file: Annotated[Path, typer.Argument(metavar="SWEEP", help="sweep file (YAML: name, base, method, grid)")],
+    out_dir: Annotated[Path | None, typer.Option(
+        "--out", metavar="DIR", show_default=False, help="output folder (default runs/sweeps/<name>/)")] = None,
+    jobs: Annotated[int, typer.Option("--jobs", "-j", metavar="N", min=1, help="parallel processes on this machine")
+                    ] = 1,
+    cold: Annotated[bool, typer.Option(
+        "--cold", help="solve every point from the beginning (default: from its nearest solved neighbour's state)")
+    ] = False,
+    reuse: ReuseOpt = False,
+    force: Annotated[bool, typer.Option(
+        "--force", help="solve every point again (with --reuse: only those holding another case)")] = False,
 ) -> None:
-    """Run a parameter sweep, resumably; under mpiexec the points spread over ranks."""
+    """Run a parameter sweep; under mpiexec the points spread over ranks. Exit 1 if a point failed."""
     from .runs.sweep import run_sweep
 
     root = _is_root()
     target = run_sweep(sweep_file, out_dir, jobs, progress=_progress_bar("sweep") if root else None,
-                       log=out.print if root else (lambda *a, **k: None), cold=cold)
-    if target is not None and _is_root():
+                       log=out.print if root else _silent, cold=cold, reuse=reuse, force=force)
+    if root:
         out.print(f"sweep results written to {target}/results.csv (one folder per point)")
 
 
@@ -241,39 +307,50 @@ def sweep(
 @guarded
 def study(
     case_file: CaseArg = None,
-    out_dir: Annotated[Path | None, typer.Option("--out", help="output folder (default runs/<name>/study/)")] = None,
-    levels: Annotated[int | None, typer.Option("--levels", min=2,
-        help="levels per series (default: fem 3, marching 4)")] = None,
-    methods: Annotated[str, typer.Option("--methods",
-        help="comma list of series: fem, fem-p2, fem-supg, fem-galerkin, fem-logit, marching, "
-             "marching-dx")] = "fem,marching",
-    reference: Annotated[str, typer.Option("--reference",
-        help="marching (a finer marching solve) | richardson | a run folder")] = "marching",
-    reference_nxi: Annotated[int | None, typer.Option("--reference-nxi", min=2,
+    out_dir: Annotated[Path | None, typer.Option(
+        "--out", metavar="DIR", show_default=False, help="output folder (default runs/<name>/study/)")] = None,
+    levels: Annotated[int | None, typer.Option(
+        "--levels", metavar="N", min=2, show_default=False, help="levels per series (default: fem 3, marching 4)")
+    ] = None,
+    methods: Annotated[str, typer.Option(
+        "--methods", metavar="SERIES,...",
+        help="comma list of series: fem, fem-p2, fem-supg, fem-galerkin, fem-logit, marching, marching-dx")
+    ] = "fem,marching",
+    reference: Annotated[str, typer.Option(
+        "--reference", metavar="[marching|richardson|DIR]",
+        help="marching (a finer marching solve), richardson, or a run folder")] = "marching",
+    reference_nxi: Annotated[int | None, typer.Option(
+        "--reference-nxi", metavar="N", min=2, show_default=False,
         help="nxi of the marching reference (default 4 x the finest marching level)")] = None,
-    richardson_order: Annotated[float, typer.Option("--richardson-order",
-        help="order assumed by --reference richardson")] = 2.0,
-    fem_coarse: Annotated[str | None, typer.Option("--fem-coarse",
-        help="coarsest FEM mesh NXxNXI (default: the case's mesh / 2)")] = None,
-    marching_coarse: Annotated[int | None, typer.Option("--marching-coarse", min=2,
+    richardson_order: Annotated[float, typer.Option(
+        "--richardson-order", metavar="P", help="order assumed by --reference richardson")] = 2.0,
+    fem_coarse: Annotated[str | None, typer.Option(
+        "--fem-coarse", metavar="NXxNXI", show_default=False,
+        help="coarsest FEM mesh (default: the case's mesh / 2)")] = None,
+    marching_coarse: Annotated[int | None, typer.Option(
+        "--marching-coarse", metavar="N", min=2, show_default=False,
         help="coarsest marching nxi (default: the case's nxi)")] = None,
-    marching_grading: Annotated[float | None, typer.Option("--marching-grading", min=1.0,
+    marching_grading: Annotated[float | None, typer.Option(
+        "--marching-grading", metavar="G", min=1.0, show_default=False,
         help="surface grading of marching runs (default: 30 for binary scenes on uniform case cells)")] = None,
-    marching_dx0: Annotated[float | None, typer.Option("--marching-dx0", min=0.0,
+    marching_dx0: Annotated[float | None, typer.Option(
+        "--marching-dx0", metavar="DX", min=0.0, show_default=False,
         help="coarsest fixed step of the marching-dx series (default h0/10)")] = None,
     set_: SetOpt = None,
-    force: Annotated[bool, typer.Option("--force", help="rerun every level (default: reuse finished ones)")] = False,
+    reuse: ReuseOpt = False,
+    force: Annotated[bool, typer.Option(
+        "--force", help="solve every level again (with --reuse: only those holding another case)")] = False,
 ) -> None:
-    """Convergence study: the case on a ladder of resolutions per method, error against wall time (resumable)."""
-    from .loading import load_case
+    """Convergence study: the case on a ladder of resolutions per method, error against wall time."""
     from .runs.study import StudySpec, markdown_table, orders_table, run_study
 
     spec = StudySpec.from_options(methods=methods, levels=levels, reference=reference, reference_nxi=reference_nxi,
                                   richardson_order=richardson_order, fem_coarse=fem_coarse,
                                   marching_coarse=marching_coarse, marching_grading=marching_grading,
                                   marching_dx0=marching_dx0)
-    case = load_case(case_file, set_ or [])
-    result = run_study(case, spec, out_dir, force, progress=_progress_bar("study"), log=out.print)
+    case = _load(case_file, set_)
+    result = run_study(case, spec, _folder(out_dir, case, "study", set_), force, progress=_progress_bar("study"),
+                       log=out.print, reuse=reuse)
     out.print("observed orders between successive levels:")
     for line in orders_table(result):
         out.print("  " + line, markup=False)
@@ -282,11 +359,12 @@ def study(
     if result.failed:
         _fail(f"{len(result.failed)} level(s) failed: {', '.join(result.failed)} "
               "(their logs are beside their folders); "
-              "the table has the others. Rerun the same command to retry them.", 1)
+              "the table has the others. Rerun the same command with --reuse to retry them.", 1)
 
 
 WrtOpt = Annotated[list[str] | None, typer.Option(
-    "--wrt", help="a parameter to differentiate with respect to (repeatable): material.*, chute.theta_deg, "
+    "--wrt", metavar="KEY", show_default=False,
+    help="a parameter to differentiate with respect to (repeatable): material.*, chute.theta_deg, "
     "inlet.height, inlet.velocity.mean, inlet.concentration.value, base.slip_velocity")]
 
 
@@ -296,19 +374,20 @@ def sensitivity(
     case_file: CaseArg = None,
     wrt: WrtOpt = None,
     out_dir: Annotated[Path | None, typer.Option(
-        "--out", help="output folder (default runs/<name>/sensitivity/)")] = None,
+        "--out", metavar="DIR", show_default=False, help="output folder (default runs/<name>/sensitivity/)")] = None,
     mode: Annotated[str, typer.Option(
-        help="auto (fewer linear solves) | forward (one solve per parameter) | adjoint (one per output)")] = "auto",
+        metavar="[auto|forward|adjoint]",
+        help="auto (fewer linear solves), forward (one solve per parameter) or adjoint (one per output)")] = "auto",
     set_: SetOpt = None,
     force: ForceOpt = False,
 ) -> None:
     """Exact derivatives of h, v_avg, y_com at x = 0.1 L, 0.25 L, 0.5 L, L with respect to case parameters (FEM)."""
-    from .loading import load_case
     from .runs.sensitivity import run_sensitivity
 
-    case = load_case(case_file, set_ or [])
+    case = _load(case_file, set_)
     root = _is_root()
-    target, result = run_sensitivity(case, wrt or [], out_dir, force, mode, log=out.print if root else _silent)
+    target, result = run_sensitivity(case, wrt or [], _folder(out_dir, case, "sensitivity", set_), force, mode,
+                                     log=out.print if root else _silent)
     if root:
         cost = result["cost"]
         d = cost["derivatives"]
@@ -327,28 +406,30 @@ def sensitivity(
 def calibrate(
     case_file: CaseArg = None,
     data: Annotated[Path | None, typer.Option(
-        "--data", help="CSV with the columns quantity,x,value[,sigma] (quantity: h, v_avg, ycom_H, ycom_L, dycom)",
+        "--data", metavar="FILE.csv", show_default=False,
+        help="CSV with the columns quantity,x,value[,sigma] (quantity: h, v_avg, ycom_H, ycom_L, dycom)",
     )] = None,
     fit: Annotated[list[str] | None, typer.Option(
-        "--fit", help="a parameter to fit (repeatable), e.g. --fit material.a --fit material.c")] = None,
+        "--fit", metavar="KEY", show_default=False,
+        help="a parameter to fit (repeatable), e.g. --fit material.a --fit material.c")] = None,
     out_dir: Annotated[Path | None, typer.Option(
-        "--out", help="output folder (default runs/<name>/calibration/)")] = None,
+        "--out", metavar="DIR", show_default=False, help="output folder (default runs/<name>/calibration/)")] = None,
     max_evaluations: Annotated[int | None, typer.Option(
-        "--max-evaluations", min=1, help="solves least_squares may ask for (default 100 per parameter)")] = None,
+        "--max-evaluations", metavar="N", min=1, show_default=False,
+        help="solves least_squares may ask for (default 100 per parameter)")] = None,
     set_: SetOpt = None,
     force: ForceOpt = False,
 ) -> None:
     """Fit case parameters to measured profiles: bounded least squares with the exact Jacobian (FEM)."""
     from .errors import InputError
-    from .loading import load_case
     from .runs.calibration import run_calibration
 
     if data is None:
         raise InputError("calibrate needs --data FILE.csv (columns quantity,x,value and optionally sigma)")
-    case = load_case(case_file, set_ or [])
+    case = _load(case_file, set_)
     root = _is_root()
-    target, result = run_calibration(case, data, fit or [], out_dir, force, log=out.print if root else _silent,
-                                     comm=None, max_nfev=max_evaluations)
+    target, result = run_calibration(case, data, fit or [], _folder(out_dir, case, "calibration", set_), force,
+                                     log=out.print if root else _silent, comm=None, max_nfev=max_evaluations)
     if root:
         for k, v in result["fitted"].items():
             se = result["stderr"][k]
@@ -360,6 +441,23 @@ def calibrate(
         out.print(f"written to {target}/ (calibration.json, {result['figure']}, {result['run']}/)")
         if not result["converged"]:
             _fail("the fit did not converge (see calibration.json: message, failed_solves); the best point is kept.", 1)
+
+
+@app.command()
+@guarded
+def plot(
+    runs: Annotated[list[Path], typer.Argument(metavar="RUN", help="run folders (of run, compare, sweep, study)")],
+    out_path: Annotated[Path | None, typer.Option(
+        "--out", metavar="FILE.png", show_default=False,
+        help="the figure (default RUN/overview.png for one run; needed for several)")] = None,
+    force: Annotated[bool, typer.Option("--force", help="replace an existing figure")] = False,
+) -> None:
+    """The overview figure: the heavy fraction f over the chute and h, v_avg, Delta y_com along it; several runs
+    overlaid."""
+    from .runs.overview import plot_runs
+
+    target = plot_runs(runs, out_path, force)
+    out.print(f"figure written to {target}")
 
 
 def _silent(*args, **kwargs) -> None:
@@ -376,14 +474,22 @@ def _is_root() -> bool:
 
 
 def _progress_bar(label: str):
-    """A rich progress bar over runs (already finished ones count as done); the
-    callback it yields takes (name, status), a "running" status does not advance."""
-    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+    """A rich progress bar over runs (already finished ones count as done), with the time elapsed and
+    an estimate of the time left; the callback it yields takes (name, status), a "running" status does
+    not advance."""
+    from rich.progress import (
+        BarColumn,
+        MofNCompleteColumn,
+        Progress,
+        TextColumn,
+        TimeElapsedColumn,
+        TimeRemainingColumn,
+    )
 
     class _Bar:
         def __init__(self, total: int, done: int):
             self.bar = Progress(TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(),
-                                TimeElapsedColumn(), console=err)
+                                TimeElapsedColumn(), TextColumn("left"), TimeRemainingColumn(), console=err)
             self.total, self.done = total, done
 
         def __enter__(self):

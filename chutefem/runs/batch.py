@@ -13,8 +13,12 @@ different case), else *missing*. ``run_jobs`` runs what is not finished with a r
 - ``run_child``: a child ``chutefem run`` whose wall time and peak memory are its own
   (studies: ``os.wait4``), recorded in ``<folder>.process.json`` beside the folder.
 
-A killed batch restarted with the same command skips the finished jobs and never
-mistakes a half-written folder (runs/folder.py) for one.
+Nothing under an existing batch folder is replaced without being asked (``check_reuse``,
+before any solve): a batch into a folder that exists needs ``reuse`` (keep the finished
+jobs, solve the missing ones; a killed batch resumes this way) or ``force`` (solve every
+job again; with ``reuse``, only those holding another case). A job whose folder holds a
+result for another case is replaced only with ``force``. A resumed batch never mistakes a
+half-written folder (runs/folder.py) for a finished one.
 
 Neighbours: jobs that carry a ``point`` (their position in a sweep's grid, in grid steps)
 run in an order that walks the grid (``run_jobs(..., neighbours=True)``): the next job is
@@ -52,7 +56,7 @@ from pathlib import Path
 import numpy as np
 import yaml
 
-from ..errors import ChutefemError
+from ..errors import ChutefemError, InputError
 from ..schema import Case
 from .folder import SUMMARY, resume_key, write_json
 
@@ -98,6 +102,33 @@ def _dict_changes(old: dict, new: dict, prefix: str = "") -> list[str]:
         elif a != b:
             out.append(f"{path} {a!r} -> {b!r}")
     return out
+
+
+def check_reuse(jobs: list[Job], root: Path, reuse: bool, force: bool, what: str, unit: str = "run") -> None:
+    """An InputError (before any solve) when running ``jobs`` into the batch folder ``root`` would
+    replace something without ``force``: ``root`` exists and neither ``reuse`` nor ``force`` is
+    given, or (``reuse`` without ``force``) a job's folder holds a result for another case."""
+    root = Path(root)
+    if not root.exists() or (force and not reuse) or (root.is_dir() and not any(root.iterdir())):
+        return
+    states = [(job, *state(job)) for job in jobs]
+    finished = sum(s == "finished" for _, s, _ in states)
+    stale = [(job, change) for job, s, change in states if s == "stale"]
+    named = "; ".join(f"{job.name}: {change}" for job, change in stale[:3]) + \
+        (f" and {len(stale) - 3} more" if len(stale) > 3 else "")
+    if not reuse:
+        held = f"{finished} of {len(jobs)} {unit}s finished for this {what}" + \
+            (f", {len(stale)} holding another case ({named})" if stale else "")
+        raise InputError(
+            f"{what} folder {root} already exists ({held}). Pass --reuse to keep the finished {unit}s and "
+            f"solve the rest (a killed {what} resumes this way), --force to solve every {unit} again and replace "
+            f"them, or choose another --out."
+        )
+    if stale and not force:
+        raise InputError(
+            f"{what} folder {root}: {len(stale)} {unit}(s) hold a result for another case ({named}); --reuse "
+            f"keeps only results of this very case. Pass --force as well to replace them, or choose another --out."
+        )
 
 
 def run_jobs(jobs: list[Job], runner: Callable[..., dict], *, parallel: int = 1, force: bool = False,

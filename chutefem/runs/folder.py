@@ -46,8 +46,52 @@ PROFILES = "profiles.csv"
 FIELDS = "fields.npz"
 
 
-def default_run_dir(case_name: str, method: str, root: Path | str = "runs") -> Path:
-    return Path(root) / case_name / method
+def default_run_dir(case_name: str, method: str, root: Path | str = "runs", variant: str | None = None) -> Path:
+    """runs/<name>/<method>/, or runs/<name>/<method>__<variant>/ for a case with overrides."""
+    return Path(root) / case_name / (f"{method}__{variant}" if variant else method)
+
+
+VARIANT_TEXT = 48  # characters of the readable part of a variant name
+
+
+def _value_at(data: dict, key: str):
+    for part in key.split("."):
+        if not isinstance(data, dict) or part not in data:
+            return None
+        data = data[part]
+    return data
+
+
+def _label(value) -> str:
+    """A value as folder-name text: numbers as %g, a file path by its stem, no other characters
+    than letters, digits and _ . + -."""
+    if isinstance(value, bool) or value is None:
+        text = json.dumps(value)
+    elif isinstance(value, float):
+        text = f"{value:g}"
+    elif isinstance(value, str) and ("/" in value or value.endswith((".csv", ".msh"))):
+        text = Path(value).stem
+    elif isinstance(value, (dict, list)):
+        text = "block"
+    else:
+        text = str(value)
+    return "".join(c for c in text if c.isalnum() or c in "_.+-")[:16] or "x"
+
+
+def variant_name(case: Case, keys: list[str]) -> str | None:
+    """The folder suffix of ``case`` run with ``--set`` overrides of ``keys``: the overridden keys'
+    last parts and validated values (``theta_deg-29__nx-500``, cut to VARIANT_TEXT characters) and
+    a hash of those validated values, so that the name is stable across reruns, tells apart the
+    overrides its readable part cannot, and a rerun finds its folder. None without overrides
+    (``name`` itself names the case folder and is left out)."""
+    keys = sorted(k for k in keys if k != "name")
+    if not keys:
+        return None
+    dump = case.model_dump(mode="json")
+    values = {k: _value_at(dump, k) for k in keys}
+    text = "__".join(f"{k.split('.')[-1]}-{_label(v)}" for k, v in values.items())[:VARIANT_TEXT].rstrip("_-")
+    digest = hashlib.sha256(json.dumps(values, sort_keys=True).encode()).hexdigest()[:6]
+    return f"{text}_{digest}"
 
 
 def _check_target(target: Path, force: bool) -> None:

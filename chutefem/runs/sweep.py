@@ -10,13 +10,20 @@ A sweep file is YAML::
       inlet.concentration.value: [0.1, 0.3, 0.5, 0.7]
     set: {numerics.nxi: 100}        # optional: key path -> value for every point (not in the point names)
 
+Every point is validated before the first solve (``load_sweep``: the schema, the scene
+rules, the flowing window and the method's options), so that ``chutefem validate`` and
+the sweep itself refuse a grid with a point that cannot be solved, naming it.
+
 Each point is an ordinary run in ``<out>/<point>/`` (runs/folder.py), run by the
-batch engine (runs/batch.py): a killed sweep restarted with the same command skips
-the points whose folder holds this very case (the base file may have changed: a point
-computed for another case is recomputed, and the log names the change), and never
-mistakes a half-written one for finished. Points run in parallel: a process pool on
+batch engine (runs/batch.py). Into an existing folder a sweep needs ``--reuse`` (a
+killed sweep restarted with it skips the points whose folder holds this very case and
+never mistakes a half-written one for finished) or ``--force``; a point whose folder
+holds a result for another case (the base file changed) is replaced only with
+``--force``, and the log names the change. Points run in parallel: a process pool on
 one machine (``--jobs``), or ``mpi4py.futures`` over MPI ranks under ``mpiexec -n N``
-(rank 0 hands out points; every point solves serially on its rank).
+(rank 0 hands out points; every point solves serially on its rank). A sweep in which a
+point failed writes its table (the failed points with their reason) and raises a
+SolverError naming them (exit 1).
 
 Neighbours: the points run in an order that walks the grid, each started from the
 converged state of its nearest point solved before it (in grid steps: one value along
@@ -38,13 +45,14 @@ from typing import Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
 
-from ..errors import InputError
+from ..errors import ChutefemError, InputError, SolverError, clip
 from ..loading import apply_overrides, case_from_dict, format_validation_error, read_case_dict
-from .batch import Job, run_here, run_jobs
-from .dispatch import METHODS, RENAMED
+from .batch import Job, check_reuse, run_here, run_jobs
+from .dispatch import METHODS, RENAMED, check_method
 from .folder import SUMMARY, write_json, write_text
 
 NAME_PATTERN = r"^[A-Za-z0-9][A-Za-z0-9_.+-]*$"
+CASE_ONLY_KEYS = {"scene", "chute", "material", "inlet", "flow", "model", "numerics"}  # a case's, never a sweep's
 
 
 class SweepSpec(BaseModel):
@@ -86,7 +94,12 @@ def point_name(assignment: dict[str, Any]) -> str:
 def load_sweep(path: Path):
     """Return (spec, base case dict, base dir, list of (point name, assignment, case))."""
     path = Path(path)
-    raw = read_case_dict(path)
+    raw = read_case_dict(path, "sweep file")
+    if isinstance(raw, dict) and "grid" not in raw and set(raw) & CASE_ONLY_KEYS:
+        raise InputError(
+            f"{path} is a case file, not a sweep (a sweep has base: and grid:, docs/usage.md): solve it with "
+            f"'chutefem run {path}', or make a sweep file whose base: is it."
+        )
     if isinstance(raw, dict) and "name" not in raw:
         if not re.fullmatch(NAME_PATTERN, path.stem):
             raise InputError(
@@ -115,7 +128,24 @@ def load_sweep(path: Path):
         data = apply_overrides(base, [f"{k}={json.dumps(v)}" for k, v in assignment.items()])
         data["name"] = name
         points.append((name, assignment, case_from_dict(data, f"{path} (point {name})", base_dir)))
+    check_solvable(path, spec, points)
     return spec, base, base_dir, points
+
+
+def check_solvable(path: Path, spec: SweepSpec, points) -> None:
+    """An InputError naming every point that no solve could succeed on (outside the flowing
+    window, an option the sweep's method does not implement): found here, before the first solve."""
+    bad = []
+    for name, _, case in points:
+        try:
+            check_method(spec.method, case, option="method:")
+            case.check_flowing_window()
+        except ChutefemError as exc:
+            bad.append(f"{name}: {clip(str(exc), 400)}")
+    if bad:
+        shown = "; ".join(bad[:3]) + (f"; and {len(bad) - 3} more" if len(bad) > 3 else "")
+        raise InputError(f"invalid sweep {path}: {len(bad)} of {len(points)} points cannot be solved: {shown}. "
+                         "Remove those values from the grid (or change the base case) and retry.")
 
 
 def grid_point(spec: SweepSpec, assignment: dict[str, Any]) -> tuple[float, ...]:
@@ -128,16 +158,28 @@ def _scalar_items(summary: dict) -> dict:
 
 
 def run_sweep(path: Path, out_root: Path | None = None, jobs: int = 1, progress=None,
-              log: Callable = lambda *a, **k: None, cold: bool = False) -> Path:
+              log: Callable = lambda *a, **k: None, cold: bool = False, reuse: bool = False,
+              force: bool = False) -> Path:
+    """Solve every point of the sweep file ``path`` into ``out_root`` (default runs/sweeps/<name>/)
+    and tabulate them (results.csv, sweep.json); ``reuse``, ``force``: runs/batch.check_reuse.
+    Returns the folder; a SolverError naming the failed points (after the table is written)."""
     spec, _, _, points = load_sweep(path)
     out = Path(out_root) if out_root is not None else Path("runs") / "sweeps" / spec.name
-    out.mkdir(parents=True, exist_ok=True)
     batch = [Job(name, case, spec.method, out / name, grid_point(spec, assignment))
              for name, assignment, case in points]
-    records = run_jobs(batch, run_here, parallel=jobs, progress=progress, log=log, neighbours=not cold)
+    check_reuse(batch, out, reuse, force, "sweep", "point")
+    out.mkdir(parents=True, exist_ok=True)
+    records = run_jobs(batch, run_here, parallel=jobs, force=force and not reuse, progress=progress, log=log,
+                       neighbours=not cold)
     if records is None:  # an MPI worker rank
         return out
     _write_table(out, spec, points, records)
+    failed = [(name, records[name].get("error", "")) for name, _, _ in points if records[name]["status"] != "ok"]
+    if failed:
+        listed = "; ".join(f"{name}: {clip(why, 300)}" for name, why in failed[:5])
+        more = f"; and {len(failed) - 5} more" if len(failed) > 5 else ""
+        raise SolverError(f"{len(failed)} of {len(points)} sweep points failed: {listed}{more}. {out}/results.csv "
+                          "has every point (status, error); rerun with --reuse to retry only the failed ones.")
     return out
 
 
