@@ -44,7 +44,7 @@ def main() -> None:
     for name in a.only.split(","):
         out = ROOT / "runs" / "rho2_theta25" / f"study_{name}"
         cmd = [sys.executable, "-m", "chutefem", "study", "cases/default.yaml", *STUDIES[name], "--out", str(out)]
-        cmd += ["--force"] if a.force else []
+        cmd += ["--force"] if a.force else ["--reuse"]  # the levels already solved for this very case are kept
         print(" ".join(["chutefem", *cmd[3:]]), flush=True)
         res = subprocess.run(cmd, capture_output=True, text=True, cwd=ROOT)
         sys.stdout.write(res.stdout)

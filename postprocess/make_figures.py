@@ -37,10 +37,9 @@ ROOT = HERE.parent
 sys.path.insert(0, str(HERE))
 sys.path.insert(0, str(ROOT))
 
-from plot_run import CONTOURS, f_colormap
-from plot_run import load_run as read_folder
-
 from chutefem.provenance import table_note
+from chutefem.runs.overview import CONTOURS, f_colormap
+from chutefem.runs.overview import load_run as read_folder
 
 PAPER = ROOT / "cases" / "paper"
 # sweep files in the order they are run (cheap first)
@@ -563,7 +562,8 @@ def run_sweeps(jobs: int) -> dict:
     env = dict(os.environ, PYTHONPATH=os.pathsep.join(filter(None, [str(ROOT), os.environ.get("PYTHONPATH")])))
     for stem in SWEEPS:
         print(f"sweep {stem} (-j {jobs})", flush=True)
-        sweep = [sys.executable, "-m", "chutefem.cli", "sweep", str(PAPER / f"{stem}.yaml"), "-j", str(jobs)]
+        sweep = [sys.executable, "-m", "chutefem.cli", "sweep", str(PAPER / f"{stem}.yaml"), "-j", str(jobs),
+                 "--reuse"]  # the points already solved for this very case are kept
         res = subprocess.run(sweep, cwd=ROOT, env=env)
         status[stem] = res.returncode
         if res.returncode:

@@ -11,7 +11,6 @@ from conftest import ROOT
 sys.path.insert(0, str(ROOT / "postprocess"))
 
 import make_figures
-import plot_run
 
 
 @pytest.fixture(scope="module")
@@ -29,9 +28,12 @@ def _is_png(path):
     return path.is_file() and path.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and path.stat().st_size > 5000
 
 
-def test_plot_run_colour_map(tiny_run, tmp_path):
-    png = plot_run.plot_run(tiny_run, tmp_path / "overview.png")
-    assert _is_png(png)
+def test_plot_command_colour_map(tiny_run, tmp_path):
+    from conftest import run_cli
+
+    res = run_cli("plot", tiny_run, "--out", tmp_path / "overview.png")
+    assert res.returncode == 0, res.stderr
+    assert _is_png(tmp_path / "overview.png")
 
 
 def test_make_figures_colour_maps_from_sweep_folders(tiny_run, tmp_path):

@@ -54,10 +54,12 @@ n = sqrt(nx nxi) degree (FEM) or nxi (marching).
 
 Every level is an ordinary run, ``<out>/<series>/<label>/``, solved in its
 own process (``chutefem run``, runs/batch.run_child), so that its wall time and
-peak memory (the child's peak resident set, ``os.wait4``) are its own. The batch
-engine (runs/batch.py) makes the study resumable: restarted with the same command
-it reuses the levels whose folder holds this very case and method, and redoes the
-rest (a level computed for another case is recomputed, never reused). The options
+peak memory (the child's peak resident set, ``os.wait4``) are its own. Every level's
+case is validated (schema, scene rules, the method's options) and the flowing window
+checked before the first solve. The batch engine (runs/batch.py) makes the study
+resumable: into an existing folder it needs ``reuse`` (keep the levels whose folder
+holds this very case and method, solve the rest) or ``force`` (solve every level
+again); a level holding another case is replaced only with ``force``. The options
 of a study are one frozen :class:`StudySpec`. Outputs: ``study.csv``, ``study.json``, ``work_precision.png`` (error vs
 wall time, log-log, one panel per quantity, one line per series) and
 ``error_vs_resolution.png``.
@@ -81,9 +83,10 @@ from ..errors import InputError, SolverError
 from ..loading import case_from_dict
 from ..schema import Case
 from ..solution import Solution
-from .batch import Job, process_file, run_child, run_jobs, state
+from .batch import Job, check_reuse, process_file, run_child, run_jobs, state
 from .difference import STATIONS
-from .folder import SUMMARY, atomic_file, default_run_dir, read_run, write_json, write_text
+from .dispatch import check_method
+from .folder import SUMMARY, atomic_file, check_target, default_run_dir, read_run, write_json, write_text
 
 SERIES = ("fem", "fem-p2", "fem-supg", "fem-galerkin", "fem-logit", "marching", "marching-dx")
 DEFAULT_SERIES = ("fem", "marching")
@@ -360,19 +363,25 @@ class Reference:
 
 
 def run_study(case: Case, spec: StudySpec, out_dir: Path | None = None, force: bool = False, progress=None,
-              log: Callable = print) -> StudyResult:
-    """Solve every level (resumably; ``force``: all again), measure, write the tables and plots."""
+              log: Callable = print, reuse: bool = False) -> StudyResult:
+    """Solve every level (``reuse``: not those finished in ``out_dir``; ``force``: replace what is
+    there, runs/batch.check_reuse), measure, write the tables and plots."""
     case.check_flowing_window()
     root = Path(out_dir) if out_dir is not None else default_run_dir(case.name, "study")
     ladder = [_bind(lv, case, root) for lv in build_ladder(case, spec)]
     ref = _reference(case, spec, ladder, root)
     todo = ([ref.level] if ref.level is not None else []) + ladder
+    for lv in todo:
+        check_method(lv.method, lv.case)
+    check_reuse([lv.job for lv in todo], root, reuse, force, "study", "level")
+    check_target(root, True)
     root.mkdir(parents=True, exist_ok=True)
-    done0 = 0 if force else sum(state(lv.job)[0] == "finished" for lv in todo)
+    redo = force and not reuse
+    done0 = 0 if redo else sum(state(lv.job)[0] == "finished" for lv in todo)
     log(f"study of '{case.name}' ({case.scene}): {len(ladder)} levels in {', '.join(spec.methods)}; "
         f"{done0} of {len(todo)} runs already finished in {root}/")
     log(f"reference: {ref.text}")
-    failed = _run_levels(todo, ref.level, force, progress, log)
+    failed = _run_levels(todo, ref.level, redo, progress, log)
     keys = error_keys(case.scene)
     rows = _rows(case, spec, ladder, ref, failed, keys)
     orders = _orders(rows, spec.methods, keys)
