@@ -6,9 +6,9 @@
         (no display: Debian's ParaView 5.11 has neither EGL nor OSMesa; it aborts in
         vtkXOpenGLRenderWindow::CreateAWindow now and then under Xvfb -- rerun)
 
-Reads ``fields.xdmf`` (+ ``fields.h5``), written by chutefem/fem/fields.py on the mesh
-mapped back to physical coordinates y = xi h(x) and with field names that carry units
-("f [heavy volume fraction]", "u [sqrt(g d)]", ...). The layer is ~40 times longer than
+Reads ``fields.vtu``, the field file every method writes (chutefem/fieldfile.py: physical
+coordinates y = xi h(x), the base and the surface included, short field names u, f, P,
+gamma_dot, I, eta, v_seg; their units in summary.json). The layer is ~40 times longer than
 thick, so y is stretched by ``--yscale`` (default: image aspect ~ 3.2:1) with a Transform
 filter; the stretch is printed in the title. For f the paper's contour lines are drawn:
 f = 0.2 black, 0.4 dark grey, 0.6 light grey, 0.8 white. Prints a one-line JSON summary
@@ -35,53 +35,29 @@ from paraview.simple import (
     Transform,
 )
 
-# dolfinx's XDMF holds one Grid per function (the same mesh each time); the Xdmf3 reader
-# returns them as pieces of a multiblock, each with a single array. This filter gathers
-# every array onto the first piece: one unstructured grid with all fields.
-GATHER = """
-def pieces(o):
-    if o is None:
-        return []
-    if o.IsA("vtkMultiBlockDataSet"):
-        return [p for i in range(o.GetNumberOfBlocks()) for p in pieces(o.GetBlock(i))]
-    if o.IsA("vtkMultiPieceDataSet"):
-        return [p for i in range(o.GetNumberOfPieces()) for p in pieces(o.GetPiece(i))]
-    return [o] if o.GetNumberOfPoints() else []
-ps = pieces(self.GetInputDataObject(0, 0))
-out = self.GetOutputDataObject(0)
-out.ShallowCopy(ps[0])
-for p in ps[1:]:
-    if p.GetNumberOfPoints() == out.GetNumberOfPoints():
-        for j in range(p.GetPointData().GetNumberOfArrays()):
-            out.GetPointData().AddArray(p.GetPointData().GetArray(j))
-"""
-
-FIELDS = {"f": "f [heavy volume fraction]", "u": "u [sqrt(g d)]"}
+FIELDS = {"f": "heavy volume fraction", "u": "u [sqrt(g d)]"}  # array -> scalar-bar title
 CONTOURS = [(0.2, (0.0, 0.0, 0.0)), (0.4, (0.35, 0.35, 0.35)), (0.6, (0.75, 0.75, 0.75)), (0.8, (1.0, 1.0, 1.0))]
 
 
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("run", help="a run folder holding fields.xdmf and fields.h5")
+    ap.add_argument("run", help="a run folder holding fields.vtu")
     ap.add_argument("--out", default=None, help="PNG path (default: <run>/paraview_<field>.png)")
     ap.add_argument("--field", choices=sorted(FIELDS), default=None, help="default: f if present, else u")
     ap.add_argument("--yscale", type=float, default=None, help="vertical stretch (default: automatic)")
     ap.add_argument("--size", type=int, nargs=2, default=[1600, 500])
     a = ap.parse_args(argv)
 
-    xdmf = os.path.join(a.run, "fields.xdmf")
-    if not os.path.isfile(xdmf):
-        sys.exit(f"no fields.xdmf in {a.run}")
-    # dolfinx writes XDMF 3 (one Grid per function): the Xdmf3 reader reads it; ParaView's
-    # legacy XDMF (xdmf2) reader crashes on these files (ParaView 5.11, Debian 12).
-    reader = pvs.Xdmf3ReaderS(FileName=[xdmf]) if hasattr(pvs, "Xdmf3ReaderS") else pvs.XDMFReader(FileNames=[xdmf])
-    reader = pvs.ProgrammableFilter(Input=reader, OutputDataSetType="vtkUnstructuredGrid", Script=GATHER)
+    vtu = os.path.join(a.run, "fields.vtu")
+    if not os.path.isfile(vtu):
+        sys.exit(f"no fields.vtu in {a.run} (a run folder of chutefem run)")
+    reader = pvs.XMLUnstructuredGridReader(FileName=[vtu])
     reader.UpdatePipeline()
     names = list(reader.PointData.keys())
-    field = a.field or ("f" if FIELDS["f"] in names else "u")
-    array = FIELDS[field]
+    field = a.field or ("f" if "f" in names else "u")
+    array = field
     if array not in names:
-        sys.exit(f"{xdmf}: no point array '{array}' (arrays: {names})")
+        sys.exit(f"{vtu}: no point array '{array}' (arrays: {names})")
     info = reader.GetDataInformation()
     xmin, xmax, ymin, ymax, _, _ = info.GetBounds()
     rng = reader.PointData[array].GetRange()
@@ -104,14 +80,14 @@ def main(argv=None):
     lut = GetColorTransferFunction(array)
     if field == "f":
         lut.ApplyPreset("Viridis (matplotlib)", True)
-        lut.InvertTransferFunction()  # as postprocess/plot_run.py: viridis_r, heavy-rich dark
+        lut.InvertTransferFunction()  # as chutefem plot: viridis_r, heavy-rich dark
         lut.RescaleTransferFunction(0.0, 1.0)
     else:
         lut.ApplyPreset("Cool to Warm", True)
         lut.RescaleTransferFunction(rng[0], rng[1])
     disp.SetScalarBarVisibility(view, True)
     bar = GetScalarBar(lut, view)
-    bar.Title = array
+    bar.Title = f"{array}: {FIELDS[field]}"
     bar.ComponentTitle = ""
     bar.TitleColor = [0, 0, 0]
     bar.LabelColor = [0, 0, 0]

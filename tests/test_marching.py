@@ -174,9 +174,9 @@ def test_marching_run_writes_the_shared_outputs(tmp_path):
     assert lines[0] == "x,h,v_avg,ycom_H,ycom_L,dycom,q,q_H" and len(lines) == s["mesh"]["steps"] + 2
     import pyvista as pv
 
-    grid = pv.read(out / "fields.vts")
-    assert {"u", "f", "P", "gd", "I", "eta", "v_seg"} <= set(grid.point_data.keys())
-    assert grid.n_points == 20 * (s["mesh"]["steps"] + 1)
+    grid = pv.read(out / "fields.vtu")
+    assert {"u", "f", "P", "gamma_dot", "I", "eta", "v_seg"} <= set(grid.point_data.keys())
+    assert grid.n_points == (20 + 2) * (s["mesh"]["steps"] + 1)  # the cell centres, the base and the surface
 
 
 def test_newton_failure_raises_solver_error_naming_station():
@@ -191,7 +191,7 @@ def test_baseline_runs_and_is_labelled(tmp_path):
     s = json.loads((out / "summary.json").read_text())
     assert s["method"] == "baseline" and s["mesh"]["nxi"] == 200 and s["mesh"]["steps"] == 5
     assert s["flux_error"] < 1e-6
-    assert (out / "profiles.csv").exists() and (out / "fields.vts").exists()
+    assert (out / "profiles.csv").exists() and (out / "fields.vtu").exists()
 
 
 @pytest.mark.slow

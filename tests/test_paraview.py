@@ -1,4 +1,4 @@
-"""ParaView (Debian's pvpython / pvbatch) renders a run's fields.xdmf.
+"""ParaView (Debian's pvpython / pvbatch) renders a run's fields.vtu.
 
 Without ParaView, or without a display and xvfb-run for its on-screen build, the test skips
 locally and fails under CI=true (.ci/run installs Debian's paraview and xvfb)."""
@@ -36,8 +36,8 @@ def test_paraview_screenshot_of_f(tmp_path):
             break
     assert res.returncode == 0, res.stderr[-3000:]
     info = json.loads([ln for ln in res.stdout.splitlines() if ln.startswith("{")][-1])
-    assert info["array"] == "f [heavy volume fraction]"
-    assert "u [sqrt(g d)]" in info["arrays"]
+    assert info["array"] == "f"
+    assert {"u", "f", "P", "gamma_dot", "I", "eta", "v_seg", "xi"} == set(info["arrays"])
     xmin, xmax, ymin, ymax = info["bounds"]
     assert (xmin, xmax) == pytest.approx((0.0, 1000.0))
     assert ymin == pytest.approx(0.0, abs=1e-9) and 20.0 < ymax < 26.0  # physical y = xi h(x), not xi

@@ -1,12 +1,13 @@
-"""Fields for ParaView, in physical coordinates (the mesh mapped back to y = xi h(x)).
+"""The FEM's fields for the field file (fieldfile.py) and its nodal arrays.
 
-VTX (.bp, ADIOS2) carries the fields at the solver's degree; XDMF (+ HDF5)
-carries them on Q1 (dolfinx writes XDMF functions only at the mesh degree).
-Field names say their units (the scales of docs/model.md: velocity sqrt(g d),
-stress rho_L g d, shear rate sqrt(g/d)). At the free surface P = 0, where I
-and the segregation velocity are infinite, the output (only) evaluates them
-with P + 1e-12. ``nodal_fields`` gives the structured nodal arrays (x, xi, u, f)
-of the Solution (fields.npz, written by runs/folder.py).
+Every field of fieldfile.FIELDS the scene has is a UFL expression of the solution
+(forms.split), interpolated into the Lagrange space of the solver's degree; its values
+at the nodes, gathered from every rank, fill the structured grid of node columns x_i and
+rows xi_j (a degree-2 mesh has the mid-edge nodes as extra columns and rows), the base
+and surface rows being the mesh's own nodes. I and the segregation velocity are
+evaluated with P + P_OUTPUT_FLOOR (P = 0 at the free surface, where both are infinite);
+the field file writes their surface row as NaN. ``nodal_fields`` gives the structured
+nodal arrays (x, xi, u, f) of the Solution (fields.npz, written by runs/folder.py).
 """
 
 from __future__ import annotations
@@ -15,18 +16,15 @@ from pathlib import Path
 
 import numpy as np
 import ufl
-from dolfinx import fem, io
+from dolfinx import fem
 
+from ..fieldfile import FIELD_FILE, write_fields
 from . import forms
+from .columns import cluster_centres, nearest
 from .problem import ChuteProblem
 from .states import snapshot
 
 P_OUTPUT_FLOOR = 1e-12
-UNITS = {
-    "u": "u [sqrt(g d)]", "f": "f [heavy volume fraction]", "P": "P [rho_L g d]", "gd": "shear_rate [sqrt(g/d)]",
-    "I": "I [-]", "eta": "eta [rho_L d sqrt(g d)]", "v_seg": "v_seg_heavy [sqrt(g d)]",
-    "v": "v_y [sqrt(g d)]",
-}
 
 
 def expressions(pb: ChuteProblem) -> dict:
@@ -34,7 +32,7 @@ def expressions(pb: ChuteProblem) -> dict:
     laws = pb.laws
     fl = forms.split(pb.w, pb.disc, laws, pb.model.kinematics)
     Pf = fl.P + P_OUTPUT_FLOOR
-    out = {"u": fl.u, "P": fl.P, "gd": fl.gd,
+    out = {"u": fl.u, "P": fl.P, "gamma_dot": fl.gd,
            "I": laws.inertial_number(fl.gd, Pf, fl.rho_stress, ufl),
            "eta": laws.viscosity(fl.gd, fl.P, fl.rho_stress, ufl)}
     if fl.om is not None and pb.disc.scene != "segregation":
@@ -45,37 +43,42 @@ def expressions(pb: ChuteProblem) -> dict:
     return out
 
 
+def _nodal_values(V, e) -> np.ndarray:
+    """(x, xi, value) of expression ``e`` at the nodes of V this rank owns."""
+    fn = fem.Function(V)
+    e = ufl.as_ufl(e)
+    if ufl.domain.extract_domains(e):
+        fn.interpolate(fem.Expression(e, V.element.interpolation_points))
+    else:  # a constant field (e.g. a prescribed uniform shear rate)
+        fn.x.array[:] = float(e)
+    n = V.dofmap.index_map.size_local
+    return np.column_stack([V.tabulate_dof_coordinates()[:n, :2], fn.x.array[:n].real])
+
+
+def structured_fields(pb: ChuteProblem) -> tuple[np.ndarray, np.ndarray, dict[str, np.ndarray]]:
+    """(x, xi, {name: (len(x), len(xi))}): every output field at the node columns and rows, on every
+    rank (collective)."""
+    V = fem.functionspace(pb.mesh, ("Lagrange", pb.disc.degree))
+    x = xi = None
+    out = {}
+    for name, e in expressions(pb).items():
+        d = np.concatenate(pb.comm.allgather(_nodal_values(V, e)))
+        if x is None:
+            x, xi = cluster_centres(d[:, 0])[0], cluster_centres(d[:, 1])[0]
+        grid = np.full((x.size, xi.size), np.nan)
+        grid[nearest(d[:, 0], x), nearest(d[:, 1], xi)] = d[:, 2]
+        out[name] = grid
+    return x, xi, out
+
+
 def write_paraview(pb: ChuteProblem, h: np.ndarray, folder: Path) -> list[str]:
-    """fields.bp (VTX, the solver's degree) and fields.xdmf/.h5 (Q1) in physical (x, y = xi h);
-    ``h``: the column heights. Collective."""
-    msh = pb.mesh
-    exprs = expressions(pb)
-    degree = pb.disc.degree
-    spaces = {d: fem.functionspace(msh, ("Lagrange", d)) for d in sorted({degree, 1})}
-    funcs = {}
-    for d, V in spaces.items():
-        funcs[d] = []
-        for key, e in exprs.items():
-            fn = fem.Function(V, name=UNITS[key])
-            e = ufl.as_ufl(e)
-            if ufl.domain.extract_domains(e):
-                fn.interpolate(fem.Expression(e, V.element.interpolation_points))
-            else:  # a constant field (e.g. a prescribed uniform shear rate)
-                fn.x.array[:] = float(e)
-            funcs[d].append(fn)
-    X = msh.geometry.x
-    xi_saved = X[:, 1].copy()
-    X[:, 1] = xi_saved * np.interp(X[:, 0], pb.red.xcol, h)
-    try:
-        with io.VTXWriter(msh.comm, str(Path(folder) / "fields.bp"), funcs[degree], engine="BP4") as vtx:
-            vtx.write(0.0)
-        with io.XDMFFile(msh.comm, str(Path(folder) / "fields.xdmf"), "w") as xf:
-            xf.write_mesh(msh)
-            for fn in funcs[1]:
-                xf.write_function(fn, 0.0)
-    finally:
-        X[:, 1] = xi_saved
-    return ["fields.bp", "fields.xdmf", "fields.h5"]
+    """fields.vtu (fieldfile.py) at the nodes, physical y = xi h(x); ``h``: the column heights at
+    pb.red.xcol. Collective; rank 0 writes."""
+    x, xi, fields = structured_fields(pb)
+    if pb.comm.rank == 0:
+        xi[0], xi[-1] = 0.0, 1.0  # the mesh's base and surface rows, exactly
+        write_fields(Path(folder) / FIELD_FILE, x, xi, np.interp(x, pb.red.xcol, h), fields)
+    return [FIELD_FILE]
 
 
 def nodal_fields(pb: ChuteProblem, x) -> tuple[np.ndarray, np.ndarray, dict[str, np.ndarray]]:

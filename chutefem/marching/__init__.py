@@ -13,7 +13,7 @@ Layers, from the bottom up:
 - ``jacobian``  exact sparse Jacobian by complex-step differentiation with a
                 column colouring (no finite differences, no trial increments);
 - ``stepper``   BDF2 in x (implicit Euler first step), Newton, step control;
-- ``fields``    derived fields and the ParaView structured grid (fields.vts);
+- ``fields``    derived fields on the cell centres, base and surface (fields.vtu, fieldfile.py);
 - ``solve``     a case in, a Solution out (``--method marching``);
 - ``baseline``  the paper's Algorithm 1 re-implemented, a clearly labelled
                 baseline (``--method baseline``), also a Solution.

@@ -48,11 +48,11 @@ import numpy as np
 from scipy.sparse.linalg import splu
 
 from ..errors import SolverError
+from ..fieldfile import FIELD_FILE, write_fields
 from ..model.chute import ChuteModel
 from ..model.closures import from_top
 from ..schema import Case
 from ..solution import Profiles, Solution
-from .fields import write_structured
 from .jacobian import ColouredJacobian
 
 N_Y = 200
@@ -283,9 +283,10 @@ def baseline_profiles(pm: BaselineMarcher, xs, H, U, F) -> Profiles:
 
 
 def node_fields(pm: BaselineMarcher, H, U, F) -> dict[str, np.ndarray]:
-    """u, P, gd, I, eta (f, v_seg) at the nodes of every station, for the ParaView file."""
+    """u, P, gamma_dot, I, eta (f, v_seg) at the nodes of every station (base and surface
+    included), for the field file (fieldfile.py)."""
     laws = pm.laws
-    out = {k: [] for k in ("u", "P", "gd", "I", "eta") + (("f", "v_seg") if F is not None else ())}
+    out = {k: [] for k in ("u", "P", "gamma_dot", "I", "eta") + (("f", "v_seg") if F is not None else ())}
     for k, (h, u) in enumerate(zip(H, U)):
         y = np.linspace(0.0, h, N_Y)
         f = F[k] if F is not None else None
@@ -299,7 +300,7 @@ def node_fields(pm: BaselineMarcher, H, U, F) -> dict[str, np.ndarray]:
         with np.errstate(divide="ignore", invalid="ignore"):
             out["u"].append(u)
             out["P"].append(P)
-            out["gd"].append(gd)
+            out["gamma_dot"].append(gd)
             out["I"].append(laws.inertial_number(gd, P, rho))
             out["eta"].append(laws.viscosity(gd, P, rho))
             if f is not None:
@@ -327,9 +328,8 @@ def solve(case: Case, model: ChuteModel, log: Callable = print) -> Solution:
         f"h(L) = {H[-1]:.6g}, {pm.wall:.1f} s")
 
     def paraview(folder: Path) -> list[str]:
-        Y = np.linspace(0.0, 1.0, N_Y)[None, :] * H[:, None]
-        write_structured(folder / "fields.vts", xs, Y, node_fields(pm, H, U, F))
-        return ["fields.vts"]
+        write_fields(folder / FIELD_FILE, xs, np.linspace(0.0, 1.0, N_Y), H, node_fields(pm, H, U, F))
+        return [FIELD_FILE]
 
     fields = {"u": np.asarray(U, float)} | ({} if F is None else {"f": np.asarray(F, float)})
     return Solution(method="baseline", scene=case.scene, x=xs, xi=np.linspace(0.0, 1.0, N_Y), h=H, fields=fields,

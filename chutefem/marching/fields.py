@@ -1,13 +1,34 @@
-"""Derived fields at the cell centres of every station, and the ParaView file.
+r"""The marching solver's fields for the field file (fieldfile.py): cell centres plus base and surface.
 
-Cell-centre values (the unknowns of the finite-volume column) are written as
-point data of a structured grid in physical coordinates (x, y = xi h(x)):
-one grid line per station, one point per cell centre. No value is invented at
-xi = 0 or 1.
+The unknowns are cell-centre values; the field file also needs the base (xi = 0) and
+the free surface (xi = 1), and takes them from the conditions and closures the
+discretisation itself uses there (column.py), not from a fit:
 
-    P   = K phi h m(xi_j),  m(xi_j) = m_{j+1/2} + rho_j dxi_j / 2
-    gd  = (du/dxi)/h by the grid's three-point difference (base node u_b)
-    I, eta, v_seg from physics.Laws (frozen kinematics for a segregation scene)
+========== ====================================== ======================================
+field      base row (xi = 0)                      surface row (xi = 1)
+========== ====================================== ======================================
+u          u_b, the base node of the stencils     the top cell's three-point polynomial
+                                                  (its one-sided u_xi stencil) at xi = 1
+gamma_dot  du/dy of the quadratic through u_b      du/dy of the top cell's polynomial
+           and the first two centres               at xi = 1
+P          K phi h m(0), the solved overburden     0 (the stress-free surface)
+f          the value for which the exclusion      f_N, the top cell's: the donor value with
+           flux over the half cell below the       which the mesh-motion flux carries grains
+           first centre vanishes (the no-flux      out through a receding surface (literally
+           condition, in the scheme's own flux:    so for the zero_flux closure; the trace
+           logit f = logit f_1 + Pe of the half    closure's t(f_N) is the fraction leaving,
+           cell)                                   not a surface value)
+v          0 (W = 0 at the base)                  h' u (W = 0 at the surface; h' between
+                                                  stations)
+========== ====================================== ======================================
+
+The inlet station is data, not a solved station (no flux condition holds there): its f
+rows repeat the first and last cell values.
+
+At the centres: P = K phi h m(xi_j), m(xi_j) = m_{j+1/2} + rho_j dxi_j / 2; gamma_dot =
+(du/dxi)/h by the grid's three-point difference (base node u_b); v = W_j + xi_j h' u_j.
+I, eta and v_seg follow from physics.Laws on every row (frozen kinematics in a
+segregation scene); I and v_seg at the surface are NaN in the file (P = 0).
 """
 
 from __future__ import annotations
@@ -16,52 +37,84 @@ from pathlib import Path
 
 import numpy as np
 
+from ..fieldfile import FIELD_FILE, write_fields
+from ..model.closures import peclet
 from .column import Column, w_flux_faces
 
 
-def station_fields(col: Column, z: np.ndarray, kinematics=None) -> dict[str, np.ndarray]:
-    """u, f, P, gd, I, eta, v_seg (and rho) at the cell centres of one station z."""
+def _quadratic(nodes: np.ndarray, values: np.ndarray, at: float) -> tuple[float, float]:
+    """(value, derivative) at ``at`` of the quadratic through three (node, value) pairs."""
+    c = np.polyfit(nodes, values, 2)
+    return float(np.polyval(c, at)), float(np.polyval(np.polyder(c), at))
+
+
+def _base_fraction(col: Column, f1: float, mu0: float, m0: float, rho1: float) -> float:
+    """f at the base: zero exclusion flux between xi = 0 and the first centre (logit f_0 = logit
+    f_1 + Pe), Pe over the half cell with m linear, slope -rho1, from m0 at the base."""
+    half = col.grid.xi[0]
+    Pe = peclet(col.laws, mu0, -np.log1p(-rho1 * half / m0) / rho1)
+    return float(f1 / (f1 + (1.0 - f1) * np.exp(-Pe)))
+
+
+def _rows(centre: np.ndarray, base: float, surface: float) -> np.ndarray:
+    return np.concatenate([[base], np.asarray(centre, float), [surface]])
+
+
+def _velocity_rows(col: Column, u: np.ndarray, h: float) -> tuple[np.ndarray, np.ndarray]:
+    """(u, gamma_dot) on the rows: base node, centres, surface (the module docstring)."""
+    g, ub = col.grid, col.slip
+    _, d0 = _quadratic(np.array([0.0, g.xi[0], g.xi[1]]), np.array([ub, u[0], u[1]]), 0.0)
+    us, ds = _quadratic(g.xi[-3:], u[-3:], 1.0)
+    gd = g.ddxi_u_batched(np.asarray(u, float), ub) / h
+    return _rows(u, ub, us), _rows(gd, d0 / h, ds / h)
+
+
+def station_fields(col: Column, z: np.ndarray, hprime: float = 0.0, kinematics=None,
+                   inlet: bool = False) -> dict[str, np.ndarray]:
+    """The output fields of one station z on the rows [0, xi_1 .. xi_N, 1]; ``hprime``: dh/dx there
+    (for v under conservative transport); ``inlet``: z is the inlet station (data, not solved)."""
     g, laws = col.grid, col.laws
     u, f, rho, m, h = col.state(z)
     h = float(np.asarray(h).reshape(-1)[0])
+    u_rows, gd = _velocity_rows(col, np.asarray(u, float), h)
     if col.scene == "segregation":
-        y = g.xi * h
-        rho_c = np.full(g.n, kinematics.rho_T)
+        y = _rows(g.xi, 0.0, 1.0) * h
         P, gd, eta = kinematics.P(y), kinematics.gd(y), kinematics.viscosity(y)
-        S = laws.segregation_from_viscosity(eta)
-        return {"u": np.asarray(u, float), "f": f, "P": P, "gd": gd, "I": laws.inertial_number(gd, P, rho_c),
-                "eta": eta, "v_seg": -S * (1.0 - f), "rho": rho_c}
+        rho_rows = np.full(y.size, kinematics.rho_T)
+        mu0 = kinematics.tau_over_depth(np.array([0.0]))[0] / (laws.K * laws.phi * kinematics.rho_T)
+        f0 = f[0] if inlet else _base_fraction(col, f[0], mu0, kinematics.rho_T, kinematics.rho_T)
+        f_rows = _rows(f, f0, f[-1])
+        with np.errstate(divide="ignore", invalid="ignore"):
+            v_seg = -laws.segregation_from_viscosity(eta) * (1.0 - f_rows)
+            I = laws.inertial_number(gd, P, rho_rows)
+        return {"u": u_rows, "f": f_rows, "P": P, "gamma_dot": gd, "I": I, "eta": eta, "v_seg": v_seg}
     m_up = np.concatenate([m[1:], [0.0]])
-    P = laws.K * laws.phi * h * (m_up + 0.5 * rho * g.dxi)
-    gd = g.ddxi_u_batched(u, col.slip) / h
-    out = {"u": u, "P": P, "gd": gd, "I": laws.inertial_number(gd, P, rho), "eta": laws.viscosity(gd, P, rho)}
-    if "w" in col.names:
-        # mapped vertical velocity W at the faces (conservative transport); at the centres the face mean
-        W = w_flux_faces(np.asarray(col.split(z)[0]["w"], float))
-        out["W"] = 0.5 * (W[:-1] + W[1:])
+    P = _rows(laws.K * laws.phi * h * (m_up + 0.5 * rho * g.dxi), laws.K * laws.phi * h * m[0], 0.0)
+    out = {"u": u_rows, "P": P, "gamma_dot": gd}
     if f is not None:
-        out["f"] = f
-        out["v_seg"] = laws.segregation_velocity(f, gd, P, rho)
-        out["rho"] = rho
+        gd_f, P_f, rho_f = col.faces_of_flow(np.asarray(u, float)[None], rho[None], m[None], np.array([h]))
+        mu0 = laws.friction(gd_f[0, 0], P_f[0, 0], rho_f[0, 0])
+        out["f"] = _rows(f, f[0] if inlet else _base_fraction(col, f[0], mu0, m[0], rho[0]), f[-1])
+        rho_rows = laws.rho(out["f"])
+    else:
+        rho_rows = np.ones(P.size)
+    if "w" in col.names:
+        W = w_flux_faces(np.asarray(col.split(z)[0]["w"], float))
+        out["v"] = _rows(0.5 * (W[:-1] + W[1:]) + g.xi * hprime * u, 0.0, hprime * u_rows[-1])
+    with np.errstate(divide="ignore", invalid="ignore"):
+        out["I"] = laws.inertial_number(gd, P, rho_rows)
+        out["eta"] = laws.viscosity(gd, P, rho_rows)
+        if f is not None:
+            out["v_seg"] = laws.segregation_velocity(out["f"], gd, P, rho_rows)
     return out
 
 
-def write_structured(path: Path, x: np.ndarray, Y: np.ndarray, fields: dict[str, np.ndarray]) -> None:
-    """A .vts structured grid: points (x_i, Y[i, j]); fields[name] of shape (stations, points)."""
-    import pyvista as pv
-
-    X = np.repeat(np.asarray(x, float)[:, None], Y.shape[1], axis=1)
-    grid = pv.StructuredGrid(X[:, :, None], Y[:, :, None], np.zeros_like(X)[:, :, None])
-    for name, arr in fields.items():
-        grid.point_data[name] = np.ascontiguousarray(np.asarray(arr, float)[:, :, None]).ravel(order="F")
-    grid.save(str(path))
-
-
-def write_vts(path: Path, col: Column, x: np.ndarray, zs: np.ndarray, kinematics=None) -> list[str]:
-    """fields.vts: every station's fields at the cell centres, physical (x, y = xi h)."""
-    per = [station_fields(col, z, kinematics) for z in zs]
+def write_vtu(folder: Path, col: Column, x: np.ndarray, zs: np.ndarray, kinematics=None) -> list[str]:
+    """fields.vtu (fieldfile.py) in ``folder``: every station's fields on the rows base, centres, surface."""
+    x = np.asarray(x, float)
     h = np.array([float(np.asarray(col.state(z)[4]).reshape(-1)[0]) for z in zs])
-    Y = col.grid.xi[None, :] * h[:, None]
+    hprime = np.gradient(h, x) if x.size > 1 else np.zeros_like(h)
+    per = [station_fields(col, z, hp, kinematics, inlet=k == 0) for k, (z, hp) in enumerate(zip(zs, hprime))]
     fields = {name: np.array([p[name] for p in per]) for name in per[0]}
-    write_structured(path, x, Y, {**fields, "xi": np.repeat(col.grid.xi[None, :], len(x), axis=0)})
-    return [Path(path).name]
+    write_fields(Path(folder) / FIELD_FILE, x, _rows(col.grid.xi, 0.0, 1.0), h, fields)
+    return [FIELD_FILE]

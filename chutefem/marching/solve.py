@@ -3,8 +3,8 @@
 Profiles use the midpoint rule of the finite-volume cells, the very quadrature with
 which the flux constraint is imposed, so ``flux_error`` is the Newton residual of the
 constraint (~1e-12), not a quadrature mismatch. The nodal fields are the cell-centre
-values (no value is invented at xi = 0 or 1); the ParaView file is fields.vts
-(fields.py).
+values (no value is invented at xi = 0 or 1 for the Solution); the field file fields.vtu
+adds the base and surface rows from the scheme's own conditions and closures (fields.py).
 """
 
 from __future__ import annotations
@@ -18,7 +18,7 @@ from ..model.chute import ChuteModel
 from ..schema import Case
 from ..solution import Profiles, Solution
 from .column import Column
-from .fields import write_vts
+from .fields import write_vtu
 from .problem import build_problem
 from .stepper import Marcher, MarchResult, MarchSettings
 
@@ -65,7 +65,7 @@ def solve(case: Case, model: ChuteModel, log: Callable = print, n: int | None = 
     return Solution(method="marching", scene=case.scene, x=x, xi=col.grid.xi,
                     h=np.broadcast_to(np.asarray(h, float), (len(x),)).copy(), fields=fields, profiles=profiles,
                     stats=_stats(case, pb, res), case=case, model=model,
-                    paraview=lambda folder: write_vts(folder / "fields.vts", col, res.x, res.z, pb.kinematics))
+                    paraview=lambda folder: write_vtu(folder, col, res.x, res.z, pb.kinematics))
 
 
 def _stats(case: Case, pb, res: MarchResult) -> dict:

@@ -1,8 +1,9 @@
 """Run folders: one writer and one reader of a :class:`~chutefem.solution.Solution`.
 
-A run folder holds summary.json (the case, the method, its solve statistics and every
-derived result of runs/summary.py), profiles.csv (one row per station), fields.npz
-(the nodal fields on the solver's grid) and the method's ParaView files. This module
+A run folder holds summary.json (the case, the method, its solve statistics, every
+derived result of runs/summary.py and the units of the field file's fields),
+profiles.csv (one row per station), fields.npz (the nodal fields on the solver's grid)
+and fields.vtu (the field file, fieldfile.py: the same format for every method). This module
 decides what goes in it (``write_run``) and reads it back (``read_run``); nothing else
 writes or parses a run folder.
 
@@ -36,6 +37,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import InputError
+from ..fieldfile import field_units
 from ..provenance import provenance
 from ..schema import Case
 from ..solution import PROFILE_COLUMNS, Profiles, Solution
@@ -284,6 +286,7 @@ def write_run(sol: Solution, target: Path, force: bool = False, comm=None, start
             _write_arrays(sol, tmp)
             write_columns_csv(tmp / PROFILES, sol.profiles.columns())
             summary["fields"] = files + [FIELDS]
+            summary["field_units"] = field_units(sol.scene, sol.case.model.transport)
             if started is not None:
                 summary["wall_time_total_s"] = time.perf_counter() - started
             write_json(tmp / SUMMARY, summary)
