@@ -74,3 +74,94 @@ def test_python_dash_m_and_version():
     assert res.returncode == 0 and res.stdout.strip() == f"chutefem {chutefem.__version__}"
     res = run_cli("--help")
     assert res.returncode == 0 and "validate" in res.stdout
+
+
+def test_help_follows_the_conventions():
+    """-h as --help, the choices of --method and --mode listed, flags without a type label, no
+    default shown where there is none."""
+    for args in (("-h",), ("run", "-h"), ("run", "--help")):
+        res = run_cli(*args)
+        assert res.returncode == 0 and res.stdout.startswith("Usage: chutefem"), args
+    run_help = " ".join(run_cli("run", "-h").stdout.split())
+    assert "--method [fem|marching|baseline]" in run_help and "[default: fem]" in run_help
+    assert "--set KEY=VALUE" in run_help and "--out DIR" in run_help
+    assert "--mode [auto|forward|adjoint]" in " ".join(run_cli("sensitivity", "-h").stdout.split())
+    for command in ("run", "compare", "sweep", "study", "limit", "mesh", "plot", "sensitivity", "calibrate"):
+        text = run_cli(command, "-h").stdout
+        assert "<bool>" not in text and "<list[str]>" not in text and "[default: None]" not in text, command
+        assert "--force" in text, command
+
+
+def test_limit_names_each_quantity_with_its_unit(tmp_path):
+    res = run_cli("limit", CASES / "default.yaml", "--out", tmp_path / "lim")
+    assert res.returncode == 0, res.stderr
+    lines = {ln.split()[0]: ln for ln in res.stdout.splitlines() if " = " in ln}
+    assert set(lines) >= {"I_star", "h_inf", "v_inf", "u_surface", "Q", "dycom_inf", "f_base"}
+    assert lines["h_inf"].rstrip().endswith("d                  layer thickness")
+    assert "sqrt(g d)" in lines["v_inf"] and "depth-averaged velocity" in lines["v_inf"]
+    assert "rho_L d sqrt(g d)" in lines["Q"] and "heavy fraction at the base" in lines["f_base"]
+
+
+def _message(res):
+    return " ".join(res.stderr.split())
+
+
+def test_oversized_and_malformed_case_files_are_refused_with_the_cause(tmp_path):
+    """Each: exit 2, one paragraph naming the key or line, no traceback, no folder, within a second of
+    reading (a 2 MB file is refused before parsing)."""
+    big = tmp_path / "big.yaml"
+    big.write_text("name: big\nchute:\n  length: " + "9" * 2_000_000 + "\n")
+    long_int = tmp_path / "long_int.yaml"
+    long_int.write_text("name: x\nscene: flow\nchute:\n  length: " + "9" * 900_000 + "\n")
+    long_name = tmp_path / "long_name.yaml"
+    long_name.write_text("name: " + "a" * 900_000 + "\n")
+    as_list = tmp_path / "as_list.yaml"
+    as_list.write_text("name: ml\nmaterial:\n  - density_ratio: 2\n")
+    nested = tmp_path / "nested.yaml"
+    nested.write_text("name: nl\ninlet:\n  velocity: [1, 2]\n")
+    latin1 = tmp_path / "latin1.yaml"
+    latin1.write_bytes(b"name: x\nscene: flow\nchute:\n  theta_deg: 25 # caf\xe9\n")
+    expect = {
+        big: "is 2.0 MB; case and sweep files are at most 1 MB",
+        long_int: "chute.length = 9999999999",
+        long_name: "(900002 characters)",
+        as_list: "'material' must be a block of keys (a YAML mapping",
+        nested: "'inlet.velocity' must be a block of keys",
+        latin1: "is not UTF-8 text: byte 0xe9 at line 4, column 22",
+    }
+    for path, words in expect.items():
+        res = run_cli("run", path, "--out", tmp_path / "o")
+        assert res.returncode == 2 and "Traceback" not in res.stderr and "internal error" not in res.stderr, path
+        assert words in _message(res), (path, res.stderr[:500])
+        assert len(res.stderr) < 1000, (path, len(res.stderr))  # echoed values are cut
+    assert "not a finite number" in _message(run_cli("validate", long_int))
+    assert not (tmp_path / "o").exists()
+
+
+def test_an_unreadable_mesh_file_is_exit_2_naming_it(tmp_path):
+    for name, content in (("garbage.msh", b"garbage\x00\x01 not a mesh\n"), ("binary.msh", bytes(range(256)) * 8),
+                          ("truncated.msh", b"$MeshFormat\n4.1 0 8\n$EndMeshFormat\n$Nodes\n1 2\n")):
+        mesh = tmp_path / name
+        mesh.write_bytes(content)
+        res = run_cli("run", CASES / "flow.yaml", "--set", f"numerics.mesh={mesh}", "--out", tmp_path / "o")
+        assert res.returncode == 2, (name, res.stdout, res.stderr)
+        msg = _message(res)
+        assert f"numerics.mesh = {mesh}: the file cannot be read as a gmsh mesh" in msg, msg
+        assert "Traceback" not in res.stderr and not res.stdout.strip(), name  # meshio's own prints suppressed
+
+
+def test_plot_refuses_what_it_cannot_draw_or_would_replace(tmp_path):
+    res = run_cli("plot", tmp_path / "nothing")
+    assert res.returncode == 2 and "has no summary.json" in _message(res) and "Traceback" not in res.stderr
+    run = tmp_path / "run"
+    assert run_cli("run", CASES / "flow.yaml", "--method", "marching", "--set", "chute.length=100",
+                   "--set", "numerics.nxi=5", "--out", run).returncode == 0
+    res = run_cli("plot", run, run)
+    assert res.returncode == 2 and "need --out FILE.png" in _message(res)
+    res = run_cli("plot", tmp_path)
+    assert res.returncode == 2 and f"the runs in it are {run}" in _message(res)
+    assert run_cli("plot", run).returncode == 0 and (run / "overview.png").is_file()
+    res = run_cli("plot", run, run, "--out", tmp_path / "two.png")
+    assert res.returncode == 0 and (tmp_path / "two.png").read_bytes()[:4] == b"\x89PNG"
+    res = run_cli("plot", run, "--out", tmp_path / "fig.txt")
+    assert res.returncode == 2 and ".png" in res.stderr

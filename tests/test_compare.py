@@ -12,6 +12,7 @@ one its logit-Galerkin form.
 """
 
 import json
+import shutil
 
 import pytest
 from conftest import CASES, run_cli
@@ -40,7 +41,7 @@ def _compare(tmp_path, case, overrides, *extra):
 def test_fem_and_marching_agree_at_ci_resolution(scene, tmp_path, record_property):
     case, overrides, tol_abs = SCENES[scene]
     res = _compare(tmp_path, case, overrides, "--tol-rel", TOL_REL, "--tol-abs", tol_abs)
-    report = json.loads(next((tmp_path / "runs").glob("*/compare/compare.json")).read_text())
+    report = json.loads(next((tmp_path / "runs").glob("*/compare*/compare.json")).read_text())
     record_property("differences", report["differences"])
     assert res.returncode == 0, (report["differences"], res.stdout[-3000:] + res.stderr[-2000:])
     d = report["differences"]
@@ -59,8 +60,12 @@ def test_compare_exits_1_beyond_the_tolerance(tmp_path):
     case, overrides, _ = SCENES["flow"]
     res = _compare(tmp_path, case, overrides + ["numerics.nx=50", "numerics.nxi=10"], "--tol-rel", "1e-9")
     assert res.returncode == 1, res.stdout[-2000:] + res.stderr[-2000:]
-    assert "exceed the given tolerance" in (res.stdout + res.stderr)
-    assert (tmp_path / "runs" / "flow_theta29" / "compare" / "compare.csv").is_file()
+    assert "exceed the given tolerance in h, v_avg" in " ".join(res.stderr.split())
+    table = next((tmp_path / "runs" / "flow_theta29").glob("compare__*/compare.csv")).read_text().splitlines()
+    assert table[0] == "quantity,kind,difference,tolerance,status"
+    assert table[1].startswith("h,max relative,") and table[1].endswith(",1e-09,FAIL")
+    assert [r for r in res.stdout.splitlines() if r.split()[:1] == ["h"]][0].endswith("FAIL  <--")
+    assert any(r.startswith("u@0.1L,") and r.endswith(",,not gated") for r in table)  # no --tol-abs
 
 
 def test_compare_gates_delta_ycom_and_f_on_the_absolute_tolerance(tmp_path):
@@ -69,24 +74,58 @@ def test_compare_gates_delta_ycom_and_f_on_the_absolute_tolerance(tmp_path):
     small = ["chute.length=200", "numerics.nx=50", "numerics.nxi=10"]
     res = _compare(tmp_path, case, small, "--tol-rel", "1", "--tol-abs", "1e-6")
     assert res.returncode == 1, res.stdout[-2000:] + res.stderr[-2000:]
-    report = json.loads(next((tmp_path / "runs").glob("*/compare/compare.json")).read_text())
+    report = json.loads(next((tmp_path / "runs").glob("*/compare*/compare.json")).read_text())
     d = report["differences"]
-    assert d["h"] <= 1 and d["v_avg"] <= 1 and d["dycom"] > 1e-6 and not report["within_tolerance"], d
+    assert d["h"] <= 1 and d["v_avg"] <= 1 and d["dycom"] > 1e-6 and report["within_tolerance"] is False, d
+    assert "dycom" in report["failed"] and "h" not in report["failed"]
+    assert (next((tmp_path / "runs").glob("*/compare*/compare.png"))).read_bytes()[:4] == b"\x89PNG"
 
 
-def test_compare_reuse_reads_only_runs_of_this_very_case(tmp_path):
-    case, overrides, _ = SCENES["flow"]
-    small = overrides + ["numerics.nx=50", "numerics.nxi=10"]
-    assert _compare(tmp_path, case, small).returncode == 0
+def test_compare_never_touches_the_runs_of_chutefem_run_and_reuses_only_this_very_case(tmp_path):
+    """The issue's scenario: `chutefem run` (FEM and marching), then `chutefem compare`: the runs and
+    a figure in them stay as they were; compare solves into its own folder, and with --reuse reads
+    the runs of this very case instead of solving. Into an existing compare folder it needs --reuse
+    or --force; a run there holding another case (the case file edited) is replaced only with
+    --force. Without a tolerance it checks nothing and says so."""
+    case = tmp_path / "flow.yaml"
+    case.write_text((CASES / "flow.yaml").read_text())
+    small = ["--set", "numerics.nx=50", "--set", "numerics.nxi=10"]
+    for method in ("fem", "marching"):
+        assert run_cli("run", case, *small, "--method", method, cwd=tmp_path).returncode == 0
     runs = tmp_path / "runs" / "flow_theta29"
+    (fem_run,) = runs.glob("fem__*")
+    (fem_run / "overview.png").write_bytes(b"a figure of the user's")
 
-    def stamps():
-        return {m: (runs / m / "summary.json").stat().st_mtime_ns for m in ("fem", "marching")}
+    def stamps(folder):
+        return {p: (p.stat().st_mtime_ns, p.stat().st_size) for p in folder.rglob("*") if p.is_file()}
 
-    before = stamps()
-    res = _compare(tmp_path, case, small, "--reuse")
-    assert res.returncode == 0 and "newton" not in res.stdout and stamps() == before  # nothing solved
-    res = _compare(tmp_path, case, small + ["chute.theta_deg=28"], "--reuse")
+    before = {m: stamps(next(runs.glob(f"{m}__*"))) for m in ("fem", "marching")}
+    res = run_cli("compare", case, *small, cwd=tmp_path)
     assert res.returncode == 0, res.stderr
-    assert res.stdout.count("holds another case") == 2 and "chute.theta_deg 29.0 -> 28.0" in res.stdout
-    assert json.loads((runs / "fem" / "summary.json").read_text())["case"]["chute"]["theta_deg"] == 28.0
+    assert "no tolerance given" in res.stdout and "FAIL" not in res.stdout
+    (target,) = runs.glob("compare__*")
+    report = json.loads((target / "compare.json").read_text())
+    assert report["within_tolerance"] is None and report["runs"]["fem"] == str(target.relative_to(tmp_path) / "fem")
+    assert {m: stamps(next(runs.glob(f"{m}__*"))) for m in ("fem", "marching")} == before
+
+    res = run_cli("compare", case, *small, cwd=tmp_path)  # its folder exists: refused
+    assert res.returncode == 2 and "--reuse" in res.stderr and "--force" in res.stderr
+    shutil.rmtree(target)
+    res = run_cli("compare", case, *small, "--reuse", cwd=tmp_path)  # the runs of `chutefem run`, read only
+    assert res.returncode == 0 and "newton" not in res.stdout and res.stdout.count("reusing") == 2
+    assert not (target / "fem").exists() and (target / "compare.json").is_file()
+    assert {m: stamps(next(runs.glob(f"{m}__*"))) for m in ("fem", "marching")} == before
+
+    case.write_text(case.read_text().replace("theta_deg: 29", "theta_deg: 28"))  # the same name, another case
+    assert "theta_deg: 28" in case.read_text()
+    shutil.rmtree(target)
+    assert run_cli("compare", case, *small, cwd=tmp_path).returncode == 0  # solves into its own folder
+    case.write_text(case.read_text().replace("theta_deg: 28", "theta_deg: 27"))
+    res = run_cli("compare", case, *small, "--reuse", cwd=tmp_path)
+    msg = " ".join(res.stderr.split())
+    assert res.returncode == 2 and "2 run(s) hold a result for another case" in msg
+    assert "chute.theta_deg 28.0 -> 27.0" in msg
+    res = run_cli("compare", case, *small, "--reuse", "--force", cwd=tmp_path)
+    assert res.returncode == 0, res.stderr
+    assert json.loads((target / "fem" / "summary.json").read_text())["case"]["chute"]["theta_deg"] == 27.0
+    assert {m: stamps(next(runs.glob(f"{m}__*"))) for m in ("fem", "marching")} == before

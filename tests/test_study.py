@@ -77,10 +77,13 @@ def test_study_marching_flow_converges_and_resumes(tmp_path):
     for png in ("work_precision.png", "error_vs_resolution.png"):
         assert (out / png).read_bytes()[:4] == b"\x89PNG"
 
-    # the same command again reuses every finished level (and the reference): nothing is solved
+    # the same command again is refused (its folder exists); with --reuse it reuses every finished
+    # level (and the reference): nothing is solved
     stamps = {p: p.stat().st_mtime_ns for p in out.glob("*/*/summary.json")}
     assert len(stamps) == 4
     res = run_cli(*args)
+    assert res.returncode == 2 and "4 of 4 levels finished" in " ".join(res.stderr.split()), res.stderr
+    res = run_cli(*args, "--reuse")
     assert res.returncode == 0, res.stderr
     assert "4 of 4 runs already finished" in res.stdout
     assert {p: p.stat().st_mtime_ns for p in out.glob("*/*/summary.json")} == stamps
@@ -88,7 +91,7 @@ def test_study_marching_flow_converges_and_resumes(tmp_path):
         assert [r["err_h"] for r in csv.DictReader(fh)] == [r["err_h"] for r in rows]
 
     # another reference on the same levels: still no solve
-    res = run_cli(*args, "--reference", "richardson")
+    res = run_cli(*args, "--reference", "richardson", "--reuse")
     assert res.returncode == 0, res.stderr
     assert {p: p.stat().st_mtime_ns for p in out.glob("*/*/summary.json")} == stamps
     with open(out / "study.csv") as fh:

@@ -1,4 +1,5 @@
-"""Sweeps: grid expansion, validation up front, resumability, no half-written points."""
+"""Sweeps: grid expansion, validation of every point up front, resumability with --reuse, nothing
+replaced without --force, failed points named with exit 1, no half-written points."""
 
 import json
 
@@ -41,7 +42,10 @@ def test_sweep_runs_and_resumes(tmp_path):
 
     shutil.rmtree(second)
     (out / ".nx-20__nxi-6__length-200__theta_deg-28.partial-999").mkdir()
-    res = run_cli("sweep", s, "--out", out)
+    res = run_cli("sweep", s, "--out", out)  # into an existing folder: refused, nothing touched
+    assert res.returncode == 2 and "--reuse" in res.stderr and "1 of 2 points finished" in " ".join(res.stderr.split())
+    assert not second.exists()
+    res = run_cli("sweep", s, "--out", out, "--reuse")
     assert res.returncode == 0, res.stderr
     assert (first / "summary.json").stat().st_mtime == mtime
     assert json.loads((second / "summary.json").read_text())["converged"] is True
@@ -87,7 +91,13 @@ def test_a_changed_base_case_is_recomputed_never_resumed(tmp_path):
     assert run_cli("sweep", s, "--out", out).returncode == 0
     at27 = _results(out)
     write_base(31)
-    res = run_cli("sweep", s, "--out", out)
+    stamps = {p: p.stat().st_mtime_ns for p in out.glob("*/summary.json")}
+    res = run_cli("sweep", s, "--out", out, "--reuse")  # --reuse keeps only results of this very case
+    assert res.returncode == 2 and "--force" in res.stderr
+    assert "2 point(s) hold a result for another case" in " ".join(res.stderr.split())
+    assert "chute.theta_deg 27.0 -> 31.0" in res.stderr
+    assert {p: p.stat().st_mtime_ns for p in out.glob("*/summary.json")} == stamps
+    res = run_cli("sweep", s, "--out", out, "--reuse", "--force")
     assert res.returncode == 0, res.stderr
     assert res.stdout.count("recomputed") == 2 and "chute.theta_deg 27.0 -> 31.0" in res.stdout
     at31 = _results(out)
@@ -100,7 +110,7 @@ def test_a_changed_base_case_is_recomputed_never_resumed(tmp_path):
     assert run_cli("sweep", s, "--out", fresh).returncode == 0
     assert {n: r["h_outlet"] for n, r in _results(fresh).items()} == {n: r["h_outlet"] for n, r in at31.items()}
     stamps = {p: p.stat().st_mtime_ns for p in out.glob("*/summary.json")}
-    res = run_cli("sweep", s, "--out", out)
+    res = run_cli("sweep", s, "--out", out, "--reuse")
     assert res.returncode == 0 and "recomputed" not in res.stdout
     assert {p: p.stat().st_mtime_ns for p in out.glob("*/summary.json")} == stamps
 
@@ -117,7 +127,7 @@ def test_a_changed_table_file_is_recomputed(tmp_path):
     assert run_cli("sweep", s, "--out", out).returncode == 0
     before = _results(out)["theta_deg-29"]["h_outlet"]
     table.write_text("y,u\n0,1\n25,9\n")  # same path, another inlet
-    res = run_cli("sweep", s, "--out", out)
+    res = run_cli("sweep", s, "--out", out, "--reuse", "--force")
     assert res.returncode == 0 and "recomputed" in res.stdout and "an inlet table" in res.stdout
     assert _results(out)["theta_deg-29"]["h_outlet"] != before
 
@@ -157,3 +167,39 @@ def test_set_applies_to_every_point_and_stays_out_of_the_names(tmp_path):
     p.write_text(f"base: {CASES / 'default.yaml'}\nset: {{numerics.nxii: 30}}\ngrid: {{chute.theta_deg: [25.0]}}\n")
     with pytest.raises(InputError, match="nxii"):
         load_sweep(p)
+
+
+def test_a_point_outside_the_flowing_window_fails_validate_and_the_sweep_before_any_solve(tmp_path):
+    s = _sweep(tmp_path, {"numerics.nxi": [6], "chute.length": [200.0], "chute.theta_deg": [28, 50]})
+    for cmd in (("validate", s), ("sweep", s, "--out", tmp_path / "o")):
+        res = run_cli(*cmd)
+        msg = " ".join(res.stderr.split())
+        assert res.returncode == 2 and "Traceback" not in res.stderr, res.stderr
+        assert "1 of 2 points cannot be solved" in msg and "theta_deg-50: chute.theta_deg = 50 lies outside the " \
+            "flowing window" in msg and "theta_deg-28" not in msg
+    assert not (tmp_path / "o").exists()
+
+
+def test_a_failed_point_is_named_and_the_sweep_exits_1(tmp_path):
+    """One point whose Newton cannot converge (one iteration per 50 d step): the other is solved,
+    results.csv has both, the command names the failed point and why, exit 1."""
+    s = tmp_path / "s.yaml"
+    s.write_text(yaml.safe_dump({"name": "fails", "base": str(CASES / "flow.yaml"), "method": "marching",
+                                 "set": {"chute.length": 100.0, "numerics.nxi": 10, "numerics.newton_max_it": 1},
+                                 "grid": {"numerics.dx": [None, 50.0]}}))
+    out = tmp_path / "o"
+    res = run_cli("sweep", s, "--out", out)
+    msg = " ".join(res.stderr.split())
+    assert res.returncode == 1 and "Traceback" not in res.stderr, res.stdout + res.stderr
+    assert "1 of 2 sweep points failed: dx-50:" in msg and "Newton" in msg and "--reuse" in msg
+    rows = _results(out)
+    assert rows["dx-None"]["status"] == "ok" and rows["dx-50"]["status"] == "failed" and rows["dx-50"]["error"]
+
+
+def test_a_case_file_given_to_sweep_and_a_sweep_file_given_to_run_say_which_command(tmp_path):
+    res = run_cli("sweep", CASES / "flow.yaml", "--out", tmp_path / "o")
+    assert res.returncode == 2 and "is a case file" in res.stderr and "chutefem run" in " ".join(res.stderr.split())
+    s = _sweep(tmp_path, {"chute.theta_deg": [28]})
+    res = run_cli("run", s, "--out", tmp_path / "r")
+    msg = " ".join(res.stderr.split())
+    assert res.returncode == 2 and "is a sweep file" in msg and f"chutefem sweep {s}" in msg

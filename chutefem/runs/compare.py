@@ -54,6 +54,7 @@ def compare_case(case: Case, out: Path, reuse: bool, force: bool, tol_rel: float
             log(f"reusing {folders[job.method]}/ (it holds this very case)")
         runs[job.method] = read_run(folders[job.method])
     report = _report(case, runs["fem"], runs["marching"], tol_rel, tol_abs, folders)
+    out.mkdir(parents=True, exist_ok=True)  # both runs may be reused from elsewhere
     _write(out, report, runs, case)
     return report
 
