@@ -7,7 +7,7 @@ included, and the fields as point data under the same short names for every meth
 (FIELDS; their units are in summary.json's ``field_units`` and docs/usage.md).
 ParaView, VTK's vtkXMLUnstructuredGridReader, pyvista and meshio read it as it is
 (tests/test_field_file.py opens it with each); meshio reads no structured grid (.vts),
-and the dolfinx XDMF of earlier versions crashed the pyvista the project installs.
+hence unstructured quadrilaterals.
 
 I and the segregation velocity are inversely proportional to a power of P, which is
 zero at the free surface: they are undefined there and written as NaN (ParaView leaves

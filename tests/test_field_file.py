@@ -78,7 +78,7 @@ def test_fem_and_marching_boundary_rows_agree(tmp_path):
     nodes there, at x = L, on the default case's 50 graded cells across (L = 300 d, FEM nx = 60).
     Measured: u at the surface 8.5425 against 8.5450 (0.03 %), P at the base 19.494 against 19.509
     (0.08 %), f at the base 0.6263 against 0.6306; the first cell centre's f (0.6064), what a
-    constant extension would write, is 6x further from the FEM's base value."""
+    constant extension would write, is 5.6 times further from the FEM's base value."""
     import meshio
 
     rows = {}
