@@ -141,7 +141,7 @@ def check_solvable(path: Path, spec: SweepSpec, points) -> None:
             check_method(spec.method, case, option="method:")
             case.check_flowing_window()
         except ChutefemError as exc:
-            bad.append(f"{name}: {clip(str(exc), 400)}")
+            bad.append(f"{name}: {clip(str(exc), 400).rstrip('.')}")
     if bad:
         shown = "; ".join(bad[:3]) + (f"; and {len(bad) - 3} more" if len(bad) > 3 else "")
         raise InputError(f"invalid sweep {path}: {len(bad)} of {len(points)} points cannot be solved: {shown}. "
@@ -176,7 +176,7 @@ def run_sweep(path: Path, out_root: Path | None = None, jobs: int = 1, progress=
     _write_table(out, spec, points, records)
     failed = [(name, records[name].get("error", "")) for name, _, _ in points if records[name]["status"] != "ok"]
     if failed:
-        listed = "; ".join(f"{name}: {clip(why, 300)}" for name, why in failed[:5])
+        listed = "; ".join(f"{name}: {clip(why, 300).rstrip('.')}" for name, why in failed[:5])
         more = f"; and {len(failed) - 5} more" if len(failed) > 5 else ""
         raise SolverError(f"{len(failed)} of {len(points)} sweep points failed: {listed}{more}. {out}/results.csv "
                           "has every point (status, error); rerun with --reuse to retry only the failed ones.")
