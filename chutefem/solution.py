@@ -3,7 +3,7 @@
 Case in (schema.py), Solution out: the two contracts between the layers. A solver
 (``fem``, ``marching``, ``baseline``) returns a :class:`Solution` on its own grid;
 ``runs/folder.py`` turns it into a run folder (summary.json, profiles.csv, fields.npz
-and the method's ParaView files) and reads a folder back into one, so that compare,
+and the method's field file) and reads a folder back into one, so that compare,
 study, sweep and the post-processing scripts read results one way. The type lives
 beside schema.py rather than in runs/ because the solvers build it: were it defined
 in the layer above them, fem/ and marching/ would import runs/.
@@ -67,7 +67,7 @@ class Solution:
     layer (FEM nodes, or marching cell centres), h(x), the nodal ``fields`` (u, and f in
     binary scenes, each of shape (len(x), len(xi))), the per-station ``profiles`` and the
     method's solve statistics (``stats``: mesh, unknowns, Newton iterations, ... for
-    summary.json). ``paraview`` writes the method's ParaView files into a folder and
+    summary.json). ``write_fields`` writes the method's field file (fields.vtu) into a folder and
     names them (collective under MPI; the FEM's need its dolfinx mesh).
 
     ``case`` and ``model`` are the validated case and its model (model/chute.py) the solve
@@ -84,7 +84,7 @@ class Solution:
     ``summary`` is what summary.json holds (every derived result, runs/summary.py): set on a
     solution returned by ``chutefem.solve`` and on one read back from a run folder. ``writer``
     writes the solution as a run folder (``write``); the layer that finishes a solve sets it
-    (runs/dispatch.py), as the solver sets ``paraview``."""
+    (runs/dispatch.py), as the solver sets ``write_fields``."""
 
     method: str
     scene: str
@@ -97,7 +97,7 @@ class Solution:
     case: Case | None = None
     model: ChuteModel | None = None
     summary: dict | None = None
-    paraview: Callable[[Path], list[str]] | None = None
+    write_fields: Callable[[Path], list[str]] | None = None
     state: dict | None = None
     writer: Callable[..., Path] | None = None
 

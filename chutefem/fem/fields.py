@@ -71,7 +71,7 @@ def structured_fields(pb: ChuteProblem) -> tuple[np.ndarray, np.ndarray, dict[st
     return x, xi, out
 
 
-def write_paraview(pb: ChuteProblem, h: np.ndarray, folder: Path) -> list[str]:
+def write_field_file(pb: ChuteProblem, h: np.ndarray, folder: Path) -> list[str]:
     """fields.vtu (fieldfile.py) at the nodes, physical y = xi h(x); ``h``: the column heights at
     pb.red.xcol. Collective; rank 0 writes."""
     x, xi, fields = structured_fields(pb)

@@ -20,7 +20,7 @@ from ..schema import Case
 from ..solution import Profiles, Solution
 from . import states
 from .diagnostics import Columns, heights
-from .fields import nodal_fields, write_paraview
+from .fields import nodal_fields, write_field_file
 from .newton import NewtonSolver
 from .strategy import SolveReport, StartProvider, Strategy, target_is_adapted
 
@@ -86,7 +86,7 @@ def solution_of(case: Case, nw: NewtonSolver, report: SolveReport, wall: float) 
     }
     return Solution(method="fem", scene=case.scene, x=x, xi=xi, h=h, fields=fields, profiles=profiles,
                     stats=stats, case=case, model=pb.model,
-                    paraview=lambda folder: write_paraview(pb, h, folder), state=states.warm_state(pb, nw.x))
+                    write_fields=lambda folder: write_field_file(pb, h, folder), state=states.warm_state(pb, nw.x))
 
 
 def last_state(case: Case, nw: NewtonSolver, report: SolveReport) -> Solution:
@@ -96,7 +96,7 @@ def last_state(case: Case, nw: NewtonSolver, report: SolveReport) -> Solution:
     x, xi, fields = nodal_fields(pb, nw.x)
     return Solution(method="fem", scene=case.scene, x=x, xi=xi, h=h, fields=fields, profiles=None,
                     stats={"stages": [dict(s) for s in report.stages]}, case=case, model=pb.model,
-                    paraview=lambda folder: write_paraview(pb, h, folder))
+                    write_fields=lambda folder: write_field_file(pb, h, folder))
 
 
 def peak_memory_mb(comm) -> float:

@@ -327,11 +327,11 @@ def solve(case: Case, model: ChuteModel, log: Callable = print) -> Solution:
     log(f"done: {len(xs) - 1} stations, {pm.trials} h trials, {pm.newton_iterations} Newton iterations, "
         f"h(L) = {H[-1]:.6g}, {pm.wall:.1f} s")
 
-    def paraview(folder: Path) -> list[str]:
+    def field_file(folder: Path) -> list[str]:
         write_fields(folder / FIELD_FILE, xs, np.linspace(0.0, 1.0, N_Y), H, node_fields(pm, H, U, F))
         return [FIELD_FILE]
 
     fields = {"u": np.asarray(U, float)} | ({} if F is None else {"f": np.asarray(F, float)})
     return Solution(method="baseline", scene=case.scene, x=xs, xi=np.linspace(0.0, 1.0, N_Y), h=H, fields=fields,
                     profiles=baseline_profiles(pm, xs, H, U, F), stats=stats, case=case, model=model,
-                    paraview=paraview)
+                    write_fields=field_file)

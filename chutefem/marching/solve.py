@@ -65,7 +65,7 @@ def solve(case: Case, model: ChuteModel, log: Callable = print, n: int | None = 
     return Solution(method="marching", scene=case.scene, x=x, xi=col.grid.xi,
                     h=np.broadcast_to(np.asarray(h, float), (len(x),)).copy(), fields=fields, profiles=profiles,
                     stats=_stats(case, pb, res), case=case, model=model,
-                    paraview=lambda folder: write_vtu(folder, col, res.x, res.z, pb.kinematics))
+                    write_fields=lambda folder: write_vtu(folder, col, res.x, res.z, pb.kinematics))
 
 
 def _stats(case: Case, pb, res: MarchResult) -> dict:

@@ -281,7 +281,7 @@ def write_run(sol: Solution, target: Path, force: bool = False, comm=None, start
     summary["resume_key"] = resume_key(sol.case, sol.method)
     summary["provenance"] = provenance(comm.size if comm is not None else 1, started=_utc_start(started))
     with collective_run_dir(Path(target), force, comm) as tmp:
-        files = sol.paraview(tmp) if sol.paraview is not None else []
+        files = sol.write_fields(tmp) if sol.write_fields is not None else []
         if comm is None or comm.rank == 0:
             _write_arrays(sol, tmp)
             write_columns_csv(tmp / PROFILES, sol.profiles.columns())
@@ -304,8 +304,8 @@ def write_failed(sol: Solution, target: Path, error: Exception, comm=None) -> Pa
     target = Path(target)
     failed = target.parent / f"{target.name}.FAILED"
     with collective_run_dir(failed, True, comm) as tmp:
-        if sol.paraview is not None:
-            sol.paraview(tmp)
+        if sol.write_fields is not None:
+            sol.write_fields(tmp)
         if comm is None or comm.rank == 0:
             _write_arrays(sol, tmp)
             write_json(tmp / SUMMARY, {"converged": False, "error": str(error), "scene": sol.scene,
