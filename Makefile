@@ -3,7 +3,8 @@
 # with Python >= 3.12 (pyenv's 3.12.1 on the project's machines).
 # `make docs` builds the documentation site into site/ (warnings are errors);
 # `make reference` rewrites docs/case-reference.md from the case schema;
-# `make lint` runs ruff (installs the dev tools: ruff, pre-commit).
+# `make lint` runs ruff (installs the dev tools: ruff, pre-commit);
+# `make demos` runs the demos (demos/*.py) at full size and renders them into docs/demos/ (dev tools).
 SHELL := /bin/bash
 VENV  := .venv
 STAMP := $(VENV)/.installed
@@ -14,7 +15,7 @@ CASE ?= cases/default.yaml
 # your package"): not a warning about this project, so it is filtered out of the install's output
 QUIET_INSTALL := PYTHONWARNINGS="ignore:Editable installation"
 
-.PHONY: run test venv docs reference lint clean
+.PHONY: run test venv docs reference lint demos clean
 
 venv: $(STAMP)
 
@@ -43,6 +44,9 @@ reference: $(STAMP)
 
 lint: $(DEV_STAMP)
 	$(VENV)/bin/ruff check .
+
+demos: $(DEV_STAMP)
+	$(VENV)/bin/python demos/render.py
 
 clean:
 	rm -rf $(VENV) runs site

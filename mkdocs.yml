@@ -52,6 +52,11 @@ nav:
       - Case-file reference: case-reference.md
       - Python API: api.md
       - Sensitivities and calibration: sensitivity.md
+  - Demos:
+      - The default case: demos/default_case.md
+      - A sweep and its regime plot: demos/sweep.md
+      - Sensitivities and calibration: demos/sensitivities.md
+      - FEM against marching: demos/fem_vs_marching.md
   - The model: model.md
   - Numerics:
       - The solvers: numerics.md
