@@ -130,7 +130,8 @@ def write_page(out: Path, name: str, body: str, figures: dict[str, bytes]) -> Pa
     return out / f"{name}.md"
 
 
-def render(name: str, out: Path, timeout: int) -> Path:
+def render(name: str, out: Path, timeout: int, note: str) -> Path:
+    """Execute demos/<name>.py and write its page, opened by ``note`` and how long the demo took."""
     script = HERE / f"{name}.py"
     size = os.environ.get("CHUTEFEM_DEMO_SIZE", "full")
     start = time.perf_counter()
@@ -139,9 +140,8 @@ def render(name: str, out: Path, timeout: int) -> Path:
     except CellExecutionError as err:
         raise SystemExit(f"demos/{name}.py failed; its page is left as it was:\n{err}") from None
     check_clean(nb, name)
-    wall = time.perf_counter() - start
-    note = (table_note(["demos/render.py", name], ROOT) + f" From `demos/{name}.py`, at {size} size, "
-            f"in {wall:.0f} s. Edit the script, not this page: `make demos` renders it again.")
+    note += (f" From `demos/{name}.py`, at {size} size, in {time.perf_counter() - start:.0f} s. Edit the "
+             "script, not this page: `make demos` renders it again.")
     return write_page(out, name, *to_markdown(nb, name, note))
 
 
@@ -161,9 +161,11 @@ def main(argv: list[str] | None = None) -> int:
         for n, reasons in problems.items():
             print(f"{n}: " + ("; ".join(reasons) if reasons else "current"))
         return 1 if any(problems.values()) else 0
+    # the code that renders, stated before any page is written (a written page is not a change to the code)
+    note = table_note(["demos/render.py", *args.names], ROOT)
     for n in names:
         print(f"{n}: rendering ...", flush=True)
-        print(f"{n}: wrote {render(n, args.out, args.timeout)}")
+        print(f"{n}: wrote {render(n, args.out, args.timeout, note)}")
     return 0
 
 
