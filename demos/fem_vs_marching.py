@@ -123,6 +123,7 @@ for ax, key, label in zip(axes, ("h", "dycom"), ("max relative error in h", r"ma
         ax.loglog([r["wall"] for r in rows], [r[key] for r in rows], style, label=name)
         for r in rows:
             ax.annotate(r["level"], (r["wall"], r[key]), textcoords="offset points", xytext=(4, 4), fontsize=7)
+    ax.xaxis.set_major_locator(matplotlib.ticker.LogLocator(subs=(1.0, 2.0, 5.0)))
     ax.xaxis.set_major_formatter(matplotlib.ticker.ScalarFormatter())
     ax.xaxis.set_minor_formatter(matplotlib.ticker.NullFormatter())
     ax.set(xlabel="wall time of the solve / s", ylabel=label)

@@ -66,10 +66,12 @@ for key in WRT:
 
 # %% [markdown]
 # Per unit of each parameter the numbers are hard to compare; scaled to a change of 1 % of the
-# parameter they show which ones matter. The inclination dominates the flow (h and v_avg), the
-# density ratio and the inclination the segregation; the drag coefficient c enters only the
-# segregation velocity, ∝ 1/c, and moves Δy_com alone. Along the chute, the sensitivity of
-# Δy_com grows as segregation accumulates.
+# parameter they show which ones matter (the plot's scale is logarithmic away from zero). The
+# inclination dominates everything: 1 % of it, a quarter of a degree, moves h(L) by almost a
+# grain diameter. The inlet's mean velocity comes next. The segregation closures c and r move
+# Δy_com by hundredths of a grain diameter per per cent, and h and v_avg by far less: they
+# reach the flow only through the density profile, as far as segregation has got. The
+# sensitivities grow along the chute as the changes accumulate.
 
 # %%
 stations = sorted({row["x"] for row in sens.rows})
@@ -80,6 +82,7 @@ for ax, (quantity, label) in zip(axes, labels.items()):
         per_percent = [0.01 * sens.parameters[key] * sens.derivative(quantity, key, x) for x in stations]
         ax.plot(stations, per_percent, "o-", label=key)
     ax.axhline(0.0, color="0.6", lw=0.8)
+    ax.set_yscale("symlog", linthresh=1e-3)
     ax.set(xlabel="x / d", title=f"change of {label} per 1 % of p")
 axes[0].legend(fontsize=8)
 fig.savefig(OUT / "sensitivities.png", dpi=110)

@@ -144,27 +144,33 @@ fig.savefig(OUT / "regime.png", dpi=110)
 # What the maps say:
 #
 # - **The height** is set by the inclination far more than by the density ratio: the layer
-#   that enters 25 d deep thickens to several times that just inside the lower edge of the
-#   window, where the friction nearly balances gravity and the flow is slow, and thins to a few
-#   grain diameters near the upper edge.
+#   that enters 25 d deep thickens to two or three times that just inside the lower edge of the
+#   window, where friction nearly balances gravity and the flow is slow, and thins to less
+#   than a third of it near the upper edge.
 # - **Segregation** grows with the density ratio, as the segregation velocity ∝ (r − 1) does,
 #   and the distance Δy_com(L) follows the depth of the layer.
-# - **Its length** L_seg falls with θ over the middle of the window, as the faster shear
-#   sorts the grains faster, and with r; blank cells are lengths beyond the 20000 d of the
-#   chute, at small r and low θ, and near the upper edge, where the flow itself takes longest
-#   to develop.
+# - **Its length** L_seg falls with θ over the middle of the window, as the faster shear sorts
+#   the grains faster, and with r (except at 21°). Blank cells are lengths beyond the 20000 d
+#   of the chute: at small r and low θ, and at the upper edge.
+#
+# L_seg is measured against the far-field Δy_com of the heavy flux that reaches the outlet,
+# since the paper's model does not conserve the heavy flux ([The model](../model.md)). Near the
+# edges of the window that reference and the run's own Δy_com differ by up to a quarter
+# (`sweep.csv` has both): at 35° the layer is almost completely separated (below) while L_seg
+# counts as not reached.
 #
 # ## Read along the inclination
 #
 # With f_T = 0.5, complete separation (the heavy half of the layer below the light half) is
 # Δy_com = h/2, so 2 Δy_com/h is the degree of segregation: 0 well mixed, 1 fully separated.
-# The development lengths set side by side show the order of events: where L_flow ≪ L_seg the
-# flow develops first, and the grains sort themselves out on an almost developed flow.
+# The development lengths side by side show the order of events: over most of the window
+# L_flow is a tenth of L_seg or less, so the flow develops first and the grains sort themselves
+# out on an almost developed flow; at 21° the two are comparable.
 #
-# L_flow is missing around 25°: there the inlet's mean velocity 5 √(gd) is within about 2 %
-# of the far-field one, v_avg first overshoots and then creeps towards it as the grains
-# segregate (the density profile changes the rheology), and 95 % of so small a change is not
-# reached on the chute.
+# L_flow is missing or large around 25°: there the inlet's mean velocity 5 √(gd) is within a
+# few per cent of the far-field one, v_avg first overshoots and then creeps towards it as the
+# grains segregate (the density profile changes the rheology), and 95 % of so small a change
+# takes most of the chute or more.
 
 # %%
 fig, axes = plt.subplots(1, 2, figsize=(11, 3.8), layout="constrained")
@@ -173,10 +179,10 @@ for colour, r in zip(("C0", "C1", "C2"), RATIOS):
     axes[0].plot(THETAS, [v["L_seg"] or np.nan for v in s], "o-", color=colour, label=f"L_seg, r = {r:g}")
     axes[0].plot(THETAS, [v["L_flow"] or np.nan for v in s], "^:", color=colour, label=f"L_flow, r = {r:g}")
     axes[1].plot(THETAS, [2 * v["dycom_outlet"] / v["h_outlet"] for v in s], "o-", color=colour, label=f"r = {r:g}")
-axes[0].set(ylabel="length / d", yscale="log", title="development lengths")
+axes[0].set(ylabel="length / d", yscale="log", ylim=(300, 2e5), title="development lengths")
 axes[1].set(ylabel=r"$2\,\Delta y_{com}(L) / h(L)$", ylim=(0, 1.05), title="degree of segregation at the outlet")
 for ax in axes:
     ax.axvspan(window[1], max(THETAS) + 1.5, color="0.85")
     ax.set(xlim=(min(THETAS) - 1.5, max(THETAS) + 1.5), xlabel=r"$\theta$ / deg")
-    ax.legend(fontsize=7, ncol=2 if ax is axes[0] else 1)
+    ax.legend(fontsize=7, ncol=3 if ax is axes[0] else 1, loc="upper center" if ax is axes[0] else "lower right")
 fig.savefig(OUT / "lengths.png", dpi=110)
