@@ -165,5 +165,6 @@ fig.savefig(OUT / "outlet_profiles.png", dpi=110)
 #
 # `sol.write("runs/my_run")` writes the run folder that `chutefem run` writes (summary.json,
 # profiles.csv, the fields for ParaView); [the Python API](../api.md) lists everything a
-# `Solution` holds. The other demos sweep the inclination and density ratio, differentiate and
-# fit the model, and set the FEM against the marching solver.
+# `Solution` holds. The other demos [sweep the inclination and the density ratio](sweep.md),
+# [differentiate and fit the model](sensitivities.md), and [set the FEM against the marching
+# solver](fem_vs_marching.md).

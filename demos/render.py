@@ -40,6 +40,10 @@ PAGES = ROOT / "docs" / "demos"
 FENCED_PYTHON = re.compile(r"^```python\n(.*?)\n```$", re.S | re.M)
 
 
+class RenderError(Exception):
+    """A demo that did not run cleanly: its page is left as it was."""
+
+
 def read_demo(script: Path):
     """The demo as a notebook (jupytext's percent format; no outputs)."""
     import jupytext
@@ -73,12 +77,6 @@ def stale(script: Path, page: Path) -> list[str]:
     return reasons
 
 
-try:
-    from nbclient.exceptions import CellExecutionError
-except ImportError:  # --check needs only jupytext
-    CellExecutionError = RuntimeError
-
-
 def execute(nb, timeout: int):
     """Run every cell of ``nb`` in a fresh kernel, in a temporary folder holding a copy of cases/; the
     notebook with its outputs. A failing cell raises nbclient's CellExecutionError."""
@@ -97,8 +95,8 @@ def check_clean(nb, name: str) -> None:
     for i, cell in enumerate(c for c in nb.cells if c.cell_type == "code"):
         for out in cell.get("outputs", []):
             if out.get("output_type") == "stream" and out.get("name") == "stderr":
-                raise SystemExit(f"demos/{name}.py: code cell {i + 1} wrote to stderr:\n{out['text']}\n"
-                                 "fix the demo (or the warning's cause) and render again")
+                raise RenderError(f"demos/{name}.py: code cell {i + 1} wrote to stderr:\n{out['text']}\n"
+                                  "fix the demo (or the warning's cause) and render again")
 
 
 def to_markdown(nb, name: str, note: str) -> tuple[str, dict[str, bytes]]:
@@ -132,13 +130,15 @@ def write_page(out: Path, name: str, body: str, figures: dict[str, bytes]) -> Pa
 
 def render(name: str, out: Path, timeout: int, note: str) -> Path:
     """Execute demos/<name>.py and write its page, opened by ``note`` and how long the demo took."""
+    from nbclient.exceptions import CellExecutionError
+
     script = HERE / f"{name}.py"
     size = os.environ.get("CHUTEFEM_DEMO_SIZE", "full")
     start = time.perf_counter()
     try:
         nb = execute(read_demo(script), timeout)
     except CellExecutionError as err:
-        raise SystemExit(f"demos/{name}.py failed; its page is left as it was:\n{err}") from None
+        raise RenderError(f"demos/{name}.py failed; its page is left as it was:\n{err}") from None
     check_clean(nb, name)
     note += (f" From `demos/{name}.py`, at {size} size, in {time.perf_counter() - start:.0f} s. Edit the "
              "script, not this page: `make demos` renders it again.")
@@ -163,9 +163,14 @@ def main(argv: list[str] | None = None) -> int:
         return 1 if any(problems.values()) else 0
     # the code that renders, stated before any page is written (a written page is not a change to the code)
     note = table_note(["demos/render.py", *args.names], ROOT)
-    for n in names:
+    for i, n in enumerate(names):
         print(f"{n}: rendering ...", flush=True)
-        print(f"{n}: wrote {render(n, args.out, args.timeout, note)}")
+        try:
+            print(f"{n}: wrote {render(n, args.out, args.timeout, note)}")
+        except RenderError as err:
+            rest = f"\nnot rendered after it: {', '.join(names[i + 1:])}" if names[i + 1:] else ""
+            print(f"{err}{rest}", file=sys.stderr)
+            return 1
     return 0
 
 

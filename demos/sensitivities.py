@@ -127,8 +127,8 @@ print(f"{len(rows)} data points in {data}")
 # `chutefem.calibrate` fits c by bounded least squares (scipy's trust-region reflective
 # method), starting from the case's c = 3, with the exact derivatives as the Jacobian: every
 # evaluation is a Newton solve warm-started from the last one. The standard error comes from the
-# Gauss–Newton covariance scaled by the data's sigma; the truth should lie within about one
-# standard error of the fit (two in one case of twenty).
+# Gauss–Newton covariance scaled by the data's sigma: the truth should lie within one standard
+# error of the fit about two times in three, within two 19 times in 20.
 
 # %%
 fit = chutefem.calibrate(case, data, ["material.c"])

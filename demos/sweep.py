@@ -97,7 +97,7 @@ for theta in THETAS:
               f"L_seg = {s['L_seg'] or math.nan:6.0f}  ({s['newton_iterations']} Newton its, {s['wall_time_s']:.1f} s)")
 
 with open(OUT / "sweep.csv", "w", newline="") as table:
-    keys = ["h_outlet", "v_avg_outlet", "dycom_outlet", "dycom_inf", "L_flow", "L_seg"]
+    keys = ["h_outlet", "v_avg_outlet", "dycom_outlet", "dycom_inf_reference", "L_flow", "L_seg"]
     writer = csv.writer(table)
     writer.writerow(["theta_deg", "density_ratio", *keys])
     writer.writerows([theta, r, *(s[k] for k in keys)] for (theta, r), s in results.items())
@@ -110,7 +110,7 @@ with open(OUT / "sweep.csv", "w", newline="") as table:
 #
 # Each panel colours the (θ, r) grid by one outlet quantity; the grey bands are the
 # inclinations without a steady flow, and the crosses mark the inclinations chutefem refused
-# there (the window depends on the friction alone, not on r).
+# there (the window depends on µ_s, µ_m and a, not on r).
 
 # %%
 def grid_of(key: str, scale: float = 1.0) -> np.ndarray:
@@ -153,16 +153,30 @@ fig.savefig(OUT / "regime.png", dpi=110)
 #   the grains faster, and with r (except at 21°). Blank cells are lengths beyond the 20000 d
 #   of the chute: at small r and low θ, and at the upper edge.
 #
-# L_seg is measured against the far-field Δy_com of the heavy flux that reaches the outlet,
-# since the paper's model does not conserve the heavy flux ([The model](../model.md)). Near the
-# edges of the window that reference and the run's own Δy_com differ by up to a quarter
-# (`sweep.csv` has both): at 35° the layer is almost completely separated (below) while L_seg
-# counts as not reached.
+# ## What L_seg is measured against
+#
+# L_seg is the distance at which Δy_com has covered 95 % of the way to a reference: the run's
+# own value where Δy_com saturates on the chute, else the far-field Δy_com of the heavy flux
+# that reaches the outlet (the paper's model does not conserve the heavy flux: [The
+# model](../model.md)). For the points where L_seg is not reached, Δy_com(L) beside that
+# reference and beside h(L)/2, the Δy_com of complete separation:
+
+# %%
+print(f"{'theta':>6}{'r':>5}{'Delta y_com(L)':>16}{'reference':>11}{'h(L)/2':>8}")
+for (theta, r), s in results.items():
+    if s["L_seg"] is None:
+        print(f"{theta:6.1f}{r:5.1f}{s['dycom_outlet']:16.2f}{s['dycom_inf_reference']:11.2f}{s['h_outlet'] / 2:8.2f}")
+
+# %% [markdown]
+# At low θ and small r the chute is simply too short. At the upper edge the reference is as
+# large as complete separation of the outlet's layer or larger: the layer there is almost
+# completely separated (below) while L_seg counts as not reached.
 #
 # ## Read along the inclination
 #
-# With f_T = 0.5, complete separation (the heavy half of the layer below the light half) is
-# Δy_com = h/2, so 2 Δy_com/h is the degree of segregation: 0 well mixed, 1 fully separated.
+# Complete separation, every heavy grain below every light one, puts the two centres of mass
+# h/2 apart whatever the proportions, so 2 Δy_com/h is the degree of segregation: 0 well
+# mixed, 1 fully separated.
 # The development lengths side by side show the order of events: over most of the window
 # L_flow is a tenth of L_seg or less, so the flow develops first and the grains sort themselves
 # out on an almost developed flow; at 21° the two are comparable.
