@@ -61,7 +61,11 @@ class Chute(_Block):
         description="inclination theta in degrees; a steady flow needs it inside the flowing window set by "
         "mu_s, mu_m and a (20.16-37.65 deg for the defaults)",
     )
-    length: float = Field(1000.0, gt=0.0, description="chute length L in grain diameters, > 0")
+    # The upper bound refuses a mistyped length (1e30 ends in Newton failures far down the chute,
+    # with advice that does not apply) before any solve; 1e7 d is 10 km of millimetre grains.
+    length: float = Field(
+        1000.0, gt=0.0, le=1e7, description="chute length L in grain diameters, in (0, 1e7]"
+    )
 
 
 class Material(_Block):

@@ -113,6 +113,8 @@ def test_oversized_and_malformed_case_files_are_refused_with_the_cause(tmp_path)
     big.write_text("name: big\nchute:\n  length: " + "9" * 2_000_000 + "\n")
     long_int = tmp_path / "long_int.yaml"
     long_int.write_text("name: x\nscene: flow\nchute:\n  length: " + "9" * 900_000 + "\n")
+    far = tmp_path / "far.yaml"
+    far.write_text("name: x\nscene: flow\nchute:\n  length: 1e30\n")
     long_name = tmp_path / "long_name.yaml"
     long_name.write_text("name: " + "a" * 900_000 + "\n")
     as_list = tmp_path / "as_list.yaml"
@@ -124,6 +126,7 @@ def test_oversized_and_malformed_case_files_are_refused_with_the_cause(tmp_path)
     expect = {
         big: "is 2.0 MB; case and sweep files are at most 1 MB",
         long_int: "chute.length = 9999999999",
+        far: "chute.length = 1e+30 (a decimal number): Input should be less than or equal to 10000000",
         long_name: "(900002 characters)",
         as_list: "'material' must be a block of keys (a YAML mapping",
         nested: "'inlet.velocity' must be a block of keys",
