@@ -3,9 +3,8 @@
 ``fast`` (a large system on one rank): J is assembled by dolfinx into its own CSR matrix (scalar
 rows: node-major, the component within the node, the PETSc layout of a blocked space) whose
 arrays a PETSc AIJ matrix shares without a copy; else into a PETSc matrix through its
-local-to-global map. Why: dolfinx's insertion is the cheaper one (measured at 1000 x 100 on the
-box scheme, then five forms, one per quadrature rule: 0.56 s against 1.19 s through
-MatSetValuesBlockedLocal), but its CSR matrix has no distributed PETSc counterpart without a
+local-to-global map. Why: dolfinx's insertion is about twice as fast as PETSc's blocked
+insertion (docs/design-notes.md, "Large systems"), but its CSR matrix has no distributed PETSc counterpart without a
 copy, and it holds three MPI communicators for as long as it lives: MPICH has 2048, and a
 process that keeps ~700 problems unreleased (the test suite did) runs out of them, after which
 MUMPS fails to start. A large system's solver frees its J after each reduction (newton.py,

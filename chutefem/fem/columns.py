@@ -7,7 +7,7 @@ dofs h_j onto every 2D H-node of column j, so the reduced unknowns are
 exact: T^T sums each column's H-rows, i.e. tests the constraint rows with
 column-constant functions, and no dense column coupling is ever formed.
 This is the smallest exact system (a Lagrange-multiplier formulation in pure
-UFL costs 2-3x time and memory, measured in the feasibility study).
+UFL costs 2-3x time and memory).
 
 T is a distributed PETSc AIJ matrix with *global* reduced column indices, so
 it works for any dolfinx partition, columns split across ranks included:
@@ -129,9 +129,9 @@ class Reduction:
 
     def ptap(self, J, detached: bool = False):
         """J_r = T^T J T (``Jr``, kept: its nonzero pattern and the KSP's operators stay the same),
-        as T^T (J T), two products. Why: 0.48 s at 1000 x 100 for the first (symbolic) product
-        against 1.38 s for PETSc's PtAP (its fastest algorithm here, "rap"), 0.11 s against 0.17 s
-        for the numeric one; bitwise the same J_r (measured).
+        as T^T (J T), two products. Why: about three times faster than PETSc's PtAP for the
+        first (symbolic) product and faster for a repeat, with bitwise the same J_r
+        (docs/design-notes.md, "The reduction J_r = T^T J T").
 
         ``detached``: J_r holds no reference to J (a PETSc product keeps its factors alive for
         its numeric phase, and J T is as large as J), so that J can be freed; each later

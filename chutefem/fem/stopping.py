@@ -1,29 +1,23 @@
 """When a Newton stage has converged, and when it has stopped converging.
 
-PETSc's default test (|F| < atol, or |F| <= rtol |F_0|) is kept as it is; two decisions
-are added, each for a failure measured on the stiff cases (issue 14):
+PETSc's default test (|F| < atol, or |F| <= rtol |F_0|) is kept as it is; two decisions are
+added, each for a failure of the stiff cases that the default test cannot see:
 
 - **stagnation**: a stage whose residual has not fallen by STALL_FACTOR over the last
-  STALL_WINDOW iterations has stopped converging (SNES_DIVERGED_LOCAL_MIN). Measured:
-  from the marching start at r = 5 (125 x 25 graded) the residual went 316 -> 10.3 and then
-  9.9 .. 8.6 over 40 line-search-limited iterations; continuation steps past the fold of
-  the discrete solution branch sat at one value for 50. The window is long because slow
-  is not stuck: the r = 4 sequencing stage (250 x 50) crawled 1.218, 1.218, 1.218, 1.217,
-  1.214, 1.207, 1.192, 1.166 ... 0.424 and then converged quadratically (a 10 % / 4
-  iterations rule cut it). A fixed iteration cap in place of this test (15 on the marching
-  start) put the strategy's path at an edge: a start that needed 16 iterations on
-  another machine took a far costlier path.
+  STALL_WINDOW iterations has stopped converging (SNES_DIVERGED_LOCAL_MIN), so that the
+  strategy moves on to its next start. The window is long because slow is not stuck: a
+  sequencing stage may crawl for several iterations before Newton's quadratic phase. A fixed
+  iteration cap in its place would put the strategy's path at an edge (one iteration more on
+  another machine, a far costlier path).
 - **a converged step where the residual has a floor**: the logit g = ln f/(1-f) of f at a
-  depleted free surface tends to -infinity in the discrete solution (f_N ~ e^(-Pe)), and
-  Newton moves it by ~1 per iteration, so the residual falls only linearly (rate 1/e
-  measured, r = 4 at 20.36 deg) or sits at a floor while the state no longer changes (the
-  near-plug inlet, 125 x 25 adapted: |F| 23.6 -> 4.1e-7, then 4.09e-7 .. 4.07e-7 with a
-  physical step of 5.3e-8 every iteration, and the stage was thrown away). The stage has
-  converged when the full Newton step, measured in the physical fields (u and m, h relative
-  to their largest value, f = expit(g) absolutely), is below STEP_TOL, the residual has
-  fallen FLOOR_DROP below the stage's first one and falls slower than FLOOR_RATE per
-  iteration (so Newton's quadratic phase keeps the default test:
-  a run that converges today stops where it stopped).
+  depleted free surface tends to -infinity in the discrete solution (f_N ~ e^(-Pe)), and Newton
+  moves it by ~1 per iteration, so the residual falls only linearly or sits at a floor while
+  the state no longer changes. The stage has converged when the full Newton step, measured in
+  the physical fields (u and m, h relative to their largest value, f = expit(g) absolutely), is
+  below STEP_TOL, the residual has fallen FLOOR_DROP below the stage's first one and falls
+  slower than FLOOR_RATE per iteration (so Newton's quadratic phase keeps the default test).
+
+The cases that set these constants are in docs/design-notes.md ("Step limits and stage tests").
 """
 
 from __future__ import annotations
@@ -55,8 +49,8 @@ def physical_step(x, y, fields: dict, scales: dict) -> float:
 
     First order in f because that is the Newton correction's size in f: where f is saturated
     (1e-34 at a depleted surface node) the step in g is round-off amplified by the vanishing
-    Jacobian column (measured |dg| = 1e3 at the near-plug floor) and moves nothing the
-    equations see; its nonlinear effect, expit(g - dg) - expit(g), would read as 1."""
+    Jacobian column (|dg| of order 1e3) and moves nothing the equations see; its nonlinear
+    effect, expit(g - dg) - expit(g), would read as 1."""
     worst = 0.0
     if not np.all(np.isfinite(y)):  # a step with inf/NaN (a singular factorisation) is no step to accept
         return np.inf

@@ -29,15 +29,13 @@ first and falls back to its cold strategy, fem/strategy.py). With several worker
 seed the point farthest from those running); every later job goes to the next free
 worker with the state of the nearest finished point, which crosses to the worker with
 the job (pickled: a few arrays). A job gets the states of its NEIGHBOURS nearest solved
-points and tries them in turn before its cold strategy: on the paper's 29 deg grid (main
-before the causal box scheme) the point r = 1.9, f_T = 0.5 does not converge from r = 1.5
-(nor cold from the marching start: 233 Newton iterations of continuation in r) but does
-from f_T = 0.3 in 7. A resumed (finished) point has no state in memory and starts nobody. A warm start changes
-the path, not the result: the solution is the same discrete solution to Newton's
-tolerance (tests/test_sweep_warm.py). Once NEIGHBOUR_MISSES jobs in a row found no start in
-their neighbours' states, the batch's remaining jobs start cold: on the flow scene's theta sweep
-(cases/paper/mono_theta_sweep.yaml, 1 deg steps over a 10000 d chute) no neighbour's state
-converges and trying two per point made the sweep 1.7x slower than ``--cold``.
+points and tries them in turn before its cold strategy: a state one grid step away can fail
+where the next-nearest converges. A resumed (finished) point has no state in memory and starts
+nobody. A warm start changes the path, not the result: the solution is the same discrete
+solution to Newton's tolerance (tests/test_sweep_warm.py). Once NEIGHBOUR_MISSES jobs in a row
+found no start in their neighbours' states, the batch's remaining jobs start cold, so that a grid
+whose neighbours never help (a flow scene's theta sweep over a long chute) costs little more
+than ``--cold`` (docs/design-notes.md, "Sweeps", has the cases).
 """
 
 from __future__ import annotations
@@ -230,7 +228,7 @@ def walk(todo: list[tuple[Job, bool]], runner, pool, slots: int, records: dict, 
                 finish(fut, running.pop(fut))
 
 
-NEIGHBOURS = 2  # states handed to a job, nearest first (measured: the second rescued a point, see below)
+NEIGHBOURS = 2  # states handed to a job, nearest first (the second can rescue a point: see the docstring)
 NEIGHBOUR_MISSES = 2  # after this many jobs in a row whose neighbours' states all failed, the rest start cold
 
 
