@@ -200,8 +200,13 @@ def limit(case_file: CaseArg = None, out_dir: OutOpt = None, set_: SetOpt = None
     target, state = write_limit(case, _folder(out_dir, case, "limit", set_), force)
     out.print(f"fully developed state of '{case.name}' ({case.scene}; lengths in d, velocities in sqrt(g d)):")
     for k, v in state.summary().items():
-        meaning, unit = LIMIT_QUANTITIES.get(k, (k, ""))
-        out.print(f"  {k:11s} = {v:<14.10g} {'' if unit == '1' else unit:18s} {meaning}")
+        if isinstance(v, dict):  # the species, each with its own numbers
+            for name, entry in v.items():
+                numbers = ", ".join(f"{kk} = {vv:.10g}" for kk, vv in entry.items() if vv is not None)
+                out.print(f"  {name:11s}: {numbers}")
+        elif v is not None:
+            meaning, unit = LIMIT_QUANTITIES.get(k, (k, ""))
+            out.print(f"  {k:11s} = {v:<14.10g} {'' if unit == '1' else unit:18s} {meaning}")
     out.print(f"written to {target}/ (summary.json, profiles.csv)")
 
 

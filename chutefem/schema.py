@@ -28,12 +28,15 @@ from pydantic import (
 )
 
 from .errors import NoSteadyFlowError
+from .model.mixture import Mixture
 from .model.physics import DEFAULT_SHEAR_RATE_FLOOR, Laws, Rheology, flowing_window_deg
-from .tables import read_table
+from .tables import read_mixture_table, read_table
 
 MU_S_DEFAULT = math.tan(math.radians(20.16))
 MU_M_DEFAULT = math.tan(math.radians(37.65))
 PHI_MAX = 0.74  # densest sphere packing
+MAX_SPECIES = 8
+SUM_TOLERANCE = 1e-9  # inlet fractions must sum to 1 within this
 
 Scene = Literal["flow", "segregation", "coupled"]
 
@@ -68,11 +71,28 @@ class Chute(_Block):
     )
 
 
+class Species(_Block):
+    """One species of a mixture: equal-size grains that differ from the others only in density."""
+
+    name: str = Field(
+        pattern=r"^[A-Za-z][A-Za-z0-9_]*$", max_length=40,
+        description="species name (a letter, then letters, digits or _): names its outputs (ycom_<name>, f_<name>)",
+    )
+    density: float = Field(
+        gt=0.0, description="density > 0, in any unit: only the ratios to the lightest species' density enter",
+    )
+
+
 class Material(_Block):
     """The grains: mu(I) rheology, diffusion and drag (sources of the defaults: docs/model.md)."""
 
     density_ratio: float | None = Field(
-        None, ge=1.0, description="rho_H/rho_L, >= 1 (binary scenes; default 2.0)"
+        None, ge=1.0, description="rho_H/rho_L, >= 1 (binary scenes; default 2.0): the shortcut for the species "
+        "list [L, H] of densities 1 and density_ratio"
+    )
+    species: list[Species] | None = Field(
+        None, description=f"a mixture of 2 to {MAX_SPECIES} species, each {{name, density}} (docs/model.md, "
+        "Mixtures of N species); instead of density_ratio",
     )
     solids_fraction: float = Field(0.58, gt=0.0, le=PHI_MAX, description="solids fraction phi in (0, 0.74]")
     mu_s: float = Field(
@@ -96,6 +116,30 @@ class Material(_Block):
                 "(mu(I) rises from mu_s at I = 0 to mu_m as I -> infinity)"
             )
         return self
+
+    @model_validator(mode="after")
+    def _species_list(self):
+        sp = self.species
+        if sp is None:
+            return self
+        if self.density_ratio is not None:
+            raise ValueError("material.species and material.density_ratio are both given: density_ratio is the "
+                             "shortcut for a binary [L, H]; keep one of them (a species list sets every density)")
+        if not 2 <= len(sp) <= MAX_SPECIES:
+            raise ValueError(f"material.species lists {len(sp)} species: a mixture has 2 to {MAX_SPECIES} "
+                             "(one species: use scene 'flow')")
+        names = [s.name for s in sp]
+        twice = sorted({n for n in names if names.count(n) > 1})
+        if twice:
+            raise ValueError(f"material.species: the name {twice[0]!r} is given twice; every species needs its "
+                             "own name")
+        return self
+
+    def mixture(self) -> Mixture:
+        """The species of a scene with species: the list, or the density_ratio shortcut [L, H]."""
+        if self.species is not None:
+            return Mixture.of_densities([s.name for s in self.species], [s.density for s in self.species])
+        return Mixture.binary(self.density_ratio)
 
 
 
@@ -130,21 +174,30 @@ class VelocityInlet(_Block):
 
 
 class ConcentrationInlet(_Block):
-    """Inlet heavy fraction f0(y), binary scenes only: uniform f_T or a table (CSV of y,f)."""
+    """Inlet fractions, scenes with species only: the binary's heavy fraction f0(y) (uniform f_T or a
+    table, CSV of y,f), or with material.species every species' fraction (uniform ``values`` or a
+    table, CSV of y and one column per species)."""
 
     profile: Literal["uniform", "table"] = Field("uniform", description="uniform | table")
     value: float | None = Field(
         None, ge=0.0, le=1.0,
-        description="inlet heavy fraction f_T (profile uniform; default 0.5), strictly inside (0, 1)",
+        description="inlet heavy fraction f_T (profile uniform, density_ratio; default 0.5), strictly inside (0, 1)",
     )
-    file: Path | None = Field(None, strict=False, description="CSV of y,f (profile: table), relative to the case file")
+    values: dict[str, float] | None = Field(
+        None, description="inlet fraction of every species by name, each >= 0, summing to 1 (profile uniform, "
+        "material.species)",
+    )
+    file: Path | None = Field(
+        None, strict=False, description="CSV of y,f (density_ratio) or of y and one column per species named in its "
+        "header, rows summing to 1 (material.species); profile table, relative to the case file",
+    )
 
     _absolute_file = field_validator("file")(lambda cls, v, info: _resolve(v, info) if v is not None else v)
 
     @model_validator(mode="before")
     @classmethod
     def _defaults(cls, data: Any):
-        if isinstance(data, dict) and data.get("profile", "uniform") == "uniform":
+        if isinstance(data, dict) and data.get("profile", "uniform") == "uniform" and "values" not in data:
             data = {"value": 0.5, **data}
         return data
 
@@ -152,19 +205,34 @@ class ConcentrationInlet(_Block):
     def _consistent(self):
         if self.profile == "table":
             if self.file is None:
-                raise ValueError("profile 'table' needs 'file: <CSV with columns y,f>'")
-            if self.value is not None:
-                raise ValueError("'value' is not used with profile 'table': remove it")
-            read_table(self.file, "f", 0.0, 1.0)
-        else:
-            if self.file is not None:
-                raise ValueError("'file' is only used with profile 'table', not 'uniform': remove it")
-            if self.value in (0.0, 1.0):
-                raise ValueError(
-                    f"value = {self.value:g} is a single species, not a mixture: use 0 < value < 1, "
-                    "or scene 'flow' for a monodisperse layer"
-                )
+                raise ValueError("profile 'table' needs 'file: <CSV with columns y,f, or y and one per species>'")
+            if self.value is not None or self.values is not None:
+                raise ValueError("'value' and 'values' are not used with profile 'table': remove them")
+            return self
+        if self.file is not None:
+            raise ValueError("'file' is only used with profile 'table', not 'uniform': remove it")
+        if self.value is not None and self.values is not None:
+            raise ValueError("'value' (the binary's heavy fraction) and 'values' (every species' fraction) are both "
+                             "given: keep one")
+        if self.value in (0.0, 1.0):
+            raise ValueError(
+                f"value = {self.value:g} is a single species, not a mixture: use 0 < value < 1, "
+                "or scene 'flow' for a monodisperse layer"
+            )
+        if self.values is not None:
+            _check_fractions(self.values)
         return self
+
+
+def _check_fractions(values: dict[str, float]) -> None:
+    """Uniform inlet fractions by species: each in [0, 1], summing to 1 within SUM_TOLERANCE."""
+    for name, v in values.items():
+        if not 0.0 <= v <= 1.0:
+            raise ValueError(f"values.{name} = {v!r}: a fraction lies in [0, 1]")
+    total = math.fsum(values.values())
+    if abs(total - 1.0) > SUM_TOLERANCE:
+        raise ValueError(f"values sum to {total!r}, not 1 (within {SUM_TOLERANCE:g}): the fractions of every "
+                         "species together fill the layer")
 
 
 class Inlet(_Block):
@@ -363,7 +431,8 @@ class Case(_Block):
             inlet.setdefault("concentration", {})
             data["inlet"] = inlet
             mat = dict(data.get("material") or {})
-            mat.setdefault("density_ratio", 2.0)
+            if mat.get("species") is None:
+                mat.setdefault("density_ratio", 2.0)
             data["material"] = mat
         if scene == "segregation":
             data.setdefault("flow", {})
@@ -384,6 +453,12 @@ class Case(_Block):
                     f"scene 'flow' is monodisperse but material.density_ratio = {r:g}: "
                     "remove it (or set 1), or use scene 'coupled' for a binary mixture"
                 )
+            if self.material.species is not None:
+                raise ValueError("scene 'flow' is monodisperse but material.species lists a mixture: remove it, or "
+                                 "use scene 'coupled' (or 'segregation') for a mixture")
+        else:
+            self._check_inlet_fractions()
+            self._check_species_numerics()
         if s != "segregation" and self.flow is not None:
             raise ValueError(f"block 'flow' (prescribed kinematics) is only used by scene 'segregation', not '{s}'")
         if self.base.slip_velocity >= self.inlet_mean_velocity_or_inf():
@@ -427,6 +502,54 @@ class Case(_Block):
             )
         return self
 
+    def _check_inlet_fractions(self) -> None:
+        """The inlet fractions fit the species: a binary's value or (y, f) table, or one fraction (or
+        table column) for every species of material.species."""
+        conc, species = self.inlet.concentration, self.material.species
+        if species is None:
+            if conc.values is not None:
+                raise ValueError("inlet.concentration.values gives every species' fraction, but the case has no "
+                                 "material.species (its density_ratio is a binary): use inlet.concentration.value "
+                                 "(the heavy fraction), or list the species in material.species")
+            if conc.profile == "table":
+                try:
+                    read_table(conc.file, "f", 0.0, 1.0)
+                except ValueError as exc:
+                    raise ValueError(f"inlet.concentration.file: {exc}") from None
+            return
+        names = [sp.name for sp in species]
+        if conc.profile == "table":
+            try:
+                read_mixture_table(conc.file, names, SUM_TOLERANCE)
+            except ValueError as exc:
+                raise ValueError(f"inlet.concentration.file: {exc}") from None
+            return
+        if conc.values is None:
+            raise ValueError(f"inlet.concentration.values is needed with material.species: give the fraction of "
+                             f"every species, e.g. values: {{{', '.join(f'{n}: ...' for n in names)}}} "
+                             "(inlet.concentration.value is the binary shortcut's heavy fraction)")
+        missing = [n for n in names if n not in conc.values]
+        unknown = [n for n in conc.values if n not in names]
+        if missing or unknown:
+            raise ValueError(f"inlet.concentration.values names {sorted(conc.values)} but material.species lists "
+                             f"{names}" + (f"; missing: {', '.join(missing)}" if missing else "")
+                             + (f"; not a species: {', '.join(unknown)}" if unknown else ""))
+
+    def _check_species_numerics(self) -> None:
+        """More than two species need the box scheme with f itself as the unknown: the logit-Galerkin form
+        is the binary's (its logit does not generalise to N fractions summing to 1)."""
+        if self.material.species is None or len(self.material.species) <= 2:
+            return
+        n = self.numerics
+        if self.species_scheme != "box" or n.species_unknown != "fraction":
+            raise ValueError(
+                f"a mixture of {len(self.material.species)} species needs the FEM box scheme with f itself as the "
+                "unknown (numerics.species_scheme box or auto, numerics.degree 1, numerics.species_unknown fraction; "
+                "with model.transport conservative numerics.species_x euler): the logit-Galerkin scheme and the logit "
+                "unknown are the binary's. This case has numerics.species_scheme = "
+                f"{n.species_scheme}, numerics.degree = {n.degree}, numerics.species_unknown = {n.species_unknown}, "
+                f"numerics.species_x = {n.species_x}")
+
     def _box_applies(self) -> bool:
         conservative_galerkin_x = self.model.transport == "conservative" and self.numerics.species_x != "euler"
         return self.numerics.degree == 1 and self.scene != "flow" and not conservative_galerkin_x
@@ -453,20 +576,22 @@ class Case(_Block):
 
     # -- derived -------------------------------------------------------------
     @property
-    def binary(self) -> bool:
+    def has_species(self) -> bool:
         return self.scene != "flow"
 
-    @property
-    def density_ratio(self) -> float:
-        return self.material.density_ratio if self.binary else 1.0
+    def mixture(self) -> Mixture | None:
+        """The species of the case (None in a flow scene): material.species, or the density_ratio
+        shortcut [L, H]."""
+        return self.material.mixture() if self.has_species else None
 
     def laws(self) -> Laws:
         m = self.material
+        mixture = self.mixture()
         return Laws(
             theta=math.radians(self.chute.theta_deg),
             phi=m.solids_fraction,
             rheology=Rheology(m.mu_s, m.mu_m, m.I0),
-            r=self.density_ratio,
+            ratios=mixture.solved_ratios if mixture is not None else (),
             a=m.a,
             b=m.b,
             c=m.c,

@@ -27,7 +27,7 @@ from chutefem.fem.diagnostics import Columns, heights
 from chutefem.fem.states import snapshot
 from chutefem.loading import load_case
 from chutefem.model.bagnold import bagnold_velocity
-from chutefem.model.limits import binary_state, fully_developed
+from chutefem.model.limits import fully_developed, mixture_state
 from chutefem.runs.dispatch import run_case
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -108,11 +108,11 @@ def _coupled_far_field(nxi, scheme="box"):
     model = build_model(case)
     cols = Columns(pb).integrals(nw.x)
     Q = pb.flux(pb.r)
-    far = binary_state(model.laws, Q, float(cols["q_H"][-1]))
+    far = mixture_state(model.laws, Q, [float(cols["q_H"][-1])])
     h = heights(pb, nw.x)
     xi, v, snap = outlet_profile(nw, 1)  # the species unknown: f (box) or g = logit f (galerkin)
     f_out = pb.disc.fraction_of(v)
-    f_far = np.interp(xi * far.h_inf, far.profiles["y"], far.profiles["f"])
+    f_far = np.interp(xi * far.h_inf, far.profiles["y"], far.profiles["f"][0])
     # saturation: nothing changes over the last 20 % of the chute
     j = column_at(nw, 0.8)
     sat_h = abs(h[j] - h[-1])
@@ -135,7 +135,7 @@ LOGIT_FAR = {25: {"h_defect": 4.809e-3, "f_defect": 2.601e-3}, 50: {"h_defect": 
 @pytest.mark.slow
 def test_coupled_reaches_fully_developed_state_of_outlet_heavy_flux(record_property):
     """theta = 31, L = 40000, 125 x 50 and 125 x 100, box scheme: h and f(xi) at the outlet against
-    binary_state(Q, Q_H,out) within BOX_FAR at nxi = 100, both defects at order 2 in nxi (within 0.15)."""
+    mixture_state(Q, Q_H,out) within BOX_FAR at nxi = 100, both defects at order 2 in nxi (within 0.15)."""
     res = {nxi: _coupled_far_field(nxi) for nxi in (50, 100)}
     record_property("far_field", res)
     r = res[100]

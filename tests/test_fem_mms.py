@@ -99,9 +99,9 @@ def exact_fields(ex: dict, scene: str, laws, msh, transport: str = "paper") -> f
         m = 1.0 - xi
         return forms.Fields(u=u, h=h, rho=1.0, P=laws.pressure(h * m), gd=u.dx(1) / h, xi=xi, m=m,
                             rho_stress=1.0, mesh=msh, **cons)
-    rho = laws.rho(ex["f"])
+    rho = laws.rho([ex["f"]])
     return forms.Fields(u=u, h=h, rho=rho, P=laws.pressure(h * ex["m"]), gd=u.dx(1) / h, xi=xi,
-                        g=ex["g"], f=ex["f"], m=ex["m"], rho_stress=rho, mesh=msh, **cons)
+                        g=(ex["g"],), f=(ex["f"],), m=ex["m"], rho_stress=rho, mesh=msh, **cons)
 
 
 # -- one discrete MMS problem ----------------------------------------------------
@@ -128,10 +128,10 @@ def mms_solve(scene: str, nx: int, nxi: int, degree: int = 1, m_top: float = 0.0
         F = forms.momentum(fw, v, laws, dx, supg, degree) - forms.momentum(fe, v, laws, dx, supg, degree)
     elif scene == "segregation":
         v = ufl.TestFunction(V)
-        fw = forms.Fields(u=ex["u"], h=ex["h"], rho=laws.rho(expit(w, ufl)), P=fe.P, gd=fe.gd, xi=ex["xi"],
-                          g=w, f=expit(w, ufl), m=fe.m, rho_stress=fe.rho, mesh=msh)
+        fw = forms.Fields(u=ex["u"], h=ex["h"], rho=laws.rho([expit(w, ufl)]), P=fe.P, gd=fe.gd, xi=ex["xi"],
+                          g=(w,), f=(expit(w, ufl),), m=fe.m, rho_stress=fe.rho, mesh=msh)
         if scheme == "box":
-            F = box.species(fw, v, laws, msh, ds_top) - box.species(fe, v, laws, msh, ds_top)
+            F = box.species(fw, (v,), laws, msh, ds_top) - box.species(fe, (v,), laws, msh, ds_top)
         else:
             ms = forms.Measures(dx)
             F = forms.segregation(fw, v, laws, ms, supg, degree) - forms.segregation(fe, v, laws, ms, supg, degree)
@@ -150,10 +150,10 @@ def mms_solve(scene: str, nx: int, nxi: int, degree: int = 1, m_top: float = 0.0
         dxq, dxq_f = forms.column_measures(msh, disc)
         Fe = forms.momentum(fe, t[0], laws, dx_, supg, degree)
         if scene == "coupled" and scheme == "box" and transport == "conservative":
-            Fe += box.conservative_species(fe, t[1], laws, msh) + forms.overburden(fe, t[2], dx_)
+            Fe += box.conservative_species(fe, (t[1],), laws, msh) + forms.overburden(fe, t[2], dx_)
             Fe += box.continuity(fe, t[comps.index("omf")], msh)
         elif scene == "coupled" and scheme == "box":
-            Fe += box.species(fe, t[1], laws, msh, ds_top) + forms.overburden(fe, t[2], dx_)
+            Fe += box.species(fe, (t[1],), laws, msh, ds_top) + forms.overburden(fe, t[2], dx_)
         elif scene == "coupled":
             Fe += (forms.segregation(fe, t[1], laws, forms.Measures(dx_, dxq, dxq_f, ds_out), supg, degree)
                    + forms.overburden(fe, t[2], dx_))
@@ -360,7 +360,7 @@ def test_mms_box_species_regular_surface_trace(scene, monkeypatch, record_proper
     on the regular surface m_top = 0.3 the same scheme converges at theory from the second refinement
     on: f L2 2, H1 1, the nodes below the surface 2, and the segregation scene's surface nodes reach 2
     on the last (the coupled surface nodes: 1.48, 1.72 rising, not asserted)."""
-    monkeypatch.setattr(box, "surface_trace", lambda f_top: f_top)
+    monkeypatch.setattr(box, "surface_traces", lambda f_top, groups: f_top)
     errs, orders = _box_study(scene, 0.3)
     record_property("errors", errs)
     check_orders(orders, {"f_L2": 2.0, "f_H1": 1.0, "f_node_below": 2.0}, record_property, "orders", start=1)
@@ -520,20 +520,20 @@ def test_weak_forms_are_the_mapped_physical_equations(operator, record_property)
     X = ufl.variable(x)
     Y = ufl.variable(xi * height(x))
     u, f, m = _physical_state(X, Y, height(X))
-    P, rho = laws.K * laws.phi * m, laws.rho(f)
+    P, rho = laws.K * laws.phi * m, laws.rho([f])
     gd = ufl.diff(u, Y)
     if operator == "momentum":
         flux = laws.shear_stress(gd, P, rho, ufl)
         R = laws.phi * rho * (u * ufl.diff(u, X) - laws.sin) - ufl.diff(flux, Y)
     else:
-        flux = (laws.segregation_coefficient(gd, P, rho, ufl) * f * (1.0 - f)
+        flux = (laws.segregation_coefficient(gd, P, rho, laws.r - 1.0, ufl) * f * (1.0 - f)
                 + laws.diffusivity(gd, ufl) * ufl.diff(f, Y))
         R = u * ufl.diff(f, X) - ufl.diff(flux, Y)
     # mapped side: the same functions of (x, xi); the forms take the derivatives
     h = height(x)
     um, fm, mm = _physical_state(x, xi * h, h)
-    kw = dict(u=um, h=h, rho=laws.rho(fm), P=laws.K * laws.phi * mm, gd=um.dx(1) / h, xi=xi, f=fm,
-              rho_stress=laws.rho(fm), mesh=msh)
+    kw = dict(u=um, h=h, rho=laws.rho([fm]), P=laws.K * laws.phi * mm, gd=um.dx(1) / h, xi=xi, f=(fm,),
+              rho_stress=laws.rho([fm]), mesh=msh)
     V = fem.functionspace(msh, ("Lagrange", 1))
     v = ufl.TestFunction(V)
     dx = ufl.Measure("dx", domain=msh, metadata={"quadrature_degree": 12})
@@ -577,9 +577,9 @@ def test_mms_conservative_box_q1(record_property):
 
 def test_mms_box_species_euler_regular_surface_trace(monkeypatch, record_property):
     euler = box.species
-    monkeypatch.setattr(box, "surface_trace", lambda f_top: f_top)
-    monkeypatch.setattr(box, "species", lambda fl, w, laws, mesh, ds_top, x_scheme="galerkin":
-                        euler(fl, w, laws, mesh, ds_top, "euler"))
+    monkeypatch.setattr(box, "surface_traces", lambda f_top, groups: f_top)
+    monkeypatch.setattr(box, "species", lambda fl, tests, laws, mesh, ds_top, x_scheme="galerkin", groups=None:
+                        euler(fl, tests, laws, mesh, ds_top, "euler"))
     errs, orders = study("coupled", BOX_COUPLED_MESHES[:-1], m_top=0.3, scheme="box")
     record_property("errors", errs)
     check_orders(orders, {"f_L2": 1.0, "f_node_below": 1.0, "f_node_surface": 1.0}, record_property, "orders",

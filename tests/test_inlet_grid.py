@@ -38,7 +38,7 @@ def plug_case(tmp_path: Path, *sets):
 def discrete_inlet_error(case, spec) -> float:
     """The FEM's own discrete inlet column (its Dirichlet data on the mesh) against the profile."""
     pb = ChuteProblem.of_case(case, spec, MPI.COMM_SELF)
-    err = pb.flux(pb.model.laws.r) / pb.model.Q - 1.0
+    err = pb.flux(pb.r) / pb.model.Q - 1.0
     pb.release()
     return err
 
@@ -73,7 +73,7 @@ def test_linear_inlet_keeps_the_graded_cells(sets):
     spec = target_grid(case)
     assert not target_is_adapted(spec)
     model = build_model(case)
-    err = inlet_grid.flux_error(model.inlet, model.laws.phi, model.laws.r, Discretisation.of_case(case),
+    err = inlet_grid.flux_error(model.inlet, model.laws.phi, model.laws.ratios, Discretisation.of_case(case),
                                 spec.xi_nodes())
     assert abs(err) < 1e-14
 

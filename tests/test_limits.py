@@ -10,13 +10,16 @@ from chutefem.case_model import build_model
 from chutefem.errors import NoSteadyFlowError
 from chutefem.loading import load_case
 from chutefem.model.bagnold import bagnold_flux, bagnold_height, bagnold_velocity
-from chutefem.model.limits import binary_state, monodisperse_state
+from chutefem.model.limits import mixture_state, monodisperse_state
+
+TERNARY = ["material.species=[{name: glass, density: 1.0}, {name: alumina, density: 1.6}, {name: steel, density: 3.1}]",
+           "inlet.concentration.values={glass: 0.4, alumina: 0.3, steel: 0.3}"]
 
 
 def inlet_fluxes(case):
-    """(Q, Q_H) of the case's inlet."""
+    """(Q, the solved species' mass fluxes) of the case's inlet."""
     model = build_model(case)
-    return model.Q, model.Q_H
+    return model.Q, model.Q_species
 
 
 def fully_developed(case):
@@ -58,39 +61,79 @@ def test_limit_theta29_matches_closed_form_h_inf():
 
 
 def _shoot_in_y(laws, f_base, M, slip=0.0):
-    """Independent check: integrate the BVP in physical y with an implicit method."""
+    """Independent check: integrate the BVP in physical y with an implicit method, the log-ratios
+    g_i = ln(f_i / f_1) of the solved species from the fractions ``f_base`` at the base."""
     I_star = laws.rheology.inverse(laws.mu_star)
-    B = laws.B
+    B1 = math.cos(laws.theta) / (6.0 * laws.c * laws.b)
+    r = np.array(laws.ratios)
+    n = r.size
 
     def rhs(y, z):
-        m, g, u = z[0], z[1], z[2]
-        f = 1.0 / (1.0 + math.exp(-g))
-        rho = 1.0 + (laws.r - 1.0) * f
+        m, g, u = z[0], z[1:1 + n], z[1 + n]
+        e = np.exp(g)
+        f = e / (1.0 + e.sum())
+        rho = 1.0 + np.dot(r - 1.0, f)
         gd = I_star * math.sqrt(laws.K * laws.phi * max(m, 0.0) / rho)
-        return [-rho, -B / (laws.sin * laws.phi * max(m, 1e-300)), gd,
-                laws.phi * rho * u, laws.phi * laws.r * f * u]
+        return [-rho, *(-(r - 1.0) * B1 / (laws.sin * laws.phi * max(m, 1e-300))), gd,
+                laws.phi * rho * u, *(laws.phi * r * f * u)]
 
     surface = lambda y, z: z[0] - 1e-11 * M
     surface.terminal = True
-    g0 = math.log(f_base / (1 - f_base))
-    sol = solve_ivp(rhs, (0, 10 * M), [M, g0, slip, 0, 0], method="Radau", rtol=1e-11, atol=1e-13, events=surface)
-    return sol.t_events[0][0], sol.y_events[0][0]
+    f_base = np.asarray(f_base)
+    g0 = np.log(f_base / (1.0 - f_base.sum()))
+    sol = solve_ivp(rhs, (0, 10 * M), [M, *g0, slip, 0, *np.zeros(n)], method="Radau", rtol=1e-11, atol=1e-13,
+                    events=surface)
+    return sol.t_events[0][0], sol.y_events[0][0], n
 
 
-@pytest.mark.parametrize("r,theta", [(2.0, 25.0), (1.5, 29.0), (2.7, 31.0)])
-def test_binary_state_against_shooting_in_y(r, theta):
-    case = load_case(None, [f"material.density_ratio={r}", f"chute.theta_deg={theta}"])
+@pytest.mark.parametrize("overrides", [["material.density_ratio=2.0", "chute.theta_deg=25"],
+                                       ["material.density_ratio=1.5", "chute.theta_deg=29"],
+                                       ["material.density_ratio=2.7", "chute.theta_deg=31"],
+                                       [*TERNARY, "chute.theta_deg=27"]], ids=["r2", "r1.5", "r2.7", "ternary"])
+def test_mixture_state_against_shooting_in_y(overrides):
+    case = load_case(None, overrides)
     laws = case.laws()
-    Q, QH = inlet_fluxes(case)
-    st = binary_state(laws, Q, QH)
+    Q, Qs = inlet_fluxes(case)
+    st = mixture_state(laws, Q, Qs)
     M = st.profiles["P"][0] / (laws.K * laws.phi)
-    h, z = _shoot_in_y(laws, st.f_base, M)
+    h, z, n = _shoot_in_y(laws, st.f_base_species, M)
     assert h == pytest.approx(st.h_inf, rel=1e-8)
-    assert z[3] == pytest.approx(Q, rel=1e-8)
-    assert z[4] == pytest.approx(QH, rel=1e-8)
-    # heavy grains at the base, light at the top; f -> 0 at the surface as a power law
-    assert st.profiles["f"][0] > 0.9 and st.profiles["f"][-2] < 0.05
+    assert z[2 + n] == pytest.approx(Q, rel=1e-8)
+    assert z[3 + n:] == pytest.approx(np.array(Qs), rel=1e-8)
+    # the heaviest species at the base, the lightest at the top: it takes over the surface
+    f = st.profiles["f"]
+    assert f[-1][0] > 0.9 and sum(fk[-2] for fk in f) < 0.05
     assert st.dycom_inf > 0
+    assert list(np.argsort(st.ycom_inf)) == list(np.argsort(-np.array([1.0, *laws.ratios])))
+
+
+def test_mixture_state_fractions_are_exponentials_of_one_function_of_depth():
+    """f_i = w_i exp(-r_i Lambda) / sum_j w_j exp(-r_j Lambda): ln(f_i / f_j) are all linear in one
+    function of depth, with slopes -(r_i - r_j)."""
+    case = load_case(None, [*TERNARY, "chute.theta_deg=27"])
+    laws = case.laws()
+    st = fully_developed(case)
+    f = st.fraction_profiles()
+    inner = slice(0, -40)  # below the surface layer, where the lightest species' fraction is not 1 - 1e-16
+    g2, g3 = (np.log(f[f"f_{n}"][inner] / f["f_glass"][inner]) for n in ("alumina", "steel"))
+    r2, r3 = laws.ratios
+    Lambda = -g3 / (r3 - 1.0)
+    assert np.allclose(g2 - g2[0], -(r2 - 1.0) * (Lambda - Lambda[0]), rtol=1e-7, atol=1e-8)
+
+
+def test_mixture_state_of_two_equal_densities_is_the_binary():
+    """Two species of equal density behave as one: the ternary [L 1, A 2, B 2] with 0.3 + 0.2 of the heavy
+    ones is the binary r = 2 with 0.5, and the heavy ones' ratio is their inlet ratio at every depth."""
+    binary = fully_developed(load_case(None, ["material.density_ratio=2.0"]))
+    ternary = fully_developed(load_case(None, [
+        "material.species=[{name: L, density: 1.0}, {name: A, density: 2.0}, {name: B, density: 2.0}]",
+        "inlet.concentration.values={L: 0.5, A: 0.3, B: 0.2}"]))
+    assert ternary.h_inf == pytest.approx(binary.h_inf, rel=1e-10)
+    assert ternary.dycom_inf == pytest.approx(binary.dycom_inf, rel=1e-9)
+    fA, fB = ternary.profiles["f"]
+    assert np.allclose(fA + fB, binary.profiles["f"][0], rtol=1e-8, atol=1e-12)
+    inner = slice(0, -1)
+    assert np.abs(fA[inner] / fB[inner] - 1.5).max() < 1e-10
 
 
 def test_binary_state_with_r_one_is_bagnold():
@@ -108,15 +151,34 @@ def test_segregation_limit_is_zero_flux_equilibrium():
     case = load_case(None, ["scene=segregation"])
     st = fully_developed(case)
     laws = case.laws()
-    y, f, u = st.profiles["y"], st.profiles["f"], st.profiles["u"]
-    A = laws.B / (laws.sin * laws.phi * laws.rho(0.5))
-    g0 = math.log(st.f_base / (1 - st.f_base))
+    y, (f,), u = st.profiles["y"], st.profiles["f"], st.profiles["u"]
+    A = laws.exclusion_B(laws.r - 1.0) / (laws.sin * laws.phi * laws.rho([0.5]))
+    f_base = st.f_base_species[0]
+    g0 = math.log(f_base / (1 - f_base))
     exact = 1.0 / (1.0 + np.exp(-(g0 + A * np.log1p(-y[:-1] / st.h_inf))))
     assert np.allclose(f[:-1], exact, rtol=1e-7, atol=1e-10)
     # the prescribed flow conserves int u f dy: the far field carries the inlet's
     heavy = quad(lambda yy: np.interp(yy, y, u) / (1 + math.exp(-(g0 + A * math.log1p(-yy / st.h_inf)))),
                  0, st.h_inf, limit=200)[0]
-    assert heavy == pytest.approx(st.Q_H / (laws.phi * laws.r), rel=1e-5)
+    assert heavy == pytest.approx(st.Q_species[0] / (laws.phi * laws.r), rel=1e-5)
+
+
+def test_segregation_limit_of_a_ternary_conserves_every_species_flux():
+    """Frozen flow, three species: each species' volume flux int u f_i dy is the inlet's, and the log-ratios
+    are linear in ln(1 - y/h) with slopes (r_i - 1) B_1 / (sin(theta) phi rho_T)."""
+    case = load_case(None, ["scene=segregation", *TERNARY])
+    model = build_model(case)
+    st = fully_developed(case)
+    laws, kin = case.laws(), model.kinematics
+    y, u = st.profiles["y"], st.profiles["u"]
+    f = st.profiles["f"]
+    for fk, q in zip(f, kin.volume_fluxes):
+        assert quad(lambda yy: np.interp(yy, y, u * fk), 0, st.h_inf, limit=400)[0] == pytest.approx(q, rel=2e-4)
+    rest = 1.0 - f[0] - f[1]
+    s = np.log1p(-y[1:-20] / st.h_inf)
+    for fk, r in zip(f, laws.ratios):
+        slope = np.polyfit(s, np.log(fk[1:-20] / rest[1:-20]), 1)[0]
+        assert slope == pytest.approx(laws.exclusion_B(r - 1.0) / (laws.sin * laws.phi * kin.rho_T), rel=1e-6)
 
 
 @pytest.mark.parametrize("theta", [20.0, 19.0, 37.7, 38.0, 60.0])

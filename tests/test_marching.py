@@ -19,8 +19,8 @@ from chutefem.loading import load_case
 from chutefem.marching.jacobian import ColouredJacobian
 from chutefem.marching.problem import build_problem
 from chutefem.marching.solve import column_profiles, march
-from chutefem.model.closures import bernoulli, exclusion_flux
-from chutefem.model.limits import binary_state, fully_developed, segregation_limit
+from chutefem.model.closures import bernoulli, pair_flux
+from chutefem.model.limits import fully_developed, mixture_state, segregation_limit
 from chutefem.runs.dispatch import run_case
 
 QUIET = lambda *a: None
@@ -73,10 +73,11 @@ def test_species_flux_detailed_balance_and_bounds():
     f_lo = np.array([0.3, 0.6, 0.9, 0.99])
     g_hi = np.log(f_lo / (1 - f_lo)) - Pe  # the discrete equilibrium logit f_{j+1} = logit f_j - Pe
     f_hi = 1 / (1 + np.exp(-g_hi))
-    assert np.abs(exclusion_flux(f_lo, f_hi, 1.0, Pe)).max() < 1e-14
+    binary = lambda lo, hi: pair_flux(lo, hi, 1.0 - lo, 1.0 - hi, 1.0, Pe)  # heavy against light
+    assert np.abs(binary(f_lo, f_hi)).max() < 1e-14
     # an empty donor cannot give: no heavy leaves a cell with f = 0, none enters one with f = 1
-    assert (exclusion_flux(np.zeros(4), f_hi, 1.0, Pe) <= 0).all()
-    assert (exclusion_flux(f_lo, np.zeros(4), 1.0, Pe) >= 0).all()
+    assert (binary(np.zeros(4), f_hi) <= 0).all()
+    assert (binary(f_lo, np.zeros(4)) >= 0).all()
     assert np.allclose(bernoulli(np.array([1e-9, 0.0])), 1.0)
 
 
@@ -129,9 +130,9 @@ def test_coupled_tends_to_fully_developed_state_of_the_outlet_heavy_flux():
     case = load_case(None, ["chute.theta_deg=29", "chute.length=100000", "numerics.nxi=50",
                             "numerics.surface_grading=1"])  # uniform cells, as pinned
     pb, res, c = _outlet(case)
-    fd = binary_state(case.laws(), pb.column.Q, float(c.q_H[-1]))
+    fd = mixture_state(case.laws(), pb.column.Q, [float(c.q_H[-1])])
     f = pb.column.split(res.z[-1])[0]["f"]
-    f_exact = np.interp(pb.column.grid.xi, fd.profiles["xi"], fd.profiles["f"])
+    f_exact = np.interp(pb.column.grid.xi, fd.profiles["xi"], fd.profiles["f"][0])
     assert c.h[-1] / fd.h_inf - 1 == pytest.approx(-5.65e-5, rel=PIN)
     assert np.abs(f - f_exact).max() == pytest.approx(8.71e-5, rel=PIN)
     assert c.dycom[-1] / fd.dycom_inf - 1 == pytest.approx(-2.86e-4, rel=PIN)
@@ -143,7 +144,7 @@ def test_segregation_conserves_heavy_flux_and_tends_to_equilibrium():
     assert np.abs(c.q_H / c.q_H[0] - 1).max() < 1e-11  # prescribed u: exactly conserved
     lim = segregation_limit(build_model(case).kinematics)
     f = pb.column.split(res.z[-1])[0]["f"]
-    f_exact = np.interp(pb.column.grid.xi, lim.profiles["xi"], lim.profiles["f"])
+    f_exact = np.interp(pb.column.grid.xi, lim.profiles["xi"], lim.profiles["f"][0])
     assert np.abs(f - f_exact).max() < 1e-3
     assert abs(c.dycom[-1] / lim.dycom_inf - 1) < 1e-3
 

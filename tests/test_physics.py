@@ -41,21 +41,23 @@ def test_stress_is_odd_and_smooth_through_zero_shear(laws):
 
 
 def test_segregation_over_diffusion_is_B_over_tau(laws):
-    gd, P, rho = 0.4, 3.0, 1.2
-    S = laws.segregation_coefficient(gd, P, rho)
+    gd, P, rho = 0.4, 3.0, laws.rho([0.3])  # a binary at f = 0.3
+    S = laws.segregation_coefficient(gd, P, rho, laws.r - 1.0)
     D = laws.diffusivity(gd)
     mu = laws.friction(gd, P, rho)
-    assert S / D == pytest.approx(laws.B / (mu * P), rel=1e-14)
+    B = laws.exclusion_B(laws.r - 1.0)
+    assert S / D == pytest.approx(B / (mu * P), rel=1e-14)
     # = B / tau up to the shear-rate floor: tau carries gd/|gd|_r = 1 - O(delta^2/gd^2)
-    assert S / D == pytest.approx(laws.B / laws.shear_stress(gd, P, rho), rel=10 * (laws.delta / gd) ** 2)
-    assert laws.segregation_velocity(0.3, gd, P, rho) == pytest.approx(-S * 0.7)
+    assert S / D == pytest.approx(B / laws.shear_stress(gd, P, rho), rel=10 * (laws.delta / gd) ** 2)
+    # its heavy species sinks at S (1 - f): S(r_H - rho) = S(r - 1) (1 - f)
+    assert laws.segregation_velocity(laws.r, gd, P, rho) == pytest.approx(-S * 0.7, rel=1e-14)
 
 
 def test_laws_build_ufl_expressions(laws):
     mesh_free = ufl.Coefficient(ufl.FunctionSpace(
         ufl.Mesh(__import__("basix.ufl").ufl.element("Lagrange", "quadrilateral", 1, shape=(2,))),
         __import__("basix.ufl").ufl.element("Lagrange", "quadrilateral", 1)))
-    expr = laws.segregation_coefficient(mesh_free, 1.0 + mesh_free**2, laws.rho(expit(mesh_free, ufl)), ufl)
+    expr = laws.segregation_coefficient(mesh_free, 1.0 + mesh_free**2, laws.rho([expit(mesh_free, ufl)]), 1.0, ufl)
     assert isinstance(expr, ufl.core.expr.Expr)
 
 

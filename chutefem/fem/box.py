@@ -51,7 +51,7 @@ from __future__ import annotations
 import ufl
 
 from ..model import quadrature as rules
-from ..model.closures import exclusion_flux, peclet, surface_trace
+from ..model.closures import peclet, species_fluxes, surface_traces
 from ..model.physics import Laws, expit
 from .quadrature import measure
 
@@ -71,45 +71,65 @@ def upstream(v, mesh):
     return v if isinstance(v, (int, float)) else v - ufl.Jacobian(mesh)[0, 0] * v.dx(0)
 
 
-def species(fl, w, laws: Laws, mesh, ds_top, x_scheme: str = "galerkin"):
-    """The paper's species equation, tested with w (``fl``: forms.Fields with the species unknown,
-    g = logit f or f itself (g None), and m the overburden, or the frozen flow's P/(K phi h) in a segregation scene).
+def species(fl, tests, laws: Laws, mesh, ds_top, x_scheme: str = "galerkin", groups=((0,), (1,))):
+    """The paper's species equations of every solved species, species k tested with ``tests[k]``
+    (``fl``: forms.Fields with the species unknowns, g = logit f or f itself (g None), and m the
+    overburden, or the frozen flow's P/(K phi h) in a segregation scene; ``groups``: the species by
+    density, for the surface traces, model/closures.surface_traces).
 
-    ``x_scheme``: galerkin (Gauss in x) or euler: backward Euler in x, every term of node
-    column i evaluated at x_i in its upstream cell [x_{i-1}, x_i] (quadrature at the cell's
-    downstream end), the transport the difference ((h f)_i - (h f)_{i-1}) / dx and h' the same
-    one-sided difference, so the mesh motion keeps f = 1 uniform (the discrete GCL)."""
+    The segregation-diffusion fluxes of all species are one sum of pairwise fluxes
+    (``segregation_fluxes``); every other term is the species' own (``transport``), the same
+    operator for each."""
     dx_node, dx_edge = measures(mesh, x_scheme)
-    dxi, f_b, f_t, a = _cell_nodes(fl, mesh)
-    v = fl.g if fl.g is not None else fl.f
+    cells = _cell_nodes(fl, mesh)
+    fluxes = segregation_fluxes(fl, laws, cells)
+    traces = surface_traces(fl.f, groups)
+    F = None
+    for k, w in enumerate(tests):
+        Fk = transport(fl, k, w, mesh, ds_top, x_scheme, cells, traces[k]) - fluxes[k] * w.dx(1) * dx_edge
+        F = Fk if F is None else F + Fk
+    return F
+
+
+def transport(fl, k, w, mesh, ds_top, x_scheme: str, cells, trace):
+    """Species k's transport along x and mesh motion, tested with w: ``x_scheme`` galerkin (Gauss in x)
+    or euler: backward Euler in x, every term of node column i evaluated at x_i in its upstream cell
+    [x_{i-1}, x_i] (quadrature at the cell's downstream end), the transport the difference
+    ((h f)_i - (h f)_{i-1}) / dx and h' the same one-sided difference, so the mesh motion keeps f = 1
+    uniform (the discrete GCL). ``cells``: _cell_nodes; ``trace``: the species' surface trace."""
+    dx_node, dx_edge = measures(mesh, x_scheme)
+    dxi, f_b, f_t, a = cells
+    v, f = (fl.g if fl.g is not None else fl.f)[k], fl.f[k]
     to_f = _to_f(fl)
     # transport (lumped in xi) and mesh motion (donor cell; surface: packed-top closure)
     c = -fl.xi * fl.hp
-    G = c * ufl.conditional(ufl.gt(c, 0.0), f_b, f_t)
+    G = c * ufl.conditional(ufl.gt(c, 0.0), f_b[k], f_t[k])
     uw = fl.u * w
     receding = ds_top is not None and not isinstance(fl.hp, float)
     if x_scheme == "euler":
         hf_up = upstream(fl.h, mesh) * to_f(upstream(v, mesh))
-        F = fl.u * (fl.h * fl.f - hf_up) / ufl.Jacobian(mesh)[0, 0] * w * dx_node - G * uw.dx(1) * dx_edge
+        F = fl.u * (fl.h * f - hf_up) / ufl.Jacobian(mesh)[0, 0] * w * dx_node - G * uw.dx(1) * dx_edge
         if receding:  # at the surface node of column i (the node rule's weight there is dxi / 2)
             at_top = ufl.gt(fl.xi, 1.0 - 1e-9)
-            F += ufl.conditional(at_top, -2.0 / dxi * fl.hp * surface_trace(fl.f) * uw, 0.0) * dx_node
+            F += ufl.conditional(at_top, -2.0 / dxi * fl.hp * trace * uw, 0.0) * dx_node
     else:
-        F = fl.u * (fl.h * fl.f).dx(0) * w * dx_node - G * uw.dx(1) * dx_edge
+        F = fl.u * (fl.h * f).dx(0) * w * dx_node - G * uw.dx(1) * dx_edge
         if receding:
-            F += -fl.hp * surface_trace(fl.f) * uw * ds_top
-    return F - segregation_flux(fl, laws, f_b, f_t, a) * w.dx(1) * dx_edge
+            F += -fl.hp * trace * uw * ds_top
+    return F
 
 
 def _cell_nodes(fl, mesh):
-    """(dxi, f_b, f_t, a) of a cell at its xi-midpoint: the cell height, f at its two nodes (the
-    unknown, g = logit f or f itself, is linear in xi), and the length a of the segregation flux's
-    integral (3/4 of the top cell: its upper node stands for [1 - dxi/2, 1] at 1 - dxi/4)."""
+    """(dxi, f_b, f_t, a) of a cell at its xi-midpoint: the cell height, the solved species' fractions
+    at its two nodes (tuples; each unknown, g = logit f or f itself, is linear in xi), and the length a
+    of the segregation flux's integral (3/4 of the top cell: its upper node stands for [1 - dxi/2, 1]
+    at 1 - dxi/4)."""
     dxi = ufl.Jacobian(mesh)[1, 1]  # columns are aligned: the cell height in xi
     to_f = _to_f(fl)
-    v_b, v_t = xi_ends(fl.g if fl.g is not None else fl.f, mesh)
+    ends = [xi_ends(v, mesh) for v in (fl.g if fl.g is not None else fl.f)]
     top = ufl.gt(fl.xi + 0.5 * dxi, 1.0 - 1e-9)
-    return dxi, to_f(v_b), to_f(v_t), ufl.conditional(top, 0.75 * dxi, dxi)
+    return (dxi, tuple(to_f(e[0]) for e in ends), tuple(to_f(e[1]) for e in ends),
+            ufl.conditional(top, 0.75 * dxi, dxi))
 
 
 def xi_ends(v, mesh):
@@ -123,18 +143,19 @@ def _to_f(fl):
     return (lambda s: expit(s, ufl)) if fl.g is not None else (lambda s: s)
 
 
-def segregation_flux(fl, laws: Laws, f_b, f_t, a):
-    """The upward heavy flux Phi of segregation-diffusion through a cell's midpoint: the
-    exponentially fitted exclusion flux with Pe from int dxi/m from node b to b + a (m linear
-    in the cell, integrated exactly)."""
+def segregation_fluxes(fl, laws: Laws, cells):
+    """The upward flux of every solved species through a cell's midpoint by segregation and diffusion:
+    the sum of the exponentially fitted pairwise exclusion fluxes (model/closures.species_fluxes), with
+    Pe_ij from int dxi/m from node b to b + a (m linear in the cell, integrated exactly)."""
+    _, f_b, f_t, a = cells
     m_xi = fl.m.dx(1)
     m_b = xi_ends(fl.m, fl.mesh)[0]
     log_integral = (ufl.ln(m_b + m_xi * a) - ufl.ln(m_b)) / m_xi
     rho_mu = 0.5 * (laws.rho(f_b) + laws.rho(f_t)) if fl.rho_stress is fl.rho else fl.rho_stress
     mu = laws.friction(fl.gd, fl.P, rho_mu, ufl)
-    Pe = peclet(laws, mu, log_integral)
     k = laws.diffusivity(fl.gd, ufl) / (fl.h * a)
-    return exclusion_flux(f_b, f_t, k, Pe, ufl)
+    ratios = (1.0, *laws.ratios)
+    return species_fluxes(f_b, f_t, k, lambda i, j: peclet(laws, mu, log_integral, ratios[i] - ratios[j]), ufl)
 
 
 # -- the conservative transport (model.transport = conservative) ------------------------------
@@ -161,18 +182,25 @@ def segregation_flux(fl, laws: Laws, f_b, f_t, a):
 # with dx < ~5 d (measured: 250 x 50 and 400 x 25 stalled, 200 x 25 converged).
 
 
-def conservative_species(fl, w, laws: Laws, mesh):
-    """The conservative species equation on the control volumes (backward Euler in x)."""
+def conservative_species(fl, tests, laws: Laws, mesh):
+    """The conservative species equations on the control volumes (backward Euler in x), species k
+    tested with ``tests[k]``."""
     dx_node, dx_edge = measures(mesh, "euler")
-    dxi, f_b, f_t, a = _cell_nodes(fl, mesh)
-    v = fl.g if fl.g is not None else fl.f
-    huf_up = upstream(fl.h, mesh) * upstream(fl.u, mesh) * _to_f(fl)(upstream(v, mesh))
-    F = (fl.h * fl.u * fl.f - huf_up) / ufl.Jacobian(mesh)[0, 0] * w * dx_node
-    flux = segregation_flux(fl, laws, f_b, f_t, a)
-    if fl.om_faces is not None:  # None: a prescribed x-independent flow, W = 0
-        W = face_velocity(fl.om_faces, mesh)
-        flux += W * ufl.conditional(ufl.gt(W, 0.0), f_b, f_t)
-    return F - flux * w.dx(1) * dx_edge
+    cells = _cell_nodes(fl, mesh)
+    _, f_b, f_t, _ = cells
+    fluxes = segregation_fluxes(fl, laws, cells)
+    F = None
+    for k, w in enumerate(tests):
+        v = (fl.g if fl.g is not None else fl.f)[k]
+        huf_up = upstream(fl.h, mesh) * upstream(fl.u, mesh) * _to_f(fl)(upstream(v, mesh))
+        Fk = (fl.h * fl.u * fl.f[k] - huf_up) / ufl.Jacobian(mesh)[0, 0] * w * dx_node
+        flux = fluxes[k]
+        if fl.om_faces is not None:  # None: a prescribed x-independent flow, W = 0
+            W = face_velocity(fl.om_faces, mesh)
+            flux += W * ufl.conditional(ufl.gt(W, 0.0), f_b[k], f_t[k])
+        Fk = Fk - flux * w.dx(1) * dx_edge
+        F = Fk if F is None else F + Fk
+    return F
 
 
 def face_velocity(om, mesh):

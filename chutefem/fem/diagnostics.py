@@ -15,6 +15,8 @@ from dolfinx import fem
 from dolfinx.fem import petsc as fpetsc
 from petsc4py import PETSc
 
+from ..model.mixture import species_fields
+from ..solution import Profiles
 from . import forms
 from .columns import Reduction
 from .jit import compile_form
@@ -52,8 +54,8 @@ class Columns:
         return out
 
     def integrals(self, x) -> dict:
-        """name -> per-column int_0^1 (.) dxi at the reduced state ``x`` (U, q, and with an f field
-        q_H, f_mean, xif_mean)."""
+        """name -> per-column int_0^1 (.) dxi at the reduced state ``x`` (U, q, and with species per
+        solved species q_H, f_mean, xif_mean: forms.column_forms)."""
         self.pb.expand(x)
         out = {k: self.sums(form) for k, form in self.forms.items()}
         weight = out.pop("weight")
@@ -61,6 +63,18 @@ class Columns:
 
     def release(self) -> None:
         self.sum.release()
+
+
+def profiles_from(pb: ChuteProblem, h, cols: dict) -> Profiles:
+    """The Profiles of per-column data: h and the column integrals ``cols`` (Columns.integrals; U, q and
+    per solved species q_H.., f_mean.., xif_mean..; q and q_H may be absent, as in a derivative's)."""
+    n, mixture = len(pb.disc.species), pb.model.mixture
+    if not n:
+        return Profiles.from_integrals(pb.red.xcol, h, cols["U"], cols.get("q"))
+    fluxes = [cols[k] for k in species_fields(n, "q_H")] if "q_H" in cols else None
+    return Profiles.from_integrals(pb.red.xcol, h, cols["U"], cols.get("q"), fluxes,
+                                   [cols[k] for k in species_fields(n, "f_mean")],
+                                   [cols[k] for k in species_fields(n, "xif_mean")], mixture.names, mixture.ratios)
 
 
 def heights(pb: ChuteProblem, x) -> np.ndarray:
@@ -71,13 +85,11 @@ def heights(pb: ChuteProblem, x) -> np.ndarray:
 
 
 def f_range(pb: ChuteProblem, x) -> tuple[float, float] | None:
-    """(min f, max f) over the nodes of the reduced state ``x``; None without an f field."""
-    sp = pb.disc.species
-    if sp is None:
+    """(min f, max f) over the nodes and the solved species of the reduced state ``x``; None without species."""
+    values = [pb.disc.fraction_of(pb.red.gather_component(x, pb.components.index(sp))[:, 2]) for sp in pb.disc.species]
+    if not values:
         return None
-    v = pb.red.gather_component(x, pb.components.index(sp))[:, 2]
-    f = pb.disc.fraction_of(v)
-    return float(f.min()), float(f.max())
+    return float(min(f.min() for f in values)), float(max(f.max() for f in values))
 
 
 def largest_residual(pb: ChuteProblem, Fr) -> str:

@@ -2,7 +2,7 @@
 
 A :class:`Discretisation` is passed whole to every function that depends on a choice: the
 components of the blocked unknown, the quadrature rules of the column integrals, and the
-species unknown's relation to f (logit f, or f itself).
+species unknowns' relation to their fractions (logit f, or f itself).
 """
 
 from __future__ import annotations
@@ -12,6 +12,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..model import quadrature as rules
+from ..model.mixture import species_fields
 from ..model.physics import expit, logit
 
 F_CLIP = 1e-12  # data f is clipped to [F_CLIP, 1 - F_CLIP] for its logit
@@ -22,7 +23,9 @@ class Discretisation:
     """``scene`` flow | segregation | coupled; ``transport`` paper | conservative; ``scheme``: the
     species equation across the layer, box (finite volumes in xi, fem/box.py) | galerkin (logit
     Galerkin); ``degree``: of the Lagrange fields; ``supg``; ``species_x``: the box scheme along x,
-    euler | galerkin; ``species_unknown``: g (logit f) | f (f itself, the box scheme's default)."""
+    euler | galerkin; ``species_unknown``: g (logit f) | f (f itself, the box scheme's default);
+    ``n_species``: the number of solved species (N - 1 of a mixture of N; the logit-Galerkin scheme
+    and the logit unknown take one)."""
 
     scene: str
     transport: str = "paper"
@@ -31,14 +34,20 @@ class Discretisation:
     supg: bool = False
     species_x: str = "galerkin"
     species_unknown: str = "g"
+    n_species: int = 1
+
+    def __post_init__(self):
+        if self.n_species > 1 and (self.scheme != "box" or self.species_unknown != "f"):
+            raise ValueError("more than one solved species needs the box scheme with f itself as the unknown")
 
     @classmethod
     def of_case(cls, case) -> Discretisation:
         n = case.numerics
         box = case.species_scheme == "box"
         unknown = "f" if box and n.species_unknown == "fraction" else "g"
+        mixture = case.mixture()
         return cls(case.scene, case.model.transport, case.species_scheme, n.degree, n.supg,
-                   n.species_x if box else "galerkin", unknown)
+                   n.species_x if box else "galerkin", unknown, len(mixture.solved) if mixture is not None else 1)
 
     @property
     def box(self) -> bool:
@@ -55,22 +64,22 @@ class Discretisation:
 
     @property
     def components(self) -> tuple[str, ...]:
-        """Names of the blocked unknown's components: flow (u, h), coupled (u, species, m, h),
-        segregation (species), the species unknown named by ``species_unknown``; the conservative
-        transport adds om = W as a field (not in a segregation scene, whose prescribed flow is
-        x-independent: W = 0), and with the box scheme also omf, W on the control volumes' faces
-        (box.continuity)."""
-        sp = self.species_unknown
-        base = {"flow": ("u", "h"), "coupled": ("u", sp, "m", "h"), "segregation": (sp,)}[self.scene]
+        """Names of the blocked unknown's components: flow (u, h), coupled (u, species..., m, h),
+        segregation (species...), the species unknowns named after ``species_unknown`` (f, f2, f3,
+        ... or g: mixture.species_fields); the conservative transport adds om = W as a field (not in
+        a segregation scene, whose prescribed flow is x-independent: W = 0), and with the box scheme
+        also omf, W on the control volumes' faces (box.continuity)."""
+        sp = species_fields(self.n_species, self.species_unknown)
+        base = {"flow": ("u", "h"), "coupled": ("u", *sp, "m", "h"), "segregation": sp}[self.scene]
         if self.conservative and self.scene != "segregation":
             faces = ("omf",) if self.box and self.scene == "coupled" else ()
             return base[:-1] + ("om",) + faces + ("h",)
         return base
 
     @property
-    def species(self) -> str | None:
-        """The species unknown's component name, None without an f field."""
-        return self.species_unknown if self.species_unknown in self.components else None
+    def species(self) -> tuple[str, ...]:
+        """The species unknowns' component names, one per solved species (() without species)."""
+        return species_fields(self.n_species, self.species_unknown) if self.scene != "flow" else ()
 
     # -- quadrature -----------------------------------------------------------------------
     @property

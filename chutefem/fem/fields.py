@@ -19,6 +19,8 @@ import ufl
 from dolfinx import fem
 
 from ..fieldfile import FIELD_FILE, write_fields
+from ..model.closures import remainder
+from ..solution import fraction_fields
 from . import forms
 from .columns import cluster_centres, nearest
 from .problem import ChuteProblem
@@ -37,9 +39,18 @@ def expressions(pb: ChuteProblem) -> dict:
            "eta": laws.viscosity(fl.gd, fl.P, fl.rho_stress, ufl)}
     if fl.om is not None and pb.disc.scene != "segregation":
         out["v"] = fl.om + fl.xi * fl.hp * fl.u  # v = W + xi h' u (conservative transport keeps v_y)
-    if fl.f is not None:
-        out["f"] = fl.f
-        out["v_seg"] = laws.segregation_velocity(fl.f, fl.gd, Pf, fl.rho_stress, ufl)
+    if fl.f is None:
+        return out
+    # a binary's heavy species as f and v_seg; a mixture of more species by name, every species
+    if len(fl.f) == 1:
+        species = [("", fl.f[0], laws.ratios[0])]
+    else:
+        species = list(zip((f"_{n}" for n in pb.model.mixture.names), (remainder(fl.f), *fl.f), (1.0, *laws.ratios)))
+    for suffix, f, r in species:
+        out["f" + suffix] = f
+        # the species' density difference against the local mixture's (rho_stress is frozen in a segregation scene)
+        out["v_seg" + suffix] = laws.segregation_velocity(r, fl.gd, Pf, fl.rho_stress, ufl) if fl.rho_stress is fl.rho \
+            else -laws.segregation_coefficient(fl.gd, Pf, fl.rho_stress, r - fl.rho, ufl)
     return out
 
 
@@ -82,15 +93,16 @@ def write_field_file(pb: ChuteProblem, h: np.ndarray, folder: Path) -> list[str]
 
 
 def nodal_fields(pb: ChuteProblem, x) -> tuple[np.ndarray, np.ndarray, dict[str, np.ndarray]]:
-    """(x, xi, {u, f}) of the reduced state ``x``: the nodal values as structured grids (collective;
-    every rank gets them). A segregation scene's u is its prescribed flow at the nodes."""
+    """(x, xi, {u, f_<name> of every species (and f, a binary's heavy fraction)}) of the reduced state
+    ``x``: the nodal values as structured grids (collective; every rank gets them). A segregation
+    scene's u is its prescribed flow at the nodes."""
     snap = snapshot(pb, x)
     comps, kin = pb.components, pb.model.kinematics
     if "u" in comps:
         fields = {"u": snap["comps"][comps.index("u")]}
     else:
         fields = {"u": kin.u(np.outer(np.ones_like(snap["x"]), snap["xi"]) * kin.h)}
-    sp = pb.disc.species
-    if sp is not None:
-        fields["f"] = pb.disc.fraction_of(snap["comps"][comps.index(sp)])
+    solved = [pb.disc.fraction_of(snap["comps"][comps.index(sp)]) for sp in pb.disc.species]
+    if solved:
+        fields |= fraction_fields(pb.model.mixture.names, solved)
     return snap["x"], snap["xi"], fields

@@ -40,6 +40,7 @@ from dataclasses import dataclass
 import ufl
 
 from ..model import quadrature as rules
+from ..model.mixture import species_fields
 from ..model.physics import Laws, expit
 from . import box
 from .discretisation import Discretisation
@@ -49,7 +50,8 @@ from .quadrature import measure
 
 @dataclass
 class Fields:
-    """UFL views of the unknowns (or prescribed fields) of one scene."""
+    """UFL views of the unknowns (or prescribed fields) of one scene: ``f`` the solved species'
+    fractions (a tuple; None in a flow scene), ``g`` their logits when those are the unknowns."""
 
     u: object
     h: object
@@ -57,8 +59,8 @@ class Fields:
     P: object
     gd: object
     xi: object
-    g: object = None  # logit f
-    f: object = None
+    g: tuple | None = None  # logit f
+    f: tuple | None = None
     m: object = None  # overburden int_xi^1 rho dxi'
     rho_stress: object = None  # density used in the stresses (rho_T when frozen)
     mesh: object = None
@@ -81,13 +83,13 @@ def split(w, disc: Discretisation, laws: Laws, kin=None) -> Fields:
     Fields.g is None; the box scheme with the conservative transport: the face velocities omf of
     box.continuity as Fields.om_faces). ``kin``: a segregation scene's prescribed flow."""
     names = disc.components
-    fl = _split(w, disc.scene, laws, kin, disc.transport, names)
+    fl = _split(w, disc.scene, laws, kin, disc.transport, names, disc.species)
     if "omf" in names:  # (a segregation scene's prescribed flow is x-independent: W = 0, None)
         return dataclasses.replace(fl, om_faces=w[names.index("omf")])
     return fl
 
 
-def _split(w, scene: str, laws: Laws, kin, transport: str, names) -> Fields:
+def _split(w, scene: str, laws: Laws, kin, transport: str, names, species) -> Fields:
     mesh = w.ufl_function_space().mesh
     xi = ufl.SpatialCoordinate(mesh)[1]
     c = {n: (w[i] if w.ufl_shape else w) for i, n in enumerate(names)}
@@ -98,15 +100,14 @@ def _split(w, scene: str, laws: Laws, kin, transport: str, names) -> Fields:
         P = laws.pressure(h * m)
         return Fields(u=u, h=h, rho=1.0, P=P, gd=u.dx(1) / h, xi=xi, m=m, rho_stress=1.0, mesh=mesh,
                       om=c.get("om"), conservative=cons)
+    g = tuple(c[n] for n in species) if species[0].startswith("g") else None
+    f = tuple(expit(gk, ufl) for gk in g) if g is not None else tuple(c[n] for n in species)
     if scene == "coupled":
-        u, g, m, h = c["u"], c.get("g"), c["m"], c["h"]
-        f = expit(g, ufl) if g is not None else c["f"]
+        u, m, h = c["u"], c["m"], c["h"]
         rho = laws.rho(f)
         return Fields(u=u, h=h, rho=rho, P=laws.pressure(h * m), gd=u.dx(1) / h, xi=xi, g=g, f=f, m=m,
                       rho_stress=rho, mesh=mesh, om=c.get("om"), conservative=cons)
-    # segregation: only g; the flow is prescribed on the fixed height kin.h (x-independent: W = 0)
-    g = c.get("g")
-    f = expit(g, ufl) if g is not None else c["f"]
+    # segregation: only the species; the flow is prescribed on the fixed height kin.h (x-independent: W = 0)
     y = kin.h * xi
     return Fields(u=kin.u(y, ufl), h=kin.h, rho=laws.rho(f), P=kin.P(y, ufl), gd=kin.gd(y, ufl), xi=xi,
                   g=g, f=f, rho_stress=kin.rho_T, mesh=mesh, om=0.0 * xi if cons else None, conservative=cons)
@@ -135,20 +136,24 @@ def momentum(fl: Fields, v, laws: Laws, dx, supg: bool = False, degree: int = 1)
 
 
 def species_flux(fl: Fields, laws: Laws):
-    """Minus the heavy-species flux in xi: S f (1-f) + (D/h) f_xi (times h/h)."""
-    S = laws.segregation_coefficient(fl.gd, fl.P, fl.rho_stress, ufl)
+    """Minus the heavy-species flux in xi of a binary: S f (1-f) + (D/h) f_xi (times h/h), S of the
+    density difference r - 1 (the logit-Galerkin scheme's: one solved species)."""
+    (f,), (r,) = fl.f, laws.ratios
+    S = laws.segregation_coefficient(fl.gd, fl.P, fl.rho_stress, r - 1.0, ufl)
     D = laws.diffusivity(fl.gd, ufl)
-    return S * fl.f * (1 - fl.f) + (D / fl.h) * fl.f.dx(1), D
+    return S * f * (1 - f) + (D / fl.h) * f.dx(1), D
 
 
 def segregation(fl: Fields, w, laws: Laws, ms: Measures, supg: bool = False, degree: int = 1):
-    """The species equation: the paper's non-conservative form, or (``fl.conservative``) the
-    conservative one, which needs the column rule ``ms.dxq`` and the outlet measure ``ms.ds_out``."""
+    """The species equation of a binary (the logit-Galerkin scheme): the paper's non-conservative form,
+    or (``fl.conservative``) the conservative one, which needs the column rule ``ms.dxq`` and the outlet
+    measure ``ms.ds_out``."""
     flux, D = species_flux(fl, laws)
-    adv = fl.h * fl.u * fl.f.dx(0) + fl.W * fl.f.dx(1)
+    (f,) = fl.f
+    adv = fl.h * fl.u * f.dx(0) + fl.W * f.dx(1)
     dx = ms.dx
     if fl.conservative:
-        F = conservative_transport(fl, w, ms.dxq, ms.ds_out) + (flux - fl.W * fl.f) * w.dx(1) * dx
+        F = conservative_transport(fl, f, w, ms.dxq, ms.ds_out) + (flux - fl.W * f) * w.dx(1) * dx
     else:
         F = (adv * w + flux * w.dx(1)) * dx
     if supg:
@@ -157,8 +162,8 @@ def segregation(fl: Fields, w, laws: Laws, ms: Measures, supg: bool = False, deg
     return F
 
 
-def conservative_transport(fl: Fields, w, dxq, ds_out):
-    r"""int d(h u f)/dx w, integrated by parts in x with the column rule (Gauss-Lobatto in x):
+def conservative_transport(fl: Fields, f, w, dxq, ds_out):
+    r"""int d(h u f)/dx w of the fraction f, integrated by parts in x with the column rule (Gauss-Lobatto in x):
 
         - int h u f w_x dxq + int_{x = L} h u f w dxi     (w = 0 at the inlet, Dirichlet f).
 
@@ -167,7 +172,7 @@ def conservative_transport(fl: Fields, w, dxq, ds_out):
     difference of the column heavy fluxes q_H(x_k) = int h u f dxi at the Gauss-Lobatto nodes:
     (q_{i+1} - q_{i-1})/2 = 0 inside, (q_N - q_{N-1})/2 = 0 at the outlet, hence q_H(x_k) = q_H(0)
     at EVERY node column, exactly (to solver tolerance), in the constraint's own quadrature."""
-    huf = fl.h * fl.u * fl.f  # the heavy flux
+    huf = fl.h * fl.u * f  # the species' flux
     return -huf * w.dx(0) * dxq + huf * w * ds_out
 
 
@@ -186,13 +191,15 @@ def overburden(fl: Fields, q, dx):
 
 def flux_constraint(fl: Fields, lam, laws: Laws, Q, dxq, dxq_f=None):
     """Mass flux Q at every column; conservative transport imposes the volume flux Q instead
-    (then mass and heavy fluxes are conserved as well). ``dxq_f``: the column rule of the
-    heavy part (r - 1) f u h (the box scheme's own, nodal in xi; default ``dxq``)."""
+    (then mass and every species' flux are conserved as well). ``dxq_f``: the column rule of the
+    species parts (r_i - 1) f_i u h (the box scheme's own, nodal in xi; default ``dxq``)."""
     if fl.conservative or fl.f is None:
         rho = 1.0 if fl.conservative else fl.rho
         return (laws.phi * rho * fl.u * fl.h - Q) * lam * dxq
-    return ((laws.phi * fl.u * fl.h - Q) * lam * dxq
-            + laws.phi * (laws.r - 1.0) * fl.f * fl.u * fl.h * lam * (dxq_f or dxq))
+    F = (laws.phi * fl.u * fl.h - Q) * lam * dxq
+    for f, r in zip(fl.f, laws.ratios):
+        F += laws.phi * (r - 1.0) * f * fl.u * fl.h * lam * (dxq_f or dxq)
+    return F
 
 
 def volume_measure(mesh, disc: Discretisation):
@@ -241,11 +248,12 @@ def problem_measures(mesh, facet_tags, disc: Discretisation) -> Measures:
                     surface_measure(mesh, facet_tags, TAGS["surface"]))
 
 
-def residual(w, laws: Laws, Q, disc: Discretisation, facet_tags, kin=None):
+def residual(w, laws: Laws, Q, disc: Discretisation, facet_tags, kin=None, groups=None):
     """The residual of a scene: only the pieces that scene (and transport) needs.
 
-    ``disc.scheme`` = "box" (paper transport, degree 1) takes the species equation from box.py;
-    SUPG then applies to u only. ``kin``: the prescribed flow of a segregation scene."""
+    ``disc.scheme`` = "box" (paper transport, degree 1) takes the species equations from box.py;
+    SUPG then applies to u only. ``kin``: the prescribed flow of a segregation scene; ``groups``:
+    the species by density (mixture.Mixture.groups; default: a binary's)."""
     V = w.function_space
     ms = problem_measures(V.mesh, facet_tags, disc)
     scene = disc.scene
@@ -253,18 +261,18 @@ def residual(w, laws: Laws, Q, disc: Discretisation, facet_tags, kin=None):
     names = disc.components
     test = {n: (t[i] if t.ufl_shape else t) for i, n in enumerate(names)}
     fl = split(w, disc, laws, kin)
-    sp = disc.species_unknown
+    tests = tuple(test[n] for n in disc.species)
     species = None
-    box_ = disc.scheme == "box"
-    if sp in test and box_:
+    if tests and disc.box:
         if scene == "segregation":  # the frozen flow's overburden, for the Peclet integral
             fl = dataclasses.replace(fl, m=fl.P / (laws.K * laws.phi * fl.h))
+        groups = groups if groups is not None else tuple((i,) for i in range(len(tests) + 1))
         if fl.conservative:
-            species = box.conservative_species(fl, test[sp], laws, V.mesh)
+            species = box.conservative_species(fl, tests, laws, V.mesh)
         else:
-            species = box.species(fl, test[sp], laws, V.mesh, ms.ds_top, disc.species_x)
-    elif sp in test:
-        species = segregation(fl, test[sp], laws, ms, disc.supg, disc.degree)
+            species = box.species(fl, tests, laws, V.mesh, ms.ds_top, disc.species_x, groups)
+    elif tests:
+        species = segregation(fl, tests[0], laws, ms, disc.supg, disc.degree)
     if scene == "segregation":
         return species
     F = momentum(fl, test["u"], laws, ms.dx, disc.supg, disc.degree)
@@ -279,21 +287,42 @@ def residual(w, laws: Laws, Q, disc: Discretisation, facet_tags, kin=None):
 
 def column_forms(fl: Fields, laws: Laws, lam, dxq, dxq_f) -> dict:
     """Column integrals (int_0^1 . dxi, tested by column functions lam) that feed
-    solution.Profiles, each in the rule the equations use: f-parts in ``dxq_f``."""
+    solution.Profiles, each in the rule the equations use: f-parts in ``dxq_f``. Per solved species
+    (named like its unknown: q_H, q_H2, ..., f_mean, f_mean2, ..., xif_mean, ...) its mass flux
+    phi r_i int f_i u h and the moments int f_i, int xi f_i."""
     out = {"U": fl.u * lam * dxq, "weight": lam * dxq}
     if fl.f is None:
         out["q"] = laws.phi * fl.rho * fl.u * fl.h * lam * dxq
         return out
-    heavy = laws.phi * fl.f * fl.u * fl.h * lam  # the factors in the integrand: r may be a field
-    out.update({"q": laws.phi * fl.u * fl.h * lam * dxq + (laws.r - 1.0) * heavy * dxq_f, "q_H": laws.r * heavy * dxq_f,
-                "f_mean": fl.f * lam * dxq_f, "xif_mean": fl.xi * fl.f * lam * dxq_f})
+    q = laws.phi * fl.u * fl.h * lam * dxq
+    n = len(fl.f)
+    for f, r, kq, kf, kx in zip(fl.f, laws.ratios, species_fields(n, "q_H"), species_fields(n, "f_mean"),
+                                species_fields(n, "xif_mean")):
+        heavy = laws.phi * f * fl.u * fl.h * lam  # the factors in the integrand: r may be a field
+        q = q + (r - 1.0) * heavy * dxq_f
+        out.update({kq: r * heavy * dxq_f, kf: f * lam * dxq_f, kx: fl.xi * f * lam * dxq_f})
+    out["q"] = q
     return out
+
+
+def ratio_index(name: str) -> int | None:
+    """The solved species of a law name of a density ratio (r: 0, r2: 1, ...), None for another name."""
+    if name == "r":
+        return 0
+    return int(name[1:]) - 1 if name[:1] == "r" and name[1:].isdigit() and int(name[1:]) >= 2 else None
 
 
 def with_parameters(laws: Laws, **values) -> Laws:
     """A copy of the laws whose named parameters are dolfinx Constants (continuation) or DG0
-    Functions (differentiation, fem/parameters.py): Laws fields, or mu_s, mu_m, I0 of its rheology."""
+    Functions (differentiation, fem/parameters.py): Laws fields, mu_s, mu_m, I0 of its rheology, or
+    single density ratios by their law names (r, r2, ...: ``ratio_index``)."""
     rheology = {k: values.pop(k) for k in ("mu_s", "mu_m", "I0") if k in values}
     if rheology:
         values["rheology"] = dataclasses.replace(laws.rheology, **rheology)
+    single = {ratio_index(k): values.pop(k) for k in list(values) if ratio_index(k) is not None}
+    if single:
+        ratios = list(values.get("ratios", laws.ratios))
+        for k, v in single.items():
+            ratios[k] = v
+        values["ratios"] = tuple(ratios)
     return dataclasses.replace(laws, **values)

@@ -15,7 +15,7 @@ the base cell; and slow growth takes the cells of the surface layer away (surfac
 
     n(xi) = max[(1 - w) n_graded(xi), w N |q''|^(1/3) / int |q''|^(1/3)],
 
-q = (1 + (r - 1) f) u the mass-flux integrand (|q''|^(1/3) equidistributes the flux
+q = rho u the mass-flux integrand (rho = 1 + sum (r_i - 1) f_i) (|q''|^(1/3) equidistributes the flux
 error of linear interpolation, sum over cells of dxi^3 |q''| / 12), n_graded the density of
 the surface-graded cells, the density kept from falling faster than GRADATION per cell.
 The blend w is the smallest of BLENDS that brings the discrete column's mass flux to
@@ -37,6 +37,7 @@ import numpy as np
 
 from ..model.chute import ChuteModel
 from ..model.inlet import InletState, InletTangent
+from ..model.physics import mixture_density
 from .discretisation import Discretisation
 
 INLET_FLUX_TARGET = 1e-4
@@ -47,11 +48,11 @@ MIN_GAIN = 10.0   # short of the target, a blend is kept only if it cuts the flu
 
 
 def column_integrals(u_at, s_at, disc: Discretisation, edges) -> tuple:
-    """(int_0^1 u_I dxi, int_0^1 f_I u_I dxi) of the inlet column whose nodal u and species unknown
-    are ``u_at(xi)``, ``s_at(xi)`` (None: no f field): Lagrange interpolants of ``disc.degree`` per
-    cell on the cells ``edges`` in xi, the constraint's rules in xi (the heavy part the species rule,
-    as forms.flux_constraint). Complex-safe: a complex step of the nodal data differentiates it
-    exactly (InletColumn.flux_derivative)."""
+    """(int_0^1 u_I dxi, (int_0^1 f_I u_I dxi of every solved species)) of the inlet column whose nodal
+    u and species unknowns are ``u_at(xi)``, ``s_at[k](xi)`` (``s_at`` None or empty: no species):
+    Lagrange interpolants of ``disc.degree`` per cell on the cells ``edges`` in xi, the constraint's
+    rules in xi (the species parts the species rule, as forms.flux_constraint). Complex-safe: a
+    complex step of the nodal data differentiates it exactly (InletColumn.flux_derivative)."""
     gy, wy = disc.column_xi_rule()
     fy, fw = disc.species_xi_rule()
     ref = np.linspace(0.0, 1.0, disc.degree + 1)  # equispaced Lagrange nodes per cell
@@ -61,68 +62,87 @@ def column_integrals(u_at, s_at, disc: Discretisation, edges) -> tuple:
                          for k in range(len(ref))])
 
     basis, fbasis = lagrange(gy), lagrange(fy)
-    qv = qf = 0.0
+    s_at = tuple(s_at or ())
+    qv, qf = 0.0, [0.0] * len(s_at)
     for a, b in zip(edges[:-1], edges[1:]):
         xn = a + (b - a) * ref
         u_n = u_at(xn)
         qv += np.dot((b - a) * wy, u_n @ basis)
-        if s_at is not None:
-            qf += np.dot((b - a) * fw, disc.fraction_of(s_at(xn) @ fbasis) * (u_n @ fbasis))
-    return qv, qf
+        for k, sk in enumerate(s_at):
+            qf[k] += np.dot((b - a) * fw, disc.fraction_of(sk(xn) @ fbasis) * (u_n @ fbasis))
+    return qv, tuple(qf)
+
+
+def _species_at(inlet: InletState, disc: Discretisation):
+    """The nodal species unknowns of the inlet column as functions of xi (() without species)."""
+    h0 = inlet.h0
+    if inlet.fractions is None or not disc.species:
+        return ()
+    return tuple((lambda xi, f=f: disc.species_values(f(xi * h0))) for f in inlet.fractions)
 
 
 class InletColumn:
     """The discrete inlet column of a problem: the inlet profiles as FE functions on the cells ``edges``
-    in xi, and the fluxes it carries, Q_vol = phi h0 int u_I dxi, Q_f = phi h0 int f_I u_I dxi, each in
-    the constraint's rule (``column_integrals``). Every column carries the flux of this discrete inlet
-    column (a tabulated profile's interpolant differs from the profile by ~1e-4 in flux)."""
+    in xi, and the fluxes it carries, Q_vol = phi h0 int u_I dxi and per solved species
+    Q_f = phi h0 int f_I u_I dxi, each in the constraint's rule (``column_integrals``). Every column
+    carries the flux of this discrete inlet column (a tabulated profile's interpolant differs from the
+    profile by ~1e-4 in flux)."""
 
     def __init__(self, inlet: InletState, phi: float, disc: Discretisation, edges):
         self.inlet, self.phi, self.disc, self.edges = inlet, phi, disc, np.asarray(edges, dtype=float)
-        h0, f = inlet.h0, inlet.f
-        s_at = None if f is None or disc.species is None else (lambda xi: disc.species_values(f(xi * h0)))
-        qv, qf = column_integrals(lambda xi: inlet.u(xi * h0), s_at, disc, self.edges)
-        self.Q_vol, self.Q_f = phi * h0 * qv, phi * h0 * qf
+        h0 = inlet.h0
+        qv, qf = column_integrals(lambda xi: inlet.u(xi * h0), _species_at(inlet, disc), disc, self.edges)
+        self.Q_vol, self.Q_f = phi * h0 * qv, tuple(phi * h0 * q for q in qf)
 
-    def flux(self, r: float) -> float:
-        """The flux the constraint imposes at density ratio r: the mass flux (paper), the volume flux
-        (conservative: phi int u h; the constraint carries phi either way)."""
+    def flux(self, ratios) -> float:
+        """The flux the constraint imposes at the solved species' density ``ratios``: the mass flux
+        (paper), the volume flux (conservative: phi int u h; the constraint carries phi either way)."""
         if self.disc.conservative:
             return self.Q_vol
-        return self.Q_vol + (r - 1.0) * self.Q_f
+        q = self.Q_vol
+        for r, qf in zip(ratios, self.Q_f):
+            q = q + (r - 1.0) * qf
+        return q
 
-    def flux_derivative(self, tangent: InletTangent | None, r: float, dphi: float = 0.0, dr: float = 0.0) -> float:
+    def flux_derivative(self, tangent: InletTangent | None, ratios, dphi: float = 0.0, dratios=None) -> float:
         """dQ along the inlet data's derivative ``tangent`` (None: the inlet data do not move), phi's
-        ``dphi`` and r's ``dr``: Q = phi h0 (q_v + (r - 1) q_f) (paper; phi h0 q_v conservative)
-        differentiated exactly, the integrals q_v, q_f by a complex step of their nodal data."""
+        ``dphi`` and the ratios' ``dratios``: Q = phi h0 (q_v + sum (r_i - 1) q_f,i) (paper; phi h0 q_v
+        conservative) differentiated exactly, the integrals q_v, q_f by a complex step of their nodal
+        data."""
         h0, phi, disc = self.inlet.h0, self.phi, self.disc
-        qv, qf = self.Q_vol / (phi * h0), self.Q_f / (phi * h0)
-        dqv = dqf = dh0 = 0.0
+        qv, qf = self.Q_vol / (phi * h0), [q / (phi * h0) for q in self.Q_f]
+        dqv, dqf, dh0 = 0.0, [0.0] * len(qf), 0.0
         if tangent is not None:
             step = 1e-30  # complex step: the derivative to round-off, no cancellation
             u_at = lambda xi: self.inlet.u(xi * h0) + 1j * step * tangent.u(xi)
-            s_at = None
-            if self.inlet.f is not None and disc.species is not None:
-                f = self.inlet.f
-                s_at = lambda xi: (disc.species_values(f(xi * h0))
-                                   + 1j * step * disc.species_derivative(f(xi * h0)) * tangent.f(xi))
+            s_at = ()
+            if self.inlet.fractions is not None and disc.species:
+                s_at = tuple((lambda xi, f=f, df=df: disc.species_values(f(xi * h0))
+                              + 1j * step * disc.species_derivative(f(xi * h0)) * df(xi))
+                             for f, df in zip(self.inlet.fractions, tangent.fractions))
             cv, cf = column_integrals(u_at, s_at, disc, self.edges)
-            dqv, dqf, dh0 = np.imag(cv) / step, np.imag(cf) / step, tangent.h0
+            dqv, dqf, dh0 = np.imag(cv) / step, [np.imag(c) / step for c in cf], tangent.h0
         if disc.conservative:
             return dphi * h0 * qv + phi * dh0 * qv + phi * h0 * dqv
-        q = qv + (r - 1.0) * qf
-        return dphi * h0 * q + phi * dh0 * q + phi * h0 * (dqv + (r - 1.0) * dqf + dr * qf)
+        dratios = dratios or [0.0] * len(qf)
+        q, dq = qv, dqv
+        for r, dr, qk, dqk in zip(ratios, dratios, qf, dqf):
+            q, dq = q + (r - 1.0) * qk, dq + (r - 1.0) * dqk + dr * qk
+        return dphi * h0 * q + phi * dh0 * q + phi * h0 * dq
 
 
-def flux_error(inlet: InletState, phi: float, r: float, disc: Discretisation, edges) -> float:
+def flux_error(inlet: InletState, phi: float, ratios, disc: Discretisation, edges) -> float:
     """Relative mass-flux error of the discrete inlet column (its parts in the constraint's rules)
     against the profiles' own integral."""
     col = InletColumn(inlet, phi, disc, edges)
     y, w = inlet.column_quadrature()
     u = inlet.u(y)
-    f = inlet.f(y) if inlet.f is not None else np.zeros_like(y)
-    exact = phi * np.dot(w, (1.0 + (r - 1.0) * f) * u)
-    return float((col.Q_vol + (r - 1.0) * col.Q_f) / exact - 1.0)
+    f = [fk(y) for fk in inlet.fractions] if inlet.fractions is not None else []
+    exact = phi * np.dot(w, mixture_density(f, ratios) * u)
+    q = col.Q_vol
+    for r, qf in zip(ratios, col.Q_f):  # the mass flux, whichever flux the transport imposes
+        q = q + (r - 1.0) * qf
+    return float(q / exact - 1.0)
 
 
 def _graded(density, xi):
@@ -145,7 +165,7 @@ def _nodes_of(density, xi, ncell: int) -> np.ndarray:
     return nodes
 
 
-def adapted_nodes(inlet: InletState, phi: float, r: float, graded, disc: Discretisation):
+def adapted_nodes(inlet: InletState, phi: float, ratios, graded, disc: Discretisation):
     """(nodes, w, error): the graded nodes blended towards the profile's bends with the smallest
     weight w of BLENDS that carries the mass flux to INLET_FLUX_TARGET (else the best one);
     ``graded`` (the surface-graded nodes) itself when it already does (w = 0)."""
@@ -154,8 +174,8 @@ def adapted_nodes(inlet: InletState, phi: float, r: float, graded, disc: Discret
     xi = np.linspace(0.0, 1.0, FINE + 1)
     y = xi * inlet.h0
     u = inlet.u(y)
-    f = inlet.f(y) if inlet.f is not None else np.zeros_like(y)
-    q = (1.0 + (r - 1.0) * f) * u
+    f = [fk(y) for fk in inlet.fractions] if inlet.fractions is not None else []
+    q = mixture_density(f, ratios) * u
     bend = np.abs(np.gradient(np.gradient(q, xi), xi)) ** (1.0 / 3.0)
     # the graded cells as a density: 1/(cell height) in each cell
     n_graded = 1.0 / np.diff(graded)[np.clip(np.searchsorted(graded, xi, side="right") - 1, 0, ncell - 1)]
@@ -169,13 +189,13 @@ def adapted_nodes(inlet: InletState, phi: float, r: float, graded, disc: Discret
         else:
             n_bend = ncell * bend / np.trapezoid(bend, xi)
             nodes = _nodes_of(_graded(np.maximum((1.0 - w) * n_graded, w * n_bend), xi), xi, ncell)
-        err = flux_error(inlet, phi, r, disc, nodes)
+        err = flux_error(inlet, phi, ratios, disc, nodes)
         if abs(err) < abs(best[0]):
             best = (err, nodes, w)
         if abs(err) <= INLET_FLUX_TARGET:
             break
     err, nodes, w = best
-    err_graded = flux_error(inlet, phi, r, disc, graded)
+    err_graded = flux_error(inlet, phi, ratios, disc, graded)
     if abs(err) > abs(err_graded) / MIN_GAIN:
         return graded, 0.0, err_graded  # a smooth profile's O(nxi^-2) error: redistributing does not help
     return nodes, w, err
@@ -188,5 +208,5 @@ def adapted_xi_nodes(model: ChuteModel, disc: Discretisation, graded, resolve: b
     flow: no flux constraint)."""
     if not resolve or model.scene == "segregation":
         return None
-    nodes, w, _ = adapted_nodes(model.inlet, model.laws.phi, model.laws.r, graded, disc)
+    nodes, w, _ = adapted_nodes(model.inlet, model.laws.phi, model.laws.ratios, graded, disc)
     return None if w == 0.0 else nodes

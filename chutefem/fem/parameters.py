@@ -32,7 +32,11 @@ def held_constants(mesh, laws: Laws, exclude=()) -> dict:
 
 
 def law_value(laws: Laws, name: str) -> float:
-    """The value of the law parameter ``name`` (a Laws field or one of its rheology's)."""
+    """The value of the law parameter ``name`` (a Laws field, one of its rheology's, or a solved
+    species' density ratio r, r2, ...: forms.ratio_index)."""
+    k = forms.ratio_index(name)
+    if k is not None:
+        return laws.ratios[k]
     return getattr(laws.rheology, name) if name in RHEOLOGY else getattr(laws, name)
 
 

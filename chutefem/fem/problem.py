@@ -26,7 +26,8 @@ from petsc4py import PETSc
 
 from ..model.chute import ChuteModel
 from ..model.inlet import InletTangent, inlet_tangent
-from ..parameters import PARAMETERS, law_names
+from ..model.mixture import ratios_at
+from ..parameters import law_names, parameter_of, ratio_names
 from . import forms
 from .columns import Reduction
 from .discretisation import Discretisation
@@ -37,30 +38,41 @@ from .parameters import ParameterFields, held_constants, law_value
 
 
 class Coefficients:
-    """The problem's parameters as they enter the forms: the density ratio r and the shear-rate floor
-    delta as Constants that a continuation steps (``set_r``, ``set_delta``), the flux Q the
-    constraint imposes (it follows r), every other law parameter a Constant (one compiled kernel
-    serves all its values: a sweep compiles its forms once), and the case parameters asked for
-    (``keys``) as DG0 fields, so that the forms can be differentiated in them (fem/parameters.py)."""
+    """The problem's parameters as they enter the forms: the solved species' density ratios and the
+    shear-rate floor delta as Constants that a continuation steps (``set_r``: the density contrast,
+    the heaviest species' ratio, mixture.ratios_at; ``set_delta``), the flux Q the constraint imposes
+    (it follows the ratios), every other law parameter a Constant (one compiled kernel serves all its
+    values: a sweep compiles its forms once), and the case parameters asked for (``keys``) as DG0
+    fields, so that the forms can be differentiated in them (fem/parameters.py)."""
 
     def __init__(self, mesh, model: ChuteModel, inlet_column: InletColumn, keys: tuple[str, ...] = ()):
         laws = model.laws
         self.inlet_column = inlet_column
-        self.r_target, self.delta_target = laws.r, laws.delta
-        self.fields = ParameterFields(mesh, law_names(keys) + ("Q",)) if keys else None
+        self.ratio_targets, self.delta_target = tuple(laws.ratios), laws.delta
+        self.r_target = laws.r
+        laws_of_keys = law_names([parameter_of(model, k) for k in keys])
+        self.fields = ParameterFields(mesh, laws_of_keys + ("Q",)) if keys else None
         fields = self.fields.fields if self.fields else {}
-        self.r_c = fields["r"] if "r" in fields else fem.Constant(mesh, PETSc.ScalarType(laws.r))
+        names = ratio_names(len(laws.ratios))
+        self.r_c = tuple(fields[n] if n in fields else fem.Constant(mesh, PETSc.ScalarType(r))
+                         for n, r in zip(names, laws.ratios))
         self.Q_c = fields["Q"] if "Q" in fields else fem.Constant(mesh, PETSc.ScalarType(0.0))
         self.delta_c = fem.Constant(mesh, PETSc.ScalarType(laws.delta))
-        self.constants = held_constants(mesh, laws, exclude=(*fields, "r"))
+        self.constants = held_constants(mesh, laws, exclude=(*fields, "r", *names))
         base = self.fields.laws(laws) if self.fields else laws
-        held = {"delta": self.delta_c, **self.constants, **({"r": self.r_c} if model.scene == "coupled" else {})}
+        held = {"delta": self.delta_c, **self.constants, **({"ratios": self.r_c} if model.scene == "coupled" else {})}
         self.laws = forms.with_parameters(base, **held)  # the laws the forms read (UFL coefficients)
         self.set_r(self.r_target)
 
     @property
     def r(self) -> float:
+        """The density contrast of the continuation (the heaviest species' ratio)."""
         return self._r
+
+    @property
+    def ratios(self) -> tuple[float, ...]:
+        """The solved species' density ratios now (ratios_at the contrast ``r``)."""
+        return ratios_at(self.ratio_targets, self._r)
 
     @property
     def delta(self) -> float:
@@ -70,10 +82,14 @@ class Coefficients:
         self.delta_c.value = float(delta)
 
     def set_r(self, r: float) -> None:
-        """Density ratio r, and with it the flux the constraint imposes (inlet_grid.InletColumn.flux)."""
+        """The density contrast r (the heaviest species' ratio; the binary's r): every ratio on the way
+        from 1 to its target (mixture.ratios_at), and with them the flux the constraint imposes
+        (inlet_grid.InletColumn.flux)."""
         self._r = float(r)
-        _assign(self.r_c, self._r)
-        _assign(self.Q_c, self.inlet_column.flux(float(r)))
+        ratios = ratios_at(self.ratio_targets, self._r)
+        for c, value in zip(self.r_c, ratios):
+            _assign(c, value)
+        _assign(self.Q_c, self.inlet_column.flux(ratios))
 
     def take(self, model: ChuteModel, inlet_column: InletColumn) -> None:
         """The values of another model of the same scene (new parameter values), targets included."""
@@ -83,7 +99,7 @@ class Coefficients:
         for n, c in self.constants.items():
             c.value = law_value(laws, n)
         self.inlet_column = inlet_column
-        self.r_target = laws.r
+        self.ratio_targets, self.r_target = tuple(laws.ratios), laws.r
         self.set_r(laws.r)
 
 
@@ -164,7 +180,8 @@ class ChuteProblem(ReducedProblem):
         w = fem.Function(V, name="state")
         self.red = Reduction(V, has_h=disc.has_h)
         self.coefficients = Coefficients(self.mesh, model, self._inlet_column(model), self.parameters)
-        F_ufl = forms.residual(w, self.laws, self.coefficients.Q_c, disc, self.facet_tags, model.kinematics)
+        groups = model.mixture.groups() if model.mixture is not None else None
+        F_ufl = forms.residual(w, self.laws, self.coefficients.Q_c, disc, self.facet_tags, model.kinematics, groups)
         super().__init__(w, F_ufl, self.red, *self._dirichlet(), self._bounds_of(), self._fields_of())
 
     @classmethod
@@ -212,19 +229,22 @@ class ChuteProblem(ReducedProblem):
     def _bounds_of(self) -> tuple[np.ndarray, np.ndarray]:
         """(local reduced indices, lower bounds) of the unknowns whose residual needs them above a
         bound: h and the overburden m below the surface above 0 (the residual takes sqrt(P),
-        P = K phi h m), and a nodal f above -1/(r - 1) at the target r (f itself the unknown: the
-        mixture density 1 + (r - 1) f is under a square root in mu(I); the converged state of the
-        monotone box scheme lies in [0, 1], its iterates need not)."""
+        P = K phi h m), and each solved species' nodal f_i above -1/((r_i - 1) n) at its target r_i,
+        n the number of solved species (f itself the unknown: the mixture density
+        1 + sum (r_i - 1) f_i, positive then, is under a square root in mu(I); the converged state of
+        the monotone box scheme lies in [0, 1], its iterates need not)."""
         red, comps, idx, low = self.red, self.components, [], []
         if "m" in comps:
             below = np.flatnonzero(red.coords_own[:, 1] < 1.0 - 1e-10)
             idx.append(red.red_local(below, comps.index("m")))
             low.append(np.zeros(below.size))
-        r_target = self.coefficients.r_target
-        if "f" in comps and r_target > 1.0:
+        targets = self.coefficients.ratio_targets
+        if self.disc.species_unknown == "f":
             nodes = np.arange(red.n_own)
-            idx.append(red.red_local(nodes, comps.index("f")))
-            low.append(np.full(nodes.size, -1.0 / (r_target - 1.0)))
+            for name, r_target in zip(self.disc.species, targets):
+                if r_target > 1.0:
+                    idx.append(red.red_local(nodes, comps.index(name)))
+                    low.append(np.full(nodes.size, -1.0 / (r_target - 1.0) / len(targets)))
         if self.disc.has_h:
             hi = red.h_local(np.arange(red.cstart, red.cend))
             idx.append(hi)
@@ -238,19 +258,21 @@ class ChuteProblem(ReducedProblem):
         return InletColumn(model.inlet, model.laws.phi, self.disc, self.grid.xi_nodes())
 
     def flux(self, r: float) -> float:
-        """The flux the constraint imposes at density ratio r."""
-        return self.coefficients.inlet_column.flux(r)
+        """The flux the constraint imposes at the density contrast r (Coefficients.set_r)."""
+        return self.coefficients.inlet_column.flux(ratios_at(self.coefficients.ratio_targets, r))
 
     def flux_derivative(self, key: str) -> float:
         """dQ/d(key) of the flux the constraint imposes (inlet_grid.InletColumn.flux_derivative)."""
-        p = PARAMETERS[key]
-        tangent = inlet_tangent(self.model.inlet, p.inlet) if p.inlet else None
+        p = parameter_of(self.model, key)
+        tangent = inlet_tangent(self.model.inlet, p.inlet, p.species) if p.inlet else None
+        dratios = [p.laws.get(n, 0.0) for n in ratio_names(len(self.coefficients.ratio_targets))]
         return self.coefficients.inlet_column.flux_derivative(
-            tangent, self.r, dphi=1.0 if p.law == "phi" else 0.0, dr=1.0 if p.law == "r" else 0.0)
+            tangent, self.coefficients.ratios, dphi=p.laws.get("phi", 0.0), dratios=dratios)
 
     def dirichlet_derivative(self, key: str) -> np.ndarray:
         """d/d(key) of the Dirichlet values (aligned with ``bc_idx``)."""
-        return self._dirichlet(tangent=inlet_tangent(self.model.inlet, PARAMETERS[key].inlet))[1]
+        p = parameter_of(self.model, key)
+        return self._dirichlet(tangent=inlet_tangent(self.model.inlet, p.inlet, p.species))[1]
 
     def update(self, model: ChuteModel) -> None:
         """Take the values of ``model``, a model of the same scene, transport and chute whose parameters
@@ -258,7 +280,8 @@ class ChuteProblem(ReducedProblem):
         Dirichlet values change; mesh, forms and solver stay (no recompilation)."""
         old = self.model
         same = (model.scene, model.transport, model.length) == (old.scene, old.transport, old.length)
-        if not same or (model.inlet.f is None) != (old.inlet.f is None):
+        names = [m.mixture.names if m.mixture is not None else None for m in (model, old)]
+        if not same or names[0] != names[1]:
             raise ValueError("update: the new model differs in scene, transport, chute length or species")
         self.model = model
         self.coefficients.take(model, self._inlet_column(model))
@@ -281,12 +304,12 @@ class ChuteProblem(ReducedProblem):
             nb = np.setdiff1d(base, at_inlet)
             idx += list(red.red_local(nb, 0))
             val += [inlet.slip if t is None else t.slip] * nb.size
-        sp = self.disc.species
-        if sp is not None:
-            f_in = kin.f_inlet(X[at_inlet, 1] * kin.h) if kin else inlet.f(X[at_inlet, 1] * h0)
+        profiles = kin.f_inlet if kin else inlet.fractions
+        for k, sp in enumerate(self.disc.species):
+            f_in = profiles[k](X[at_inlet, 1] * (kin.h if kin else h0))
             idx += list(red.red_local(at_inlet, comps.index(sp)))
             val += list(self.disc.species_values(f_in) if t is None
-                        else self.disc.species_derivative(f_in) * t.f(X[at_inlet, 1]))
+                        else self.disc.species_derivative(f_in) * t.fractions[k](X[at_inlet, 1]))
         if "m" in comps:
             idx += list(red.red_local(surf, comps.index("m")))
             val += [0.0] * surf.size

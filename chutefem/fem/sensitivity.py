@@ -47,7 +47,7 @@ from dolfinx import fem
 from dolfinx.fem import petsc as fpetsc
 from petsc4py import PETSc
 
-from ..parameters import PARAMETERS
+from ..parameters import parameter_of
 from ..solution import Profiles
 from .columns import nearest
 from .diagnostics import Columns, heights
@@ -184,12 +184,12 @@ class Sensitivity:
     # -- the residual's derivative ----------------------------------------------------------
     def residual_derivative(self, key: str):
         """dR_r/d(key) at the state, a reduced vector (per unit of the case's value of key)."""
-        pb, p = self.pb, PARAMETERS[key]
+        pb, p = self.pb, parameter_of(self.pb.model, key)
         pb.expand(self.nw.x)  # the forms at the state
         for d in self._dirs.values():
             d.x.array[:] = 0.0
-        if p.law is not None:
-            self._dirs[p.law].x.array[:] = p.scale
+        for law, scale in p.laws.items():
+            self._dirs[law].x.array[:] = scale
         if pb.disc.has_h:  # the flux constraint holds Q
             self._dirs["Q"].x.array[:] = pb.flux_derivative(key)
         b = _assemble(self._dR, pb.V)

@@ -17,9 +17,9 @@ from mpi4py import MPI
 from ..errors import SolverError
 from ..model.chute import ChuteModel
 from ..schema import Case
-from ..solution import Profiles, Solution
+from ..solution import Solution
 from . import states
-from .diagnostics import Columns, heights
+from .diagnostics import Columns, heights, profiles_from
 from .fields import nodal_fields, write_field_file
 from .newton import NewtonSolver
 from .strategy import SolveReport, StartProvider, Strategy, target_is_adapted
@@ -71,8 +71,7 @@ def solution_of(case: Case, nw: NewtonSolver, report: SolveReport, wall: float) 
     cols = columns.integrals(nw.x)
     columns.release()
     h = heights(pb, nw.x)
-    profiles = Profiles.from_integrals(pb.red.xcol, h, cols["U"], cols["q"], cols.get("q_H"),
-                                       cols.get("f_mean"), cols.get("xif_mean"))
+    profiles = profiles_from(pb, h, cols)
     x, xi, fields = nodal_fields(pb, nw.x)
     stats = {
         "mesh": mesh_stats(case, nw),

@@ -29,14 +29,13 @@ def naive_guess(pb: ChuteProblem):
     h0 = inlet.h0
     if "u" in comps:
         nonh[:, 0] = inlet.u(np.clip(X[:, 1], 0.0, 1.0) * h0)
-    sp = pb.disc.species
-    if sp is not None:
-        f_of, hh = (kin.f_inlet, kin.h) if kin else (inlet.f, h0)
+    profiles, hh = (kin.f_inlet, kin.h) if kin else (inlet.fractions, h0)
+    for sp, f_of in zip(pb.disc.species, profiles or ()):
         nonh[:, comps.index(sp)] = pb.disc.species_values(f_of(X[:, 1] * hh))
     if "m" in comps:
         y, wq = inlet.column_quadrature()
-        fbar = float(np.dot(wq, inlet.f(y))) / h0
-        nonh[:, comps.index("m")] = mixture_density(fbar, pb.r) * (1.0 - X[:, 1])
+        fbar = [float(np.dot(wq, f(y))) / h0 for f in inlet.fractions]
+        nonh[:, comps.index("m")] = mixture_density(fbar, pb.coefficients.ratios) * (1.0 - X[:, 1])
     if pb.disc.has_h:
         a[red.nnon:] = h0
     del a
@@ -79,21 +78,27 @@ def guess_from(pb: ChuteProblem, snap: dict):
     return xr
 
 
-def species_column(pb: ChuteProblem, x) -> np.ndarray | None:
-    """A view of the nodal species unknown of the reduced vector ``x`` (None without an f field)."""
-    sp = pb.disc.species
-    if sp is None:
-        return None
+def species_columns(pb: ChuteProblem, x) -> list[np.ndarray]:
+    """Views of the nodal species unknowns of the reduced vector ``x``, one per solved species."""
     red = pb.red
-    return x.getArray()[: red.nnon].reshape(-1, red.bs - red.nh)[:, pb.components.index(sp)]
+    block = x.getArray()[: red.nnon].reshape(-1, red.bs - red.nh)
+    return [block[:, pb.components.index(sp)] for sp in pb.disc.species]
 
 
 def clip_fraction(pb: ChuteProblem, x) -> None:
-    """With f itself the unknown, keep its nodal values in [0, 1] (a sum of states may leave it by
-    round-off)."""
-    if pb.disc.species == "f":
-        col = species_column(pb, x)
+    """With f itself the unknown, keep every species' nodal values in [0, 1] and their sum at most 1 (a
+    sum of states may leave them by round-off): each clipped, then all scaled down where they sum
+    above 1 (so the reference, the remainder, is not negative)."""
+    if pb.disc.species_unknown != "f":
+        return
+    cols = species_columns(pb, x)
+    for col in cols:
         col[:] = np.clip(col, 0.0, 1.0)
+    if len(cols) > 1:
+        total = sum(cols[1:], cols[0].copy())
+        over = np.where(total > 1.0, total, 1.0)
+        for col in cols:
+            col[:] = col / over
 
 
 def warm_state(pb: ChuteProblem, x) -> dict:
@@ -114,11 +119,11 @@ def neighbour_guess(pb: ChuteProblem, warm: dict):
     if warm.get("naive") is None:
         return xr
     there, here = guess_from(pb, warm["naive"]), naive_guess(pb)
-    if pb.disc.species == "f":
-        cols = [species_column(pb, v) for v in (xr, here, there)]
-        f, f_here, f_there = (np.clip(v, F_CLIP, 1.0 - F_CLIP) for v in cols)
-        shifted = expit(logit(f) + logit(f_here) - logit(f_there))
-        cols[0][:] = shifted - f_here + f_there  # so that the generic shift below lands on it
+    if pb.disc.species_unknown == "f":
+        for cols in zip(*(species_columns(pb, v) for v in (xr, here, there))):
+            f, f_here, f_there = (np.clip(v, F_CLIP, 1.0 - F_CLIP) for v in cols)
+            shifted = expit(logit(f) + logit(f_here) - logit(f_there))
+            cols[0][:] = shifted - f_here + f_there  # so that the generic shift below lands on it
     xr.axpy(1.0, here)
     xr.axpy(-1.0, there)
     here.destroy()
@@ -128,10 +133,10 @@ def neighbour_guess(pb: ChuteProblem, warm: dict):
 
 def start_snapshot(sol: Solution, disc: Discretisation, rho_of, slip: float) -> dict:
     """A Solution on cell-centre grids (the marching's) as a snapshot of the FEM unknowns of ``disc``
-    (u, the species unknown, m the overburden), closed at xi = 0 and 1 without extrapolating into
+    (u, the species unknowns, m the overburden), closed at xi = 0 and 1 without extrapolating into
     P < 0: u = ``slip`` at the base, m = 0 at the surface and the column's whole integral of rho
-    (``rho_of(f)``) at the base, u linearly extrapolated to the surface and the species linearly in
-    logit f to both ends (``extrapolated``).
+    (``rho_of(fractions)``, the solved species') at the base, u linearly extrapolated to the surface
+    and the species linearly in logit f to both ends (``extrapolated``).
 
     Why: a constant extension at the base left the m rows of the start a residual of rho dxi/2 per
     base cell, the largest of the start; and the depleted surface layer of f is exponential, so the
@@ -141,12 +146,13 @@ def start_snapshot(sol: Solution, disc: Discretisation, rho_of, slip: float) -> 
     if "u" in sol.fields and disc.scene != "segregation":
         comps.append(sol.fields["u"])
         kinds.append("u")
-    if "f" in sol.fields:
-        f = sol.fields["f"]
-        comps.append(species_values(f, disc.species_unknown))
-        kinds.append(disc.species_unknown)
+    fractions = [sol.fields[k] for k in sol.solved_fields()]
+    if fractions:
+        for f in fractions:
+            comps.append(species_values(f, disc.species_unknown))
+            kinds.append(disc.species_unknown)
         if disc.scene == "coupled":
-            rho = rho_of(f)
+            rho = rho_of(fractions)
             # overburden int_xi^1 rho: cell-centre values, midpoint sums from the top
             dxi = np.diff(np.concatenate([[0.0], 0.5 * (xi[1:] + xi[:-1]), [1.0]]))
             column = from_top(rho * dxi)

@@ -61,7 +61,7 @@ def physical_step(x, y, fields: dict, scales: dict) -> float:
         if name == "g":
             f = expit(xa)
             change = f * (1.0 - f) * np.abs(ya)
-        elif name == "f":  # f itself: absolutely
+        elif name[:1] == "f" and name[1:].isdigit() or name == "f":  # a species' f itself: absolutely
             change = np.abs(ya)
         else:
             change = np.abs(ya) / max(scales[name], 1e-300)

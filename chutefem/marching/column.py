@@ -2,11 +2,13 @@ r"""The discrete equations of one station: residual of a scene's column.
 
 Finite volumes in xi (grid.py), cell-centred unknowns, per cell in this order:
 
-* ``coupled``:     u_j, f_j, m_j   (m_j: overburden int rho dxi' at the cell's
+* ``coupled``:     u_j, f_j, .., m_j (f, f2, ..: the solved species' fractions, every
+                                    species but the lightest, whose fraction is the
+                                    remainder; m_j: overburden int rho dxi' at the cell's
                                     lower face; an auxiliary unknown so that the
                                     Jacobian stays banded) + h (bordered);
 * ``flow``:        u_j             (rho = 1, m = 1 - xi is known) + h;
-* ``segregation``: f_j             (u, P, eta, gd frozen, h fixed);
+* ``segregation``: f_j, ..         (u, P, eta, gd frozen, h fixed);
 * conservative transport adds w_j = W_{j+1/2} to ``flow`` and ``coupled`` (below).
 
 With the x-derivative of a station quantity written d(.) = a0 (.) + hist
@@ -16,10 +18,12 @@ each divided by its cell width (and scaled to be O(du/dx)), are
 momentum  phi rho_j u_j [du_j - xi_j (dh/h) (u_xi)_j] = phi rho_j sin(theta)
                                       + (tau_{j+1/2} - tau_{j-1/2}) / (h dxi_j),
           tau_{1/2} from the base node u = u_b, tau_{N+1/2} = 0 (P = 0);
-species   (u_j/h) [d(h f)_j + (G_{j+1/2} - G_{j-1/2})/dxi_j] = -(Phi_{j+1/2} - Phi_{j-1/2})/(h dxi_j),
-          G = -xi h' f the mesh-motion flux (donor cell; G = 0 at the base, at the
-          surface f = f_N^20 ~ 0 unless the top is packed, model/closures.surface_trace),
-          Phi_{1/2} = Phi_{N+1/2} = 0 (no total flux through base or surface);
+species   (u_j/h) [d(h f)_j + (G_{j+1/2} - G_{j-1/2})/dxi_j] = -(Phi_{j+1/2} - Phi_{j-1/2})/(h dxi_j)
+          for every solved species, G = -xi h' f the mesh-motion flux (donor cell; G = 0 at
+          the base, at the surface the species' trace, ~0 unless the top is packed,
+          model/closures.surface_traces), Phi the species' sum of pairwise exclusion fluxes
+          (model/closures.species_fluxes), Phi_{1/2} = Phi_{N+1/2} = 0 (no total flux through
+          base or surface);
           with ``surface_closure = "zero_flux"`` the bracket is instead
           h [d(f)_j - xi_j (h'/h) (f_xi)_j], f_xi upwinded (_mesh_motion_transport);
 overburden m_j - m_{j+1} = rho_j dxi_j, m_{N+1} = 0;
@@ -60,12 +64,12 @@ from typing import NamedTuple
 
 import numpy as np
 
-from ..model.closures import exclusion_flux, from_top, peclet, surface_trace
+from ..model.closures import from_top, peclet, species_fluxes, surface_traces
+from ..model.mixture import density_groups, species_fields
 from ..model.physics import Laws
 from .fluxes import overburden_log_integral
 from .grid import XiGrid
 
-FIELDS = {"flow": ("u",), "coupled": ("u", "f", "m"), "segregation": ("f",)}
 TRANSPORTS = ("paper", "conservative")
 SURFACE_CLOSURES = ("trace", "zero_flux")  # see Column._mesh_motion_transport
 
@@ -118,10 +122,11 @@ def vertical_species_flux(W_faces, f):
 
 
 class State(NamedTuple):
-    """A station's fields for any scene (f None in a flow; rho, m None in a segregation scene)."""
+    """A station's fields for any scene (f: the solved species' fractions, None in a flow; rho, m None in
+    a segregation scene)."""
 
     u: np.ndarray
-    f: np.ndarray | None
+    f: tuple | None
     rho: np.ndarray | None
     m: np.ndarray | None
     h: np.ndarray
@@ -134,7 +139,8 @@ class Frozen:
     h: float
     u: np.ndarray  # cell centres
     k: np.ndarray  # interior faces: D / (h dface)
-    Pe: np.ndarray  # interior faces
+    mu: np.ndarray  # interior faces: the friction of the frozen flow
+    log_integral: np.ndarray  # interior faces: int dxi/m between the centres either side
     rho_T: float = 1.0  # density at which the frozen stresses were computed
 
 
@@ -153,17 +159,23 @@ class Column:
     transport: str = "paper"
     QV: float | None = None  # volume flux of the inlet column (conservative transport)
     surface_closure: str = "trace"  # paper transport with a free h only (mesh motion through xi = 1)
+    groups: tuple | None = None  # the species by density (mixture.density_groups; default: from the laws)
     names: tuple = field(init=False)
+    species: tuple = field(init=False)  # the names of the solved species' fraction fields
 
     def __post_init__(self):
         if self.transport not in TRANSPORTS:
             raise ValueError(f"transport {self.transport!r}: use one of {TRANSPORTS}")
         if self.surface_closure not in SURFACE_CLOSURES:
             raise ValueError(f"surface_closure {self.surface_closure!r}: use one of {SURFACE_CLOSURES}")
+        self.species = species_fields(len(self.laws.ratios)) if self.scene != "flow" else ()
+        if self.groups is None and self.species:
+            self.groups = density_groups((1.0, *self.laws.ratios))
         # W is an unknown only where the flow is solved: a segregation scene's prescribed
         # flow is x-independent, so continuity gives W = 0 there exactly
         w = ("w",) if self.conservative and self.scene != "segregation" else ()
-        self.names = FIELDS[self.scene] + w
+        fields = {"flow": ("u",), "coupled": ("u", *self.species, "m"), "segregation": self.species}
+        self.names = fields[self.scene] + w
 
     @property
     def conservative(self) -> bool:
@@ -196,8 +208,9 @@ class Column:
 
     # -- pieces ----------------------------------------------------------------
     def overburden(self, f):
-        """m at the lower faces of the cells for a given f (the m-equations solved)."""
-        rho = self.laws.rho(np.asarray(f, float)) * self.grid.dxi
+        """m at the lower faces of the cells for given fractions ``f`` of the solved species (the
+        m-equations solved)."""
+        rho = self.laws.rho([np.asarray(fk, float) for fk in f]) * self.grid.dxi
         return from_top(rho)
 
     def faces_of_flow(self, u, rho, m_lower, h):
@@ -221,14 +234,14 @@ class Column:
             rho = np.ones_like(u)
             m = np.broadcast_to(1.0 - g.faces[:-1], u.shape)
         elif self.scene == "coupled":
-            u, f, m = flds["u"], flds["f"], flds["m"]
+            u, f, m = flds["u"], tuple(flds[k] for k in self.species), flds["m"]
             rho = laws.rho(f)
         else:
-            f = flds["f"]
-            u = np.broadcast_to(self.frozen.u, f.shape)
+            f = tuple(flds[k] for k in self.species)
+            u = np.broadcast_to(self.frozen.u, f[0].shape)
             rho = None
             m = None
-            h = np.full(f.shape[:-1], self.frozen.h)
+            h = np.full(f[0].shape[:-1], self.frozen.h)
         return State(u, f, rho, m, h)
 
     # -- residual ----------------------------------------------------------------
@@ -251,16 +264,19 @@ class Column:
             out["u"] = self._momentum(st, faces, a0 * u + hist_f["u"], hdot, W)
         if f is not None:
             dPhi, hscale = self._segregation_divergence(st, faces)
-            if self.conservative:
-                # d(h u f)/dx|_xi + d(W f)/dxi, divided by h like the other forms
-                huf_dot = a0 * h[..., None] * u * f + hist_x["huf"]
-                Wf = vertical_species_flux(W, f)
-                transport_f = (huf_dot + np.diff(Wf, axis=-1) / g.dxi) / hscale
-            elif self.has_h:
-                transport_f = u * self._mesh_motion_transport(f, h, dh, a0, hist_f["f"], hist_x["hf"])
-            else:
-                transport_f = u * (a0 * f + hist_f["f"])
-            out["f"] = (transport_f + dPhi / (hscale * g.dxi)) / self.u_scale
+            traces = surface_traces(tuple(fk[..., -1] for fk in f), self.groups)
+            for name, fk, dPhi_k, trace in zip(self.species, f, dPhi, traces):
+                if self.conservative:
+                    # d(h u f)/dx|_xi + d(W f)/dxi, divided by h like the other forms
+                    huf_dot = a0 * h[..., None] * u * fk + hist_x["hu" + name]
+                    Wf = vertical_species_flux(W, fk)
+                    transport_f = (huf_dot + np.diff(Wf, axis=-1) / g.dxi) / hscale
+                elif self.has_h:
+                    transport_f = u * self._mesh_motion_transport(fk, trace, h, dh, a0, hist_f[name],
+                                                                  hist_x["h" + name])
+                else:
+                    transport_f = u * (a0 * fk + hist_f[name])
+                out[name] = (transport_f + dPhi_k / (hscale * g.dxi)) / self.u_scale
         out.update(self._auxiliary_rows(st, z, a0, hist_x))
         block = np.stack([out[n] for n in self.names], axis=-1).reshape(z.shape[:-1] + (-1,))
         if not self.has_h:
@@ -295,8 +311,9 @@ class Column:
         return (rho * (transport_u - laws.sin) - div) / self.u_scale
 
     def _segregation_divergence(self, st: State, faces):
-        """(Phi_{j+1/2} - Phi_{j-1/2} per cell, the h it is divided by): the exclusion flux through
-        the interior faces (zero through base and surface); frozen k and Pe in a segregation scene."""
+        """(Phi_{j+1/2} - Phi_{j-1/2} per cell of every solved species, the h it is divided by): the
+        species' exclusion fluxes through the interior faces (zero through base and surface); frozen
+        k, mu and int dxi/m in a segregation scene."""
         g, laws = self.grid, self.laws
         f = st.f
         if self.scene == "coupled":
@@ -306,14 +323,18 @@ class Column:
             D = laws.diffusivity(gd_i)
             mu = laws.friction(gd_i, P_i, rho_i)
             L = overburden_log_integral(m[..., 1:], rho[..., :-1], rho[..., 1:], g.dxi[:-1], g.dxi[1:])
-            Pe = peclet(laws, mu, L)
             k = D / (h[..., None] * g.dface)
             hscale = h[..., None]
         else:
-            k, Pe, hscale = self.frozen.k, self.frozen.Pe, self.frozen.h
-        phi_i = exclusion_flux(f[..., :-1], f[..., 1:], k, Pe)
-        zero = np.zeros_like(phi_i[..., :1])
-        return np.concatenate([phi_i, zero], axis=-1) - np.concatenate([zero, phi_i], axis=-1), hscale
+            k, mu, L, hscale = self.frozen.k, self.frozen.mu, self.frozen.log_integral, self.frozen.h
+        ratios = (1.0, *laws.ratios)
+        phi = species_fluxes(tuple(fk[..., :-1] for fk in f), tuple(fk[..., 1:] for fk in f), k,
+                             lambda i, j: peclet(laws, mu, L, ratios[i] - ratios[j]))
+        out = []
+        for phi_i in phi:
+            zero = np.zeros_like(phi_i[..., :1])
+            out.append(np.concatenate([phi_i, zero], axis=-1) - np.concatenate([zero, phi_i], axis=-1))
+        return out, hscale
 
     def _flux_constraint(self, u, rho, h):
         """The row that determines h: mass flux / Q - 1 (paper), volume flux / Q_V - 1 (conservative).
@@ -327,7 +348,7 @@ class Column:
         q = self.laws.phi * h * np.sum(rho * u * self.grid.dxi, axis=-1)
         return q / self.Q - 1.0
 
-    def _mesh_motion_transport(self, f, h, dh, a0, hist_f, hist_hf):
+    def _mesh_motion_transport(self, f, trace, h, dh, a0, hist_f, hist_hf):
         """f_x|_y at the centres, written by ``surface_closure`` (the one place it is decided).
 
         ``trace`` (default): the mesh motion in conservative (geometric-conservation) form,
@@ -338,8 +359,9 @@ class Column:
         monotone, bounded in [0, 1]. (The non-conservative three-point form
         xi h'/h f_xi does not converge in N: at the unresolved depletion front its
         product with f_xi ~ 1/dxi changes the heavy content by O(1) per refinement.)
-        At the surface face c t(f_N), t = _surface_trace: heavy grains leave at the rate
-        -h' t(f_N). Under a receding surface the converged profile packs,
+        At the surface face c t(f_N), t the species' trace (model/closures.surface_traces, the
+        binary's f_N^20): heavy grains leave at the rate -h' t(f_N). Under a receding surface the
+        converged profile packs,
         1 - f ~ (1 - xi)^(1/2), and the layer itself fixes the fraction phi of the
         arriving heavy grains that leave; the top cell is a slave whose value makes
         t(f_N) = phi, so every t onto [0, 1] converges to the same solution
@@ -364,22 +386,19 @@ class Column:
             fxi = np.where(a.real > 0, from_below, from_above)
             return a0 * f + hist_f + a * fxi
         c = -(dh[..., None] * g.faces[1:])  # interior faces and the surface
-        trace = self._surface_trace(f)
         upper = np.concatenate([f[..., 1:], trace[..., None]], axis=-1)
         lower = np.concatenate([f[..., :-1], trace[..., None]], axis=-1)
         G = c * np.where(c.real > 0, lower, upper)
         dG = G - np.concatenate([np.zeros_like(G[..., :1]), G[..., :-1]], axis=-1)
         return (a0 * h[..., None] * f + hist_hf + dG / g.dxi) / h[..., None]
 
-    def _surface_trace(self, f):
-        """f at the free surface, as seen by the mesh-motion flux (model.closures.surface_trace)."""
-        return surface_trace(f[..., -1])
-
     def _transported_names(self) -> tuple:
-        """The N-blocks after z in ``transported``, in order."""
+        """The N-blocks after z in ``transported``, in order: h f_k (hf, hf2, ..) or h u f_k (huf, huf2,
+        ..) of every solved species, and h u."""
         if self.conservative:
-            return {"coupled": ("huf", "hu"), "flow": ("hu",), "segregation": ("huf",)}[self.scene]
-        return ("hf",) if self.scene == "coupled" else ()
+            huf = tuple("hu" + k for k in self.species)
+            return {"coupled": huf + ("hu",), "flow": ("hu",), "segregation": huf}[self.scene]
+        return tuple("h" + k for k in self.species) if self.scene == "coupled" else ()
 
     def _split_transported(self, ext) -> dict:
         N = self.grid.n
@@ -393,8 +412,10 @@ class Column:
             return z
         u, f, rho, m, h = self.state(z)
         h = h[..., None]
-        blocks = {"hf": lambda: h * f, "huf": lambda: h * u * f, "hu": lambda: h * u}
-        return np.concatenate([z] + [blocks[n]() for n in names], axis=-1)
+        blocks = {"hu": h * u} if "hu" in names else {}
+        for k, fk in zip(self.species, f or ()):
+            blocks["h" + k], blocks["hu" + k] = h * fk, h * u * fk
+        return np.concatenate([z] + [blocks[n] for n in names], axis=-1)
 
     def constraint_gradient(self, z) -> np.ndarray:
         """Exact row d(q/Q - 1)/dz over the cell unknowns (the h entry comes from the h column)."""
@@ -402,10 +423,11 @@ class Column:
         u, f, rho, m, h = self.state(z)
         zero = np.zeros_like(u)
         if self.conservative:
-            grads = {"u": h * g.dxi / self.QV, "f": zero, "m": zero, "w": zero}
+            grads = {"u": h * g.dxi / self.QV, "m": zero, "w": zero, **{k: zero for k in self.species}}
         else:
             grads = {"u": laws.phi * h * rho * g.dxi / self.Q}
             if self.scene == "coupled":
-                grads["f"] = laws.phi * h * (laws.r - 1.0) * u * g.dxi / self.Q
+                for k, r in zip(self.species, laws.ratios):
+                    grads[k] = laws.phi * h * (r - 1.0) * u * g.dxi / self.Q
                 grads["m"] = zero
         return np.stack([grads[n] for n in self.names], axis=-1).reshape(-1)

@@ -19,7 +19,6 @@ from ..case_model import build_model
 from ..grids import read_msh
 from ..model import quadrature
 from ..model.chute import ChuteModel
-from ..model.closures import peclet
 from ..schema import Case
 from .column import Column, Frozen
 from .fluxes import overburden_log_integral
@@ -59,7 +58,7 @@ def build_problem(case: Case, model: ChuteModel | None = None, n: int | None = N
     h0 = st.h0
     ub = st.slip
     u = cell_averages(st.u, grid, h0)
-    f = cell_averages(st.f, grid, h0) if st.f is not None else None
+    f = tuple(cell_averages(fk, grid, h0) for fk in st.fractions) if st.fractions is not None else None
     rho = laws.rho(f) if f is not None else np.ones_like(u)
     qb = laws.phi * h0 * grid.integrate(rho * ub)
     qw = laws.phi * h0 * grid.integrate(rho * (u - ub))
@@ -69,10 +68,10 @@ def build_problem(case: Case, model: ChuteModel | None = None, n: int | None = N
     # Q_V: the inlet column's volume flux in the cells' midpoint rule, so that station 0
     # satisfies the conservative constraint exactly (as it does the mass flux Q)
     col = Column(scene, grid, laws, Q, ub, u_scale, transport=model.transport, QV=float(h0 * grid.integrate(u)),
-                 surface_closure=case.numerics.surface_closure)
+                 surface_closure=case.numerics.surface_closure, groups=_groups(model))
     fields = {"u": u}
     if scene == "coupled":
-        fields["f"] = f
+        fields.update(zip(col.species, f))
         fields["m"] = col.overburden(f)
     if "w" in col.names:
         fields["w"] = np.zeros_like(u)  # W at the inlet is not used: only stations x > 0 are solved
@@ -86,14 +85,19 @@ def _segregation_problem(model: ChuteModel, grid: XiGrid) -> Problem:
     # same convention as the other scenes: the discrete column carries exactly Q
     s = kin.Q / (laws.phi * kin.rho_T * h * float(grid.integrate(u)))
     u = u * s
-    f = cell_averages(kin.f_inlet, grid, h)
+    f = tuple(cell_averages(fk, grid, h) for fk in kin.f_inlet)
     xf = grid.faces[1:-1]
     yf = xf * h
     gd = kin.gd(yf)
     mu = kin.tau_over_depth(yf) / (laws.K * laws.phi * kin.rho_T)  # tau/P of the frozen flow
     L = overburden_log_integral(kin.rho_T * (1.0 - xf), kin.rho_T, kin.rho_T, grid.dxi[:-1], grid.dxi[1:])
-    frozen = Frozen(h=h, u=u, k=laws.diffusivity(gd) / (h * grid.dface), Pe=peclet(laws, mu, L), rho_T=kin.rho_T)
+    frozen = Frozen(h=h, u=u, k=laws.diffusivity(gd) / (h * grid.dface), mu=mu, log_integral=L, rho_T=kin.rho_T)
     u_scale = float(grid.integrate(u))
     col = Column("segregation", grid, laws, kin.Q, float(kin.u(np.array([0.0]))[0]), u_scale, frozen=frozen,
-                 transport=model.transport)
-    return Problem(col, col.join({"f": f}), float(s), kinematics=kin)
+                 transport=model.transport, groups=_groups(model))
+    return Problem(col, col.join(dict(zip(col.species, f))), float(s), kinematics=kin)
+
+
+def _groups(model: ChuteModel):
+    """The species by density, for the surface closure (None without species)."""
+    return model.mixture.groups() if model.mixture is not None else None

@@ -16,15 +16,16 @@ import numpy as np
 from ..case_model import build_model
 from ..model.chute import ChuteModel
 from ..schema import Case
-from ..solution import Profiles, Solution
+from ..solution import Profiles, Solution, fraction_fields
 from .column import Column
 from .fields import write_vtu
 from .problem import build_problem
 from .stepper import Marcher, MarchResult, MarchSettings
 
 
-def column_profiles(col: Column, x: np.ndarray, zs: np.ndarray) -> Profiles:
-    """Per-station profiles with the cells' midpoint rule (the solver's own quadrature)."""
+def column_profiles(col: Column, x: np.ndarray, zs: np.ndarray, names=None) -> Profiles:
+    """Per-station profiles with the cells' midpoint rule (the solver's own quadrature); ``names``: the
+    species' (default: the mixture's positions, species_1, ...)."""
     g, laws = col.grid, col.laws
     u, f, rho, m, h = col.state(zs)
     h = np.broadcast_to(h, (len(x),)).astype(float)
@@ -34,8 +35,12 @@ def column_profiles(col: Column, x: np.ndarray, zs: np.ndarray) -> Profiles:
     q = laws.phi * h * ((rho * u) @ g.dxi)
     if f is None:
         return Profiles.from_integrals(x, h, U, q)
-    return Profiles.from_integrals(x, h, U, q, q_H=laws.phi * laws.r * h * ((f * u) @ g.dxi),
-                                   f_mean=f @ g.dxi, xif_mean=f @ (g.xi * g.dxi))
+    ratios = (1.0, *laws.ratios)
+    names = names or tuple(f"species_{i + 1}" for i in range(len(ratios)))
+    return Profiles.from_integrals(x, h, U, q, q_species=[laws.phi * r * h * ((fk * u) @ g.dxi)
+                                                          for r, fk in zip(laws.ratios, f)],
+                                   f_means=[fk @ g.dxi for fk in f], xif_means=[fk @ (g.xi * g.dxi) for fk in f],
+                                   names=names, ratios=ratios)
 
 
 def march(case: Case, model: ChuteModel | None = None, log: Callable = print, n: int | None = None,
@@ -58,14 +63,15 @@ def solve(case: Case, model: ChuteModel, log: Callable = print, n: int | None = 
     col = pb.column
     u, f, _, _, h = col.state(res.z)
     x = np.asarray(res.x, float)
-    profiles = column_profiles(col, res.x, res.z)
-    fields = {"u": np.asarray(u, float)} | ({} if f is None else {"f": np.asarray(f, float)})
+    names = model.mixture.names if model.mixture is not None else None
+    profiles = column_profiles(col, res.x, res.z, names)
+    fields = {"u": np.asarray(u, float)} | ({} if f is None else fraction_fields(names, f))
     log(f"done: {res.steps} steps, {res.newton_iterations} Newton iterations, h(L) = {profiles.h[-1]:.6g}, "
         f"{res.wall_time_s:.2f} s")
     return Solution(method="marching", scene=case.scene, x=x, xi=col.grid.xi,
                     h=np.broadcast_to(np.asarray(h, float), (len(x),)).copy(), fields=fields, profiles=profiles,
                     stats=_stats(case, pb, res), case=case, model=model,
-                    write_fields=lambda folder: write_vtu(folder, col, res.x, res.z, pb.kinematics))
+                    write_fields=lambda folder: write_vtu(folder, col, res.x, res.z, pb.kinematics, names))
 
 
 def _stats(case: Case, pb, res: MarchResult) -> dict:

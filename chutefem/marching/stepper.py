@@ -105,7 +105,7 @@ class Newton:
         # (W, conservative transport, is left out: its continuity rows are linear in u, h and
         # W, so after any full step W follows u and h to round-off; its own round-off
         # floor, a0 h u eps, is far above ROUNDOFF_UPDATE on the short inlet steps)
-        parts += [np.max(np.abs(d[k])) for k in ("f", "m") if k in d]
+        parts += [np.max(np.abs(d[k])) for k in (*col.species, "m") if k in d]
         if hd is not None:
             parts.append(abs(hd) / h)
         return max(parts)
@@ -162,7 +162,8 @@ class Newton:
         if i >= nb:
             return "h (volume-flux constraint)" if col.conservative else "h (mass-flux constraint)"
         cell, v = divmod(i, col.nv)
-        what = {"u": "u (momentum)", "f": "f (species)", "m": "overburden m", "w": "W (continuity)"}[col.names[v]]
+        what = {"u": "u (momentum)", "m": "overburden m", "w": "W (continuity)",
+                **{k: f"{k} (species)" for k in col.species}}[col.names[v]]
         kind = "non-finite" if not np.isfinite(R[i]) else f"residual {R[i]:.2e}"
         return f"{what} in cell {cell + 1}/{col.grid.n} (xi = {col.grid.xi[cell]:.4f}, {kind})"
 
@@ -208,8 +209,7 @@ class Marcher:
         parts = []
         if "u" in flds:
             parts.append(math.sqrt(np.sum((flds["u"] / col.u_scale) ** 2 * w)))
-        if "f" in flds:
-            parts.append(math.sqrt(np.sum(flds["f"] ** 2 * w)))
+        parts += [math.sqrt(np.sum(flds[k] ** 2 * w)) for k in col.species]
         if h is not None:
             parts.append(abs(h) / hz)
         return max(parts) / self.rtol

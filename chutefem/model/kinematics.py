@@ -1,8 +1,8 @@
 """Prescribed kinematics of a segregation scene (docs/model.md, Scenes).
 
 The flow is frozen: u, gd, P and eta come from the prescribed flow at the
-well-mixed density rho(f_T) (f_T: depth average of the inlet heavy fraction),
-so segregation does not feed back. The inlet f profile is mapped onto the
+well-mixed density rho(f_T) (f_T: depth averages of the inlet fractions),
+so segregation does not feed back. The inlet fraction profiles are mapped onto the
 prescribed layer by xi = y/h.
 
 - ``fully_developed``: the Bagnold state carrying the inlet's mass flux Q at
@@ -37,8 +37,8 @@ class PrescribedKinematics:
     C: float = 0.0  # Bagnold coefficient (fully_developed)
     gd0: float = 0.0  # shear rate (uniform_shear)
     Q: float = 0.0  # mass flux of the prescribed flow at density rho_T
-    heavy_volume_flux: float = 0.0  # int u f dy at the inlet: conserved exactly
-    f_inlet: object = None  # f at x = 0 on the prescribed column, a function of y
+    volume_fluxes: tuple = ()  # int u f_i dy of the solved species at the inlet: conserved exactly
+    f_inlet: tuple = ()  # the solved species' f at x = 0 on the prescribed column, functions of y
 
     def depth(self, y, mod=np):
         d = self.h - y
@@ -82,7 +82,7 @@ def frozen_flow(laws: Laws, st: InletState, kind: str, slip: float, shear_rate: 
     ``shear_rate`` (default: the inlet's mean shear rate)."""
     h0 = st.h0
     yq, wq = st.column_quadrature()
-    f_T = float(np.dot(wq, st.f(yq)) / h0)
+    f_T = [float(np.dot(wq, f(yq)) / h0) for f in st.fractions]
     rho_T = float(laws.rho(f_T))
     if kind == "fully_developed":
         Q, _ = st.fluxes(laws)
@@ -94,8 +94,13 @@ def frozen_flow(laws: Laws, st: InletState, kind: str, slip: float, shear_rate: 
         ub = (slip_fraction or 0.0) * u_top
         kin = dict(h=h0, slip=ub, gd0=gd0, Q=laws.phi * rho_T * (ub * h0 + 0.5 * gd0 * h0 * h0))
     h = kin["h"]
-    f_in = lambda y: st.f(np.asarray(y, float) * h0 / h)
+    f_in = tuple(_on_layer(f, h0, h) for f in st.fractions)
     pk = PrescribedKinematics(kind, laws, rho_T=rho_T, f_inlet=f_in, **kin)
     ys = np.linspace(0.0, h, 4001)
-    qh = float(simpson(pk.u(ys) * f_in(ys), x=ys))
-    return PrescribedKinematics(kind, laws, rho_T=rho_T, f_inlet=f_in, heavy_volume_flux=qh, **kin)
+    q = tuple(float(simpson(pk.u(ys) * f(ys), x=ys)) for f in f_in)
+    return PrescribedKinematics(kind, laws, rho_T=rho_T, f_inlet=f_in, volume_fluxes=q, **kin)
+
+
+def _on_layer(f, h0: float, h: float):
+    """The inlet profile ``f`` (of y on [0, h0]) mapped onto a layer of height h by xi = y/h."""
+    return lambda y: f(np.asarray(y, float) * h0 / h)

@@ -1,4 +1,4 @@
-r"""Constitutive laws of the dense binary granular chute model, written once.
+r"""Constitutive laws of the dense granular chute model (a mixture of N species of one size), written once.
 
 Every law here works on numpy arrays *and* on UFL expressions: functions that
 need an elementary function take the module that provides it (``mod=numpy`` or
@@ -6,17 +6,23 @@ need an elementary function take the module that provides it (``mod=numpy`` or
 code lives here.
 
 Scales (docs/model.md): length d, velocity sqrt(g d), time sqrt(d/g), density
-rho_L, stress rho_L g d. Every quantity below is nondimensional.
+rho_L (the lightest species'), stress rho_L g d. Every quantity below is nondimensional.
 
-    rho(f)  = 1 + (r - 1) f                           mixture density
+The species i = 1..N have density ratios r_i = rho_i / rho_L; species 1, the lightest,
+is the reference (r_1 = 1) whose fraction is the remainder f_1 = 1 - sum_{i>1} f_i, and
+``Laws.ratios`` holds r_2..r_N (the solved species; the binary's (r,), a monodisperse
+flow's ()). A binary mixture is N = 2 with f = f_2 the heavy fraction.
+
+    rho     = 1 + sum_{i>1} (r_i - 1) f_i              mixture density
     P       = K phi m,  K = cos(theta) (1 - a tan(theta)),
               m = integral_y^h rho dy'                 pressure (m: overburden)
     I       = |gd| / sqrt(P / rho)                     inertial number
     mu(I)   = mu_s + (mu_m - mu_s) I / (I + I0)        mu(I) rheology
     tau     = mu(I) P sign(gd)                         shear stress
     eta     = tau / gd = mu(I) P / |gd|                effective viscosity
-    S       = cos(theta) (r - 1) / (6 c eta)           segregation coefficient,
-              so that v_seg,H = -S (1 - f)
+    S(dr)   = cos(theta) dr / (6 c eta)                segregation coefficient of a density
+              difference dr: v_seg,i = -S(r_i - rho); a pair (i, j) segregates with
+              S(r_i - r_j) (the binary's S = S(r - 1), v_seg,H = -S (1 - f))
     D       = b |gd|                                   diffusivity
 
 Regularisation (the only one; documented because it is a modelling choice):
@@ -64,15 +70,16 @@ class Rheology:
 class Laws:
     """Constitutive laws of one case: chute angle, grains, closures.
 
-    ``theta`` in radians. ``r`` is the density ratio rho_H/rho_L (r = 1 for a
-    monodisperse flow). ``delta`` is the shear-rate floor described in the
-    module docstring.
+    ``theta`` in radians. ``ratios`` are the density ratios r_i = rho_i/rho_L of the solved
+    species i = 2..N (the lightest, the reference, has r_1 = 1): (r,) for a binary mixture,
+    () for a monodisperse flow. ``delta`` is the shear-rate floor described in the module
+    docstring.
     """
 
     theta: float
     phi: float
     rheology: Rheology
-    r: float = 1.0
+    ratios: tuple = ()
     a: float = 0.0
     b: float = 0.041
     c: float = 3.0
@@ -102,14 +109,19 @@ class Laws:
         return t / (1.0 - self.a * t)
 
     @property
-    def B(self):
-        """S/D = B/tau: the ratio segregation/diffusion, B = cos(theta)(r-1)/(6 c b)."""
-        return self.cos * (self.r - 1.0) / (6.0 * self.c * self.b)
+    def r(self) -> float:
+        """The largest density ratio (the binary's r = rho_H/rho_L; 1 without species): numbers only."""
+        return max((float(v) for v in self.ratios), default=1.0)
+
+    def exclusion_B(self, dr):
+        """S/D = B/tau for the density difference dr of a pair: B = cos(theta) dr / (6 c b)
+        (the binary's B, dr = r - 1)."""
+        return self.cos * dr / (6.0 * self.c * self.b)
 
     # -- laws ----------------------------------------------------------------
-    def rho(self, f):
-        """Mixture density 1 + (r - 1) f (in units of rho_L)."""
-        return mixture_density(f, self.r)
+    def rho(self, fractions):
+        """Mixture density 1 + sum_i (r_i - 1) f_i of the solved species' ``fractions`` (in units of rho_L)."""
+        return mixture_density(fractions, self.ratios)
 
     def pressure(self, overburden):
         """P = K phi * integral_y^h rho dy' (overburden in physical y)."""
@@ -137,19 +149,20 @@ class Laws:
         """eta = mu(I) P / |gd|_r."""
         return self.friction(gd, P, rho, mod) * P / self.abs_shear_rate(gd, mod)
 
-    def segregation_coefficient(self, gd, P, rho, mod=np):
-        """S = cos(theta)(r-1)/(6 c eta); singular like 1/P at the free surface."""
-        return (self.cos * (self.r - 1.0) / (6.0 * self.c)) * self.abs_shear_rate(gd, mod) / (
+    def segregation_coefficient(self, gd, P, rho, dr, mod=np):
+        """S = cos(theta) dr/(6 c eta) of the density difference dr; singular like 1/P at the free surface."""
+        return (self.cos * dr / (6.0 * self.c)) * self.abs_shear_rate(gd, mod) / (
             self.friction(gd, P, rho, mod) * P
         )
 
-    def segregation_from_viscosity(self, eta):
-        """S = cos(theta)(r-1)/(6 c eta) for a known viscosity (a prescribed, frozen flow)."""
-        return self.cos * (self.r - 1.0) / (6.0 * self.c * eta)
+    def segregation_from_viscosity(self, dr, eta):
+        """S = cos(theta) dr/(6 c eta) for a known viscosity (a prescribed, frozen flow)."""
+        return self.cos * dr / (6.0 * self.c * eta)
 
-    def segregation_velocity(self, f, gd, P, rho, mod=np):
-        """Heavy-species segregation velocity v_seg,H = -S (1 - f) (negative: down)."""
-        return -self.segregation_coefficient(gd, P, rho, mod) * (1.0 - f)
+    def segregation_velocity(self, r_i, gd, P, rho, mod=np):
+        """Segregation velocity of a species of density ratio r_i in a mixture of density rho,
+        v_seg,i = -S(r_i - rho) (negative: down; the binary's heavy species: -S (1 - f))."""
+        return -self.segregation_coefficient(gd, P, rho, r_i - rho, mod)
 
     def diffusivity(self, gd, mod=np):
         """D = b |gd|_r (d = 1)."""
@@ -166,9 +179,15 @@ def _elementary(theta):
     return ufl
 
 
-def mixture_density(f, r):
-    """1 + (r - 1) f, for a density ratio r that is not (yet) the laws' (continuation in r)."""
-    return 1.0 + (r - 1.0) * f
+def mixture_density(fractions, ratios):
+    """1 + sum_i (r_i - 1) f_i over the solved species (``fractions``, ``ratios`` aligned; numpy or UFL),
+    summed in order: the binary's 1 + (r - 1) f exactly."""
+    if len(fractions) != len(ratios):
+        raise ValueError(f"{len(fractions)} fractions for {len(ratios)} density ratios")
+    rho = 1.0
+    for f, r in zip(fractions, ratios):
+        rho = rho + (r - 1.0) * f
+    return rho
 
 
 def flowing_window_deg(rheology: Rheology, a: float) -> tuple[float, float]:

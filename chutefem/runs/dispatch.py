@@ -180,13 +180,22 @@ def write_limit(case: Case, out_dir: Path | None = None, force: bool = False) ->
     """Compute the fully developed state and write summary.json + profiles.csv (across the layer)."""
     state = fully_developed(build_model(case))
     target = Path(out_dir) if out_dir is not None else default_run_dir(case.name, "limit")
+    basis = {"coupled": "inlet fluxes (Q, Q_H)" if case.material.species is None else "inlet fluxes (Q and every "
+             "species')", "segregation": "inlet mass flux Q"}.get(case.scene, "inlet mass flux Q")
+    columns = dict(state.profiles)
+    if state.ycom_inf is not None:  # the fractions by species name (a binary keeps f, the heavy fraction)
+        solved = columns["f"]
+        if len(solved) == 1:
+            columns["f"] = solved[0]
+        else:
+            del columns["f"]
+        columns.update(state.fraction_profiles())
     with atomic_run_dir(target, force) as tmp:
         write_json(tmp / "summary.json", {
-            "case": case.model_dump(mode="json"), "scene": case.scene, "method": "limit",
-            "basis": "inlet fluxes (Q, Q_H)" if case.scene == "coupled" else "inlet mass flux Q",
+            "case": case.model_dump(mode="json"), "scene": case.scene, "method": "limit", "basis": basis,
             **state.summary(),
         })
-        write_columns_csv(tmp / "profiles.csv", state.profiles)
+        write_columns_csv(tmp / "profiles.csv", columns)
     return target, state
 
 

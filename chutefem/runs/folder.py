@@ -286,7 +286,9 @@ def write_run(sol: Solution, target: Path, force: bool = False, comm=None, start
             _write_arrays(sol, tmp)
             write_columns_csv(tmp / PROFILES, sol.profiles.columns())
             summary["fields"] = files + [FIELDS]
-            summary["field_units"] = field_units(sol.scene, sol.case.model.transport)
+            mixture = sol.model.mixture if sol.model is not None else None
+            summary["field_units"] = field_units(sol.scene, sol.case.model.transport,
+                                                 mixture.names if mixture is not None else ())
             if started is not None:
                 summary["wall_time_total_s"] = time.perf_counter() - started
             write_json(tmp / SUMMARY, summary)

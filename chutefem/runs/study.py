@@ -180,7 +180,7 @@ def _marching_grading(case: Case, grading: float | None) -> float:
     if grading is not None:
         return grading
     g = case.numerics.surface_grading
-    return GRADED if case.binary and g == 1.0 else g
+    return GRADED if case.has_species and g == 1.0 else g
 
 
 def build_ladder(case: Case, spec: StudySpec) -> list[Level]:

@@ -3,20 +3,24 @@
 A solver hands over, for each station x_j, integrals over its own column computed
 with the quadrature consistent with its discretisation (so that the flux it imposes
 is the flux measured here): h(x), v_avg = int_0^1 u dxi, q = int_0^h phi rho u dy
-and, for binary scenes, q_H = int_0^h phi r f u dy and the centres of mass
-(solution.Profiles). From those: Delta y_com = y_com,L - y_com,H, the flux errors and
-the development lengths L_flow and L_seg, with the rules of docs/model.md (null plus a
-reason when the domain is too short; the reference far-field value and how it was
-obtained are reported next to each length).
+and, in scenes with species, the solved species' fluxes q_i = int_0^h phi r_i f_i u dy
+and every species' centre of mass (solution.Profiles). From those: Delta y_com (the
+lightest species' y_com minus the heaviest's: the binary's y_com,L - y_com,H), the flux
+errors and the development lengths L_flow and L_seg (of Delta y_com, and of every
+species' y_com under ``species``), with the rules of docs/model.md (null plus a reason
+when the domain is too short; the reference far-field value and how it was obtained are
+reported next to each length).
 """
 
 from __future__ import annotations
+
+import dataclasses
 
 import numpy as np
 
 from ..errors import SolverError
 from ..model.chute import ChuteModel
-from ..model.limits import FullyDevelopedState, binary_state, fully_developed
+from ..model.limits import FullyDevelopedState, fully_developed, mixture_state
 from ..solution import Profiles, Solution
 
 DEVELOPED = 0.95
@@ -27,8 +31,9 @@ INLET_FLUX_TOLERANCE = 1e-3  # tabulated profiles' interpolants are off by ~1e-4
 
 def summary_of(sol: Solution) -> dict:
     """summary.json of a converged solve: the case, the method's statistics, every result."""
+    ranges = {n: (float(f.min()), float(f.max())) for n, f in sol.species_fields().items()}
     out = {"case": sol.case.model_dump(mode="json"), "scene": sol.scene, "method": sol.method, **sol.stats,
-           "converged": True, **summarize(sol.model, sol.profiles, sol.f_range)}
+           "converged": True, **summarize(sol.model, sol.profiles, ranges)}
     cross = sol.stats.get("marching_difference")  # the FEM's built-in cross-check (runs/crosscheck.py)
     if cross:
         out["warnings"] = out["warnings"] + list(cross.get("warnings", []))
@@ -88,8 +93,9 @@ def inlet_warnings(err: float) -> list[str]:
             "profile's flux."]
 
 
-def summarize(model: ChuteModel, p: Profiles, f_range: tuple[float, float] | None = None) -> dict:
-    """The result keys shared by every method (summary.json), from the profiles of a solve of ``model``."""
+def summarize(model: ChuteModel, p: Profiles, f_ranges: dict | None = None) -> dict:
+    """The result keys shared by every method (summary.json), from the profiles of a solve of ``model``;
+    ``f_ranges``: every species' (min, max) fraction by name (the reference first)."""
     check_finite("h", p.h, p.x)
     check_finite("v_avg", p.v_avg, p.x)
     fd = fully_developed(model)
@@ -113,7 +119,7 @@ def summarize(model: ChuteModel, p: Profiles, f_range: tuple[float, float] | Non
         out["L_flow_basis"] = "Bagnold state of the inlet mass flux"
         out["L_seg"], out["L_seg_reason"] = None, "monodisperse flow: no segregation"
         return out
-    out.update(_segregation(model, p, fd, f_range))
+    out.update(_segregation(model, p, fd, f_ranges or {}))
     return out
 
 
@@ -124,46 +130,93 @@ def _length(out: dict, key: str, x, y, y_inf: float) -> None:
         out[f"{key}_reason"] = reason
 
 
-def _segregation(model: ChuteModel, p: Profiles, fd: FullyDevelopedState, f_range) -> dict:
-    """The keys of a binary scene: the heavy flux, y_com, and L_flow and L_seg against the far
-    field each transport model can state (exact, or estimated from the outlet heavy flux)."""
-    drift = p.q_H / p.q_H[0] - 1.0
+def species_fluxes(p: Profiles) -> list[np.ndarray]:
+    """Every species' mass flux along the chute, the reference (the rest of the total) first."""
+    solved = list(p.q_species)
+    rest = p.q
+    for q in solved:
+        rest = rest - q
+    return [rest, *solved]
+
+
+def _segregation(model: ChuteModel, p: Profiles, fd: FullyDevelopedState, f_ranges: dict) -> dict:
+    """The keys of a scene with species: the species fluxes, y_com, and L_flow and L_seg (of Delta y_com,
+    and of every species' y_com) against the far field each transport model can state (exact, or
+    estimated from the outlet fluxes)."""
+    drifts = [q / q[0] - 1.0 for q in p.q_species]
     dy = p.dycom
-    out = {"species_flux_drift": float(np.max(np.abs(drift))), "species_flux_outlet_change": float(drift[-1])}
-    out["f_min"], out["f_max"] = (float(f_range[0]), float(f_range[1])) if f_range else (None, None)
-    out.update({"ycom_H_outlet": float(p.ycom_H[-1]), "ycom_L_outlet": float(p.ycom_L[-1]),
-                "dycom_inlet": float(dy[0]), "dycom_outlet": float(dy[-1])})
+    out = {"species_flux_drift": float(max(np.max(np.abs(d)) for d in drifts))}
+    solved_ranges = [f_ranges[n] for n in p.names[1:] if n in f_ranges]
+    out["f_min"], out["f_max"] = ((float(min(r[0] for r in solved_ranges)), float(max(r[1] for r in solved_ranges)))
+                                  if solved_ranges else (None, None))
+    if p.binary:
+        out["species_flux_outlet_change"] = float(drifts[0][-1])
+        out.update({"ycom_H_outlet": float(p.ycom_H[-1]), "ycom_L_outlet": float(p.ycom_L[-1])})
+    out.update({"dycom_inlet": float(dy[0]), "dycom_outlet": float(dy[-1])})
     if model.scene == "segregation":
-        # frozen flow: the heavy flux is conserved, the far field is exact
-        ref_dy, basis = fd.dycom_inf, "equilibrium of the prescribed flow (exact)"
+        # frozen flow: the species fluxes are conserved, the far field is exact
+        far, basis = fd, "equilibrium of the prescribed flow (exact)"
         out["L_flow"], out["L_flow_reason"] = None, "prescribed flow: no flow development"
     elif model.transport == "conservative":
-        # both fluxes are conserved: the far field is the fully developed state of the inlet fluxes
-        ref_dy, basis = fd.dycom_inf, "fully developed state of the inlet fluxes (exact: conservative transport)"
+        # every flux is conserved: the far field is the fully developed state of the inlet fluxes
+        far, basis = fd, "fully developed state of the inlet fluxes (exact: conservative transport)"
         _length(out, "L_flow", p.x, p.v_avg, fd.v_inf)
         out["L_flow_basis"], out["v_inf_reference"] = basis, fd.v_inf
     else:
-        ref_dy, basis = _paper_far_field(model, p, fd, out)
-    out["dycom_inf_reference"], out["L_seg_basis"] = ref_dy, basis
+        far, basis = _paper_far_field(model, p, fd, out)
+    ref_dy = float(dy[-1]) if far is None else far.dycom_inf
+    out["dycom_inf_reference"], out["L_seg_basis"] = ref_dy, basis if far is not None else OWN_VALUE
     out["dycom_inf"] = fd.dycom_inf
     _length(out, "L_seg", p.x, dy, ref_dy)
+    out["species"] = _per_species(model, p, fd, far, f_ranges)
     return out
 
 
-def _paper_far_field(model: ChuteModel, p: Profiles, fd: FullyDevelopedState, out: dict) -> tuple[float, str]:
-    """The paper's model conserves neither flux: the far field is the run's own saturated value
-    where it has one, else the fully developed state of the outlet heavy flux (an estimate).
-    Sets L_flow; returns the reference of L_seg and its basis."""
-    far = binary_state(model.laws, fd.Q, float(p.q_H[-1]), model.inlet.slip)
+OWN_VALUE = "run's own saturated value"
+OUTLET_ESTIMATE = "fully developed state of the outlet species fluxes (estimate)"
+
+
+def _paper_far_field(model: ChuteModel, p: Profiles, fd: FullyDevelopedState, out: dict):
+    """The paper's model conserves no species flux: the far field is the run's own saturated value
+    where it has one, else the fully developed state of the outlet species fluxes (an estimate).
+    Sets L_flow; returns (that state, the basis of L_seg's reference), the state None when Delta
+    y_com saturates (its own value is the reference)."""
+    far = mixture_state(model.laws, fd.Q, [float(q[-1]) for q in p.q_species], model.inlet.slip)
+    far = dataclasses.replace(far, names=model.mixture.names)
     out["dycom_inf_outlet_flux"] = far.dycom_inf
-    estimate = "fully developed state of the outlet heavy flux (estimate)"
     if saturated(p.x, p.v_avg):
-        v_ref, vbasis = float(p.v_avg[-1]), "run's own saturated value"
+        v_ref, vbasis = float(p.v_avg[-1]), OWN_VALUE
     else:
-        v_ref, vbasis = far.v_inf, estimate
+        v_ref, vbasis = far.v_inf, OUTLET_ESTIMATE.replace("species fluxes", "heavy flux") if p.binary else \
+            OUTLET_ESTIMATE
     _length(out, "L_flow", p.x, p.v_avg, v_ref)
     out["L_flow_basis"], out["v_inf_reference"] = vbasis, v_ref
-    dy = p.dycom
-    if saturated(p.x, dy):
-        return float(dy[-1]), "run's own saturated value"
-    return far.dycom_inf, estimate
+    if saturated(p.x, p.dycom):
+        return None, OWN_VALUE
+    return far, (OUTLET_ESTIMATE.replace("species fluxes", "heavy flux") if p.binary else OUTLET_ESTIMATE)
+
+
+def _per_species(model: ChuteModel, p: Profiles, fd: FullyDevelopedState, far, f_ranges: dict) -> dict:
+    """Every species' entry of summary.json's ``species``: its density ratio, outlet y_com, flux drift, range
+    of f, and L_seg by the 95 % rule on its y_com (against the far field's, or the run's own saturated
+    value, by the rule of Delta y_com)."""
+    fluxes = species_fluxes(p)
+    out = {}
+    for i, name in enumerate(p.names):
+        yc, q = p.ycom[i], fluxes[i]
+        entry = {"density_ratio": p.ratios[i], "ycom_inlet": float(yc[0]), "ycom_outlet": float(yc[-1]),
+                 "flux_drift": float(np.max(np.abs(q / q[0] - 1.0))) if q[0] != 0.0 else None,
+                 "flux_outlet_change": float(q[-1] / q[0] - 1.0) if q[0] != 0.0 else None}
+        if name in f_ranges:
+            entry["f_min"], entry["f_max"] = (float(v) for v in f_ranges[name])
+        state = far if far is not None else fd
+        own = model.scene == "coupled" and model.transport == "paper" and (far is None or saturated(p.x, yc))
+        reference = float(yc[-1]) if own else state.ycom_inf[i]
+        entry["ycom_inf"] = fd.ycom_inf[i]
+        entry["ycom_inf_reference"] = reference
+        if reference is None or not np.isfinite(yc).all():
+            entry["L_seg"], entry["L_seg_reason"] = None, "the species is not carried to the far field"
+        else:
+            _length(entry, "L_seg", p.x, yc, reference)
+        out[name] = entry
+    return out
