@@ -110,7 +110,7 @@ class Profiles:
         ycom = tuple(cols[f"ycom_{n}"] for n in names)
         q_species = tuple(cols.get(f"q_{n}") for n in names[1:])
         return cls(x=cols["x"], h=cols["h"], v_avg=cols["v_avg"], q=cols.get("q"), names=tuple(names),
-                   ratios=tuple(ratios), ycom=ycom, q_species=None if None in q_species else q_species)
+                   ratios=tuple(ratios), ycom=ycom, q_species=None if any(q is None for q in q_species) else q_species)
 
     def at(self, key: str, x) -> np.ndarray | None:
         """Column ``key`` interpolated linearly at the stations ``x`` (None if absent)."""

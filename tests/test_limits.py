@@ -173,7 +173,8 @@ def test_segregation_limit_of_a_ternary_conserves_every_species_flux():
     y, u = st.profiles["y"], st.profiles["u"]
     f = st.profiles["f"]
     for fk, q in zip(f, kin.volume_fluxes):
-        assert quad(lambda yy: np.interp(yy, y, u * fk), 0, st.h_inf, limit=400)[0] == pytest.approx(q, rel=2e-4)
+        carried = quad(lambda yy, fk=fk: np.interp(yy, y, u * fk), 0, st.h_inf, limit=400)[0]
+        assert carried == pytest.approx(q, rel=2e-4)
     rest = 1.0 - f[0] - f[1]
     s = np.log1p(-y[1:-20] / st.h_inf)
     for fk, r in zip(f, laws.ratios):

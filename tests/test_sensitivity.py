@@ -78,7 +78,7 @@ def test_derivatives_match_central_differences(scene_result, record_property):
     worst = {}
     for j, key in enumerate(keys):
         fd = _central_difference(case, key, requests)
-        for q in params.quantities(case.scene):
+        for q in params.quantities(case):
             sel = np.array([r[0] == q for r in requests])
             scale = np.max(np.abs(fd[sel]))
             if scene == "segregation" and q in ("h", "v_avg"):  # the prescribed flow: exactly independent
@@ -199,6 +199,6 @@ def test_other_discretisations_differentiate_exactly_too(variant):
     _, D = _table(res, keys, requests)
     for j, key in enumerate(keys):
         fd = _central_difference(case, key, requests)
-        for q in params.quantities(case.scene):
+        for q in params.quantities(case):
             sel = np.array([r[0] == q for r in requests])
             assert np.max(np.abs(D[sel, j] - fd[sel])) <= TOL * np.max(np.abs(fd[sel])), (variant, key, q)

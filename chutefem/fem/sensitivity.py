@@ -47,17 +47,22 @@ from dolfinx import fem
 from dolfinx.fem import petsc as fpetsc
 from petsc4py import PETSc
 
+from ..model.mixture import species_fields
 from ..parameters import parameter_of
-from ..solution import Profiles
 from .columns import nearest
-from .diagnostics import Columns, heights
+from .diagnostics import Columns, heights, profiles_from
 from .jit import compile_form
 from .newton import NewtonSolver
 
 SOLVE_RTOL = 1e-14   # relative (true) residual of every tangent and adjoint solve (forward and adjoint agree
 # to ~5e-14 with it)
 COMPLEX_STEP = 1e-30
-COLUMN_KEYS = ("U", "f_mean", "xif_mean")  # the column integrals the outputs read (besides h)
+MOMENT_KEYS = ("f_mean", "xif_mean")  # per solved species (f_mean, f_mean2, ...: forms.column_forms)
+
+
+def column_keys(n_species: int) -> list[str]:
+    """The column integrals the outputs read besides h: U, and the moments of every solved species."""
+    return ["U", *(k for base in MOMENT_KEYS for k in species_fields(n_species, base))]
 
 
 @dataclass
@@ -121,8 +126,8 @@ class Sensitivity:
         dR = sum(ufl.derivative(pb.F_ufl, f, self._dirs[n]) for n, f in fields.fields.items())
         self._dR = _compiled(dR)
         cols = self.columns_of.forms_ufl(ufl.TestFunction(V1))
+        self._keys = column_keys(len(pb.disc.species))  # the column integrals the outputs read (besides h)
         self._check_no_parameters(cols, fields)
-        self._keys = [k for k in COLUMN_KEYS if k in cols]
         self._weight = self.columns_of.sums(compile_form(cols["weight"]))
         self._dw = fem.Function(V, name="dw")
         self._c = {k: fem.Function(V1, name=f"c_{k}") for k in self._keys}
@@ -177,7 +182,7 @@ class Sensitivity:
     def _check_no_parameters(self, cols, fields) -> None:
         """The outputs' column integrals hold the state only (u, f, xi): do/dp has no explicit part."""
         params = set(fields.fields.values())
-        for k in COLUMN_KEYS:
+        for k in self._keys:
             if k in cols and params & set(cols[k].coefficients()):
                 raise ValueError(f"column integral {k} holds a parameter field: its explicit derivative is missing")
 
@@ -216,7 +221,7 @@ class Sensitivity:
         if self._columns is not None:
             return self._columns
         ci = self.columns_of.integrals(self.nw.x)
-        cols = {"h": heights(self.pb, self.nw.x), "U": ci["U"], **{k: ci[k] for k in ("f_mean", "xif_mean") if k in ci}}
+        cols = {"h": heights(self.pb, self.nw.x), **{k: ci[k] for k in self._keys}}
         if self._inside:
             self._columns = cols
         return cols
@@ -238,9 +243,7 @@ class Sensitivity:
         """Values of ``requests`` [(quantity, x)] from per-column data (real or complex), computed
         as the profiles are: Profiles.from_integrals, then linear in x between columns."""
         c = self.columns() if columns is None else columns
-        zero = np.zeros_like(c["h"])
-        prof = Profiles.from_integrals(self.pb.red.xcol, c["h"], c["U"], zero, None, c.get("f_mean"),
-                                       c.get("xif_mean"))
+        prof = profiles_from(self.pb, c["h"], c)
         return np.array([prof.at(q, x) for q, x in requests])
 
     def output_derivative(self, requests, dcols: dict) -> np.ndarray:

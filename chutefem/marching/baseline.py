@@ -52,7 +52,7 @@ from ..fieldfile import FIELD_FILE, write_fields
 from ..model.chute import ChuteModel
 from ..model.closures import from_top
 from ..schema import Case
-from ..solution import Profiles, Solution
+from ..solution import Profiles, Solution, fraction_fields
 from .jacobian import ColouredJacobian
 
 N_Y = 200
@@ -115,7 +115,7 @@ class BaselineStep:
         old = self.split(hist)
         f = v.get("f")
         u = v["u"] if "u" in v else np.broadcast_to(self.u_frozen, f.shape)
-        rho = laws.rho(f) if f is not None else np.ones_like(u)
+        rho = laws.rho([f]) if f is not None else np.ones_like(u)
         rho_m = 0.5 * (rho[..., 1:] + rho[..., :-1])
         u_m = 0.5 * (u[..., 1:] + u[..., :-1])
         half = 0.5 * dy
@@ -152,8 +152,8 @@ def _lag(laws, y, u, f, ub, kin=None) -> Lagged:
     ym = 0.5 * (y[1:] + y[:-1])
     if kin is not None:
         P, gd, eta = kin.P(ym), kin.gd(ym), kin.viscosity(ym)
-        return Lagged(eta, laws.segregation_from_viscosity(eta), laws.diffusivity(gd), P)
-    rho = laws.rho(f) if f is not None else np.ones_like(u)
+        return Lagged(eta, laws.segregation_from_viscosity(laws.r - 1.0, eta), laws.diffusivity(gd), P)
+    rho = laws.rho([f]) if f is not None else np.ones_like(u)
     # overburden at the nodes by the trapezoid rule, from the top; midpoints by averaging
     seg = 0.5 * (rho[1:] + rho[:-1]) * np.diff(y)
     m_nodes = np.concatenate([from_top(seg), [0.0]])
@@ -161,7 +161,7 @@ def _lag(laws, y, u, f, ub, kin=None) -> Lagged:
     rho_m = 0.5 * (rho[1:] + rho[:-1])
     gd = np.diff(u) / np.diff(y)
     eta = laws.viscosity(gd, P, rho_m)
-    S = laws.segregation_coefficient(gd, P, rho_m)
+    S = laws.segregation_coefficient(gd, P, rho_m, laws.r - 1.0)
     return Lagged(eta, S, laws.diffusivity(gd), P)
 
 
@@ -185,20 +185,20 @@ class BaselineMarcher:
         if self.scene == "segregation":
             self.h0 = self.kin.h
             y = np.linspace(0.0, self.h0, N_Y)
-            self.u0, self.f0 = self.kin.u(y), self.kin.f_inlet(y)
+            self.u0, self.f0 = self.kin.u(y), self.kin.f_inlet[0](y)
             self.Q = self.kin.Q
         else:
             self.h0 = st.h0
             y = np.linspace(0.0, self.h0, N_Y)
             self.u0 = st.u(y)
-            self.f0 = st.f(y) if st.f is not None else None
+            self.f0 = st.fractions[0](y) if st.fractions is not None else None
             self.Q = model.Q
         self.newton_iterations = 0
         self.trials = 0
 
     def flux(self, h, u, f):
         xi = np.linspace(0.0, 1.0, N_Y)
-        rho = self.laws.rho(f) if f is not None else np.ones_like(u)
+        rho = self.laws.rho([f]) if f is not None else np.ones_like(u)
         if self.scene == "segregation":
             rho = np.full_like(u, self.kin.rho_T)
         return self.laws.phi * h * np.trapezoid(rho * u, xi)
@@ -278,8 +278,10 @@ def baseline_profiles(pm: BaselineMarcher, xs, H, U, F) -> Profiles:
     q = np.array([pm.flux(h, u, f) for h, u, f in zip(H, U, F if F is not None else [None] * len(H))])
     if F is None:
         return Profiles.from_integrals(xs, H, Ub, q)
-    return Profiles.from_integrals(xs, H, Ub, q, q_H=laws.phi * laws.r * H * np.trapezoid(F * U, xi, axis=1),
-                                   f_mean=np.trapezoid(F, xi, axis=1), xif_mean=np.trapezoid(F * xi, xi, axis=1))
+    mixture = pm.model.mixture
+    return Profiles.from_integrals(xs, H, Ub, q, q_species=[laws.phi * laws.r * H * np.trapezoid(F * U, xi, axis=1)],
+                                   f_means=[np.trapezoid(F, xi, axis=1)], xif_means=[np.trapezoid(F * xi, xi, axis=1)],
+                                   names=mixture.names, ratios=mixture.ratios)
 
 
 def node_fields(pm: BaselineMarcher, H, U, F) -> dict[str, np.ndarray]:
@@ -293,7 +295,7 @@ def node_fields(pm: BaselineMarcher, H, U, F) -> dict[str, np.ndarray]:
         if pm.kin is not None:
             P, gd, rho = pm.kin.P(y), pm.kin.gd(y), np.full(N_Y, pm.kin.rho_T)
         else:
-            rho = laws.rho(f) if f is not None else np.ones(N_Y)
+            rho = laws.rho([f]) if f is not None else np.ones(N_Y)
             seg = 0.5 * (rho[1:] + rho[:-1]) * np.diff(y)
             P = laws.K * laws.phi * np.concatenate([from_top(seg), [0.0]])
             gd = np.gradient(u, y)
@@ -305,7 +307,9 @@ def node_fields(pm: BaselineMarcher, H, U, F) -> dict[str, np.ndarray]:
             out["eta"].append(laws.viscosity(gd, P, rho))
             if f is not None:
                 out["f"].append(f)
-                out["v_seg"].append(laws.segregation_velocity(f, gd, P, rho))
+                # the heavy grains' density difference against the local mixture's (rho is frozen in a
+                # segregation scene)
+                out["v_seg"].append(-laws.segregation_coefficient(gd, P, rho, laws.r - laws.rho([f])))
     return {k: np.array(v) for k, v in out.items()}
 
 
@@ -331,7 +335,7 @@ def solve(case: Case, model: ChuteModel, log: Callable = print) -> Solution:
         write_fields(folder / FIELD_FILE, xs, np.linspace(0.0, 1.0, N_Y), H, node_fields(pm, H, U, F))
         return [FIELD_FILE]
 
-    fields = {"u": np.asarray(U, float)} | ({} if F is None else {"f": np.asarray(F, float)})
+    fields = {"u": np.asarray(U, float)} | ({} if F is None else fraction_fields(model.mixture.names, [F]))
     return Solution(method="baseline", scene=case.scene, x=xs, xi=np.linspace(0.0, 1.0, N_Y), h=H, fields=fields,
                     profiles=baseline_profiles(pm, xs, H, U, F), stats=stats, case=case, model=model,
                     write_fields=field_file)

@@ -83,7 +83,7 @@ def read_data(path: Path, case: Case) -> ProfileData:
     if header[:3] != ["quantity", "x", "value"] or header[3:] not in ([], ["sigma"]):
         raise InputError(f"{where}: the header must be quantity,x,value or quantity,x,value,sigma, not "
                          f"{','.join(header)}.")
-    allowed = params.quantities(case.scene)
+    allowed = params.quantities(case)
     L = case.chute.length
     q, x, v, s = [], [], [], []
     for n, row in enumerate(rows[1:], start=2):
@@ -187,10 +187,10 @@ class Fit:
 
     def profiles(self) -> Profiles:
         """The profiles of the current state (all columns), for the figure."""
+        from ..fem.diagnostics import profiles_from  # dolfinx only once a calibration runs
+
         c = self.sens.columns()
-        zero = np.zeros_like(c["h"])
-        return Profiles.from_integrals(self.nw.problem.red.xcol, c["h"], c["U"], zero, None, c.get("f_mean"),
-                                       c.get("xif_mean"))
+        return profiles_from(self.nw.problem, c["h"], c)
 
     def release(self) -> None:
         for v in self.states.values():

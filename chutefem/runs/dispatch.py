@@ -37,6 +37,8 @@ RENAMED = {"paper": "baseline"}  # old spelling -> new: refused with a hint
 CONSERVATIVE_METHODS: tuple[str, ...] = ("fem", "marching")
 # methods that implement numerics.surface_closure = zero_flux (docs/surface-closure.md)
 ZERO_FLUX_METHODS: tuple[str, ...] = ("marching",)
+# methods that solve mixtures of more than two species (the baseline is the paper's binary algorithm)
+MIXTURE_METHODS: tuple[str, ...] = ("fem", "marching")
 
 
 def quiet(*args, **kwargs) -> None:
@@ -55,6 +57,12 @@ def check_method(method: str, case: Case | None = None, option: str = "--method"
         raise InputError(
             f"model.transport = '{case.model.transport}' is not available with {option} {method}: "
             f"use {option} {' or '.join(CONSERVATIVE_METHODS)}, or transport 'paper'"
+        )
+    n_species = len(case.material.species) if case is not None and case.material.species is not None else 2
+    if case is not None and case.has_species and n_species > 2 and method not in MIXTURE_METHODS:
+        raise InputError(
+            f"material.species lists {n_species} species, and {option} {method} (the paper's Algorithm 1) solves "
+            f"binary mixtures only: use {option} {' or '.join(MIXTURE_METHODS)}"
         )
     if case is not None and case.numerics.surface_closure != "trace" and method not in ZERO_FLUX_METHODS:
         raise InputError(

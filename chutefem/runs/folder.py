@@ -40,7 +40,7 @@ from ..errors import InputError
 from ..fieldfile import field_units
 from ..provenance import provenance
 from ..schema import Case
-from ..solution import PROFILE_COLUMNS, Profiles, Solution
+from ..solution import Profiles, Solution
 from .summary import summary_of
 
 SUMMARY = "summary.json"
@@ -317,7 +317,8 @@ def write_failed(sol: Solution, target: Path, error: Exception, comm=None) -> Pa
 
 
 def _write_arrays(sol: Solution, folder: Path) -> None:
-    """fields.npz: the structured nodal arrays x, xi, h, u (and f) on the solver's grid."""
+    """fields.npz: the structured nodal arrays x, xi, h, u (and with species f_<name> of every species,
+    f a binary's heavy fraction) on the solver's grid."""
     np.savez_compressed(folder / FIELDS, x=sol.x, xi=sol.xi, h=sol.h, **sol.fields)
 
 
@@ -346,7 +347,10 @@ def read_run(folder: Path) -> Solution:
             arrays = {k: np.asarray(z[k]) for k in z.files}
     except (OSError, ValueError, KeyError) as exc:
         raise InputError(f"run folder {folder} cannot be read ({exc}): rerun the case") from None
-    profiles = Profiles(**{k: cols.get(k) for k in PROFILE_COLUMNS if k != "dycom"})
+    species = summary.get("species") if isinstance(summary.get("species"), dict) else None
+    names = tuple(species) if species else None
+    ratios = tuple(float(e["density_ratio"]) for e in species.values()) if species else None
+    profiles = Profiles.from_columns(cols, names, ratios)
     x, xi, h = arrays.pop("x"), arrays.pop("xi"), arrays.pop("h")
     return Solution(method=summary.get("method"), scene=summary.get("scene"), x=x, xi=xi, h=h, fields=arrays,
                     profiles=profiles, summary=summary)

@@ -34,7 +34,7 @@ MODES = ("auto", "forward", "adjoint")
 def station_requests(case: Case) -> list[tuple[str, float]]:
     """(quantity, x) for every quantity of the scene at every station."""
     L = case.chute.length
-    return [(q, f * L) for q in params.quantities(case.scene) for f in STATIONS]
+    return [(q, f * L) for q in params.quantities(case) for f in STATIONS]
 
 
 def solve_for_derivatives(case: Case, keys: tuple[str, ...], comm, log: Callable = print):
