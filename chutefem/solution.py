@@ -94,7 +94,8 @@ class Profiles:
 
     def column(self, key: str) -> np.ndarray | None:
         """A column of profiles.csv by name (ycom_<name>, q_<name> included; None if absent)."""
-        if key in PROFILE_COLUMNS:
+        if key in PROFILE_COLUMNS and (getattr(self, key) is not None or key in ("ycom_H", "ycom_L", "q_H")
+                                       and self.binary):
             return getattr(self, key)
         for prefix, values, first in (("ycom_", self.ycom, 0), ("q_", self.q_species, 1)):
             name = key.removeprefix(prefix)

@@ -1,0 +1,121 @@
+"""Mixtures of N species in both solvers: the exact reductions, sum f_i = 1 and the bounds, FEM against
+marching. CI-size meshes: the reductions hold on any mesh (they are properties of the discrete equations)."""
+
+import numpy as np
+import pytest
+from conftest import CASES
+
+from chutefem.loading import load_case
+from chutefem.runs.dispatch import quiet, solve
+
+SMALL = ["numerics.nx=60", "numerics.nxi=20", "chute.length=600"]
+# the marching solver's adaptive steps follow each species' error, so a species split in two takes other
+# steps (within numerics.rtol); on the same fixed steps its discrete equations reduce exactly, and its
+# per-station Newton tolerance (1e-10 by default, accumulating to ~2e-10 over 300 stations) is tightened
+FIXED_STEPS = ["numerics.dx=2.0", "numerics.newton_rtol=1e-12"]
+SPECIES_BINARY = ["material.species=[{name: glass, density: 1.0}, {name: steel, density: 2.0}]",
+                  "inlet.concentration.values={glass: 0.5, steel: 0.5}"]
+HEAVY_PAIR = ["material.species=[{name: L, density: 1.0}, {name: A, density: 2.0}, {name: B, density: 2.0}]",
+              "inlet.concentration.values={L: 0.5, A: 0.3, B: 0.2}"]
+LIGHT_PAIR = ["material.species=[{name: P, density: 1.0}, {name: Q, density: 1.0}, {name: H, density: 2.0}]",
+              "inlet.concentration.values={P: 0.2, Q: 0.3, H: 0.5}"]
+METHODS = ("fem", "marching")
+
+
+def _solve(overrides, method, fixed=False):
+    return solve(load_case(None, [*SMALL, *(FIXED_STEPS if fixed else []), *overrides]), method, log=quiet)
+
+
+@pytest.fixture(scope="module", params=METHODS)
+def binary(request):
+    return request.param, _solve([], request.param)
+
+
+@pytest.fixture(scope="module")
+def binary_fixed_steps():
+    return _solve([], "marching", fixed=True)
+
+
+def test_binary_species_list_is_the_density_ratio_case(binary):
+    """N = 2 given as a species list [light, heavy] solves for the heavy fraction exactly as density_ratio:
+    h_outlet and every profile column to 1e-12."""
+    method, ref = binary
+    listed = _solve(SPECIES_BINARY, method)
+    assert listed.summary["h_outlet"] == pytest.approx(ref.summary["h_outlet"], rel=1e-12, abs=0)
+    cols = ref.profiles.columns()
+    for key, values in cols.items():
+        if values is not None:
+            assert np.abs(listed.profiles.column(key) - values).max() <= 1e-12 * np.abs(values).max(), key
+    assert np.array_equal(listed.profiles.column("ycom_steel"), listed.profiles.ycom_H)
+
+
+@pytest.mark.parametrize("pair", ["heavy", "light"])
+def test_two_species_of_equal_density_are_the_binary(binary, binary_fixed_steps, pair):
+    """N = 3 with two species of equal density equals the binary with their summed fraction to 1e-10,
+    and their fraction ratio stays at its inlet value to 1e-10, at every node of both solvers (the
+    marching solver on fixed steps, FIXED_STEPS)."""
+    method, ref = binary
+    fixed = method == "marching"
+    ref = binary_fixed_steps if fixed else ref
+    sol = _solve(HEAVY_PAIR if pair == "heavy" else LIGHT_PAIR, method, fixed)
+    f = sol.species_fields()
+    for key in ("h", "v_avg", "dycom"):
+        a, b = sol.profiles.column(key), ref.profiles.column(key)
+        assert np.abs(a - b).max() <= 1e-10 * np.abs(b).max(), key
+    if pair == "heavy":
+        together, ratio, inlet_ratio = f["A"] + f["B"], f["A"] / f["B"], 1.5
+        assert np.abs(sol.profiles.column("ycom_A") - ref.profiles.ycom_H).max() < 1e-10
+        assert np.abs(sol.profiles.column("ycom_L") - ref.profiles.ycom_L).max() < 1e-10
+    else:
+        together, ratio, inlet_ratio = f["H"], f["Q"] / f["P"], 1.5
+        assert np.abs(sol.profiles.column("ycom_Q") - ref.profiles.ycom_L).max() < 1e-10
+    assert np.abs(together - ref.fields["f"]).max() < 1e-10
+    assert np.abs(ratio - inlet_ratio).max() < 1e-10
+
+
+@pytest.fixture(scope="module", params=METHODS)
+def ternary(request):
+    case = load_case(CASES / "ternary.yaml", SMALL)
+    return request.param, solve(case, request.param, log=quiet)
+
+
+def test_fractions_sum_to_one_and_stay_in_the_unit_interval(ternary):
+    """sum f_i = 1 to 1e-12 at every node, every f_i in [0, 1] to 1e-12, the summary's ranges the fields'."""
+    method, sol = ternary
+    f = sol.species_fields()
+    assert list(f) == ["glass", "alumina", "steel"]
+    assert np.abs(sum(f.values()) - 1.0).max() <= 1e-12
+    for name, fi in f.items():
+        assert fi.min() >= -1e-12 and fi.max() <= 1.0 + 1e-12, (method, name, fi.min(), fi.max())
+        entry = sol.summary["species"][name]
+        assert (entry["f_min"], entry["f_max"]) == (float(fi.min()), float(fi.max()))
+    # each species' mass flux: the three sum to the imposed total, conserved to the solver's tolerance
+    assert sol.summary["flux_error"] < 1e-10
+
+
+def test_ternary_outputs(ternary, tmp_path):
+    method, sol = ternary
+    folder = sol.write(tmp_path / method)
+    header = (folder / "profiles.csv").read_text().splitlines()[0].split(",")
+    assert header == ["x", "h", "v_avg", "dycom", "q", "ycom_glass", "ycom_alumina", "ycom_steel", "q_alumina",
+                      "q_steel"]
+    s = sol.summary
+    assert list(s["species"]) == ["glass", "alumina", "steel"]
+    for entry in s["species"].values():
+        assert {"ycom_outlet", "flux_drift", "L_seg", "f_min", "f_max", "density_ratio"} <= set(entry)
+        assert entry["L_seg"] is not None or "too short" in entry["L_seg_reason"]
+    # the heaviest sinks, the lightest rises: Delta y_com = y_com,glass - y_com,steel grows from 0
+    assert s["dycom_outlet"] == pytest.approx(s["species"]["glass"]["ycom_outlet"] - s["species"]["steel"]["ycom_outlet"])
+    assert s["dycom_outlet"] > 1.0 > abs(s["dycom_inlet"])
+    with np.load(folder / "fields.npz") as z:
+        assert {"u", "f_glass", "f_alumina", "f_steel"} <= set(z.files) and "f" not in z.files
+
+
+@pytest.mark.parametrize("ternary", ["fem"], indirect=True)
+def test_fem_and_marching_agree_on_the_ternary(ternary):
+    """The built-in cross-check: the FEM against the marching solution on the same cells across the
+    layer, every species' y_com included, within the bounds documented for the mesh's class."""
+    _, sol = ternary
+    diff = sol.summary["marching_difference"]["differences"]
+    assert {"ycom_glass", "ycom_alumina", "ycom_steel", "f_steel@1L"} <= set(diff)
+    assert diff["h"] < 1e-2 and diff["v_avg"] < 1e-2 and max(diff[k] for k in diff if k.startswith("ycom")) < 0.5
