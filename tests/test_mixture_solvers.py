@@ -105,7 +105,8 @@ def test_ternary_outputs(ternary, tmp_path):
         assert {"ycom_outlet", "flux_drift", "L_seg", "f_min", "f_max", "density_ratio"} <= set(entry)
         assert entry["L_seg"] is not None or "too short" in entry["L_seg_reason"]
     # the heaviest sinks, the lightest rises: Delta y_com = y_com,glass - y_com,steel grows from 0
-    assert s["dycom_outlet"] == pytest.approx(s["species"]["glass"]["ycom_outlet"] - s["species"]["steel"]["ycom_outlet"])
+    ycom = {n: e["ycom_outlet"] for n, e in s["species"].items()}
+    assert s["dycom_outlet"] == pytest.approx(ycom["glass"] - ycom["steel"])
     assert s["dycom_outlet"] > 1.0 > abs(s["dycom_inlet"])
     with np.load(folder / "fields.npz") as z:
         assert {"u", "f_glass", "f_alumina", "f_steel"} <= set(z.files) and "f" not in z.files
