@@ -51,6 +51,15 @@ def _block_of(field: FieldInfo) -> type[BaseModel] | None:
     return next((m for m in _members(field.annotation) if _is_block(m)), None)
 
 
+def _item_block_of(field: FieldInfo) -> type[BaseModel] | None:
+    """The block of a list of blocks (``list[Species]``), else None."""
+    for m in _members(field.annotation):
+        args = typing.get_args(m)
+        if typing.get_origin(m) is list and args and _is_block(args[0]):
+            return args[0]
+    return None
+
+
 def _type_name(tp: Any) -> str:
     names = []
     for m in _members(tp):
@@ -66,6 +75,8 @@ def _type_name(tp: Any) -> str:
 
 def _default(field: FieldInfo) -> str:
     value = field.default
+    if field.is_required():
+        return "required"
     if value is None:
         return "unset"
     if isinstance(value, bool):
@@ -98,6 +109,12 @@ def _rows(block: type[BaseModel], prefix: str) -> tuple[list[str], list[tuple[st
         sub = _block_of(field)
         if sub is not None:
             nested.append((path, sub))
+            continue
+        item = _item_block_of(field)
+        if item is not None:  # a list of blocks: its row, and the block's keys as `path[].key`
+            nested.append((f"{path}[]", item))
+            rows.append(f"| `{path}` | list of `{path}[]` blocks | {_default(field)} |  | "
+                        f"{_cell(field.description or '')} |")
             continue
         rows.append(f"| `{path}` | {_type_name(field.annotation)} | {_default(field)} | "
                     f"{_cell(_allowed(field))} | {_cell(field.description or '')} |")

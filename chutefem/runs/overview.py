@@ -1,8 +1,9 @@
 """``chutefem plot``: the overview figure of run folders.
 
 One run: the heavy fraction f over (x, y/h) with the paper's contour lines (binary
-scenes), and h and v_avg (with Delta y_com) along the chute. Several runs: their h,
-v_avg and Delta y_com overlaid, one line per run, above the f map of each binary run.
+scenes; a mixture of more than two species: one colour map per species, f_<name>), and
+h and v_avg (with Delta y_com) along the chute. Several runs: their h, v_avg and
+Delta y_com overlaid, one line per run, above the fraction maps of each run with species.
 Contours as in the paper: f = 0.2 (black), 0.4 (dark grey), 0.6 (light grey), 0.8 (white).
 
 The figure goes to the file named (``--out``; default RUN/overview.png for one run), is
@@ -23,7 +24,7 @@ from .folder import SUMMARY, atomic_file, read_run
 
 CONTOURS = {0.2: "black", 0.4: "0.35", 0.6: "0.75", 0.8: "white"}
 FORMATS = (".png", ".pdf", ".svg")
-MAX_MAPS = 4  # f maps drawn for several runs (the overlaid profiles take any number)
+MAX_MAPS = 5  # fraction maps drawn (the overlaid profiles take any number of runs)
 
 
 def load_run(folder: Path) -> dict:
@@ -42,11 +43,20 @@ def load_run(folder: Path) -> dict:
     return {"fields": fields, "prof": prof, "summary": run.summary, "folder": folder}
 
 
-def f_colormap(ax, fields, title=None, colorbar=True):
-    """f over (x, xi) with the paper's contours, on ``ax``."""
+def colour_maps(run: dict) -> list[tuple[str, str, str]]:
+    """(field, title, colour-bar label) of each fraction map of ``run``: a binary's heavy fraction f,
+    or every species' f_<name> of a mixture of more species (none in a flow scene)."""
+    fields = run["fields"]
+    if "f" in fields:
+        return [("f", "heavy fraction f", "$f_H$")]
+    return [(k, f"fraction of {k[2:]}", f"$f_{{{k[2:]}}}$") for k in fields if k.startswith("f_")]
+
+
+def f_colormap(ax, fields, title=None, colorbar=True, key="f", label="$f_H$"):
+    """The fraction field ``key`` over (x, xi) with the paper's contours, on ``ax``."""
     import matplotlib.pyplot as plt
 
-    x, xi, f = fields["x"], fields["xi"], fields["f"]
+    x, xi, f = fields["x"], fields["xi"], fields[key]
     pc = ax.pcolormesh(x, xi, f.T, shading="gouraud", cmap="viridis_r", vmin=0.0, vmax=1.0, rasterized=True)
     levels = [lv for lv in CONTOURS if f.min() < lv < f.max()]
     if levels:
@@ -56,7 +66,7 @@ def f_colormap(ax, fields, title=None, colorbar=True):
     if title:
         ax.set_title(title, fontsize=9)
     if colorbar:
-        plt.colorbar(pc, ax=ax, label="$f_H$")
+        plt.colorbar(pc, ax=ax, label=label)
     return pc
 
 
@@ -87,7 +97,7 @@ def _label(run: dict, others: list[dict]) -> str:
 
 def _profiles(row, runs: list[dict]) -> None:
     """h, v_avg and (binary) Delta y_com along the chute, one line per run."""
-    binary = any("f" in r["fields"] for r in runs)
+    binary = any(colour_maps(r) for r in runs)
     keys = [("h", "h / d"), ("v_avg", r"$v_{avg} / \sqrt{gd}$")] + ([("dycom", r"$\Delta y_{com} / d$")]
                                                                      if binary else [])
     for ax, (k, label) in zip(row, keys):
@@ -109,12 +119,12 @@ def plot_runs(folders: list[Path], out: Path | None = None, force: bool = False)
     folders = [Path(f) for f in folders]
     target = _target(folders, out, force)
     runs = [load_run(f) for f in folders]
-    maps = [r for r in runs if "f" in r["fields"]][:MAX_MAPS]
-    ncol = 3 if any("f" in r["fields"] for r in runs) else 2
+    maps = [(r, *m) for r in runs for m in colour_maps(r)][:MAX_MAPS]
+    ncol = 3 if maps else 2
     fig = plt.figure(figsize=(4.0 * ncol, 2.6 * len(maps) + 3.0))
     grid = fig.add_gridspec(len(maps) + 1, ncol, height_ratios=[1.0] * len(maps) + [1.1])
-    for i, r in enumerate(maps):
-        f_colormap(fig.add_subplot(grid[i, :]), r["fields"], title=f"heavy fraction f: {_label(r, runs)}")
+    for i, (r, key, title, label) in enumerate(maps):
+        f_colormap(fig.add_subplot(grid[i, :]), r["fields"], title=f"{title}: {_label(r, runs)}", key=key, label=label)
     _profiles([fig.add_subplot(grid[len(maps), j]) for j in range(ncol)], runs)
     fig.tight_layout()
     try:

@@ -8,6 +8,7 @@ A sweep file is YAML::
     grid:                           # key path -> list of values; points = product
       material.density_ratio: [1.1, 1.5, 1.9, 2.3, 2.7]
       inlet.concentration.value: [0.1, 0.3, 0.5, 0.7]
+      # (a value may be a block, e.g. a mixture's inlet.concentration.values: {glass: 0.4, ...})
     set: {numerics.nxi: 100}        # optional: key path -> value for every point (not in the point names)
 
 Every point is validated before the first solve (``load_sweep``: the schema, the scene
@@ -84,6 +85,10 @@ class SweepSpec(BaseModel):
 
 
 def _fmt(v) -> str:
+    """A grid value in a point's name: numbers in %g, a block (a mixture's inlet fractions) as
+    name+value pairs joined by _ (glass0.4_alumina0.3_steel0.3)."""
+    if isinstance(v, dict):
+        return "_".join(f"{k}{_fmt(x)}" for k, x in v.items())
     return f"{v:g}" if isinstance(v, float) else str(v)
 
 
