@@ -19,6 +19,10 @@ COARSE = {"fem": ["--set", "numerics.nx=25", "--set", "numerics.nxi=8"],
 # FEM 25 x 8 against marching nxi 8 on the shipped chutes: measured outlet differences 0.25 %
 # (flow) to 2.2 % (h, the tabulated inlet); 0 and 2e-6 in the segregation scenes (prescribed h)
 AGREE_REL = 0.05
+# cases whose coarse run needs more cells across the layer: the ternary's steel (r = 3.1) packs a
+# surface layer that 8 cells do not resolve (h differs by 6.3 % there, as a binary of r = 3.1 by 8.3 %;
+# 1.3 % on 16 cells)
+FINER = {"ternary": ["--set", "numerics.nxi=16"]}
 
 
 @pytest.fixture(scope="module")
@@ -29,7 +33,8 @@ def coarse_runs(tmp_path_factory):
     def run(name, method):
         if (name, method) not in done:
             out = root / name / method
-            res = run_cli("run", CASES / f"{name}.yaml", "--method", method, *COARSE[method], "--out", out, timeout=900)
+            res = run_cli("run", CASES / f"{name}.yaml", "--method", method, *COARSE[method], *FINER.get(name, []),
+                          "--out", out, timeout=900)
             assert res.returncode == 0, res.stderr[-2000:]
             done[name, method] = json.loads((out / "summary.json").read_text())
         return done[name, method]
