@@ -38,6 +38,10 @@ SCENES = {
              ("material.mu_s", "chute.theta_deg", "inlet.height", "base.slip_velocity")),
     # segregation: the prescribed flow is frozen data, only b and c enter (the others are refused, below)
     "segregation": ("cases/segregation.yaml", SMALL, ("material.b", "material.c")),
+    # a ternary: a solved species' density, the reference's (it sets every ratio), a solved species' inlet
+    # fraction (the reference absorbing it); every species' y_com among the quantities
+    "ternary": ("cases/ternary.yaml", SMALL, ("material.species.steel.density", "material.species.glass.density",
+                                             "inlet.concentration.values.alumina")),
 }
 
 
@@ -127,6 +131,10 @@ def test_auto_mode_takes_fewer_solves():
     ("cases/default.yaml", [], "chute.length", "mesh"),
     ("cases/default.yaml", [], "numerics.nx", "numerical"),
     ("cases/default.yaml", [], "material.cc", "did you mean material.c"),
+    ("cases/ternary.yaml", [], "inlet.concentration.values.glass", "the remainder"),
+    ("cases/ternary.yaml", [], "material.species.iron.density", "no species 'iron'"),
+    ("cases/ternary.yaml", [], "material.density_ratio", "lists its species"),
+    ("cases/default.yaml", [], "material.species.H.density", "no species 'H'"),
 ])
 def test_keys_that_do_not_apply_are_refused(path, sets, key, words):
     case = load_case(path, sets)
