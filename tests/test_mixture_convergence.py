@@ -1,5 +1,6 @@
-"""The far field of a long chute against the exact fully developed state of three species
-(model/limits.mixture_state, what `chutefem limit` writes), in both solvers.
+"""Convergence of three species: the far field of a long chute against the exact fully developed state
+(model/limits.mixture_state, what `chutefem limit` writes) in both solvers, and the marching solver's
+order in nxi on the developing ternary.
 
 The conservative transport conserves every species' flux, so the far field is exactly the fully
 developed state of the inlet fluxes: what remains at x = L is the discretisation's error across the
@@ -10,6 +11,7 @@ saturates: h at 0.8 L and at L agree to 4e-8 relative), cells graded 10 to the s
 
 import numpy as np
 import pytest
+from conftest import CASES
 
 from chutefem.case_model import build_model
 from chutefem.loading import load_case
@@ -48,3 +50,25 @@ def test_far_field_error_halves_at_second_order_in_nxi(method, record_property):
     assert np.all(np.abs(orders - 2.0) <= 0.15), orders
     for nxi, stated in MEASURED[method].items():  # the figures quoted in docs/verification.md
         assert errs[nxi] == pytest.approx(np.array(stated), rel=0.02), (nxi, errs[nxi])
+
+
+@pytest.mark.slow
+def test_marching_order_in_nxi_ternary():
+    """The marching solver on the ternary (cases/ternary.yaml), cells graded 30:1 to the surface, nxi = 25
+    .. 200, rtol 1e-8: the outlet h, v_avg, Delta y_com and every species' y_com at order 2 (successive
+    differences; measured 2.10, 2.00 (h); 2.16, 2.33 (v_avg); 2.16, 2.08 (Delta y_com); 2.16, 2.05 / 2.05,
+    2.13 / 2.18, 2.13 (y_com glass / alumina / steel)), asserted by the least-squares order within 0.15 and
+    every successive order at least 2 - 0.15, as the binary's (test_marching.py)."""
+    from chutefem.marching.solve import column_profiles, march
+
+    case = load_case(CASES / "ternary.yaml", ["numerics.surface_grading=30"])
+    vals = []
+    for n in (25, 50, 100, 200):
+        pb, res = march(case, log=quiet, n=n, rtol=1e-8)
+        c = column_profiles(pb.column, res.x, res.z)
+        vals.append([c.h[-1], c.v_avg[-1], c.dycom[-1], *(y[-1] for y in c.ycom)])
+    d = np.abs(np.diff(np.array(vals), axis=0))
+    successive = np.log2(d[:-1] / d[1:])
+    fit = -np.polyfit(np.arange(d.shape[0]), np.log2(d), 1)[0]
+    assert np.all(np.abs(fit - 2.0) <= 0.15), (fit, successive)
+    assert np.all(successive >= 2.0 - 0.15), successive
