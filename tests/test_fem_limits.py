@@ -194,8 +194,9 @@ def test_f_in_unit_interval_every_case(case_runs, name, record_property):
     if summary["scene"] == "flow":
         assert summary["f_min"] is None and "f" not in fields.files
         return
-    f = fields["f"]
-    assert np.isfinite(f).all()
+    # every species' fraction (f_<name>; a binary's f is its heavy one)
+    f = np.array([fields[k] for k in fields.files if k == "f" or k.startswith("f_")])
+    assert np.isfinite(f).all() and len(f) >= 2
     assert -1e-6 <= summary["f_min"] and summary["f_max"] <= 1.0 + 1e-6
     assert -1e-6 <= f.min() and f.max() <= 1.0 + 1e-6
     record_property("f_range", (float(f.min()), float(f.max())))
