@@ -1,6 +1,8 @@
 """Mixtures of N species in both solvers: the exact reductions, sum f_i = 1 and the bounds, FEM against
 marching. CI-size meshes: the reductions hold on any mesh (they are properties of the discrete equations)."""
 
+import json
+
 import numpy as np
 import pytest
 from conftest import CASES
@@ -110,6 +112,21 @@ def test_ternary_outputs(ternary, tmp_path):
     assert s["dycom_outlet"] > 1.0 > abs(s["dycom_inlet"])
     with np.load(folder / "fields.npz") as z:
         assert {"u", "f_glass", "f_alumina", "f_steel"} <= set(z.files) and "f" not in z.files
+    # the field file shows every species by name, f_<name> and v_seg_<name> in place of f and v_seg
+    import meshio
+
+    species = [f"f_{n}" for n in ("glass", "alumina", "steel")]
+    seg = [f"v_seg_{n}" for n in ("glass", "alumina", "steel")]
+    units = json.loads((folder / "summary.json").read_text())["field_units"]
+    m = meshio.read(folder / "fields.vtu")
+    assert list(m.point_data) == list(units) and "f" not in units and "v_seg" not in units
+    assert [n for n in units if n.startswith(("f_", "v_seg_"))] == species + seg
+    assert all(units[n] == "1" for n in species) and all(units[n] == "sqrt(g d)" for n in seg)
+    total = sum(m.point_data[n] for n in species)
+    assert np.max(np.abs(total - 1.0)) < 1e-12
+    surface = m.point_data["xi"] == 1.0
+    assert surface.any() and all(np.isnan(m.point_data[n][surface]).all() for n in seg)
+    assert all(np.isfinite(m.point_data[n][~surface]).all() for n in seg)
 
 
 @pytest.mark.parametrize("ternary", ["fem"], indirect=True)
