@@ -137,3 +137,26 @@ def test_fem_and_marching_agree_on_the_ternary(ternary):
     diff = sol.summary["marching_difference"]["differences"]
     assert {"ycom_glass", "ycom_alumina", "ycom_steel", "f_steel@1L"} <= set(diff)
     assert diff["h"] < 1e-2 and diff["v_avg"] < 1e-2 and max(diff[k] for k in diff if k.startswith("ycom")) < 0.5
+
+
+QUATERNARY = ["material.species=[{name: a, density: 1.0}, {name: b, density: 1.4}, {name: c, density: 2.0}, "
+              "{name: d, density: 2.6}]", "inlet.concentration.values={a: 0.25, b: 0.25, c: 0.25, d: 0.25}",
+              "chute.theta_deg=27"]
+
+
+def test_quaternary_in_both_solvers():
+    """Four species: both solvers converge with every fraction in [0, 1] summing to 1, the far field's
+    centres of mass ordered by density (the heavier, the lower; in the developing layer, which thins at
+    27 deg, the receding surface carries the heaviest up), and the FEM within its class's bounds of the
+    marching solution."""
+    fem, march = (_solve(QUATERNARY, m) for m in METHODS)
+    for sol in (fem, march):
+        f = sol.species_fields()
+        assert list(f) == ["a", "b", "c", "d"]
+        assert np.abs(sum(f.values()) - 1.0).max() <= 1e-12
+        assert min(v.min() for v in f.values()) >= -1e-12 and max(v.max() for v in f.values()) <= 1 + 1e-12
+        far = [sol.summary["species"][n]["ycom_inf"] for n in "abcd"]
+        assert far == sorted(far, reverse=True)
+    diff = fem.summary["marching_difference"]
+    assert diff["within_bounds"], diff
+    assert {f"ycom_{n}" for n in "abcd"} <= set(diff["differences"])
