@@ -44,6 +44,12 @@ and the column rule are the Galerkin ones: a trapezoidal (nodal) rule in xi for 
 column integrals and the overburden's rho was measured too - the same errors in the
 developing flow, but an 8x larger far-field h defect (2.3e-3 d against 3.1e-4 at
 31 deg, nxi 100). The conservative transport has its own control-volume form (below).
+
+A mixture of N species has these equations for each species but the lightest (whose
+fraction is the remainder): its segregation flux the sum over the other species of the same
+exclusion flux for the pair's density difference (``segregation_fluxes``,
+closures.species_fluxes), its surface trace the nested closure of closures.surface_traces,
+and every other term its own (``transport``); for a binary they are the terms above.
 """
 
 from __future__ import annotations

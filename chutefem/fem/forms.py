@@ -26,6 +26,11 @@ its own face velocities, box.continuity). Both share every other form; with the 
 column integrals of f (and the heavy part of the flux constraint; with the conservative
 transport all of the constraint) take its nodal rule in xi (``species_xi_rule``).
 
+A mixture of N species has one species unknown per species but the lightest (Fields.f a
+tuple of N - 1 fractions, the lightest's the remainder): rho = 1 + sum (r_i - 1) f_i, the
+flux constraint and the column integrals sum over them, and the species equations are the
+box scheme's (the logit-Galerkin form above is the binary's, N = 2 only).
+
 Optional SUPG (``numerics.supg``) adds tau_s (b . grad test) R to the u and f
 equations, b = (h u, -xi h' u) the mapped transport velocity, R the strong
 residual, tau_s = [(2|b_x|/dx)^2 + (2|b_xi|/dxi)^2 + 9 (4 kappa/dxi^2)^2]^(-1/2)
