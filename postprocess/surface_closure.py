@@ -277,14 +277,14 @@ def inner_layer(closure: str, n: int, g: float, x: float, runs: Path) -> dict:
     fields, h = col.split(res.z[-1])
     u, f, m = fields["u"], fields["f"], fields["m"]
     hp = (res.z[-1, -1] - res.z[-2, -1]) / (res.x[-1] - res.x[-2])
-    gd, P, rho_f = (a[0] for a in col.faces_of_flow(u[None], laws.rho(f)[None], m[None], np.array([h])))
+    gd, P, rho_f = (a[0] for a in col.faces_of_flow(u[None], laws.rho([f])[None], m[None], np.array([h])))
     s = (1.0 - col.grid.xi) * h
     s_face = (1.0 - col.grid.faces[:-1]) * h
     below = (s < 3e-3) & (np.arange(f.size) < f.size - 4)
     fit = np.linalg.lstsq(np.stack([np.sqrt(s[below]), s[below]], axis=1), 1.0 - f[below], rcond=None)[0]
     faces = s_face < 3e-3
     d1 = float(np.median(laws.diffusivity(gd[faces]) / np.sqrt(s_face[faces])))
-    A = float(np.median(laws.B / (laws.friction(gd[faces], P[faces], rho_f[faces]) * laws.K * laws.phi * rho_f[faces])))
+    A = float(np.median(laws.exclusion_B(laws.r - 1.0) / (laws.friction(gd[faces], P[faces], rho_f[faces]) * laws.K * laws.phi * rho_f[faces])))
     V = float(u[-1] * -hp)
     fN = float(f[-1])
     out = {
