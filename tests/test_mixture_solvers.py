@@ -127,6 +127,11 @@ def test_ternary_outputs(ternary, tmp_path):
     surface = m.point_data["xi"] == 1.0
     assert surface.any() and all(np.isnan(m.point_data[n][surface]).all() for n in seg)
     assert all(np.isfinite(m.point_data[n][~surface]).all() for n in seg)
+    # chutefem plot: one colour map per species, the lightest first
+    from chutefem.runs.overview import colour_maps, load_run, plot_runs
+
+    assert [key for key, _, _ in colour_maps(load_run(folder))] == species
+    assert plot_runs([folder]).stat().st_size > 0
 
 
 @pytest.mark.parametrize("ternary", ["fem"], indirect=True)
