@@ -284,7 +284,8 @@ def inner_layer(closure: str, n: int, g: float, x: float, runs: Path) -> dict:
     fit = np.linalg.lstsq(np.stack([np.sqrt(s[below]), s[below]], axis=1), 1.0 - f[below], rcond=None)[0]
     faces = s_face < 3e-3
     d1 = float(np.median(laws.diffusivity(gd[faces]) / np.sqrt(s_face[faces])))
-    A = float(np.median(laws.exclusion_B(laws.r - 1.0) / (laws.friction(gd[faces], P[faces], rho_f[faces]) * laws.K * laws.phi * rho_f[faces])))
+    mu = laws.friction(gd[faces], P[faces], rho_f[faces])
+    A = float(np.median(laws.exclusion_B(laws.r - 1.0) / (mu * laws.K * laws.phi * rho_f[faces])))
     V = float(u[-1] * -hp)
     fN = float(f[-1])
     out = {
