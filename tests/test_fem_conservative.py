@@ -90,7 +90,7 @@ def test_far_field_is_fully_developed_state_of_inlet_fluxes(scheme, record_prope
         snap = snapshot(pb.problem, pb.x)
         disc = pb.problem.disc
         f = disc.fraction_of(snap["comps"][disc.components.index(disc.species[0])][-1])
-        f_fd = np.interp(snap["xi"] * fd.h_inf, fd.profiles["y"], fd.profiles["f"][0])
+        f_fd = np.interp(snap["xi"] * fd.h_inf, fd.profiles["y"], fd.profiles["f"])
         res[nxi] = {"h_defect": float(h[-1] - fd.h_inf), "f_defect": float(np.max(np.abs(f - f_fd))),
                     "heavy_drift": _drifts(pb)["heavy"]}
     record_property("far_field", res)

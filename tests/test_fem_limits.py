@@ -112,7 +112,7 @@ def _coupled_far_field(nxi, scheme="box"):
     h = heights(pb, nw.x)
     xi, v, snap = outlet_profile(nw, 1)  # the species unknown: f (box) or g = logit f (galerkin)
     f_out = pb.disc.fraction_of(v)
-    f_far = np.interp(xi * far.h_inf, far.profiles["y"], far.profiles["f"][0])
+    f_far = np.interp(xi * far.h_inf, far.profiles["y"], far.profiles["f"])
     # saturation: nothing changes over the last 20 % of the chute
     j = column_at(nw, 0.8)
     sat_h = abs(h[j] - h[-1])

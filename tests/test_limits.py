@@ -101,7 +101,7 @@ def test_mixture_state_against_shooting_in_y(overrides):
     assert z[2 + n] == pytest.approx(Q, rel=1e-8)
     assert z[3 + n:] == pytest.approx(np.array(Qs), rel=1e-8)
     # the heaviest species at the base, the lightest at the top: it takes over the surface
-    f = st.profiles["f"]
+    f = st.solved_fractions
     assert f[-1][0] > 0.9 and sum(fk[-2] for fk in f) < 0.05
     assert st.dycom_inf > 0
     assert list(np.argsort(st.ycom_inf)) == list(np.argsort(-np.array([1.0, *laws.ratios])))
@@ -130,8 +130,8 @@ def test_mixture_state_of_two_equal_densities_is_the_binary():
         "inlet.concentration.values={L: 0.5, A: 0.3, B: 0.2}"]))
     assert ternary.h_inf == pytest.approx(binary.h_inf, rel=1e-10)
     assert ternary.dycom_inf == pytest.approx(binary.dycom_inf, rel=1e-9)
-    fA, fB = ternary.profiles["f"]
-    assert np.allclose(fA + fB, binary.profiles["f"][0], rtol=1e-8, atol=1e-12)
+    fA, fB = ternary.solved_fractions
+    assert np.allclose(fA + fB, binary.profiles["f"], rtol=1e-8, atol=1e-12)
     inner = slice(0, -1)
     assert np.abs(fA[inner] / fB[inner] - 1.5).max() < 1e-10
 
@@ -151,7 +151,7 @@ def test_segregation_limit_is_zero_flux_equilibrium():
     case = load_case(None, ["scene=segregation"])
     st = fully_developed(case)
     laws = case.laws()
-    y, (f,), u = st.profiles["y"], st.profiles["f"], st.profiles["u"]
+    y, f, u = st.profiles["y"], st.profiles["f"], st.profiles["u"]
     A = laws.exclusion_B(laws.r - 1.0) / (laws.sin * laws.phi * laws.rho([0.5]))
     f_base = st.f_base_species[0]
     g0 = math.log(f_base / (1 - f_base))
@@ -171,7 +171,7 @@ def test_segregation_limit_of_a_ternary_conserves_every_species_flux():
     st = fully_developed(case)
     laws, kin = case.laws(), model.kinematics
     y, u = st.profiles["y"], st.profiles["u"]
-    f = st.profiles["f"]
+    f = st.solved_fractions
     for fk, q in zip(f, kin.volume_fluxes):
         carried = quad(lambda yy, fk=fk: np.interp(yy, y, u * fk), 0, st.h_inf, limit=400)[0]
         assert carried == pytest.approx(q, rel=2e-4)

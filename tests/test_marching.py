@@ -132,7 +132,7 @@ def test_coupled_tends_to_fully_developed_state_of_the_outlet_heavy_flux():
     pb, res, c = _outlet(case)
     fd = mixture_state(case.laws(), pb.column.Q, [float(c.q_H[-1])])
     f = pb.column.split(res.z[-1])[0]["f"]
-    f_exact = np.interp(pb.column.grid.xi, fd.profiles["xi"], fd.profiles["f"][0])
+    f_exact = np.interp(pb.column.grid.xi, fd.profiles["xi"], fd.profiles["f"])
     assert c.h[-1] / fd.h_inf - 1 == pytest.approx(-5.65e-5, rel=PIN)
     assert np.abs(f - f_exact).max() == pytest.approx(8.71e-5, rel=PIN)
     assert c.dycom[-1] / fd.dycom_inf - 1 == pytest.approx(-2.86e-4, rel=PIN)
@@ -144,7 +144,7 @@ def test_segregation_conserves_heavy_flux_and_tends_to_equilibrium():
     assert np.abs(c.q_H / c.q_H[0] - 1).max() < 1e-11  # prescribed u: exactly conserved
     lim = segregation_limit(build_model(case).kinematics)
     f = pb.column.split(res.z[-1])[0]["f"]
-    f_exact = np.interp(pb.column.grid.xi, lim.profiles["xi"], lim.profiles["f"][0])
+    f_exact = np.interp(pb.column.grid.xi, lim.profiles["xi"], lim.profiles["f"])
     assert np.abs(f - f_exact).max() < 1e-3
     assert abs(c.dycom[-1] / lim.dycom_inf - 1) < 1e-3
 

@@ -119,7 +119,7 @@ def test_far_field_is_fully_developed_state_of_inlet_fluxes():
         assert np.abs(c.q_H / c.q_H[0] - 1).max() <= FLUX_TOL
         fd = fully_developed(build_model(case))
         f = pb.column.split(res.z[-1])[0]["f"]
-        f_exact = np.interp(pb.column.grid.xi, fd.profiles["xi"], fd.profiles["f"][0])
+        f_exact = np.interp(pb.column.grid.xi, fd.profiles["xi"], fd.profiles["f"])
         errs[n] = np.array([c.h[-1] / fd.h_inf - 1, c.dycom[-1] / fd.dycom_inf - 1, np.abs(f - f_exact).max()])
     for n, stated in FAR_FIELD.items():
         assert errs[n] == pytest.approx(np.array(stated), rel=0.01), errs

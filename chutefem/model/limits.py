@@ -50,8 +50,9 @@ class FullyDevelopedState:
     With species: ``Q_species`` the solved species' mass fluxes, ``ycom_inf`` every species' centre
     of mass (the reference first; None for a species the column does not carry),
     ``f_base_species`` the solved species' fractions at the base, ``ratios`` every species' density
-    ratio and ``names`` their names (fully_developed sets them from the model's mixture); the
-    profile "f" is the tuple of the solved species' fractions."""
+    ratio and ``names`` their names (fully_developed sets them from the model's mixture);
+    ``solved_fractions`` the solved species' fraction profiles. A binary's profiles have "f", the
+    heavy fraction, as the binary always had."""
 
     I_star: float
     h_inf: float
@@ -64,6 +65,7 @@ class FullyDevelopedState:
     ratios: tuple | None = None
     names: tuple | None = None
     profiles: dict = field(default_factory=dict)
+    solved_fractions: tuple | None = None
 
     @property
     def heaviest(self) -> int | None:
@@ -76,13 +78,37 @@ class FullyDevelopedState:
             return None
         return self.ycom_inf[0] - self.ycom_inf[self.heaviest]
 
+    # a binary's numbers by their binary names (None unless the column has exactly two species)
+    def _binary(self, values, index: int):
+        return values[index] if values is not None and self.ycom_inf is not None and len(self.ycom_inf) == 2 else None
+
+    @property
+    def Q_H(self) -> float | None:
+        """A binary's heavy mass flux."""
+        return self._binary(self.Q_species, 0)
+
+    @property
+    def ycom_H_inf(self) -> float | None:
+        """A binary's heavy centre of mass."""
+        return self._binary(self.ycom_inf, 1)
+
+    @property
+    def ycom_L_inf(self) -> float | None:
+        """A binary's light centre of mass."""
+        return self._binary(self.ycom_inf, 0)
+
+    @property
+    def f_base(self) -> float | None:
+        """A binary's heavy fraction at the base."""
+        return self._binary(self.f_base_species, 0)
+
     def summary(self) -> dict:
         out = {k: getattr(self, k) for k in ("I_star", "h_inf", "v_inf", "u_surface", "Q")}
         if self.ycom_inf is None:
             return out
         if len(self.ycom_inf) == 2:  # the binary's keys
-            out.update(Q_H=self.Q_species[0], ycom_H_inf=self.ycom_inf[1], ycom_L_inf=self.ycom_inf[0],
-                       dycom_inf=self.dycom_inf, f_base=self.f_base_species[0])
+            out.update(Q_H=self.Q_H, ycom_H_inf=self.ycom_H_inf, ycom_L_inf=self.ycom_L_inf,
+                       dycom_inf=self.dycom_inf, f_base=self.f_base)
         else:
             out["dycom_inf"] = self.dycom_inf
         names = self.names or tuple(f"species_{i + 1}" for i in range(len(self.ycom_inf)))
@@ -93,9 +119,14 @@ class FullyDevelopedState:
 
     def fraction_profiles(self) -> dict:
         """Every species' fraction across the layer by name, "f_<name>" (the reference first)."""
-        solved = self.profiles["f"]
+        solved = self.solved_fractions
         names = self.names or tuple(f"species_{i + 1}" for i in range(len(solved) + 1))
         return {f"f_{n}": v for n, v in zip(names, (remainder(solved), *solved))}
+
+
+def binary_fraction(solved) -> dict:
+    """{"f": the heavy fraction} of a binary's ``solved`` fraction profiles ({} for more species)."""
+    return {"f": solved[0]} if len(solved) == 1 else {}
 
 
 # -- monodisperse ------------------------------------------------------------
@@ -330,7 +361,8 @@ def _mixture_column(laws: Laws, Q, Q_species, sol, g0, M, present: _Present, tai
     return FullyDevelopedState(
         I_star=I_star, h_inf=h, v_inf=Uint / h, u_surface=zend[1 + n_o], Q=Q, Q_species=tuple(Q_species),
         ycom_inf=tuple(ycom_all), f_base_species=tuple(float(v) for v in f_base), ratios=present.ratios,
-        profiles={"y": yq, "xi": yq / h, "u": u_y, "f": tuple(f_y), "P": P_y, "gd": gd_y},
+        profiles={"y": yq, "xi": yq / h, "u": u_y, **binary_fraction(f_y), "P": P_y, "gd": gd_y},
+        solved_fractions=tuple(f_y),
     )
 
 
@@ -414,5 +446,6 @@ def segregation_limit(kin: PrescribedKinematics) -> FullyDevelopedState:
         Q_species=tuple(laws.phi * r * q for r, q in zip(laws.ratios, kin.volume_fluxes)),
         ycom_inf=tuple(float(v) if ok else None for v, ok in zip(ycom, present)),
         f_base_species=tuple(float(fk[0]) for fk in f), ratios=(1.0, *laws.ratios),
-        profiles={"y": y, "xi": y / h, "u": u, "f": f, "P": kin.P(y), "gd": kin.gd(y)},
+        profiles={"y": y, "xi": y / h, "u": u, **binary_fraction(f), "P": kin.P(y), "gd": kin.gd(y)},
+        solved_fractions=tuple(f),
     )

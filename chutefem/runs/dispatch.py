@@ -192,11 +192,6 @@ def write_limit(case: Case, out_dir: Path | None = None, force: bool = False) ->
              "species')", "segregation": "inlet mass flux Q"}.get(case.scene, "inlet mass flux Q")
     columns = dict(state.profiles)
     if state.ycom_inf is not None:  # the fractions by species name (a binary keeps f, the heavy fraction)
-        solved = columns["f"]
-        if len(solved) == 1:
-            columns["f"] = solved[0]
-        else:
-            del columns["f"]
         columns.update(state.fraction_profiles())
     with atomic_run_dir(target, force) as tmp:
         write_json(tmp / "summary.json", {
