@@ -44,8 +44,8 @@ Scene = Literal["flow", "segregation", "coupled"]
 # "Cost at equal accuracy"): under a receding free surface the accuracy is set by the cells across
 # the layer and their grading towards the surface, so 125 x 50 cells graded 10 in xi and in x are
 # 5-10x more accurate in h than 250 x 25 uniform at the same unknowns and cost. The flow and
-# segregation scenes have no such layer (graded cells there were measured less accurate: the
-# Bagnold far field's h defect 9.6e-4 against 5.4e-4 at nxi 25) and keep the Numerics defaults.
+# segregation scenes have no such layer (graded cells there are less accurate in the Bagnold far
+# field) and keep the Numerics defaults.
 COUPLED_NUMERICS = {"nx": 125, "nxi": 50, "surface_grading": 10.0, "inlet_grading": 10.0}
 
 

@@ -30,20 +30,15 @@ time-like direction of this parabolic problem: node column i's equation is every
 at x_i, in its upstream cell, with (h f)_x and h' the one-sided differences over that cell
 (the same difference in both: the grid motion keeps f = 1 uniform). That is causal and
 monotone with f itself as the nodal unknown (``numerics.species_unknown``), and first order
-in x. The alternative, Galerkin in x (central, second order), does not damp the packed-surface
-front near the inlet: above r ~ 4.8 the front pins to the mesh as node-to-node wiggles in x
-and the discrete branch folds (measured, issue 14: no globalisation passes it), and with the
-logit g = logit f as the unknown, a depleted surface drives g to -inf (Jacobian eigenvalues
-~1e-28). Measured on 250 x 50 graded 10/10: euler + f converges at r = 5, 7, 10 in 11-13
-Newton iterations; galerkin + logit fails at r = 5; galerkin + f converges but leaves
-f = -0.045 behind the near-plug inlet; euler + logit fails at r = 10. The first-order x
-error on the default case (nx 250, nxi 50) is 2.0e-3 d in h_outlet (8e-5 relative) and 4.6e-3 d
-in Delta y_com (Richardson, nx 63 .. 1000 at order 1.0), below the error in xi at nxi 25-50
-(docs/numerics.md). Every other form (momentum, overburden, flux constraint)
-and the column rule are the Galerkin ones: a trapezoidal (nodal) rule in xi for the
-column integrals and the overburden's rho was measured too - the same errors in the
-developing flow, but an 8x larger far-field h defect (2.3e-3 d against 3.1e-4 at
-31 deg, nxi 100). The conservative transport has its own control-volume form (below).
+in x. Why: the alternative, Galerkin in x (central, second order), does not damp the
+packed-surface front near the inlet, which at high density ratios pins to the mesh as
+node-to-node wiggles in x until the discrete branch folds, and Galerkin in x with f leaves
+f < 0 behind a near-plug inlet; with the logit g = logit f as the unknown, a depleted surface
+drives g to -inf (a singular Jacobian). The first-order x error is below the error in xi at
+the default meshes (docs/numerics.md; the stiff cases that decided it: docs/design-notes.md).
+Every other form (momentum, overburden, flux constraint) and the column rule are the Galerkin
+ones (a nodal rule in xi for the column integrals and the overburden's rho has a larger
+far-field h defect). The conservative transport has its own control-volume form (below).
 
 A mixture of N species has these equations for each species but the lightest (whose
 fraction is the remainder): its segregation flux the sum over the other species of the same
@@ -185,7 +180,7 @@ def segregation_fluxes(fl, laws: Laws, cells):
 # upstream cell, takes the continuity balance of the first cell (a forward difference).
 # The momentum keeps the Galerkin W (forms.continuity, the field om): a W from these backward
 # differences in the Galerkin momentum let an odd-even mode in x grow near the inlet on meshes
-# with dx < ~5 d (measured: 250 x 50 and 400 x 25 stalled, 200 x 25 converged).
+# with dx below ~5 d.
 
 
 def conservative_species(fl, tests, laws: Laws, mesh):

@@ -186,7 +186,7 @@ def continuity(fl: Fields, q, dx):
     (Dirichlet): the same H1 projection of a first-order ODE in xi as the overburden. (The
     Gauss-Lobatto column rule here, a central difference of h u at each node column, gave the
     same MMS orders but lost Newton convergence on long chutes with dx >> h: an undamped
-    odd-even mode in x. Measured: L = 40000, 250 x 25.)"""
+    odd-even mode in x.)"""
     return (fl.om.dx(1) + (fl.h * fl.u).dx(0)) * q.dx(1) * dx
 
 

@@ -111,10 +111,9 @@ def vertical_species_flux(W_faces, f):
 
     Central: second order in N; it does not by itself guarantee f in [0, 1] (the
     segregation-diffusion flux does, where its cell Peclet number dominates W;
-    the run reports f_min and f_max). Measured against the donor cell on the
-    default case and on r = 2.7 / 29 deg, 32 deg, f_T = 0.1 and 0.9: both stay in
-    [0, 1] (f_min down to 3e-13), both converge at order ~2.0 in N because W f is
-    small against the segregation flux, the central errors are ~5 % smaller.
+    the run reports f_min and f_max). Why central rather than donor cell: W f is small
+    against the segregation flux, so both keep f in [0, 1] and converge at order 2 in N
+    on the paper's cases, and central has the smaller error (docs/design-notes.md).
     """
     zero = np.zeros_like(f[..., :1])
     fc = np.concatenate([zero, 0.5 * (f[..., :-1] + f[..., 1:]), zero], axis=-1)

@@ -108,7 +108,7 @@ def surface_trace(f_top):
     S/D ~ 1/P makes the surface value 0 (depleted, f ~ (1 - xi)^A) or 1 (packed):
     heavy grains leave only from a packed top, at the fraction phi of their arrival
     that the layer below fixes (docs/surface-closure.md). The limit does not depend
-    on p (marching: p = 1 .. 80 measured): the top cell, or control volume, settles
+    on p: the top cell, or control volume, settles
     at f_N = phi^(1/p). p = SURFACE_BLOCKING_EXPONENT = 20 keeps it near the packed
     profile (f_N ~ 0.89 against ~0.09 for p = 1), a small O(dxi) content error: order
     ~1.5 in nxi against 1. t(0) = 0 and t(1) = 1, so f stays in [0, 1] and a uniform

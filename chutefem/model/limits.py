@@ -251,8 +251,8 @@ def _column_start(g0, slip: float, n: int) -> list:
 def _mixture_end(laws: Laws, g0, M: float, slip: float, present: _Present) -> np.ndarray:
     """The state at the surface (s = S_MIN) of the column from (g0, M): the shooting's residual.
     Hairer's DOP853 (scipy.integrate.ode, compiled) at the tolerances of ``_integrate_mixture``
-    (scipy's Python DOP853): the same method, a tenth of the time per integration (measured:
-    the fully developed state cost 1.2 s, 2.4 s on a loaded machine, in every run's summary)."""
+    (scipy's Python DOP853): the same method, about a tenth of the time per integration, which
+    matters because every run's summary computes the fully developed state."""
     integ = ode(_mixture_rhs(laws, M, slip, present)).set_integrator("dop853", rtol=1e-12, atol=1e-14,
                                                                      nsteps=100_000)
     integ.set_initial_value(_column_start(g0, slip, len(present.others)), 0.0)
