@@ -15,13 +15,9 @@ from __future__ import annotations
 
 import argparse
 import shutil
-import subprocess
 import sys
-from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
-from chutefem.provenance import write_table
+from harness import ROOT, chutefem, write_table
 
 STUDIES = {
     "graded": ["--methods", "fem,fem-logit,marching", "--levels", "3", "--fem-coarse", "250x25",
@@ -43,13 +39,11 @@ def main() -> None:
     a = ap.parse_args()
     for name in a.only.split(","):
         out = ROOT / "runs" / "rho2_theta25" / f"study_{name}"
-        cmd = [sys.executable, "-m", "chutefem", "study", "cases/default.yaml", *STUDIES[name], "--out", str(out)]
-        cmd += ["--force"] if a.force else ["--reuse"]  # the levels already solved for this very case are kept
-        print(" ".join(["chutefem", *cmd[3:]]), flush=True)
-        res = subprocess.run(cmd, capture_output=True, text=True, cwd=ROOT)
+        args = ["study", "cases/default.yaml", *STUDIES[name], "--out", str(out)]
+        args += ["--force"] if a.force else ["--reuse"]  # the levels already solved for this very case are kept
+        print(" ".join(["chutefem", *args]), flush=True)
+        res = chutefem(args)
         sys.stdout.write(res.stdout)
-        if res.returncode != 0:
-            raise SystemExit(f"study {name} failed (exit {res.returncode}):\n{res.stderr[-3000:]}")
         table = [line for line in res.stdout.splitlines() if line.startswith("|")]
         command = ["chutefem study cases/default.yaml", *STUDIES[name]]
         target = ROOT / "docs" / "results" / f"study_{name}.md"

@@ -21,21 +21,14 @@ Prints the table and writes it as Markdown to docs/results/equal_accuracy[_<key>
 from __future__ import annotations
 
 import argparse
-import json
-import statistics
-import subprocess
 import sys
 import tempfile
-import time
 from pathlib import Path
 
 import numpy as np
+from harness import ROOT, add_arguments, chutefem, median, summary, write_table
 
 from chutefem.runs.folder import read_run
-
-ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
-from chutefem.provenance import write_table
 
 STATIONS = np.array([100.0, 250.0, 500.0, 1000.0])
 
@@ -78,22 +71,17 @@ LABELS = {
 
 
 def run(method: str, numerics: dict, out: Path, case_sets: tuple = ()) -> tuple[float, dict]:
-    cmd = [sys.executable, "-m", "chutefem.cli", "run", str(ROOT / "cases" / "default.yaml"), "--method", method,
-           "--out", str(out), "--force"]
+    args = ["run", ROOT / "cases" / "default.yaml", "--method", method, "--out", out, "--force"]
     for kv in case_sets:
-        cmd += ["--set", kv]
+        args += ["--set", kv]
     for k, v in numerics.items():
-        cmd += ["--set", f"numerics.{k}={v}"]
+        args += ["--set", f"numerics.{k}={v}"]
     timer = ["/usr/bin/time", "-f", "MAXRSS_KB %M"] if Path("/usr/bin/time").exists() else []
-    t0 = time.perf_counter()
-    res = subprocess.run(timer + cmd, capture_output=True, text=True, cwd=ROOT)
-    wall = time.perf_counter() - t0
-    if res.returncode != 0:
-        raise SystemExit(f"failed: {' '.join(cmd)}\n{res.stderr[-2000:]}")
-    s = json.loads((out / "summary.json").read_text())
+    res = chutefem(args, wrapper=timer)
+    s = summary(out)
     rss = [line.split()[1] for line in res.stderr.splitlines() if line.startswith("MAXRSS_KB")]
     s["peak_rss_mb"] = float(rss[-1]) / 1024 if rss else float("nan")  # the whole process, every method
-    return wall, s
+    return res.wall, s
 
 
 def errors(run_dir: Path, ref: Path) -> dict:
@@ -127,11 +115,10 @@ def equal_accuracy_ratios(results: dict) -> list[str]:
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--repeat", type=int, default=3)
     ap.add_argument("--only", default=",".join(CONFIGS))
     ap.add_argument("--ref", type=Path, default=None, help="default runs/bench_reference[_<sets>]")
     ap.add_argument("--set", dest="sets", action="append", default=[], metavar="KEY=VALUE")
-    ap.add_argument("--table", type=Path, default=None, help="default docs/results/equal_accuracy[_<sets>].md")
+    add_arguments(ap, repeat=3, table=None, src=False)
     a = ap.parse_args()
     tag = "".join("_" + kv.replace("=", "-").replace("/", "-") for kv in a.sets)
     a.table = a.table or ROOT / "docs" / "results" / f"equal_accuracy{tag}.md"
@@ -153,12 +140,12 @@ def main() -> None:
             walls.append(wall)
         e = errors(tmp / name, a.ref)
         mem = s["peak_rss_mb"]
-        print(f"{name:22s} {s.get('unknowns') or 0:9d} {statistics.median(walls):15.2f} "
+        print(f"{name:22s} {s.get('unknowns') or 0:9d} {median(walls):15.2f} "
               f"{mem:8.0f} {e['h']:9.2e} {e['v_avg']:9.2e} {e['dycom']:9.2e}",
               flush=True)
-        results[name] = (method, statistics.median(walls), e)
+        results[name] = (method, median(walls), e)
         unknowns = f"{s['unknowns']}" if method == "fem" else f"{s.get('unknowns') or 0} per column"
-        rows.append(f"| {LABELS[name]} | {unknowns} | {statistics.median(walls):.1f} | {mem:.0f} | {e['h']:.1e} | "
+        rows.append(f"| {LABELS[name]} | {unknowns} | {median(walls):.1f} | {mem:.0f} | {e['h']:.1e} | "
                     f"{e['v_avg']:.1e} | {e['dycom']:.1e} |")
     ratios = equal_accuracy_ratios(results)
     rows += ["", *ratios]

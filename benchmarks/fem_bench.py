@@ -21,50 +21,31 @@ docs/benchmarks.md; ``--table FILE`` writes elsewhere).
 from __future__ import annotations
 
 import argparse
-import json
-import os
 import shutil
-import statistics
-import subprocess
 import sys
 import tempfile
-import time
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
-from chutefem.provenance import write_table
+from harness import ROOT, Source, add_arguments, chutefem, interleaved, median, sources, summary, write_table
 
 
-def run_once(nx: int, nxi: int, ranks: int, out: Path, src: Path = ROOT) -> dict:
-    cmd = [sys.executable, "-m", "chutefem.cli", "run", str(src / "cases" / "default.yaml"),
-           "--set", f"numerics.nx={nx}", "--set", f"numerics.nxi={nxi}",
-           "--set", "numerics.surface_grading=1", "--set", "numerics.inlet_grading=1", "--out", str(out), "--force"]
-    if ranks > 1:
-        mpiexec = shutil.which("mpiexec", path=str(Path(sys.executable).parent)) or "mpiexec"
-        cmd = [mpiexec, "-n", str(ranks)] + cmd
-    t0 = time.perf_counter()
-    others = [p for p in os.environ.get("PYTHONPATH", "").split(os.pathsep) if p and Path(p).resolve() != ROOT]
-    env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(src), *others]))
-    res = subprocess.run(cmd, capture_output=True, text=True, cwd=src, env=env)
-    wall = time.perf_counter() - t0
-    if res.returncode != 0:
-        raise SystemExit(f"run failed ({' '.join(cmd)}):\n{res.stderr}")
-    s = json.loads((out / "summary.json").read_text())
-    return {"wall": wall, "unknowns": s["unknowns"], "its": s["newton_iterations"],
+def run_once(nx: int, nxi: int, ranks: int, out: Path, src: Source) -> dict:
+    run = chutefem(["run", src.path / "cases" / "default.yaml", "--set", f"numerics.nx={nx}",
+                    "--set", f"numerics.nxi={nxi}", "--set", "numerics.surface_grading=1",
+                    "--set", "numerics.inlet_grading=1", "--out", out, "--force"], src, ranks=ranks)
+    s = summary(out)
+    return {"wall": run.wall, "unknowns": s["unknowns"], "its": s["newton_iterations"],
             "mem": s["peak_memory_mb"], "h_out": s["h_outlet"], "dycom_out": s["dycom_outlet"],
             "flux_error": s["flux_error"]}
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--repeat", type=int, default=3)
     ap.add_argument("--levels", default="250x25,500x50,1000x100")
     ap.add_argument("--ranks", default="1,2")
-    ap.add_argument("--src", default="", help="other source trees to time alongside this one (comma-separated)")
-    ap.add_argument("--table", type=Path, default=ROOT / "docs" / "results" / "fem_bench.md")
+    add_arguments(ap, repeat=3, table=ROOT / "docs" / "results" / "fem_bench.md")
     a = ap.parse_args()
-    srcs = [ROOT] + [Path(p).resolve() for p in a.src.split(",") if p]
+    srcs = sources(a.src)
     tmp = Path(tempfile.mkdtemp(prefix="chutefem_bench_"))
     print(f"{'source':>24s} {'mesh':>9s} {'ranks':>5s} {'unknowns':>9s} {'newton':>6s} {'wall s (median)':>16s} "
           f"{'peak MB':>8s} {'h(L)':>18s} {'dycom(L)':>18s} {'flux_error':>10s}")
@@ -74,27 +55,22 @@ def main() -> None:
     for level in a.levels.split(","):
         nx, nxi = map(int, level.split("x"))
         for ranks in map(int, a.ranks.split(",")):
-            runs = {src: [] for src in srcs}
-            for _ in range(a.repeat):  # interleaved: load changes hit every source alike
-                for k, src in enumerate(srcs):
-                    runs[src].append(run_once(nx, nxi, ranks, tmp / f"{level}_{ranks}_{k}", src))
+            runs = interleaved(srcs, a.repeat, lambda src, i, nx=nx, nxi=nxi, ranks=ranks, level=level: run_once(
+                nx, nxi, ranks, tmp / f"{level}_{ranks}_{srcs.index(src)}", src))
             for src in srcs:
-                med = statistics.median(r["wall"] for r in runs[src])
-                medians[(src, level, ranks)] = med
-                r = runs[src][-1]
-                name = "this tree" if src == ROOT else src.name
-                print(f"{name:>24s} {level:>9s} {ranks:5d} {r['unknowns']:9d} {r['its']:6d} {med:16.2f} "
-                      f"{max(x['mem'] for x in runs[src]):8.0f} {r['h_out']:18.12f} {r['dycom_out']:18.12f} "
-                      f"{r['flux_error']:10.1e}", flush=True)
-                rows.append(f"| {name} | {level} | {ranks} | {r['unknowns']} | {r['its']} | {med:.1f} | "
-                            f"{max(x['mem'] for x in runs[src]):.0f} |")
+                med = median(r["wall"] for r in runs[src])
+                medians[(src.name, level, ranks)] = med
+                r, mem = runs[src][-1], max(x["mem"] for x in runs[src])
+                print(f"{src.name:>24s} {level:>9s} {ranks:5d} {r['unknowns']:9d} {r['its']:6d} {med:16.2f} "
+                      f"{mem:8.0f} {r['h_out']:18.12f} {r['dycom_out']:18.12f} {r['flux_error']:10.1e}", flush=True)
+                rows.append(f"| {src.name} | {level} | {ranks} | {r['unknowns']} | {r['its']} | {med:.1f} "
+                            f"| {mem:.0f} |")
     for src in srcs:
         for level in a.levels.split(","):
-            if (src, level, 1) in medians and (src, level, 2) in medians:
-                name = "this tree" if src == ROOT else src.name
-                speedup = medians[(src, level, 1)] / medians[(src, level, 2)]
-                print(f"{name}: speed-up 2 ranks vs 1 on {level}: {speedup:.2f}x")
-                rows.append(f"| {name} | {level} | 2 vs 1 | | | speed-up {speedup:.2f}x | |")
+            if (src.name, level, 1) in medians and (src.name, level, 2) in medians:
+                speedup = medians[(src.name, level, 1)] / medians[(src.name, level, 2)]
+                print(f"{src.name}: speed-up 2 ranks vs 1 on {level}: {speedup:.2f}x")
+                rows.append(f"| {src.name} | {level} | 2 vs 1 | | | speed-up {speedup:.2f}x | |")
     write_table(a.table, rows, sys.argv, ROOT, (
         f"The default case on the paper's uniform meshes; cold starts of `chutefem run`, median of {a.repeat}; "
         "peak memory from summary.json (the sum over ranks); sources interleaved run by run."))

@@ -42,11 +42,13 @@ class Source:
 
 @dataclass(frozen=True)
 class Run:
-    """One timed command: wall-clock seconds measured from outside, and its output."""
+    """One timed command: wall-clock seconds measured from outside, its output and exit code
+    (None: stopped at its timeout)."""
 
     wall: float
     stdout: str
     stderr: str
+    returncode: int | None = 0
 
 
 def sources(spec: str = "") -> list[Source]:
@@ -55,32 +57,44 @@ def sources(spec: str = "") -> list[Source]:
     return [Source("this tree", ROOT)] + [Source(p.name, p) for p in others]
 
 
-def add_arguments(parser: argparse.ArgumentParser, *, repeat: int, table: Path) -> None:
-    """The options every benchmark takes: --repeat, --src and --table."""
+def add_arguments(parser: argparse.ArgumentParser, *, repeat: int, table: Path | None, src: bool = True) -> None:
+    """The options the benchmarks share: --repeat, --table and (``src``: a script that times other
+    trees too) --src. ``table`` None: the script derives its default (its docstring says how)."""
     parser.add_argument("--repeat", type=int, default=repeat, help=f"runs per configuration (default {repeat})")
-    parser.add_argument("--src", default="", help="other source trees to time alongside this one (comma-separated)")
-    parser.add_argument("--table", type=Path, default=table, help=f"where the table goes (default {table})")
+    if src:
+        parser.add_argument("--src", default="", help="other source trees to time alongside this one (comma-separated)")
+    parser.add_argument("--table", type=Path, default=table,
+                        help=f"where the table goes (default {table or 'named in the description'})")
 
 
 def chutefem(args: Sequence[str], src: Source | Path = ROOT, *, ranks: int = 1, env: dict | None = None,
-             cwd: Path | None = None, check: bool = True) -> Run:
+             cwd: Path | None = None, check: bool = True, wrapper: Sequence[str] = (),
+             timeout: float | None = None, python: str = sys.executable) -> Run:
     """``python -m chutefem.cli ARGS`` from the tree ``src`` (its package first on PYTHONPATH), on
-    ``ranks`` MPI ranks (the mpiexec beside this Python), timed from outside. A failed command
-    stops the benchmark with the command and the end of its error output (``check``), since a
-    table with a missing or failed run in it would be wrong."""
+    ``ranks`` MPI ranks (the mpiexec beside this Python), behind ``wrapper`` (e.g. /usr/bin/time),
+    timed from outside. A failed command stops the benchmark with the command and the end of its
+    error output (``check``), since a table with a missing or failed run in it would be wrong;
+    ``check=False`` returns it (a benchmark of failures records them). ``python``: the interpreter
+    (another environment's); ``timeout``: seconds, after which the command is stopped."""
     path = src.path if isinstance(src, Source) else Path(src)
-    cmd = [sys.executable, "-m", "chutefem.cli", *map(str, args)]
+    cmd = [python, "-m", "chutefem.cli", *map(str, args)]
     if ranks > 1:
         mpiexec = shutil.which("mpiexec", path=str(Path(sys.executable).parent)) or "mpiexec"
         cmd = [mpiexec, "-n", str(ranks), *cmd]
+    cmd = [*wrapper, *cmd]
     others = [p for p in os.environ.get("PYTHONPATH", "").split(os.pathsep) if p and Path(p).resolve() != ROOT]
     run_env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(path), *others]), **(env or {}))
     t0 = time.perf_counter()
-    res = subprocess.run(cmd, capture_output=True, text=True, cwd=cwd or path, env=run_env)
+    try:
+        res = subprocess.run(cmd, capture_output=True, text=True, cwd=cwd or path, env=run_env, timeout=timeout)
+    except subprocess.TimeoutExpired:
+        if check:
+            raise SystemExit(f"benchmark run stopped after its timeout ({timeout:g} s): {' '.join(cmd)}") from None
+        return Run(time.perf_counter() - t0, "", "", None)
     wall = time.perf_counter() - t0
     if check and res.returncode != 0:
         raise SystemExit(f"benchmark run failed (exit {res.returncode}): {' '.join(cmd)}\n{res.stderr[-2000:]}")
-    return Run(wall, res.stdout, res.stderr)
+    return Run(wall, res.stdout, res.stderr, res.returncode)
 
 
 def summary(folder: Path) -> dict:

@@ -18,13 +18,11 @@ import sys
 import time
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
+from harness import ROOT, write_table
 
 from chutefem.loading import load_case
 from chutefem.marching.baseline import BaselineMarcher, baseline_profiles
 from chutefem.marching.solve import column_profiles, march
-from chutefem.provenance import write_table
 
 QUIET = lambda *a: None
 

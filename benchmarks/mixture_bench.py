@@ -17,18 +17,12 @@ Writes docs/results/mixture_bench.md (included by docs/benchmarks.md; --table FI
 from __future__ import annotations
 
 import argparse
-import json
 import shutil
-import statistics
-import subprocess
 import sys
 import tempfile
-import time
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
-from chutefem.provenance import write_table
+from harness import ROOT, chutefem, median, summary, write_table
 
 QUATERNARY = ["--set", "material.species=[{name: glass, density: 1.0}, {name: alumina, density: 1.6}, "
               "{name: zirconia, density: 2.4}, {name: steel, density: 3.1}]",
@@ -44,15 +38,9 @@ CASES = {2: ("binary (cases/default.yaml)", "default.yaml", []),
 
 def run_once(n: int, method: str, out: Path) -> dict:
     _, case, overrides = CASES[n]
-    cmd = [sys.executable, "-m", "chutefem.cli", "run", str(ROOT / "cases" / case), "--method", method, *overrides,
-           "--out", str(out), "--force"]
-    t0 = time.perf_counter()
-    res = subprocess.run(cmd, capture_output=True, text=True, cwd=ROOT)
-    wall = time.perf_counter() - t0
-    if res.returncode != 0:
-        raise SystemExit(f"run failed ({' '.join(cmd)}):\n{res.stderr}")
-    s = json.loads((out / "summary.json").read_text())
-    return {"command": wall, "solve": s["wall_time_s"], "unknowns": s["unknowns"], "its": s["newton_iterations"],
+    run = chutefem(["run", ROOT / "cases" / case, "--method", method, *overrides, "--out", out, "--force"])
+    s = summary(out)
+    return {"command": run.wall, "solve": s["wall_time_s"], "unknowns": s["unknowns"], "its": s["newton_iterations"],
             "mem": s.get("peak_memory_mb"), "h_out": s["h_outlet"]}
 
 
@@ -74,7 +62,7 @@ def main() -> None:
         for k in range(a.repeat):
             for n in ns:
                 runs[n].append(run_once(n, method, tmp / f"{method}_{n}_{k}"))
-        med = {n: {key: statistics.median(r[key] for r in runs[n]) for key in ("solve", "command")} for n in ns}
+        med = {n: {key: median(r[key] for r in runs[n]) for key in ("solve", "command")} for n in ns}
         base = med[ns[0]]
         for n in ns:
             r = runs[n][-1]

@@ -18,14 +18,12 @@ from __future__ import annotations
 import argparse
 import json
 import shutil
-import subprocess
 import sys
 import tempfile
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
-from chutefem.provenance import write_table
+from harness import ROOT, chutefem, summary, write_table
+
 from chutefem.runs.sweep import load_sweep
 
 MESHES = {"default": ("125 x 50 graded 10/10", []),
@@ -46,12 +44,8 @@ def cases() -> list[tuple[str, list[str]]]:
 
 
 def difference(overrides: list[str], mesh: list[str], out: Path) -> dict:
-    cmd = [sys.executable, "-m", "chutefem.cli", "run", str(ROOT / "cases" / "ternary.yaml"), *overrides, *mesh,
-           "--out", str(out), "--force"]
-    res = subprocess.run(cmd, capture_output=True, text=True, cwd=ROOT)
-    if res.returncode != 0:
-        raise SystemExit(f"run failed ({' '.join(cmd)}):\n{res.stderr}")
-    return json.loads((out / "summary.json").read_text())["marching_difference"]
+    chutefem(["run", ROOT / "cases" / "ternary.yaml", *overrides, *mesh, "--out", out, "--force"])
+    return summary(out)["marching_difference"]
 
 
 def main() -> None:

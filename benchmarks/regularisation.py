@@ -14,28 +14,21 @@ it also writes to docs/results/regularisation.md (included by docs/stiff-cases.m
 from __future__ import annotations
 
 import argparse
-import subprocess
 import sys
 import tempfile
 from pathlib import Path
 
 import numpy as np
+from harness import ROOT, chutefem, write_table
 
 from chutefem.runs.folder import read_run
-
-ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
-from chutefem.provenance import write_table
 
 QUANTITIES = ("h", "v_avg", "ycom_H", "ycom_L", "dycom")
 
 
 def solve(case: Path, method: str, delta: float, out: Path, extra: list[str]) -> dict:
-    cmd = [sys.executable, "-m", "chutefem.cli", "run", str(case), "--method", method, "--out", str(out), "--force",
-           "--set", f"numerics.shear_rate_floor={delta}", *extra]
-    res = subprocess.run(cmd, capture_output=True, text=True, cwd=ROOT)
-    if res.returncode != 0:
-        raise SystemExit(res.stderr)
+    chutefem(["run", case, "--method", method, "--out", out, "--force",
+              "--set", f"numerics.shear_rate_floor={delta}", *extra])
     run = read_run(out)
     return {"profiles": {k: run.profile(k) for k in QUANTITIES}, "summary": run.summary}
 

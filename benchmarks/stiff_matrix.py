@@ -18,18 +18,17 @@ from __future__ import annotations
 import argparse
 import csv
 import json
-import os
 import re
-import subprocess
 import sys
 import time
 from pathlib import Path
 
-HERE = Path(__file__).resolve().parent
-REPO = HERE.parent
-RESULTS = REPO / "docs" / "results"
-sys.path.insert(0, str(REPO))
+from harness import ROOT as REPO
+from harness import chutefem
+
 from chutefem.provenance import table_note
+
+RESULTS = REPO / "docs" / "results"
 
 BASE = REPO / "cases" / "default.yaml"
 FLOW = REPO / "cases" / "flow.yaml"
@@ -186,16 +185,12 @@ def run_one(row, method, root, timeout, python, rerun_failed, res):
         return rec
     mesh_sets = mesh if (mesh and method == "fem") else res[method]
     # the case relative to the repository (the cwd): its path appears in messages that reach the table
-    cmd = [python, "-m", "chutefem.cli", "run", str(case.relative_to(REPO)), "--method", method, "--out", str(out),
-           "--force"]
+    args = ["run", str(case.relative_to(REPO)), "--method", method, "--out", str(out), "--force"]
     for s in [*sets, *mesh_sets]:
-        cmd += ["--set", s]
-    env = dict(os.environ, PYTHONPATH=str(REPO) + os.pathsep + os.environ.get("PYTHONPATH", ""))
-    t0 = time.perf_counter()
-    try:
-        p = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout, env=env, cwd=REPO)
-        wall = time.perf_counter() - t0
-    except subprocess.TimeoutExpired:
+        args += ["--set", s]
+    p = chutefem(args, REPO, cwd=REPO, check=False, timeout=timeout, python=python)
+    wall = p.wall
+    if p.returncode is None:
         rec = {"_status": f"timeout (> {timeout:g} s)", "_exit": None, "_wall": timeout, "_stderr": ""}
         failure.parent.mkdir(parents=True, exist_ok=True)
         failure.write_text(json.dumps(rec, indent=1))

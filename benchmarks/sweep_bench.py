@@ -21,48 +21,33 @@ Writes the table as Markdown to docs/results/sweep_bench.md (``--table FILE`` wr
 from __future__ import annotations
 
 import argparse
-import json
-import os
 import shutil
-import statistics
-import subprocess
 import sys
 import tempfile
-import time
 from pathlib import Path
 
 import numpy as np
-
-ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
-from chutefem.provenance import write_table
+from harness import ROOT, add_arguments, chutefem, interleaved, median, sources, summary, write_table
 
 KEYS = ("h_outlet", "v_avg_outlet", "dycom_outlet")
 
 
 def run_once(src: Path, sweep: str, out: Path, jobs: int, cold: bool, cache: Path | None = None) -> dict:
-    cmd = [sys.executable, "-m", "chutefem.cli", "sweep", str(src / sweep), "--out", str(out), "-j", str(jobs)]
-    cmd += ["--cold"] if cold else []
-    others = [p for p in os.environ.get("PYTHONPATH", "").split(os.pathsep) if p and Path(p).resolve() != ROOT]
-    env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(src), *others]))
+    env = None
     if cache is not None:  # an empty JIT cache of its own
         shutil.rmtree(cache, ignore_errors=True)
-        env["XDG_CACHE_HOME"] = str(cache)
+        env = {"XDG_CACHE_HOME": str(cache)}
     shutil.rmtree(out, ignore_errors=True)
-    t0 = time.perf_counter()
-    res = subprocess.run(cmd, capture_output=True, text=True, cwd=src, env=env)
-    wall = time.perf_counter() - t0
-    if res.returncode != 0:
-        raise SystemExit(f"sweep failed ({' '.join(cmd)}):\n{res.stderr[-2000:]}")
+    run = chutefem(["sweep", src / sweep, "--out", out, "-j", str(jobs), *(["--cold"] if cold else [])], src, env=env)
     points = {}
     for s in sorted(out.glob("*/summary.json")):
-        d = json.loads(s.read_text())
+        d = summary(s.parent)
         kinds = [st["kind"] for st in d["stages"]]
         with np.load(s.parent / "fields.npz") as z:
             fields = {k: z[k] for k in z.files}
         points[s.parent.name] = {"its": d["newton_iterations"], "kinds": kinds, "fields": fields,
                                  **{k: d.get(k) for k in KEYS}}  # a flow scene has no Delta y_com
-    return {"wall": wall, "points": points}
+    return {"wall": run.wall, "points": points}
 
 
 def difference(a: dict, b: dict) -> float:
@@ -78,38 +63,40 @@ def difference(a: dict, b: dict) -> float:
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--repeat", type=int, default=2)
     ap.add_argument("--jobs", type=int, default=1)
     ap.add_argument("--sweep", default="cases/paper/theta29_rho_fT_grid.yaml")
-    ap.add_argument("--src", default="", help="other source trees to time alongside this one (comma-separated)")
     ap.add_argument("--no-cold", action="store_true", help="skip this tree's --cold runs")
     ap.add_argument("--fresh-cache", action="store_true", help="every run with an empty JIT cache")
-    ap.add_argument("--table", type=Path, default=ROOT / "docs" / "results" / "sweep_bench.md")
+    add_arguments(ap, repeat=2, table=ROOT / "docs" / "results" / "sweep_bench.md")
     a = ap.parse_args()
+    trees = sources(a.src)
     variants = [("this tree", ROOT, False)] + ([] if a.no_cold else [("this tree --cold", ROOT, True)])
-    variants += [(Path(p).resolve().name, Path(p).resolve(), False) for p in a.src.split(",") if p]
+    variants += [(t.name, t.path, False) for t in trees[1:]]
     tmp = Path(tempfile.mkdtemp(prefix="chutefem_sweep_bench_"))
-    runs: dict[str, list[dict]] = {name: [] for name, _, _ in variants}
-    for i in range(a.repeat):  # interleaved: load changes hit every variant alike
-        for k, (name, src, cold) in enumerate(variants):
-            cache = tmp / "cache" if a.fresh_cache else None
-            runs[name].append(run_once(src, a.sweep, tmp / f"{k}_{i}", a.jobs, cold, cache))
-            print(f"  {name} run {i + 1}: {runs[name][-1]['wall']:.1f} s", flush=True)
+
+    def measure(variant, i):
+        name, src, cold = variant
+        out = run_once(src, a.sweep, tmp / f"{variants.index(variant)}_{i}", a.jobs, cold,
+                       tmp / "cache" if a.fresh_cache else None)
+        print(f"  {name} run {i + 1}: {out['wall']:.1f} s", flush=True)
+        return out
+
+    runs = {v[0]: r for v, r in interleaved(variants, a.repeat, measure).items()}
     first = runs[variants[0][0]][-1]["points"]
     rows = ["| source | points | wall s (median) | Newton its (sum) | points solved cold after a neighbour failed "
             "| largest difference from this tree |", "|---|---|---|---|---|---|"]
     for name, _, _ in variants:
         last = runs[name][-1]["points"]
-        med = statistics.median(r["wall"] for r in runs[name])
+        med = median(r["wall"] for r in runs[name])
         its = sum(p["its"] for p in last.values())
         fell = sum(1 for p in last.values() if "neighbour" in p["kinds"] and p["kinds"][-1] != "neighbour")
         diff = difference(last, first)
         print(f"{name:>24s}: {len(last)} points, {med:.1f} s (median of {a.repeat}), {its} Newton iterations, "
               f"{fell} fell back, largest difference {diff:.1e}")
         rows.append(f"| {name} | {len(last)} | {med:.1f} | {its} | {fell} | {diff:.1e} |")
-    base = statistics.median(r["wall"] for r in runs[variants[0][0]])
+    base = median(r["wall"] for r in runs[variants[0][0]])
     for name, _, _ in variants[1:]:
-        ratio = statistics.median(r["wall"] for r in runs[name]) / base
+        ratio = median(r["wall"] for r in runs[name]) / base
         print(f"{name} / this tree: {ratio:.2f}x")
         rows.append(f"| {name} / this tree | | {ratio:.2f}x | | | |")
     fresh = ", each with an empty JIT cache (every form compiled in the run)" if a.fresh_cache else ""

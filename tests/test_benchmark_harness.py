@@ -32,3 +32,10 @@ def test_a_command_runs_from_its_tree_and_a_failed_one_stops_the_benchmark(tmp_p
     with pytest.raises(SystemExit) as stop:
         harness.chutefem(["validate", str(tmp_path / "missing.yaml")])
     assert "benchmark run failed (exit 2)" in str(stop.value) and "missing.yaml" in str(stop.value)
+
+
+def test_a_benchmark_of_failures_gets_the_failed_and_the_stopped_run(tmp_path):
+    failed = harness.chutefem(["validate", str(tmp_path / "missing.yaml")], check=False)
+    assert failed.returncode == 2 and "missing.yaml" in failed.stderr
+    stopped = harness.chutefem(["--version"], check=False, timeout=1e-3)
+    assert stopped.returncode is None and stopped.wall < 5
