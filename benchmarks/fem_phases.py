@@ -20,6 +20,7 @@ from collections import defaultdict
 from pathlib import Path
 
 import dolfinx_solver  # noqa: F401  (before dolfinx)
+from harness import ROOT, write_table
 from mpi4py import MPI
 
 from chutefem.case_model import build_model
@@ -28,10 +29,7 @@ from chutefem.fem import problem as fproblem
 from chutefem.fem import states as fstates
 from chutefem.fem import strategy
 from chutefem.loading import load_case
-from chutefem.provenance import write_table
 from chutefem.runs.dispatch import marching_start
-
-ROOT = Path(__file__).resolve().parents[1]
 
 T = defaultdict(float)
 
