@@ -56,10 +56,8 @@ def test_no_tracked_file_points_outside_the_repository():
 
 
 # The reference pages speak in the present tense; history (commits, issues, dates) lives in
-# docs/design-notes.md and CHANGELOG.md. Pages still being rewritten into reference form are
-# exempt until they are: drop each from REWRITE_PENDING when it carries no history any more.
+# docs/design-notes.md and CHANGELOG.md.
 HISTORY_PAGE = "design-notes.md"
-REWRITE_PENDING = {"verification.md", "stiff-cases.md", "accuracy-and-cost.md", "surface-closure.md"}
 ISSUE = re.compile(r"\bissues?\s+#?\d+\b|(?<![\w&/])#\d+(?![\w-])", re.I)
 DATE = re.compile(r"\b20\d\d-[01]\d-[0-3]\d\b")
 HEX = re.compile(r"\b[0-9a-f]{7,40}\b")
@@ -69,7 +67,7 @@ def reference_pages():
     """README.md and every docs/*.md but the history page (docs/results/ holds the scripts' tables,
     whose provenance lines name the commit they were made at: not pages)."""
     pages = [ROOT / "README.md", *sorted((ROOT / "docs").glob("*.md"))]
-    return [p for p in pages if p.name != HISTORY_PAGE and p.name not in REWRITE_PENDING]
+    return [p for p in pages if p.name != HISTORY_PAGE]
 
 
 def history_in(text: str, commits: list[str]) -> list[str]:
