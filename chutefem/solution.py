@@ -25,6 +25,19 @@ PROFILE_COLUMNS = ("x", "h", "v_avg", "ycom_H", "ycom_L", "dycom", "q", "q_H")  
 
 
 @dataclass(frozen=True)
+class SpeciesIntegrals:
+    """The solved species' column integrals per station: q_species (their mass fluxes; None where
+    not measured, as in a derivative), f_means = int_0^1 f_i dxi, xif_means = int_0^1 xi f_i dxi;
+    ``names`` and ``ratios``: every species', the reference first."""
+
+    q_species: list | None
+    f_means: list
+    xif_means: list
+    names: tuple
+    ratios: tuple
+
+
+@dataclass(frozen=True)
 class Profiles:
     """Per-station column quantities (profiles.csv), each measured with the quadrature of
     the solver's own discretisation, so that the flux it imposes is the flux measured:
@@ -45,15 +58,14 @@ class Profiles:
     q_species: tuple[np.ndarray, ...] | None = None
 
     @classmethod
-    def from_integrals(cls, x, h, U, q, q_species=None, f_means=None, xif_means=None, names=None,
-                       ratios=None) -> Profiles:
-        """From the column integrals U, q and, with species, the solved species' q_species, f_means =
-        int_0^1 f_i dxi and xif_means = int_0^1 xi f_i dxi (``names``, ``ratios``: every species')."""
-        if f_means is None:
+    def from_integrals(cls, x, h, U, q, species: SpeciesIntegrals | None = None) -> Profiles:
+        """From the column integrals U, q and, with species, their column integrals ``species``."""
+        if species is None:
             return cls(x=x, h=h, v_avg=U, q=q)
-        ycom = centres_of_mass(h, f_means, xif_means)
-        return cls(x=x, h=h, v_avg=U, q=q, names=tuple(names), ratios=tuple(ratios), ycom=(ycom[-1], *ycom[:-1]),
-                   q_species=None if q_species is None else tuple(q_species))
+        ycom = centres_of_mass(h, species.f_means, species.xif_means)
+        return cls(x=x, h=h, v_avg=U, q=q, names=tuple(species.names), ratios=tuple(species.ratios),
+                   ycom=(ycom[-1], *ycom[:-1]),
+                   q_species=None if species.q_species is None else tuple(species.q_species))
 
     @property
     def heaviest(self) -> int | None:

@@ -16,7 +16,7 @@ from dolfinx.fem import petsc as fpetsc
 from petsc4py import PETSc
 
 from ..model.mixture import species_fields
-from ..solution import Profiles
+from ..solution import Profiles, SpeciesIntegrals
 from . import forms
 from .columns import Reduction
 from .jit import compile_form
@@ -72,9 +72,9 @@ def profiles_from(pb: ChuteProblem, h, cols: dict) -> Profiles:
     if not n:
         return Profiles.from_integrals(pb.red.xcol, h, cols["U"], cols.get("q"))
     fluxes = [cols[k] for k in species_fields(n, "q_H")] if "q_H" in cols else None
-    return Profiles.from_integrals(pb.red.xcol, h, cols["U"], cols.get("q"), fluxes,
-                                   [cols[k] for k in species_fields(n, "f_mean")],
-                                   [cols[k] for k in species_fields(n, "xif_mean")], mixture.names, mixture.ratios)
+    return Profiles.from_integrals(pb.red.xcol, h, cols["U"], cols.get("q"), SpeciesIntegrals(
+        fluxes, [cols[k] for k in species_fields(n, "f_mean")], [cols[k] for k in species_fields(n, "xif_mean")],
+        mixture.names, mixture.ratios))
 
 
 def heights(pb: ChuteProblem, x) -> np.ndarray:

@@ -52,7 +52,7 @@ from ..fieldfile import FIELD_FILE, write_fields
 from ..model.chute import ChuteModel
 from ..model.closures import from_top
 from ..schema import Case
-from ..solution import Profiles, Solution, fraction_fields
+from ..solution import Profiles, Solution, SpeciesIntegrals, fraction_fields
 from .jacobian import ColouredJacobian
 
 N_Y = 200
@@ -279,9 +279,9 @@ def baseline_profiles(pm: BaselineMarcher, xs, H, U, F) -> Profiles:
     if F is None:
         return Profiles.from_integrals(xs, H, Ub, q)
     mixture = pm.model.mixture
-    return Profiles.from_integrals(xs, H, Ub, q, q_species=[laws.phi * laws.r * H * np.trapezoid(F * U, xi, axis=1)],
-                                   f_means=[np.trapezoid(F, xi, axis=1)], xif_means=[np.trapezoid(F * xi, xi, axis=1)],
-                                   names=mixture.names, ratios=mixture.ratios)
+    return Profiles.from_integrals(xs, H, Ub, q, SpeciesIntegrals(
+        q_species=[laws.phi * laws.r * H * np.trapezoid(F * U, xi, axis=1)], f_means=[np.trapezoid(F, xi, axis=1)],
+        xif_means=[np.trapezoid(F * xi, xi, axis=1)], names=mixture.names, ratios=mixture.ratios))
 
 
 def node_fields(pm: BaselineMarcher, H, U, F) -> dict[str, np.ndarray]:

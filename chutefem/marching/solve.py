@@ -16,7 +16,7 @@ import numpy as np
 from ..case_model import build_model
 from ..model.chute import ChuteModel
 from ..schema import Case
-from ..solution import Profiles, Solution, fraction_fields
+from ..solution import Profiles, Solution, SpeciesIntegrals, fraction_fields
 from .column import Column
 from .fields import write_vtu
 from .problem import build_problem
@@ -37,10 +37,9 @@ def column_profiles(col: Column, x: np.ndarray, zs: np.ndarray, names=None) -> P
         return Profiles.from_integrals(x, h, U, q)
     ratios = (1.0, *laws.ratios)
     names = names or tuple(f"species_{i + 1}" for i in range(len(ratios)))
-    return Profiles.from_integrals(x, h, U, q, q_species=[laws.phi * r * h * ((fk * u) @ g.dxi)
-                                                          for r, fk in zip(laws.ratios, f)],
-                                   f_means=[fk @ g.dxi for fk in f], xif_means=[fk @ (g.xi * g.dxi) for fk in f],
-                                   names=names, ratios=ratios)
+    return Profiles.from_integrals(x, h, U, q, SpeciesIntegrals(
+        q_species=[laws.phi * r * h * ((fk * u) @ g.dxi) for r, fk in zip(laws.ratios, f)],
+        f_means=[fk @ g.dxi for fk in f], xif_means=[fk @ (g.xi * g.dxi) for fk in f], names=names, ratios=ratios))
 
 
 def march(case: Case, model: ChuteModel | None = None, log: Callable = print, n: int | None = None,

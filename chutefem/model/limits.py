@@ -301,7 +301,6 @@ def mixture_state(laws: Laws, Q: float, Q_species, slip: float = 0.0, n: int = 4
     spread = max((ratios[i] for i in present.others), default=rb) - rb or 1.0  # no spread: any scale
     n_o = len(present.others)
     Q_present = [Q_species[i - 1] for i in present.others]
-    tail = math.exp(S_MIN)
 
     def residual(p):
         z = _mixture_end(laws, p[:n_o], math.exp(p[n_o]), slip, present)
@@ -327,11 +326,14 @@ def mixture_state(laws: Laws, Q: float, Q_species, slip: float = 0.0, n: int = 4
         )
     g0, M = p[:n_o], math.exp(p[n_o])
     sol = _integrate_mixture(laws, g0, M, slip, present, dense=True)
-    return _mixture_column(laws, Q, Q_species, sol, g0, M, present, tail, n)
+    return _mixture_column(laws, Q, Q_species, sol, (g0, M), present, n)
 
 
-def _mixture_column(laws: Laws, Q, Q_species, sol, g0, M, present: _Present, tail, n) -> FullyDevelopedState:
-    """The fully developed state of the converged shooting: scalars and profiles on an even grid in y."""
+def _mixture_column(laws: Laws, Q, Q_species, sol, start, present: _Present, n) -> FullyDevelopedState:
+    """The fully developed state of the converged shooting from ``start`` = (g0, M): scalars and
+    profiles on an even grid in y."""
+    g0, M = start
+    tail = math.exp(S_MIN)
     n_o, n_s = len(present.others), len(laws.ratios)
     zend = sol.y[:, -1]
     h = zend[0] + M * tail / present.ratios[present.base]  # the base species at the surface
