@@ -5,7 +5,7 @@ where S ~ 1/P is infinite: a packed heavy layer thinner than any cell forms on t
 depleted one, and the mass-flux constraint turns any error in the heavy content of that
 fastest layer into an h error. The box scheme (fem/box.py, the default) must converge
 there faster than first order; the logit Galerkin form is kept as a numerics option and
-measured, not asserted (docs/accuracy-and-cost.md: order ~0.8).
+measured, not asserted (docs/accuracy-and-cost.md: below order 1).
 
 Reference: the marching solver (an independent finite-volume discretisation with its own
 surface closure) at nxi 400 graded 10, rtol 1e-8 (its own h error ~1e-5 here).

@@ -5,7 +5,7 @@ up to xi = 1, where S ~ 1/P is infinite; the continuum then has a packed heavy l
 thinner than any cell on top of a depleted one. The logit-Galerkin form cannot hold
 both in its top cell: its surface node takes the depleted value and the heavy
 content of the fastest layer is too low, which through the mass-flux constraint is
-an h error that converges at order ~0.8 in nxi (docs/accuracy-and-cost.md). The
+an h error that converges below order 1 in nxi (docs/accuracy-and-cost.md). The
 marching solver's finite volumes, whose top cell can pack, converge faster. This is
 the same discrete operator on the FEM's nodes, so the top control volume can pack too.
 
