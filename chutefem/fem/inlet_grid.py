@@ -2,16 +2,13 @@
 
 The FEM imposes the inlet profiles as nodal values, and every column carries the flux
 of that discrete inlet column (problem.ChuteProblem.flux). A profile that bends within
-a cell is then a different inlet: the near-plug table of the stiff matrix (u = 5 above
-a 1 d sheared base layer) lies inside the first cell of 50 graded 10 to the surface
-(1.27 d), and its discrete column carries 0.57 % less mass flux than the profile.
+a cell is then a different inlet (a near-plug table whose sheared base layer lies inside the
+first cell carries noticeably less mass flux in its discrete column than the profile).
 
-Grading the cells geometrically towards the base was measured first and rejected: the
-flux error is not monotone in the grading (nxi 50, surface grading 10: base grading 10
-gives 9e-5, 20 gives 3e-4, 50 gives 2.3e-4, growth 1.2 per cell), because what matters is
-where nodes fall relative to the bend of the profile (y = 0.75..1 d here), not the size of
-the base cell; and slow growth takes the cells of the surface layer away (surface cell
-0.14 d -> 1.2 d). So the cells are placed where the profile bends: node density
+Cells graded geometrically towards the base are not the answer: the flux error is not
+monotone in that grading, because what matters is where nodes fall relative to the bend of
+the profile, not the size of the base cell, and slow growth takes the cells of the surface
+layer away (docs/design-notes.md has the figures). So the cells are placed where the profile bends: node density
 
     n(xi) = max[(1 - w) n_graded(xi), w N |q''|^(1/3) / int |q''|^(1/3)],
 
