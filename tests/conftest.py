@@ -50,6 +50,28 @@ def cli():
     return run_cli
 
 
+def cli_sets(overrides) -> list[str]:
+    """``overrides`` as the CLI takes them: ``--set`` before each, in the same order."""
+    return [a for o in overrides for a in ("--set", o)]
+
+
+# -- the repeated tiny cases (overrides of a case file, in the order the tests have always used) -----
+
+# 12 x 4 cells on a 100 d chute: the smallest FEM problem, for tests of the solver's plumbing (its
+# PETSc options, its parameter Constants) that need a problem, not an accurate one
+TINY_FEM = ["numerics.nx=12", "numerics.nxi=4", "chute.length=100.0"]
+# 30 x 6 cells on a 200 d chute: a FEM solve small enough to repeat many times, for the tests that do
+# (central differences in sensitivity, least-squares fits in calibration)
+SMALL_FEM = ["numerics.nx=30", "numerics.nxi=6", "chute.length=200"]
+# 125 x 13 cells on the case's own chute: the coarse FEM mesh on which the flux constraints are
+# checked column by column
+COARSE_FEM = ["numerics.nx=125", "numerics.nxi=13"]
+# 50 x 10 cells on the case's own chute: a coarse CLI-sized FEM run (compare, the stiff matrix)
+FEM_50x10 = ["numerics.nx=50", "numerics.nxi=10"]
+# a 100 d chute on 20 x 8 cells: a small run whose output files the tests read (cli_sets(SMALL_RUN))
+SMALL_RUN = ["chute.length=100", "numerics.nx=20", "numerics.nxi=8"]
+
+
 # 160 x 60 = 9600 cells: two sequencing levels (strategy.MAX_COARSE_CELLS = 8000), so that the
 # finest mesh is tried first (strategy._direct); below the columns start's and the lean thresholds
 TWO_LEVELS = ["numerics.nx=160", "numerics.nxi=60"]
@@ -87,6 +109,30 @@ def fem_problem(case, grid=None, comm=None, parameters=()):
 
     pb = ChuteProblem.of_case(case, grid, comm or MPI.COMM_SELF, parameters)
     return NewtonSolver(pb, newton_options(case))
+
+
+def march_profiles(case, **kw):
+    """The marching solver on ``case``, quietly (``kw``: march's model, n, grading, dx, rtol): (its
+    problem, its MarchResult, the column profiles at every station, in the solver's quadrature)."""
+    from chutefem.marching.solve import column_profiles, march
+    from chutefem.runs.dispatch import quiet
+
+    pb, res = march(case, log=quiet, **kw)
+    return pb, res, column_profiles(pb.column, res.x, res.z)
+
+
+# the converged model on the default case: marching at nxi 400 graded 10 to the surface, rtol 1e-8
+# (an independent discretisation; its own h error ~1e-5, its flux drift converges at order ~1.9)
+FINE_MARCHING = ["numerics.nxi=400", "numerics.surface_grading=10", "numerics.rtol=1e-8"]
+
+
+@pytest.fixture(scope="session")
+def fine_marching_reference():
+    """march_profiles of the default case on FINE_MARCHING, once per session: the reference the FEM's
+    surface convergence and flux drift are measured against."""
+    from chutefem.loading import load_case
+
+    return march_profiles(load_case(None, FINE_MARCHING))
 
 
 def central_difference_jacobian(column, z, a0, hist, rel_step=1e-7):

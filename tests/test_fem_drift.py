@@ -12,7 +12,6 @@ from conftest import solve_fem
 
 from chutefem.fem.diagnostics import Columns
 from chutefem.loading import load_case
-from chutefem.marching.solve import column_profiles, march
 
 
 def _drift(q_H) -> float:
@@ -20,10 +19,9 @@ def _drift(q_H) -> float:
 
 
 @pytest.mark.slow
-def test_species_flux_drift_equals_model_prediction(record_property):
-    fine = load_case(None, ["numerics.nxi=400", "numerics.surface_grading=10", "numerics.rtol=1e-8"])
-    mpb, res = march(fine, log=lambda *a, **k: None)
-    model = _drift(column_profiles(mpb.column, res.x, res.z).q_H)
+def test_species_flux_drift_equals_model_prediction(fine_marching_reference, record_property):
+    _, _, fine = fine_marching_reference
+    model = _drift(fine.q_H)
     case = load_case(None, ["numerics.nx=250", "numerics.nxi=200", "numerics.surface_grading=10",
                             "numerics.inlet_grading=10"])
     nw, _ = solve_fem(case)

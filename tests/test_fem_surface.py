@@ -26,7 +26,6 @@ from conftest import solve_fem
 
 from chutefem.fem.diagnostics import f_range, heights
 from chutefem.loading import load_case
-from chutefem.marching.solve import column_profiles, march
 
 STATIONS = np.array([100.0, 250.0, 500.0, 1000.0])  # 0.1 L .. L, as chutefem compare
 H_ERROR_BOUND = {50: 4.77e-4, 100: 2.12e-4, 200: 7.1e-5}
@@ -38,10 +37,8 @@ def _h_at_stations(x, h):
 
 
 @pytest.mark.slow
-def test_box_scheme_converges_in_nxi_under_a_receding_surface(record_property):
-    ref_case = load_case(None, ["numerics.nxi=400", "numerics.surface_grading=10", "numerics.rtol=1e-8"])
-    mpb, res = march(ref_case, log=lambda *a, **k: None)
-    ci = column_profiles(mpb.column, res.x, res.z)
+def test_box_scheme_converges_in_nxi_under_a_receding_surface(fine_marching_reference, record_property):
+    _, _, ci = fine_marching_reference
     h_ref = _h_at_stations(ci.x, ci.h)
     errors = {}
     for nxi in (50, 100, 200):
