@@ -13,7 +13,7 @@ import json
 
 import numpy as np
 import pytest
-from conftest import central_difference_jacobian
+from conftest import central_difference_jacobian, march_profiles
 
 from chutefem.case_model import build_model
 from chutefem.errors import InputError
@@ -23,18 +23,13 @@ from chutefem.marching.problem import build_problem
 from chutefem.marching.solve import column_profiles, march
 from chutefem.marching.stepper import Marcher, MarchSettings
 from chutefem.model.limits import fully_developed
-from chutefem.runs.dispatch import run_case
+from chutefem.runs.dispatch import quiet, run_case
 
-QUIET = lambda *a: None
 CONS = "model.transport=conservative"
 # every flux at every station: the per-station Newton tolerance, accumulated along x, sets the drift
 # (measured on the default case: volume 7.5e-12, mass 6.7e-11, heavy 2.0e-10); 1e-9 asserted
 FLUX_TOL = 1e-9
 
-
-def _outlet(case, **kw):
-    pb, res = march(case, log=QUIET, **kw)
-    return pb, res, column_profiles(pb.column, res.x, res.z)
 
 
 @pytest.mark.parametrize("scene", ["coupled", "flow", "segregation"])
@@ -59,13 +54,13 @@ def test_default_case_conserves_volume_mass_and_heavy_flux_at_every_station(tmp_
     """Default case (coupled r = 2, 25 deg, L = 1000, nxi = 25): every flux within FLUX_TOL (the
     paper's model: heavy flux drifts by 3.5 %, volume flux by 1.8 %)."""
     case = load_case(None, [CONS])
-    out = run_case(case, "marching", tmp_path / "run", False, QUIET)
+    out = run_case(case, "marching", tmp_path / "run", False, quiet)
     s = json.loads((out / "summary.json").read_text())
     assert s["transport"] == "conservative" and s["converged"]
     assert max(s["species_flux_drift"], s["flux_error"], s["volume_flux_error"]) <= FLUX_TOL, s
     assert 0.0 <= s["f_min"] and s["f_max"] <= 1.0
     # the same from the profiles of every station, in the solver's quadrature
-    pb, res, c = _outlet(case)
+    pb, res, c = march_profiles(case)
     laws = case.laws()
     qV = c.h * c.v_avg
     for q in (qV, c.q, c.q_H):
@@ -78,14 +73,14 @@ def test_default_case_conserves_volume_mass_and_heavy_flux_at_every_station(tmp_
     w = pb.column.split(res.z)[0]["w"]
     assert np.abs(w[1:, -1]).max() < 1e-8 * np.abs(w[1:]).max()
     # and the paper's model on the same case does drift (what this variant removes)
-    cp = _outlet(load_case(None, []))[2]
+    cp = march_profiles(load_case(None, []))[2]
     assert np.abs(cp.q_H / cp.q_H[0] - 1).max() > 1e-2
 
 
 def test_flow_scene_conserves_and_tends_to_bagnold_state():
     """Monodisperse 29 deg, L = 20000, nxi = 50: h(L) / h_inf - 1 measured 1e-6 (paper form: < 1e-4 asserted)."""
     case = load_case(None, ["scene=flow", "chute.length=20000", "numerics.nxi=50", "chute.theta_deg=29", CONS])
-    c = _outlet(case)[2]
+    c = march_profiles(case)[2]
     assert np.abs(c.h * c.v_avg / (c.h[0] * c.v_avg[0]) - 1).max() <= FLUX_TOL
     h_inf = fully_developed(build_model(case)).h_inf
     assert abs(c.h[-1] / h_inf - 1) < 1e-4
@@ -96,7 +91,7 @@ def test_segregation_scene_paper_and_conservative_forms_coincide():
     zs = []
     for t in ("paper", "conservative"):
         case = load_case(None, ["scene=segregation", f"model.transport={t}"])
-        pb, res, c = _outlet(case)
+        pb, res, c = march_profiles(case)
         assert np.abs(c.q_H / c.q_H[0] - 1).max() < 1e-11
         zs.append(res.z)
     assert zs[0].shape == zs[1].shape
@@ -115,7 +110,7 @@ def test_far_field_is_fully_developed_state_of_inlet_fluxes():
     errs = {}
     for n in FAR_FIELD:
         case = load_case(None, ["chute.length=100000", f"numerics.nxi={n}", "numerics.surface_grading=10", CONS])
-        pb, res, c = _outlet(case)
+        pb, res, c = march_profiles(case)
         assert np.abs(c.q_H / c.q_H[0] - 1).max() <= FLUX_TOL
         fd = fully_developed(build_model(case))
         f = pb.column.split(res.z[-1])[0]["f"]
@@ -131,7 +126,8 @@ def test_order_in_nxi_coupled_conservative_graded():
     """L = 500, cells graded 10:1, N = 25 .. 200: successive differences of h(L) and Delta y_com(L),
     every successive order at 2 within 0.15 (measured h 2.03, 2.01; Delta y_com 2.08, 2.03)."""
     case = load_case(None, ["chute.length=500", "numerics.surface_grading=10", CONS])
-    vals = np.array([[c.h[-1], c.dycom[-1]] for c in (_outlet(case, n=n, rtol=1e-8)[2] for n in (25, 50, 100, 200))])
+    runs = (march_profiles(case, n=n, rtol=1e-8)[2] for n in (25, 50, 100, 200))
+    vals = np.array([[c.h[-1], c.dycom[-1]] for c in runs])
     d = np.abs(np.diff(vals, axis=0))
     orders = np.log2(d[:-1] / d[1:])
     assert np.all(np.abs(orders - 2.0) <= 0.15), orders
@@ -149,7 +145,7 @@ def test_order_in_dx_from_a_developed_station():
     """
     case = load_case(None, ["chute.length=20", "inlet.velocity.profile=bagnold", "numerics.nxi=20",
                             "numerics.surface_grading=10", CONS])
-    pb, res = march(case, log=QUIET, rtol=1e-10)
+    pb, res = march(case, log=quiet, rtol=1e-10)
     col = pb.column
 
     def outlet(dx):
@@ -166,4 +162,4 @@ def test_order_in_dx_from_a_developed_station():
 def test_baseline_refuses_conservative_transport(tmp_path):
     case = load_case(None, ["chute.length=5", CONS])
     with pytest.raises(InputError, match="transport"):
-        run_case(case, "baseline", tmp_path / "p", False, QUIET)
+        run_case(case, "baseline", tmp_path / "p", False, quiet)
