@@ -11,7 +11,7 @@ saturates: h at 0.8 L and at L agree to 4e-8 relative), cells graded 10 to the s
 
 import numpy as np
 import pytest
-from conftest import CASES
+from conftest import CASES, march_profiles
 
 from chutefem.case_model import build_model
 from chutefem.loading import load_case
@@ -61,13 +61,10 @@ def test_marching_order_in_nxi_ternary():
     least-squares order of h and Delta y_com at 2 within 0.15, and every successive order of every
     quantity at least 2 - 0.15 (v_avg and the steel's y_com converge from above 2, least-squares 2.24
     and 2.15, as the binary's v_avg does)."""
-    from chutefem.marching.solve import column_profiles, march
-
     case = load_case(CASES / "ternary.yaml", ["numerics.surface_grading=30"])
     vals = []
     for n in (25, 50, 100, 200):
-        pb, res = march(case, log=quiet, n=n, rtol=1e-8)
-        c = column_profiles(pb.column, res.x, res.z)
+        _, _, c = march_profiles(case, n=n, rtol=1e-8)
         vals.append([c.h[-1], c.v_avg[-1], c.dycom[-1], *(y[-1] for y in c.ycom)])
     d = np.abs(np.diff(np.array(vals), axis=0))
     successive = np.log2(d[:-1] / d[1:])

@@ -15,19 +15,17 @@ import sys
 
 import numpy as np
 import pytest
-from conftest import ROOT, central_difference_jacobian
+from conftest import ROOT, central_difference_jacobian, march_profiles
 
 from chutefem.errors import InputError
 from chutefem.loading import load_case
 from chutefem.marching.jacobian import ColouredJacobian
 from chutefem.marching.problem import build_problem
-from chutefem.marching.solve import column_profiles, march
-from chutefem.runs.dispatch import run_case
+from chutefem.runs.dispatch import quiet, run_case
 
 sys.path.insert(0, str(ROOT / "postprocess"))
 from surface_closure import ISSUE_OVERRIDES  # the script's case itself, so that the two cannot drift
 
-QUIET = lambda *a: None
 # the case of issue #19 on its first 200 d, where the layer thins fastest (h' from -0.025 to -0.003)
 RECEDING = ISSUE_OVERRIDES + ["chute.length=200"]
 # an inlet faster and thinner than the far field: the layer thickens from 10 to 12.4 d in 200 d
@@ -36,8 +34,8 @@ THICKENING = ["chute.theta_deg=25", "inlet.height=10", "inlet.velocity.mean=8", 
 
 def _solve(sets, closure, n, rtol=1e-7):
     case = load_case(None, sets + [f"numerics.surface_closure={closure}"])
-    pb, res = march(case, log=QUIET, n=n, grading=10.0, rtol=rtol)
-    return pb.column, res, column_profiles(pb.column, res.x, res.z)
+    pb, res, profiles = march_profiles(case, n=n, grading=10.0, rtol=rtol)
+    return pb.column, res, profiles
 
 
 def _richardson(v):
@@ -129,7 +127,7 @@ def test_summary_reports_the_closure(tmp_path):
         ([], "trace"),
         (["model.transport=conservative"], None),
     ):
-        out = run_case(load_case(None, short + sets), "marching", tmp_path / str(expected), force=True, log=QUIET)
+        out = run_case(load_case(None, short + sets), "marching", tmp_path / str(expected), force=True, log=quiet)
         assert json.loads((out / "summary.json").read_text())["surface_closure"] == expected
 
 
@@ -137,7 +135,7 @@ def test_summary_reports_the_closure(tmp_path):
 def test_other_methods_refuse_zero_flux(method, tmp_path):
     case = load_case(None, ["numerics.surface_closure=zero_flux"])
     with pytest.raises(InputError, match=r"numerics.surface_closure = 'zero_flux' is not available with --method"):
-        run_case(case, method, tmp_path / "run", force=True, log=QUIET)
+        run_case(case, method, tmp_path / "run", force=True, log=quiet)
     assert not (tmp_path / "run").exists()
 
 
