@@ -11,6 +11,7 @@ import json
 
 import numpy as np
 import pytest
+from conftest import SMALL_FEM
 from mpi4py import MPI
 
 from chutefem import parameters as params
@@ -20,7 +21,6 @@ from chutefem.runs import calibration as cal
 from chutefem.runs.dispatch import quiet
 from chutefem.runs.dispatch import solve as solve_case
 
-SMALL = ["numerics.nx=30", "numerics.nxi=6", "chute.length=200"]
 TRUE = {"material.a": 0.07, "material.b": 0.05, "material.c": 0.8}
 QUANTITIES = ("h", "v_avg", "dycom")
 
@@ -42,13 +42,13 @@ def write_csv(path, rows, sigma=None):
 @pytest.mark.slow
 def test_recovers_synthetic_a_b_c_without_noise(cli, tmp_path, record_property):
     """From the defaults (a = 0, b = 0.041, c = 3) to values the fit has not seen, through the command."""
-    case = load_case("cases/default.yaml", SMALL)
+    case = load_case("cases/default.yaml", SMALL_FEM)
     data = write_csv(tmp_path / "data.csv", synthetic(case, TRUE))
     out = tmp_path / "cal"
     args = ["calibrate", "cases/default.yaml", "--data", data, "--out", out]
     for k in TRUE:
         args += ["--fit", k]
-    for s in SMALL:
+    for s in SMALL_FEM:
         args += ["--set", s]
     proc = cli(*args)
     assert proc.returncode == 0, proc.stdout[-2000:] + proc.stderr[-2000:]
@@ -78,7 +78,7 @@ def test_standard_errors_cover_the_truth(record_property):
     deterministic, the bands are what keep a wrong stderr from passing."""
     n_repeats, sigma = 40, 0.01
     keys = ("material.a", "material.c")
-    case = load_case("cases/default.yaml", SMALL)
+    case = load_case("cases/default.yaml", SMALL_FEM)
     truth = {"material.a": 0.07, "material.c": 0.8}
     clean = synthetic(case, truth)
     rng = np.random.default_rng(20261216)
@@ -112,7 +112,7 @@ def test_standard_errors_cover_the_truth(record_property):
 def test_failed_solve_is_reported_and_the_fit_goes_on():
     """A Newton failure at a trial point is a rejected step, recorded; the fit still converges."""
     keys = ("material.c",)
-    case = load_case("cases/default.yaml", SMALL)
+    case = load_case("cases/default.yaml", SMALL_FEM)
     rows = synthetic(case, {"material.c": 1.5}, n=4)
     data = cal.ProfileData(tuple(q for q, _, _ in rows), np.array([x for _, x, _ in rows]),
                            np.array([v for _, _, v in rows]))

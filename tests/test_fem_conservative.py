@@ -14,7 +14,7 @@ from __future__ import annotations
 import dolfinx_solver  # noqa: F401  (before dolfinx / petsc4py)
 import numpy as np
 import pytest
-from conftest import solve_fem
+from conftest import COARSE_FEM, solve_fem
 
 from chutefem.case_model import build_model
 from chutefem.fem.diagnostics import Columns, f_range, heights
@@ -22,7 +22,6 @@ from chutefem.fem.states import snapshot
 from chutefem.loading import load_case
 from chutefem.model.limits import fully_developed
 
-COARSE = ["numerics.nx=125", "numerics.nxi=13"]
 # every flux at every column: Newton's last residual (newton_rtol 1e-10) sets the drift, not round-off
 # (measured <= 4.2e-13 on 125 x 13, 4.8e-13 on the far-field mesh 250 x 50); 1e-11 asserted
 FLUX_TOL = 1e-11
@@ -46,7 +45,7 @@ def _drifts(nw) -> dict:
 @pytest.mark.parametrize("scene", ["coupled", "segregation"])
 def test_every_flux_conserved_at_every_column(scene, record_property):
     extra = ["scene=segregation"] if scene == "segregation" else []
-    _, pb, _ = _solve(COARSE + extra + ["model.transport=conservative"])
+    _, pb, _ = _solve(COARSE_FEM + extra + ["model.transport=conservative"])
     d = _drifts(pb)
     record_property("drifts", d)
     assert d["mass"] <= FLUX_TOL and d["heavy"] <= FLUX_TOL and d["volume"] <= FLUX_TOL, d
@@ -56,7 +55,7 @@ def test_every_flux_conserved_at_every_column(scene, record_property):
 
 def test_paper_model_drifts_where_conservative_does_not(record_property):
     """The same mesh with the paper's transport: only the imposed mass flux is conserved."""
-    _, pb, _ = _solve(COARSE)
+    _, pb, _ = _solve(COARSE_FEM)
     d = _drifts(pb)
     record_property("paper_drifts", d)
     assert d["mass"] <= FLUX_TOL
@@ -111,7 +110,7 @@ def test_output_fields_read_the_conservative_components():
 
     from chutefem.fem import fields
 
-    case, nw, _ = _solve(COARSE + ["model.transport=conservative"])
+    case, nw, _ = _solve(COARSE_FEM + ["model.transport=conservative"])
     pb = nw.problem
     ex = fields.expressions(pb)
     V = fem.functionspace(pb.mesh, ("Lagrange", 1))

@@ -14,12 +14,11 @@ direction: they are measured on two or three nxi and must fall at second order.
 from __future__ import annotations
 
 import json
-from pathlib import Path
 
 import dolfinx_solver  # noqa: F401  (before dolfinx / petsc4py)
 import numpy as np
 import pytest
-from conftest import solve_fem
+from conftest import CASES, COARSE_FEM, solve_fem
 from mpi4py import MPI
 
 from chutefem.case_model import build_model
@@ -28,14 +27,7 @@ from chutefem.fem.states import snapshot
 from chutefem.loading import load_case
 from chutefem.model.bagnold import bagnold_velocity
 from chutefem.model.limits import fully_developed, mixture_state
-from chutefem.runs.dispatch import run_case
-
-ROOT = Path(__file__).resolve().parents[1]
-CASES = ROOT / "cases"
-
-
-def _quiet(*args, **kwargs):
-    pass
+from chutefem.runs.dispatch import quiet, run_case
 
 
 def solve(path, overrides):
@@ -180,7 +172,7 @@ def case_runs(tmp_path_factory):
     root = tmp_path_factory.mktemp("fem_cases")
     for path in CASE_FILES:
         case = load_case(path)
-        target = run_case(case, "fem", root / path.stem, force=False, log=_quiet, comm=MPI.COMM_WORLD)
+        target = run_case(case, "fem", root / path.stem, force=False, log=quiet, comm=MPI.COMM_WORLD)
         out[path.stem] = (json.loads((target / "summary.json").read_text()), np.load(target / "fields.npz"))
     return out
 
@@ -210,8 +202,8 @@ def test_mass_flux_every_column_default_case(case_runs):
 
 
 @pytest.mark.parametrize("path,overrides", [
-    (None, ["numerics.nx=125", "numerics.nxi=13"]),
-    (CASES / "flow.yaml", ["numerics.nx=125", "numerics.nxi=13"]),
+    (None, COARSE_FEM),
+    (CASES / "flow.yaml", COARSE_FEM),
 ], ids=["default_125x13", "flow_125x13"])
 def test_mass_flux_every_column_coarse(path, overrides):
     """The constraint itself, column by column (coupled and flow scenes)."""

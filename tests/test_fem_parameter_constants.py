@@ -8,10 +8,10 @@ computed from theta, phi, mu(I), a and r: only b and c are coefficients of its f
 import math
 
 import pytest
+from conftest import TINY_FEM
 
 from chutefem.loading import load_case
 
-TINY = ["numerics.nx=12", "numerics.nxi=4", "chute.length=100.0"]
 OTHER = ["chute.theta_deg=27.5", "material.solids_fraction=0.6", "material.mu_s=0.38", "material.mu_m=0.75",
          "material.I0=0.4", "material.a=0.01", "material.b=0.05", "material.c=2.5", "material.density_ratio=2.5"]
 
@@ -22,7 +22,7 @@ def _problem(extra=(), parameters=()):
 
     from chutefem.fem.problem import ChuteProblem
 
-    case = load_case(None, TINY + list(extra))
+    case = load_case(None, TINY_FEM + list(extra))
     return ChuteProblem.of_case(case, comm=MPI.COMM_SELF, parameters=parameters)
 
 
@@ -52,7 +52,7 @@ def test_constants_carry_the_case_values_and_follow_update():
         assert math.isclose(float(held.constants["theta"].value), math.radians(27.5), rel_tol=1e-15)
         for n, c in held.constants.items():
             assert float(c.value) == law_value(laws, n), n
-        pb.update(build_model(load_case(None, TINY + OTHER[:-2] + ["material.c=2.0", OTHER[-1]])))
+        pb.update(build_model(load_case(None, TINY_FEM + OTHER[:-2] + ["material.c=2.0", OTHER[-1]])))
         assert held.fields.value("c") == 2.0
         assert float(held.constants["b"].value) == 0.05
     finally:

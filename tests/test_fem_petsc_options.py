@@ -4,10 +4,11 @@ GMRES ran at PETSc's defaults rtol 1e-5, max_it 10000 until newton.py set them i
 
 import numpy as np
 import pytest
+from conftest import TINY_FEM
 
 from chutefem.loading import load_case
 
-TINY = ["scene=flow", "numerics.nx=12", "numerics.nxi=4", "chute.length=100.0"]
+TINY_FLOW = ["scene=flow", *TINY_FEM]
 
 
 def _problem(extra=()):
@@ -18,7 +19,7 @@ def _problem(extra=()):
     from chutefem.fem.newton import NewtonSolver, newton_options
     from chutefem.fem.problem import ChuteProblem
 
-    case = load_case(None, TINY + list(extra))
+    case = load_case(None, TINY_FLOW + list(extra))
     return NewtonSolver(ChuteProblem.of_case(case, comm=MPI.COMM_SELF), newton_options(case), prefix="opts_test_")
 
 

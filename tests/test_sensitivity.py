@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from conftest import SMALL_FEM
 from mpi4py import MPI
 
 from chutefem import parameters as params
@@ -28,19 +29,18 @@ from chutefem.runs.sensitivity import sensitivity, station_requests
 E_REL = 1e-5
 TOL = 1e-5  # |derivative - difference| / max over the stations of |difference|, per quantity and parameter
 
-SMALL = ["numerics.nx=30", "numerics.nxi=6", "chute.length=200"]
 SCENES = {
     # coupled: every class; slip 0.5 so that a central difference in it stays in the schema (u_b >= 0)
-    "coupled": ("cases/default.yaml", SMALL + ["base.slip_velocity=0.5", "material.a=0.05"],
+    "coupled": ("cases/default.yaml", SMALL_FEM + ["base.slip_velocity=0.5", "material.a=0.05"],
                 ("material.c", "material.density_ratio", "material.a", "chute.theta_deg", "inlet.height",
                  "inlet.velocity.mean", "inlet.concentration.value", "base.slip_velocity")),
-    "flow": ("cases/flow.yaml", SMALL + ["base.slip_velocity=0.5"],
+    "flow": ("cases/flow.yaml", SMALL_FEM + ["base.slip_velocity=0.5"],
              ("material.mu_s", "chute.theta_deg", "inlet.height", "base.slip_velocity")),
     # segregation: the prescribed flow is frozen data, only b and c enter (the others are refused, below)
-    "segregation": ("cases/segregation.yaml", SMALL, ("material.b", "material.c")),
+    "segregation": ("cases/segregation.yaml", SMALL_FEM, ("material.b", "material.c")),
     # a ternary: a solved species' density, the reference's (it sets every ratio), a solved species' inlet
     # fraction (the reference absorbing it); every species' y_com among the quantities
-    "ternary": ("cases/ternary.yaml", SMALL, ("material.species.steel.density", "material.species.glass.density",
+    "ternary": ("cases/ternary.yaml", SMALL_FEM, ("material.species.steel.density", "material.species.glass.density",
                                              "inlet.concentration.values.alumina")),
 }
 
@@ -111,7 +111,7 @@ def test_forward_and_adjoint_agree_to_round_off():
 
 
 def test_auto_mode_takes_fewer_solves():
-    case = load_case("cases/flow.yaml", SMALL)
+    case = load_case("cases/flow.yaml", SMALL_FEM)
     few = sensitivity(case, ("material.mu_s",), "auto", MPI.COMM_SELF, quiet)
     many_keys = ("material.mu_s", "material.mu_m", "material.I0", "material.a", "material.solids_fraction",
                  "chute.theta_deg", "inlet.height", "inlet.velocity.mean", "base.slip_velocity")
@@ -159,7 +159,7 @@ def test_update_equals_a_fresh_solve():
     from chutefem.fem.diagnostics import Columns, heights
 
     keys = ("material.c", "inlet.velocity.mean", "base.slip_velocity", "inlet.height")
-    case = load_case("cases/default.yaml", SMALL + ["base.slip_velocity=0.5"])
+    case = load_case("cases/default.yaml", SMALL_FEM + ["base.slip_velocity=0.5"])
     nw, _ = solve_fem(case, parameters=keys)
     new = params.with_values(case, {"material.c": 2.0, "inlet.velocity.mean": 5.5, "base.slip_velocity": 0.7,
                                     "inlet.height": 24.0})
@@ -201,7 +201,7 @@ def test_command_writes_csv_and_json(cli, tmp_path):
 def test_other_discretisations_differentiate_exactly_too(variant):
     """The derivatives go through the forms, whatever the species scheme, transport or degree."""
     keys = ("material.c", "inlet.velocity.mean")
-    case = load_case("cases/default.yaml", SMALL + [variant])
+    case = load_case("cases/default.yaml", SMALL_FEM + [variant])
     res = sensitivity(case, keys, "forward", MPI.COMM_SELF, quiet)
     requests = station_requests(case)
     _, D = _table(res, keys, requests)
