@@ -15,7 +15,7 @@ import json
 import shutil
 
 import pytest
-from conftest import CASES, run_cli
+from conftest import CASES, FEM_50x10, cli_sets, run_cli
 
 GRADED = ["numerics.nxi=50", "numerics.surface_grading=10", "numerics.inlet_grading=10"]
 # scene: (case, overrides, --tol-abs); measured max absolute differences in the comments
@@ -58,7 +58,7 @@ def test_fem_and_marching_agree_at_ci_resolution(scene, tmp_path, record_propert
 
 def test_compare_exits_1_beyond_the_tolerance(tmp_path):
     case, overrides, _ = SCENES["flow"]
-    res = _compare(tmp_path, case, overrides + ["numerics.nx=50", "numerics.nxi=10"], "--tol-rel", "1e-9")
+    res = _compare(tmp_path, case, overrides + FEM_50x10, "--tol-rel", "1e-9")
     assert res.returncode == 1, res.stdout[-2000:] + res.stderr[-2000:]
     assert "exceed the given tolerance in h, v_avg" in " ".join(res.stderr.split())
     table = next((tmp_path / "runs" / "flow_theta29").glob("compare__*/compare.csv")).read_text().splitlines()
@@ -71,7 +71,7 @@ def test_compare_exits_1_beyond_the_tolerance(tmp_path):
 def test_compare_gates_delta_ycom_and_f_on_the_absolute_tolerance(tmp_path):
     """h and v_avg well within --tol-rel 1: only the absolute rows (Delta y_com, f) can exceed."""
     case, _, _ = SCENES["coupled"]
-    small = ["chute.length=200", "numerics.nx=50", "numerics.nxi=10"]
+    small = ["chute.length=200", *FEM_50x10]
     res = _compare(tmp_path, case, small, "--tol-rel", "1", "--tol-abs", "1e-6")
     assert res.returncode == 1, res.stdout[-2000:] + res.stderr[-2000:]
     report = json.loads(next((tmp_path / "runs").glob("*/compare*/compare.json")).read_text())
@@ -89,7 +89,7 @@ def test_compare_never_touches_the_runs_of_chutefem_run_and_reuses_only_this_ver
     --force. Without a tolerance it checks nothing and says so."""
     case = tmp_path / "flow.yaml"
     case.write_text((CASES / "flow.yaml").read_text())
-    small = ["--set", "numerics.nx=50", "--set", "numerics.nxi=10"]
+    small = cli_sets(FEM_50x10)
     for method in ("fem", "marching"):
         assert run_cli("run", case, *small, "--method", method, cwd=tmp_path).returncode == 0
     runs = tmp_path / "runs" / "flow_theta29"

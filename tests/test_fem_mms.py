@@ -55,6 +55,7 @@ from chutefem.fem.newton import NewtonSolver
 from chutefem.fem.problem import ReducedProblem
 from chutefem.loading import load_case
 from chutefem.model.physics import expit, logit
+from chutefem.runs.dispatch import quiet
 
 L_MMS = 20.0
 TOL_ORDER = 0.15  # observed orders against theory: the pre-asymptotic drift on 8x4 .. 64x32, not round-off
@@ -376,7 +377,7 @@ def test_mms_box_species_regular_surface_trace(scene, monkeypatch, record_proper
     "bounded: the segregation scene (exact P and gd prescribed) and m_top = 0.3 converge"))
 def test_mms_box_species_q1_coupled_free_surface():
     errs, orders = _box_study("coupled", 0.0)
-    check_orders(orders, {"f_node_below": 2.0, "f_node_surface": 1.0, "f_L2": 1.5}, lambda *a: None, "orders", start=1)
+    check_orders(orders, {"f_node_below": 2.0, "f_node_surface": 1.0, "f_L2": 1.5}, quiet, "orders", start=1)
 
 
 @pytest.mark.parametrize("scene", ["flow", "coupled"])

@@ -14,9 +14,9 @@ import subprocess
 
 import numpy as np
 import pytest
-from conftest import CASES, require, run_cli
+from conftest import CASES, SMALL_RUN, cli_sets, require, run_cli
 
-SMALL = ["--set", "chute.length=100", "--set", "numerics.nx=20", "--set", "numerics.nxi=8"]
+SMALL = cli_sets(SMALL_RUN)
 METHODS = ("fem", "marching", "baseline")
 
 

@@ -12,13 +12,13 @@ import shutil
 
 import pytest
 import yaml
-from conftest import CASES, ROOT, run_cli
+from conftest import CASES, ROOT, cli_sets, run_cli
 
 from chutefem.loading import load_case, override_keys
 from chutefem.runs.folder import variant_name
 
 SETS = ["chute.length=100", "numerics.nx=20", "numerics.nxi=5"]
-SMALL = [a for s in SETS for a in ("--set", s)]
+SMALL = cli_sets(SETS)
 FLOW = CASES / "flow.yaml"
 VARIANT = variant_name(load_case(FLOW, SETS), override_keys(SETS))
 CASE_DIR = "runs/flow_theta29"

@@ -6,7 +6,7 @@ import sys
 
 import numpy as np
 import pytest
-from conftest import ROOT
+from conftest import ROOT, SMALL_RUN, cli_sets, run_cli
 
 sys.path.insert(0, str(ROOT / "postprocess"))
 
@@ -15,11 +15,8 @@ import make_figures
 
 @pytest.fixture(scope="module")
 def tiny_run(tmp_path_factory):
-    from conftest import run_cli
-
     out = tmp_path_factory.mktemp("tiny") / "run"
-    res = run_cli("run", ROOT / "cases" / "default.yaml", "--out", out, "--set", "chute.length=100",
-                  "--set", "numerics.nx=20", "--set", "numerics.nxi=8", timeout=300)
+    res = run_cli("run", ROOT / "cases" / "default.yaml", "--out", out, *cli_sets(SMALL_RUN), timeout=300)
     assert res.returncode == 0, res.stderr[-2000:]
     return out
 
@@ -29,8 +26,6 @@ def _is_png(path):
 
 
 def test_plot_command_colour_map(tiny_run, tmp_path):
-    from conftest import run_cli
-
     res = run_cli("plot", tiny_run, "--out", tmp_path / "overview.png")
     assert res.returncode == 0, res.stderr
     assert _is_png(tmp_path / "overview.png")

@@ -13,10 +13,10 @@ to agree with the marching solver within what that page states for their resolut
 import json
 
 import pytest
-from conftest import CASES, run_cli
+from conftest import CASES, FEM_50x10, cli_sets, run_cli
 
 FEM = ["--method", "fem", "--set", "numerics.nx=100", "--set", "numerics.nxi=20"]
-FEM_COARSE = ["--method", "fem", "--set", "numerics.nx=50", "--set", "numerics.nxi=10"]
+FEM_COARSE = ["--method", "fem", *cli_sets(FEM_50x10)]
 MARCH = ["--method", "marching", "--set", "numerics.nxi=40", "--set", "numerics.surface_grading=10"]
 # the CI size of the stiff matrix, graded as the paper's meshes (10 to the surface and to the inlet)
 FEM_GRADED = FEM + ["--set", "numerics.surface_grading=10", "--set", "numerics.inlet_grading=10"]

@@ -10,6 +10,7 @@ import pytest
 import yaml
 
 from chutefem.runs import batch
+from chutefem.runs.dispatch import quiet
 
 SMALL = {"numerics.nx": 60, "numerics.nxi": 10, "chute.length": 300.0, "chute.theta_deg": 29.0}
 
@@ -33,8 +34,7 @@ def _jobs(tmp_path, shape):
 def test_serial_walk_starts_every_point_from_a_neighbour_one_step_away(tmp_path):
     run = _Recorder()
     records = {}
-    batch.walk([(j, False) for j in _jobs(tmp_path, (3, 4))], run, batch.Serial(), 1, records,
-                lambda *a: None)
+    batch.walk([(j, False) for j in _jobs(tmp_path, (3, 4))], run, batch.Serial(), 1, records, quiet)
     assert len(run.calls) == 12 and len(records) == 12
     assert run.calls[0] == ((0.0, 0.0), None)  # the first point starts cold
     for point, start in run.calls[1:]:
@@ -52,7 +52,7 @@ class _NoWarmStartWorks(_Recorder):
 
 def test_after_two_points_whose_neighbours_all_failed_the_rest_start_cold(tmp_path):
     run = _NoWarmStartWorks()
-    batch.walk([(j, False) for j in _jobs(tmp_path, (1, 6))], run, batch.Serial(), 1, {}, lambda *a: None)
+    batch.walk([(j, False) for j in _jobs(tmp_path, (1, 6))], run, batch.Serial(), 1, {}, quiet)
     starts = [start for _, start in run.calls]
     assert starts[0] is None and all(s is not None for s in starts[1:1 + batch.NEIGHBOUR_MISSES])
     assert all(s is None for s in starts[1 + batch.NEIGHBOUR_MISSES:])  # no more neighbours' states
@@ -65,7 +65,7 @@ def test_a_neighbour_start_that_works_keeps_them_coming(tmp_path):
             return {**rec, "warm": None if start is None else job.point[1] % 2 == 0}
 
     run = Alternating()
-    batch.walk([(j, False) for j in _jobs(tmp_path, (1, 6))], run, batch.Serial(), 1, {}, lambda *a: None)
+    batch.walk([(j, False) for j in _jobs(tmp_path, (1, 6))], run, batch.Serial(), 1, {}, quiet)
     assert all(start is not None for _, start in run.calls[1:])  # never two misses in a row
 
 
@@ -110,7 +110,7 @@ def test_parallel_walk_seeds_far_apart_then_hands_out_neighbours(tmp_path, monke
         return real_wait(fs, return_when=return_when)
 
     monkeypatch.setattr(batch, "wait", wait)
-    batch.walk([(j, False) for j in _jobs(tmp_path, (3, 3))], run, pool, 2, {}, lambda *a: None)
+    batch.walk([(j, False) for j in _jobs(tmp_path, (3, 3))], run, pool, 2, {}, quiet)
     assert len(run.calls) == 9
     (p0, s0), (p1, s1) = run.calls[:2]
     assert s0 is None and s1 is None and p1 == (2.0, 2.0)  # the second seed: the farthest point
@@ -158,7 +158,7 @@ def test_a_start_newton_cannot_use_falls_back_to_the_cold_strategy():
     from chutefem.case_model import build_model
     from chutefem.fem.solve import solve
     from chutefem.loading import load_case
-    from chutefem.runs.dispatch import marching_start, quiet
+    from chutefem.runs.dispatch import marching_start
 
     case = load_case(None, [f"{k}={v}" for k, v in SMALL.items()])
     model = build_model(case)
