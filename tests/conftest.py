@@ -73,7 +73,7 @@ SMALL_RUN = ["chute.length=100", "numerics.nx=20", "numerics.nxi=8"]
 
 
 # 160 x 60 = 9600 cells: two sequencing levels (strategy.MAX_COARSE_CELLS = 8000), so that the
-# finest mesh is tried first (strategy._direct); below the columns start's and the lean thresholds
+# finest mesh is tried first (Strategy.direct); below the columns start's and the lean thresholds
 TWO_LEVELS = ["numerics.nx=160", "numerics.nxi=60"]
 
 

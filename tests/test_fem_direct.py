@@ -1,4 +1,4 @@
-"""The finest mesh first, from the marching start (fem/strategy.py _direct), and the lagged Newton
+"""The finest mesh first, from the marching start (fem/strategy.py, Strategy.direct), and the lagged Newton
 steps on forward differences of the residual (fem/newton.py): the same solution as the mesh
 sequencing and as the assembled Jacobian."""
 

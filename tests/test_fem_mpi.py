@@ -33,7 +33,7 @@ RUNS = {
     # a tall mesh: the partitioner cuts across the layer, so EVERY column is split over both ranks
     "default_split_columns": (None, ["numerics.nx=20", "numerics.nxi=40"]),
     # two mesh levels (100 x 25, 200 x 50): solved on the finest alone from the marching start at nxi 50
-    # (fem/strategy.py _direct), which the cross-check reuses, on both rank counts
+    # (fem/strategy.py, Strategy.direct), which the cross-check reuses, on both rank counts
     "default_two_levels": (None, ["numerics.nx=200", "numerics.nxi=50", "chute.length=400.0"]),
 }
 
