@@ -270,12 +270,13 @@ def compare(
     ] = None,
 ) -> None:
     """Solve with FEM and marching and tabulate their differences (exit 1 beyond a given tolerance)."""
-    from .runs.compare import compare_case, table_lines
+    from .runs.batch import Existing
+    from .runs.compare import Tolerance, compare_case, table_lines
 
     case = _load(case_file, set_)
     target = _folder(out_dir, case, "compare", set_)
     sources = {m: _folder(None, case, m, set_) for m in ("fem", "marching")}
-    report = compare_case(case, target, reuse, force, tol_rel, tol_abs, sources, log=out.print)
+    report = compare_case(case, target, Existing(reuse, force), Tolerance(tol_rel, tol_abs), sources, log=out.print)
     for line in table_lines(report):
         out.print(line, markup=False)
     out.print(f"written to {target}/ (compare.json, compare.csv, compare.png)")
@@ -299,11 +300,12 @@ def sweep(
         "--force", help="solve every point again (with --reuse: only those holding another case)")] = False,
 ) -> None:
     """Run a parameter sweep; under mpiexec the points spread over ranks. Exit 1 if a point failed."""
+    from .runs.batch import Existing
     from .runs.sweep import run_sweep
 
     root = _is_root()
     target = run_sweep(sweep_file, out_dir, jobs, progress=_progress_bar("sweep") if root else None,
-                       log=out.print if root else _silent, cold=cold, reuse=reuse, force=force)
+                       log=out.print if root else _silent, cold=cold, existing=Existing(reuse, force))
     if root:
         out.print(f"sweep results written to {target}/results.csv (one folder per point)")
 

@@ -102,11 +102,24 @@ def _dict_changes(old: dict, new: dict, prefix: str = "") -> list[str]:
     return out
 
 
-def check_reuse(jobs: list[Job], root: Path, reuse: bool, force: bool, what: str, unit: str = "run") -> None:
+@dataclass(frozen=True)
+class Existing:
+    """What a batch command may do with the results already in its folder (its --reuse and --force
+    flags): ``reuse`` keeps the finished ones of this very case and solves the rest, ``force``
+    replaces (alone: solves every one again); neither refuses an existing folder."""
+
+    reuse: bool = False
+    force: bool = False
+
+
+FRESH = Existing()  # neither flag: an existing folder is refused
+
+
+def check_reuse(jobs: list[Job], root: Path, existing: Existing, what: str, unit: str = "run") -> None:
     """An InputError (before any solve) when running ``jobs`` into the batch folder ``root`` would
     replace something without ``force``: ``root`` exists and neither ``reuse`` nor ``force`` is
     given, or (``reuse`` without ``force``) a job's folder holds a result for another case."""
-    root = Path(root)
+    root, reuse, force = Path(root), existing.reuse, existing.force
     if not root.exists() or (force and not reuse) or (root.is_dir() and not any(root.iterdir())):
         return
     states = [(job, *state(job)) for job in jobs]

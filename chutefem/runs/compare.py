@@ -23,10 +23,11 @@ quantity: kind, difference, tolerance, status) and compare.png (the two solution
 from __future__ import annotations
 
 from pathlib import Path
+from typing import NamedTuple
 
 from ..schema import Case
 from ..solution import Solution
-from .batch import Job, check_reuse, state
+from .batch import Existing, Job, check_reuse, state
 from .difference import RELATIVE, STATIONS, differences
 from .dispatch import run_case
 from .folder import atomic_file, check_target, read_run, write_json, write_text
@@ -34,14 +35,23 @@ from .folder import atomic_file, check_target, read_run, write_json, write_text
 METHODS = ("fem", "marching")
 
 
-def compare_case(case: Case, out: Path, reuse: bool, force: bool, tol_rel: float | None, tol_abs: float | None,
+class Tolerance(NamedTuple):
+    """compare's gates: the largest relative difference in h and v_avg, the largest absolute one
+    in the centres of mass and the fields (None: not gated)."""
+
+    relative: float | None = None
+    absolute: float | None = None
+
+
+def compare_case(case: Case, out: Path, existing: Existing, tolerance: Tolerance,
                  sources: dict[str, Path] | None = None, log=print) -> dict:
     """Solve (or reuse) both methods' runs of ``case`` under ``out``, tabulate and plot their
     differences there; returns the report (``within_tolerance``: True, False, or None when no
     tolerance is given)."""
     out = Path(out)
     jobs = [Job(m, case, m, out / m) for m in METHODS]
-    check_reuse(jobs, out, reuse, force, "compare", "run")
+    check_reuse(jobs, out, existing, "compare", "run")
+    reuse, force = existing.reuse, existing.force
     check_target(out, True)  # writable, before any solve
     runs, folders = {}, {}
     for job in jobs:
@@ -53,7 +63,7 @@ def compare_case(case: Case, out: Path, reuse: bool, force: bool, tol_rel: float
         else:
             log(f"reusing {folders[job.method]}/ (it holds this very case)")
         runs[job.method] = read_run(folders[job.method])
-    report = _report(case, runs["fem"], runs["marching"], tol_rel, tol_abs, folders)
+    report = _report(case, runs["fem"], runs["marching"], tolerance, folders)
     out.mkdir(parents=True, exist_ok=True)  # both runs may be reused from elsewhere
     _write(out, report, runs, case)
     return report
@@ -67,7 +77,8 @@ def _finished(job: Job, sources: dict[str, Path]) -> Path | None:
     return None
 
 
-def _report(case: Case, fem: Solution, march: Solution, tol_rel, tol_abs, folders: dict) -> dict:
+def _report(case: Case, fem: Solution, march: Solution, tolerance: Tolerance, folders: dict) -> dict:
+    tol_rel, tol_abs = tolerance
     table, whole = differences(fem, march, case.chute.length)
     rows = []
     for k, v in table.items():

@@ -83,7 +83,7 @@ from ..errors import InputError, SolverError
 from ..loading import case_from_dict
 from ..schema import Case
 from ..solution import Solution
-from .batch import Job, check_reuse, process_file, run_child, run_jobs, state
+from .batch import Existing, Job, check_reuse, process_file, run_child, run_jobs, state
 from .difference import STATIONS
 from .dispatch import check_method
 from .folder import SUMMARY, atomic_file, check_target, default_run_dir, read_run, write_json, write_text
@@ -373,7 +373,7 @@ def run_study(case: Case, spec: StudySpec, out_dir: Path | None = None, force: b
     todo = ([ref.level] if ref.level is not None else []) + ladder
     for lv in todo:
         check_method(lv.method, lv.case)
-    check_reuse([lv.job for lv in todo], root, reuse, force, "study", "level")
+    check_reuse([lv.job for lv in todo], root, Existing(reuse, force), "study", "level")
     check_target(root, True)
     root.mkdir(parents=True, exist_ok=True)
     redo = force and not reuse

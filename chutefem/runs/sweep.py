@@ -48,7 +48,7 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_valida
 
 from ..errors import ChutefemError, InputError, SolverError, clip
 from ..loading import apply_overrides, case_from_dict, format_validation_error, read_case_dict
-from .batch import Job, check_reuse, run_here, run_jobs
+from .batch import FRESH, Existing, Job, check_reuse, run_here, run_jobs
 from .dispatch import METHODS, RENAMED, check_method
 from .folder import SUMMARY, write_json, write_text
 
@@ -163,18 +163,18 @@ def _scalar_items(summary: dict) -> dict:
 
 
 def run_sweep(path: Path, out_root: Path | None = None, jobs: int = 1, progress=None,
-              log: Callable = lambda *a, **k: None, cold: bool = False, reuse: bool = False,
-              force: bool = False) -> Path:
+              log: Callable = lambda *a, **k: None, cold: bool = False, existing: Existing = FRESH) -> Path:
     """Solve every point of the sweep file ``path`` into ``out_root`` (default runs/sweeps/<name>/)
-    and tabulate them (results.csv, sweep.json); ``reuse``, ``force``: runs/batch.check_reuse.
+    and tabulate them (results.csv, sweep.json); ``existing``: runs/batch.check_reuse.
     Returns the folder; a SolverError naming the failed points (after the table is written)."""
     spec, _, _, points = load_sweep(path)
     out = Path(out_root) if out_root is not None else Path("runs") / "sweeps" / spec.name
     batch = [Job(name, case, spec.method, out / name, grid_point(spec, assignment))
              for name, assignment, case in points]
-    check_reuse(batch, out, reuse, force, "sweep", "point")
+    check_reuse(batch, out, existing, "sweep", "point")
     out.mkdir(parents=True, exist_ok=True)
-    records = run_jobs(batch, run_here, parallel=jobs, force=force and not reuse, progress=progress, log=log,
+    records = run_jobs(batch, run_here, parallel=jobs, force=existing.force and not existing.reuse,
+                       progress=progress, log=log,
                        neighbours=not cold)
     if records is None:  # an MPI worker rank
         return out
