@@ -19,7 +19,7 @@ def test_limit_theta29_r1_h_inf_matches_closed_form(tmp_path):
     assert s["h_inf"] == pytest.approx(h_closed, rel=1e-12)  # measured: identical (the CLI rounds nothing)
     for key in ("I_star", "h_inf", "v_inf", "u_surface"):
         assert key in s
-    assert (out / "profiles.csv").read_text().startswith("y,xi,u,P,gd")
+    assert (out / "profiles.csv").read_text().startswith("y,xi,u,P,gamma_dot")
 
 
 def test_limit_binary_writes_dycom(tmp_path):
@@ -28,7 +28,8 @@ def test_limit_binary_writes_dycom(tmp_path):
     assert res.returncode == 0, res.stderr
     s = json.loads((out / "summary.json").read_text())
     assert s["dycom_inf"] > 0 and 0 < s["f_base"] < 1
-    assert "f" in (out / "profiles.csv").read_text().splitlines()[0].split(",")
+    header = (out / "profiles.csv").read_text().splitlines()[0].split(",")
+    assert "f" in header and "gamma_dot" in header and "gd" not in header  # the field file's names
 
 
 @pytest.mark.parametrize("theta", [19, 38])

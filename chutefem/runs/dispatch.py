@@ -190,7 +190,8 @@ def write_limit(case: Case, out_dir: Path | None = None, force: bool = False) ->
     target = Path(out_dir) if out_dir is not None else default_run_dir(case.name, "limit")
     basis = {"coupled": "inlet fluxes (Q, Q_H)" if case.material.species is None else "inlet fluxes (Q and every "
              "species')", "segregation": "inlet mass flux Q"}.get(case.scene, "inlet mass flux Q")
-    columns = dict(state.profiles)
+    # the field file's names (docs/usage.md): the shear rate is gamma_dot there and here
+    columns = {("gamma_dot" if k == "gd" else k): v for k, v in state.profiles.items()}
     if state.ycom_inf is not None:  # the fractions by species name (a binary keeps f, the heavy fraction)
         columns.update(state.fraction_profiles())
     with atomic_run_dir(target, force) as tmp:
