@@ -23,6 +23,18 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 from chutefem.provenance import write_table
 
+# what the tables' figures depend on (the studies' errors, Newton counts and run times): tests/test_results_current.py
+# fails when a table is older than the last commit that changed one of these
+MEASURES = (
+    "chutefem/fem",
+    "chutefem/marching",
+    "chutefem/model",
+    "chutefem/grids.py",
+    "chutefem/schema.py",
+    "chutefem/tables.py",
+    "chutefem/runs",
+)
+
 STUDIES = {
     "graded": ["--methods", "fem,fem-logit,marching", "--levels", "3", "--fem-coarse", "250x25",
                "--set", "numerics.nxi=25", "--set", "numerics.surface_grading=10",

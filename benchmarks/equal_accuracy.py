@@ -37,6 +37,19 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 from chutefem.provenance import write_table
 
+# what the tables' figures depend on (the runs' errors, wall times and memory): tests/test_results_current.py
+# fails when a table is older than the last commit that changed one of these
+MEASURES = (
+    "chutefem/fem",
+    "chutefem/marching",
+    "chutefem/model",
+    "chutefem/grids.py",
+    "chutefem/schema.py",
+    "chutefem/tables.py",
+    "chutefem/runs",
+    "chutefem/cli.py",
+)
+
 STATIONS = np.array([100.0, 250.0, 500.0, 1000.0])
 
 CONFIGS = {

@@ -35,6 +35,18 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 from chutefem.provenance import write_table
 
+# what the tables' figures depend on (the FEM runs' wall times, Newton counts and memory): tests/test_results_current.py
+# fails when a table is older than the last commit that changed one of these
+MEASURES = (
+    "chutefem/fem",
+    "chutefem/marching",
+    "chutefem/model",
+    "chutefem/grids.py",
+    "chutefem/schema.py",
+    "chutefem/tables.py",
+    "chutefem/runs",
+    "chutefem/cli.py",
+)
 
 def run_once(nx: int, nxi: int, ranks: int, out: Path, src: Path = ROOT) -> dict:
     cmd = [sys.executable, "-m", "chutefem.cli", "run", str(src / "cases" / "default.yaml"),

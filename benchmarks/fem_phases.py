@@ -33,6 +33,15 @@ from chutefem.runs.dispatch import marching_start
 
 ROOT = Path(__file__).resolve().parents[1]
 
+# what the tables' figures depend on (the FEM phases' times): tests/test_results_current.py
+# fails when a table is older than the last commit that changed one of these
+MEASURES = (
+    "chutefem/fem",
+    "chutefem/model",
+    "chutefem/grids.py",
+    "chutefem/schema.py",
+)
+
 T = defaultdict(float)
 
 

@@ -27,6 +27,18 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 from chutefem.provenance import write_table
 
+# what the tables' figures depend on (the profiles' changes with the shear-rate floor): tests/test_results_current.py
+# fails when a table is older than the last commit that changed one of these
+MEASURES = (
+    "chutefem/fem",
+    "chutefem/marching",
+    "chutefem/model",
+    "chutefem/grids.py",
+    "chutefem/schema.py",
+    "chutefem/tables.py",
+    "chutefem/runs",
+)
+
 QUANTITIES = ("h", "v_avg", "ycom_H", "ycom_L", "dycom")
 
 

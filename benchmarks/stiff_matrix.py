@@ -31,6 +31,21 @@ RESULTS = REPO / "docs" / "results"
 sys.path.insert(0, str(REPO))
 from chutefem.provenance import table_note
 
+# what the tables' figures depend on (every row's outcome, Newton counts, fluxes and FEM-marching differences):
+# tests/test_results_current.py
+# fails when a table is older than the last commit that changed one of these
+MEASURES = (
+    "chutefem/fem",
+    "chutefem/marching",
+    "chutefem/model",
+    "chutefem/grids.py",
+    "chutefem/schema.py",
+    "chutefem/tables.py",
+    "chutefem/runs",
+    "chutefem/cli.py",
+    "chutefem/errors.py",
+)
+
 BASE = REPO / "cases" / "default.yaml"
 FLOW = REPO / "cases" / "flow.yaml"
 

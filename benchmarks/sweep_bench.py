@@ -37,6 +37,20 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 from chutefem.provenance import write_table
 
+# what the tables' figures depend on (the sweeps' wall times, Newton counts and differences):
+# tests/test_results_current.py
+# fails when a table is older than the last commit that changed one of these
+MEASURES = (
+    "chutefem/fem",
+    "chutefem/marching",
+    "chutefem/model",
+    "chutefem/grids.py",
+    "chutefem/schema.py",
+    "chutefem/tables.py",
+    "chutefem/runs",
+    "chutefem/cli.py",
+)
+
 KEYS = ("h_outlet", "v_avg_outlet", "dycom_outlet")
 
 

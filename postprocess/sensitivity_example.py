@@ -51,6 +51,18 @@ from chutefem.provenance import table_note
 from chutefem.runs.dispatch import quiet
 from chutefem.runs.dispatch import solve as solve_case
 
+# what the tables' figures depend on (the derivatives, differences, fits and their cost): tests/test_results_current.py
+# fails when a table is older than the last commit that changed one of these
+MEASURES = (
+    "chutefem/fem",
+    "chutefem/marching",
+    "chutefem/model",
+    "chutefem/grids.py",
+    "chutefem/schema.py",
+    "chutefem/tables.py",
+    "chutefem/runs",
+)
+
 CASE = ROOT / "cases" / "default.yaml"
 
 

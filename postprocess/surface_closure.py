@@ -63,6 +63,16 @@ from chutefem.runs.dispatch import quiet
 from chutefem.runs.dispatch import solve as solve_case
 from chutefem.runs.summary import summary_of
 
+# what the tables' figures depend on (the marching ladders, inner layer and probes): tests/test_results_current.py
+# fails when a table is older than the last commit that changed one of these
+MEASURES = (
+    "chutefem/marching",
+    "chutefem/model",
+    "chutefem/grids.py",
+    "chutefem/schema.py",
+    "chutefem/runs/summary.py",
+)
+
 # issue #19's case but its length (the one definition: tests/test_surface_closure.py imports it);
 # ISSUE runs it to L = 1000, the probes on its first 200 d, where the layer thins fastest
 ISSUE_OVERRIDES = [

@@ -35,6 +35,17 @@ from chutefem.provenance import table_note
 from chutefem.runs.dispatch import run_case
 from chutefem.runs.folder import read_run
 
+# what the tables' figures depend on (the two transports' outlets and lengths): tests/test_results_current.py
+# fails when a table is older than the last commit that changed one of these
+MEASURES = (
+    "chutefem/marching",
+    "chutefem/fem",
+    "chutefem/model",
+    "chutefem/grids.py",
+    "chutefem/schema.py",
+    "chutefem/runs",
+)
+
 CASES = [(1.5, 29.0), (2.0, 29.0), (2.7, 29.0), (2.0, 25.0), (2.0, 31.0)]
 TRANSPORTS = ("paper", "conservative")
 KEYS = ("h_outlet", "v_avg_outlet", "dycom_outlet", "L_flow", "L_seg", "species_flux_drift",

@@ -1,3 +1,4 @@
+import json
 import os
 import shutil
 import subprocess
@@ -6,9 +7,38 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from figures import Figures, check_text, documented
 
 ROOT = Path(__file__).resolve().parents[1]
 CASES = ROOT / "cases"
+RECORDS = pytest.StashKey[list]()
+
+
+def pytest_addoption(parser):
+    parser.addoption("--record-figures", metavar="FILE", default=None,
+                     help="write every figure the tests measure to FILE (JSON) and hold no pin against its table: "
+                          "what benchmarks/verification.py runs to rewrite docs/results/verification_*.md")
+
+
+def pytest_configure(config):
+    config.stash[RECORDS] = []
+
+
+def pytest_sessionfinish(session):
+    target = session.config.getoption("record_figures")
+    if target:
+        Path(target).write_text(json.dumps([r.as_json() for r in session.config.stash[RECORDS]], indent=1))
+
+
+@pytest.fixture
+def figures(request, record_property):
+    """The test's figures (tests/figures.py): asserted as the pages state them and recorded."""
+    recording = request.config.getoption("record_figures") is not None
+    test = request.node.nodeid.split("/", 1)[-1]
+    fig = Figures(test, check_text(request.function.__doc__), recording, {} if recording else documented())
+    yield fig
+    request.config.stash[RECORDS].extend(fig.records)
+    record_property("figures", {r.figure: r.values for r in fig.records})
 
 
 def in_ci() -> bool:
@@ -99,3 +129,18 @@ def central_difference_jacobian(column, z, a0, hist, rel_step=1e-7):
         e[k] = rel_step * max(1.0, abs(z[k]))
         jac[:, k] = (column.residual(z + e, a0, hist) - column.residual(z - e, a0, hist)) / (2 * e[k])
     return jac
+
+
+# the marching reference of the default case: nxi 400 graded 10, rtol 1e-8 (its own h error ~1e-5)
+FINE_MARCHING = ["numerics.nxi=400", "numerics.surface_grading=10", "numerics.rtol=1e-8"]
+
+
+@pytest.fixture(scope="session")
+def fine_marching_reference():
+    """The default case's fine marching solution (FINE_MARCHING): its column profiles at every station."""
+    from chutefem.loading import load_case
+    from chutefem.marching.solve import column_profiles, march
+    from chutefem.runs.dispatch import quiet
+
+    pb, res = march(load_case(None, FINE_MARCHING), log=quiet)
+    return column_profiles(pb.column, res.x, res.z)

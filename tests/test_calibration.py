@@ -22,6 +22,8 @@ from chutefem.runs.dispatch import solve as solve_case
 
 SMALL = ["numerics.nx=30", "numerics.nxi=6", "chute.length=200"]
 TRUE = {"material.a": 0.07, "material.b": 0.05, "material.c": 0.8}
+# the recovered values' relative error, the solves' precision over the fit's conditioning (measured <= 1.0e-10)
+RECOVERY = 1.45e-10
 QUANTITIES = ("h", "v_avg", "dycom")
 
 
@@ -40,8 +42,12 @@ def write_csv(path, rows, sigma=None):
 
 
 @pytest.mark.slow
-def test_recovers_synthetic_a_b_c_without_noise(cli, tmp_path, record_property):
-    """From the defaults (a = 0, b = 0.041, c = 3) to values the fit has not seen, through the command."""
+def test_recovers_synthetic_a_b_c_without_noise(cli, tmp_path, figures):
+    """The calibration recovers synthetic (a, b, c) = (0.07, 0.05, 0.8) from the defaults (0, 0.041, 3), through the
+    command.
+
+    From h, v_avg and Delta y_com profiles of the model at the true values: the fitted values
+    to the solves' precision."""
     case = load_case("cases/default.yaml", SMALL)
     data = write_csv(tmp_path / "data.csv", synthetic(case, TRUE))
     out = tmp_path / "cal"
@@ -57,9 +63,7 @@ def test_recovers_synthetic_a_b_c_without_noise(cli, tmp_path, record_property):
         assert key in res
     assert res["converged"] and not res["failed_solves"]
     assert res["initial"] == {"material.a": 0.0, "material.b": 0.041, "material.c": 3.0}
-    record_property("relative_errors", {k: abs(res["fitted"][k] / v - 1) for k, v in TRUE.items()})
-    for k, v in TRUE.items():
-        assert res["fitted"][k] == pytest.approx(v, rel=1e-6), k
+    figures.below("relative error of a, b, c", [abs(res["fitted"][k] / v - 1) for k, v in TRUE.items()], RECOVERY)
     assert res["cost"] < 1e-14 * res["initial_cost"]  # the data are the model at TRUE, to solver precision
     summary = json.loads((out / res["run"] / "summary.json").read_text())  # an ordinary run folder
     assert summary["case"]["material"]["c"] == pytest.approx(TRUE["material.c"], rel=1e-6)
@@ -67,9 +71,11 @@ def test_recovers_synthetic_a_b_c_without_noise(cli, tmp_path, record_property):
 
 
 @pytest.mark.slow
-def test_standard_errors_cover_the_truth(record_property):
-    """Gaussian noise of known sigma, N_REPEATS fits: the truth lies within one reported standard
-    error in ~68.3 % of the fits per parameter, and z = (fit - truth)/stderr has E[z^2] = 1.
+def test_standard_errors_cover_the_truth(figures):
+    """The standard errors mean what they say: with Gaussian noise of known sigma, the truth within one standard error
+    in ~68 % of 40 fits.
+
+    z = (fit - truth)/stderr has E[z^2] = 1.
 
     Asserted: per parameter 20..34 hits of 40 (P = 0.99 for a correct stderr; a stderr 2x too small
     covers 38 %, P(>= 20 hits) = 0.08; 2x too large covers 95 %, P(<= 34) = 0.003), and the mean z^2
@@ -103,10 +109,8 @@ def test_standard_errors_cover_the_truth(record_property):
         fit.release()
     for name, z in (("sigma", np.array(z_sigma)), ("residual", np.array(z_resid))):
         hits = np.sum(np.abs(z) <= 1.0, axis=0)
-        record_property(f"hits_{name}", hits.tolist())
-        record_property(f"mean_z2_{name}", float(np.mean(z**2)))
-        assert np.all((hits >= 20) & (hits <= 34)), hits
-        assert 0.6 <= float(np.mean(z**2)) <= 1.6, np.mean(z**2)
+        figures.within(f"{name}-scaled: fits of 40 with the truth within one stderr (a, c)", hits, 20, 34)
+        figures.within(f"{name}-scaled: mean z^2", float(np.mean(z**2)), 0.6, 1.6)
 
 
 def test_failed_solve_is_reported_and_the_fit_goes_on():

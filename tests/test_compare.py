@@ -1,14 +1,14 @@
-"""`chutefem compare` (issue #4): FEM and marching agree at CI resolution on one case of each
-scene, in the issue's table (h and v_avg at x = 0.1 L .. L, max relative difference <= 1e-3;
-Delta y_com, y_com and the u and f fields at the stations, max absolute difference, gated by
---tol-abs), and the command gates on both tolerances (exit 1 beyond either, with the table written).
+"""`chutefem compare`: FEM and marching agree at CI resolution on one case of each scene, and the
+command gates on both tolerances (exit 1 beyond either, with the table written).
 
-The absolute gates are twice the differences measured at commit 8f16d34 at these resolutions (each
-method's own error there is larger: docs/results/study_graded.md, marching nxi 50: Delta y_com
-0.075 d, f 0.19), so a regression of either solver in the developing region fails here. The two
-coupled cases leave h and v_avg free (in the segregation scene they are prescribed, so only the
-species rows can fail there); the paper-transport ones run the FEM's box scheme, the conservative
-one its logit-Galerkin form.
+Per scene the table (h and v_avg at x = 0.1 L .. L, max relative difference; Delta y_com, y_com
+and the u and f fields at the stations, max absolute difference) is pinned: each row is the
+difference of two discretisations of one model, a deterministic discretisation figure. The
+gates --tol-rel and --tol-abs passed to the command lie within 1.5x of the largest row each
+gates (each method's own error at these resolutions is larger: docs/accuracy-and-cost.md), so
+a regression of either solver in the developing region fails here twice. The two coupled cases
+leave h and v_avg free (in the segregation scene they are prescribed, so only the species rows
+can fail there); both run the box schemes, the conservative one its own.
 """
 
 import json
@@ -18,15 +18,15 @@ import pytest
 from conftest import CASES, run_cli
 
 GRADED = ["numerics.nxi=50", "numerics.surface_grading=10", "numerics.inlet_grading=10"]
-# scene: (case, overrides, --tol-abs); measured max absolute differences in the comments
+STATIONS = ("0.1L", "0.25L", "0.5L", "1L")
+# scene: (case, overrides, --tol-rel, --tol-abs), the gates 1.5x the largest difference measured of each kind
 SCENES = {
-    "flow": (CASES / "flow.yaml", [], 0.03),  # u 0.014
-    "segregation": (CASES / "segregation.yaml", [], 0.13),  # Delta y_com 0.037 d, f 0.065
+    "flow": (CASES / "flow.yaml", [], 4.4e-4, 0.02),  # h 2.94e-4; u 0.0139
+    "segregation": (CASES / "segregation.yaml", [], 1.5e-7, 0.095),  # v_avg 1.0e-7 (prescribed); f 0.0649
     # binary cases need cells graded towards the surface (docs/accuracy-and-cost.md)
-    "coupled": (CASES / "default.yaml", GRADED, 0.1),  # Delta y_com 0.051 d, f 0.055 (at 0.1 L)
-    "coupled_conservative": (CASES / "conservative.yaml", GRADED, 0.06),  # Delta y_com 0.019 d, f 0.032
+    "coupled": (CASES / "default.yaml", GRADED, 8.5e-4, 0.08),  # h 5.82e-4; Delta y_com 0.0552
+    "coupled_conservative": (CASES / "conservative.yaml", GRADED, 7e-4, 0.054),  # h 4.72e-4; Delta y_com 0.0363
 }
-TOL_REL = 1e-3  # h 5.9e-4 (coupled), 3.9e-4 (conservative), 2.9e-4 (flow), v_avg 1e-7 (segregation)
 
 
 def _compare(tmp_path, case, overrides, *extra):
@@ -38,26 +38,29 @@ def _compare(tmp_path, case, overrides, *extra):
 
 @pytest.mark.slow
 @pytest.mark.parametrize("scene", list(SCENES))
-def test_fem_and_marching_agree_at_ci_resolution(scene, tmp_path, record_property):
-    case, overrides, tol_abs = SCENES[scene]
-    res = _compare(tmp_path, case, overrides, "--tol-rel", TOL_REL, "--tol-abs", tol_abs)
+def test_fem_and_marching_agree_at_ci_resolution(scene, tmp_path, figures):
+    """`chutefem compare` at CI resolution, max over the stations 0.1 L .. L: every row pinned, the gates within
+    1.5x."""
+    case, overrides, tol_rel, tol_abs = SCENES[scene]
+    res = _compare(tmp_path, case, overrides, "--tol-rel", tol_rel, "--tol-abs", tol_abs)
     report = json.loads(next((tmp_path / "runs").glob("*/compare*/compare.json")).read_text())
-    record_property("differences", report["differences"])
-    assert res.returncode == 0, (report["differences"], res.stdout[-3000:] + res.stderr[-2000:])
     d = report["differences"]
-    assert d["h"] <= TOL_REL and d["v_avg"] <= TOL_REL, d
-    assert report["tolerances"] == {"relative (h, v_avg)": TOL_REL, "absolute (ycom, dycom, fields)": tol_abs}
+    assert res.returncode == 0, (d, res.stdout[-3000:] + res.stderr[-2000:])
+    assert report["tolerances"] == {"relative (h, v_avg)": tol_rel, "absolute (ycom, dycom, fields)": tol_abs}
     assert set(report["differences_whole_chute"]) >= {"h_all_x", "v_avg_all_x"}
-    stations = ("0.1L", "0.25L", "0.5L", "1L")
-    gated = [f"u@{s}" for s in stations]
+    figures.pin("h, v_avg (relative)", [d["h"], d["v_avg"]])
+    figures.below("largest relative row: the gate --tol-rel", max(d["h"], d["v_avg"]), tol_rel)
+    figures.pin("u at the stations", [d[f"u@{s}"] for s in STATIONS])
+    gated = [f"u@{s}" for s in STATIONS]
     if scene != "flow":
-        gated += ["dycom", "ycom_H", "ycom_L"] + [f"f@{s}" for s in stations]
-    assert set(gated) <= set(d), (gated, d)
-    assert all(d[k] <= tol_abs for k in gated), d
+        figures.pin("y_com,H, y_com,L, Delta y_com [d]", [d["ycom_H"], d["ycom_L"], d["dycom"]])
+        figures.pin("f at the stations", [d[f"f@{s}"] for s in STATIONS])
+        gated += ["dycom", "ycom_H", "ycom_L"] + [f"f@{s}" for s in STATIONS]
+    figures.below("largest absolute row: the gate --tol-abs", max(d[k] for k in gated), tol_abs)
 
 
 def test_compare_exits_1_beyond_the_tolerance(tmp_path):
-    case, overrides, _ = SCENES["flow"]
+    case, overrides, _, _ = SCENES["flow"]
     res = _compare(tmp_path, case, overrides + ["numerics.nx=50", "numerics.nxi=10"], "--tol-rel", "1e-9")
     assert res.returncode == 1, res.stdout[-2000:] + res.stderr[-2000:]
     assert "exceed the given tolerance in h, v_avg" in " ".join(res.stderr.split())
@@ -70,7 +73,7 @@ def test_compare_exits_1_beyond_the_tolerance(tmp_path):
 
 def test_compare_gates_delta_ycom_and_f_on_the_absolute_tolerance(tmp_path):
     """h and v_avg well within --tol-rel 1: only the absolute rows (Delta y_com, f) can exceed."""
-    case, _, _ = SCENES["coupled"]
+    case, _, _, _ = SCENES["coupled"]
     small = ["chute.length=200", "numerics.nx=50", "numerics.nxi=10"]
     res = _compare(tmp_path, case, small, "--tol-rel", "1", "--tol-abs", "1e-6")
     assert res.returncode == 1, res.stdout[-2000:] + res.stderr[-2000:]

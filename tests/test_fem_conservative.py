@@ -7,6 +7,10 @@ forms.conservative_transport), and h follows from the volume flux. Then the volu
 mass fluxes are the same at EVERY node column to solver tolerance, and the far field is the
 fully developed state of the inlet fluxes. The paper's model run alongside shows that these
 checks can fail: it drifts by percents.
+
+The fluxes are conserved to round-off on the box scheme (measured <= 8.9e-16 on 125 x 13):
+asserted at 1e-13 relative; with the logit-Galerkin form to Newton's tolerance (its column rule
+integrates the x-term by parts), asserted within 1.5x of the measured figure.
 """
 
 from __future__ import annotations
@@ -23,9 +27,6 @@ from chutefem.loading import load_case
 from chutefem.model.limits import fully_developed
 
 COARSE = ["numerics.nx=125", "numerics.nxi=13"]
-# every flux at every column: Newton's last residual (newton_rtol 1e-10) sets the drift, not round-off
-# (measured <= 4.2e-13 on 125 x 13, 4.8e-13 on the far-field mesh 250 x 50); 1e-11 asserted
-FLUX_TOL = 1e-11
 
 
 def _solve(overrides):
@@ -44,43 +45,40 @@ def _drifts(nw) -> dict:
 
 
 @pytest.mark.parametrize("scene", ["coupled", "segregation"])
-def test_every_flux_conserved_at_every_column(scene, record_property):
+def test_every_flux_conserved_at_every_column(scene, figures):
+    """FEM conservative transport on its box scheme, 125 x 13: the mass, heavy and volume fluxes at every column."""
     extra = ["scene=segregation"] if scene == "segregation" else []
     _, pb, _ = _solve(COARSE + extra + ["model.transport=conservative"])
     d = _drifts(pb)
-    record_property("drifts", d)
-    assert d["mass"] <= FLUX_TOL and d["heavy"] <= FLUX_TOL and d["volume"] <= FLUX_TOL, d
+    figures.roundoff("mass / heavy / volume flux at every column (relative)", [d["mass"], d["heavy"], d["volume"]])
     f_min, f_max = f_range(pb.problem, pb.x)
     assert f_min >= 0.0 and f_max <= 1.0, (f_min, f_max)
 
 
-def test_paper_model_drifts_where_conservative_does_not(record_property):
-    """The same mesh with the paper's transport: only the imposed mass flux is conserved."""
+def test_paper_model_drifts_where_conservative_does_not(figures):
+    """The paper's transport on the same mesh: only the imposed mass flux is conserved; heavy and volume fluxes
+    drift."""
     _, pb, _ = _solve(COARSE)
     d = _drifts(pb)
-    record_property("paper_drifts", d)
-    assert d["mass"] <= FLUX_TOL
-    assert d["heavy"] > 1e-3 and d["volume"] > 1e-3, d  # measured 3.5e-2, 1.7e-2
+    figures.roundoff("mass flux at every column (relative)", d["mass"])
+    figures.pin("heavy / volume flux drift", [d["heavy"], d["volume"]])
 
 
-# h(L) - h_inf and max |f - f_inf| at the outlet (an error of the xi-discretisation alone: the
-# galerkin ones the same to 8 digits on 125 x nxi and 500 x nxi, measured at commit 8f16d34), pinned
-# within 1 %. The box scheme (the default since issue 14) has the smaller defects.
-FAR_FIELD = {"galerkin": {25: {"h_defect": 5.529e-3, "f_defect": 1.475e-3},
-                          50: {"h_defect": 1.392e-3, "f_defect": 3.891e-4}},
-             "box": {25: {"h_defect": 4.069e-3, "f_defect": 3.995e-4},
-                     50: {"h_defect": 1.026e-3, "f_defect": 1.017e-4}}}
+# the logit-Galerkin form's column rule integrates the x-term by parts: its heavy flux over the far
+# field's 40000 d drifts by Newton's tolerance, not round-off (measured 2.0e-13 at 250 x 50)
+GALERKIN_HEAVY = 3e-13
 
 
 @pytest.mark.slow
 @pytest.mark.parametrize("scheme", ["box", "galerkin"])
-def test_far_field_is_fully_developed_state_of_inlet_fluxes(scheme, record_property):
-    """theta = 31, L = 40000, 250 x 25 and 250 x 50: h and f(xi) at the outlet against
-    limits.fully_developed(case), the binary state of the INLET Q and Q_H (exact for conservative
-    transport): the defects at FAR_FIELD within 1 %, both at order 2 in nxi within 0.15 (box 1.99,
-    1.97; galerkin 1.99, 1.92)."""
+def test_far_field_is_fully_developed_state_of_inlet_fluxes(scheme, figures):
+    """FEM conservative far field, 31 deg, L = 40000, 250 x nxi: the fully developed state of the inlet fluxes.
+
+    h and f(xi) at the outlet against limits.fully_developed(case), the binary state of the
+    INLET Q and Q_H (exact for conservative transport): the defects, an error of the
+    xi-discretisation alone (the same to 8 digits on 125 x nxi and 500 x nxi), at order 2."""
     res = {}
-    for nxi in FAR_FIELD[scheme]:
+    for nxi in (25, 50):
         case, pb, _ = _solve(["chute.theta_deg=31", "chute.length=40000", "numerics.nx=250",
                               "numerics.newton_max_it=150", "model.transport=conservative", f"numerics.nxi={nxi}",
                               f"numerics.species_scheme={scheme}",
@@ -93,14 +91,15 @@ def test_far_field_is_fully_developed_state_of_inlet_fluxes(scheme, record_prope
         f_fd = np.interp(snap["xi"] * fd.h_inf, fd.profiles["y"], fd.profiles["f"])
         res[nxi] = {"h_defect": float(h[-1] - fd.h_inf), "f_defect": float(np.max(np.abs(f - f_fd))),
                     "heavy_drift": _drifts(pb)["heavy"]}
-    record_property("far_field", res)
-    assert res[50]["heavy_drift"] <= FLUX_TOL, res
-    for nxi, stated in FAR_FIELD[scheme].items():
-        for key, value in stated.items():
-            assert res[nxi][key] == pytest.approx(value, rel=0.01), (nxi, key, res)
-    orders = {k: float(np.log2(res[25][k] / res[50][k])) for k in ("h_defect", "f_defect")}
-    record_property("orders", orders)
-    assert all(abs(o - 2.0) <= 0.15 for o in orders.values()), orders
+    for nxi, r in res.items():
+        figures.pin(f"h(L) - h_inf [d], nxi = {nxi}", r["h_defect"])
+        figures.pin(f"max |f - f_inf| at L, nxi = {nxi}", r["f_defect"])
+    drifts = [r["heavy_drift"] for r in res.values()]
+    if scheme == "box":
+        figures.roundoff("heavy flux at every column, nxi = 25, 50 (relative)", drifts)
+    else:
+        figures.below("heavy flux at every column, nxi = 25, 50 (relative; Newton)", drifts, GALERKIN_HEAVY)
+    figures.order("orders 25-50 (h, f)", [np.log2(res[25][k] / res[50][k]) for k in ("h_defect", "f_defect")], 2.0)
 
 
 def test_output_fields_read_the_conservative_components():

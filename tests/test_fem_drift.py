@@ -1,7 +1,7 @@
 """The paper's model does not conserve the heavy flux (docs/model.md): the FEM must reproduce the
 drift the model predicts, i.e. the drift of a converged solution of the same model. The model's
 drift is taken from a fine marching solve (an independent discretisation: nxi 400 graded 10,
-rtol 1e-8; it converges at order ~1.9 in nxi, 2.2e-2 on the default case)."""
+rtol 1e-8, conftest.fine_marching_reference; it converges at order ~1.9 in nxi)."""
 
 from __future__ import annotations
 
@@ -12,7 +12,6 @@ from conftest import solve_fem
 
 from chutefem.fem.diagnostics import Columns
 from chutefem.loading import load_case
-from chutefem.marching.solve import column_profiles, march
 
 
 def _drift(q_H) -> float:
@@ -20,14 +19,16 @@ def _drift(q_H) -> float:
 
 
 @pytest.mark.slow
-def test_species_flux_drift_equals_model_prediction(record_property):
-    fine = load_case(None, ["numerics.nxi=400", "numerics.surface_grading=10", "numerics.rtol=1e-8"])
-    mpb, res = march(fine, log=lambda *a, **k: None)
-    model = _drift(column_profiles(mpb.column, res.x, res.z).q_H)
+def test_species_flux_drift_equals_model_prediction(fine_marching_reference, figures):
+    """The paper's model does not conserve the heavy flux: the FEM (250 x 200 graded) reproduces the drift of a
+    converged solution.
+
+    Default case; the model's drift from the marching reference at nxi 400 graded 10. Both
+    are discretisation-determined figures: pinned."""
+    model = _drift(fine_marching_reference.q_H)
     case = load_case(None, ["numerics.nx=250", "numerics.nxi=200", "numerics.surface_grading=10",
                             "numerics.inlet_grading=10"])
     nw, _ = solve_fem(case)
     fem = _drift(Columns(nw.problem).integrals(nw.x)["q_H"])
-    record_property("drift", {"model (marching 400)": model, "fem 250x200": fem})
-    assert 0.01 < model < 0.05  # the paper's model drifts by percents here
-    assert abs(fem - model) <= 1e-3, (fem, model)
+    figures.pin("heavy-flux drift max |q_H / q_H(0) - 1|: marching nxi 400, FEM 250 x 200", [model, fem])
+    figures.pin("FEM - marching", fem - model)

@@ -28,7 +28,7 @@ Manufactured fields (L = 20, xi in [0, 1]):
       (With h' > 0 the mapped transport velocity (h u, -xi h' u) points INTO the
       domain at xi = 1, where the diffusion degenerates: an inflow boundary with
       only a natural condition. Then the observed orders are far below theory on
-      8x4 .. 64x32: f L2 0.36 / 0.12 / 0.38, u L2 1.45 / 1.60 / 1.71; pinned by an xfail.)
+      8x4 .. 64x32; the errors are pinned: test_mms_segregation_thickening_layer_q1.)
   m_e = (1 - xi) (1.5 + 0.2 xi + 0.1 cos s) + m_top: m_top = 0 is the physical free
       surface (P -> 0); m_top = 0.3 lifts the pressure off zero (see the coupled tests).
 
@@ -45,6 +45,7 @@ import numpy as np
 import pytest
 import ufl
 from dolfinx import fem
+from figures import TOL_ORDER
 from mpi4py import MPI
 
 from chutefem.fem import box, forms
@@ -57,11 +58,10 @@ from chutefem.loading import load_case
 from chutefem.model.physics import expit, logit
 
 L_MMS = 20.0
-TOL_ORDER = 0.15  # observed orders against theory: the pre-asymptotic drift on 8x4 .. 64x32, not round-off
 
 
 class MMSNewtonFailure(RuntimeError):
-    """The discrete MMS problem did not converge: a broken solve, never an expected (xfail) order defect."""
+    """The discrete MMS problem did not converge: a broken solve, never an expected order defect."""
 COMPONENTS = {"momentum": ("u",), "segregation": ("g",), "continuity": ("om",), "flow": ("u", "h"),
               "coupled": ("u", "g", "m", "h")}
 SOLO = ("momentum", "segregation", "continuity")  # one operator on prescribed fields
@@ -270,12 +270,24 @@ def study(scene, meshes, degree=1, m_top=0.0, supg=False, thickening=False, tran
     return errs, orders
 
 
-def check_orders(orders, expected: dict, record, label, start: int = 0):
+def check_orders(figures, orders, expected: dict, start: int = 0) -> None:
     """Every successive order from refinement ``start`` on within TOL_ORDER of its expected value."""
-    record(label, {k: [round(float(o), 3) for o in v] for k, v in orders.items()})
+    since = f" (from refinement {start + 1})" if start else ""
     for key, theory in expected.items():
-        obs = orders[key][start:]
-        assert np.all(np.abs(obs - theory) <= TOL_ORDER), (label, key, np.round(orders[key], 3), theory)
+        figures.order(f"{label(key)} orders{since}", orders[key][start:], theory)
+
+
+def label(key: str) -> str:
+    """A figure's name on the page: u_L2 -> u L2, f_node_surface -> f at the surface nodes."""
+    names = {"f_node_below": "f at the nodes below the surface (max)", "f_node_surface": "f at the surface nodes (max)",
+             "om_L2": "W L2", "omf_L2": "W_f L2", "h_max": "h max"}
+    return names.get(key, key.replace("_", " "))
+
+
+def pin_finest(figures, errs, keys, mesh) -> None:
+    """The finest mesh's errors: deterministic discretisation errors, pinned."""
+    for key in keys:
+        figures.pin(f"{label(key)} error on {mesh[0]} x {mesh[1]}", errs[-1][key])
 
 
 Q1_MESHES = [(8, 4), (16, 8), (32, 16), (64, 32)]
@@ -283,33 +295,32 @@ Q1_MESHES = [(8, 4), (16, 8), (32, 16), (64, 32)]
 
 # -- Q1 ------------------------------------------------------------------------
 
-def test_mms_momentum_h_prescribed_q1(record_property):
+def test_mms_momentum_h_prescribed_q1(figures):
+    """Q1 momentum, h prescribed (8 x 4 .. 64 x 32)."""
     errs, orders = study("momentum", Q1_MESHES)
-    record_property("errors", errs)
-    check_orders(orders, {"u_L2": 2.0, "u_H1": 1.0}, record_property, "orders")
-    assert errs[-1]["u_L2"] < 5e-3
+    check_orders(figures, orders, {"u_L2": 2.0, "u_H1": 1.0})
+    pin_finest(figures, errs, ["u_L2"], Q1_MESHES[-1])
 
 
-def test_mms_segregation_h_prescribed_q1(record_property):
+def test_mms_segregation_h_prescribed_q1(figures):
+    """Q1 segregation (logit Galerkin), u and h prescribed (8 x 4 .. 64 x 32)."""
     errs, orders = study("segregation", Q1_MESHES)
-    record_property("errors", errs)
-    check_orders(orders, {"f_L2": 2.0, "f_H1": 1.0}, record_property, "orders")
-    assert errs[-1]["f_L2"] < 1e-3
+    check_orders(figures, orders, {"f_L2": 2.0, "f_H1": 1.0})
+    pin_finest(figures, errs, ["f_L2"], Q1_MESHES[-1])
 
 
-def test_mms_flow_h_free_q1(record_property):
-    """forms.residual('flow'): u and h(x) through the flux constraint and the column reduction."""
+def test_mms_flow_h_free_q1(figures):
+    """Q1 flow, h free: forms.residual('flow'), u and h(x) through the flux constraint and the column reduction."""
     errs, orders = study("flow", Q1_MESHES)
-    record_property("errors", errs)
-    check_orders(orders, {"u_L2": 2.0, "u_H1": 1.0, "h_L2": 2.0, "h_max": 2.0}, record_property, "orders")
+    check_orders(figures, orders, {"u_L2": 2.0, "u_H1": 1.0, "h_L2": 2.0, "h_max": 2.0})
+    pin_finest(figures, errs, ["u_L2", "h_L2"], Q1_MESHES[-1])
 
 
-def test_mms_coupled_h_free_q1_lifted_surface(record_property):
-    """forms.residual('coupled') with m(1) = 0.3 (P > 0 at xi = 1): every law regular."""
+def test_mms_coupled_h_free_q1_lifted_surface(figures):
+    """Q1 coupled (logit Galerkin), h free, the surface lifted (m(1) = 0.3, P > 0 at xi = 1): every law regular."""
     errs, orders = study("coupled", Q1_MESHES, m_top=0.3)
-    record_property("errors", errs)
-    check_orders(orders, {"u_L2": 2.0, "u_H1": 1.0, "f_L2": 2.0, "f_H1": 1.0, "m_L2": 2.0, "h_L2": 2.0},
-                 record_property, "orders")
+    check_orders(figures, orders, {"u_L2": 2.0, "u_H1": 1.0, "f_L2": 2.0, "f_H1": 1.0, "m_L2": 2.0, "h_L2": 2.0})
+    pin_finest(figures, errs, ["u_L2", "f_L2", "h_L2"], Q1_MESHES[-1])
 
 
 # -- the box species scheme (fem/box.py) ----------------------------------------
@@ -336,107 +347,120 @@ def _box_study(scene, m_top):
 
 
 @pytest.mark.parametrize("scene,m_top", [("segregation", 0.0), ("segregation", 0.3), ("coupled", 0.3)])
-def test_mms_box_species_q1(scene, m_top, record_property):
-    """numerics.species_scheme = box, h free in the coupled scene; the segregation scene on
-    8x4 .. 128x64, the coupled one on 16x8 .. 128x64 (its 8x4 level is pre-asymptotic).
+def test_mms_box_species_q1(scene, m_top, figures):
+    """Box species scheme (numerics.species_scheme = box), h free in the coupled scene: theory below the surface, the
+    closure's named defect at it.
 
-    Asserted from the second refinement on, within 0.15: u, m, h at theory (2 / 1); f at the
-    nodes below the surface at theory (2); the named defect of the surface closure (see above):
-    surface nodes at order 1, f L2 at 1.5; and f H1 at 0.5 on the last refinement."""
+    The segregation scene on 8x4 .. 128x64, the coupled one on 16x8 .. 128x64 (its 8x4 level is
+    pre-asymptotic). From the second refinement on: u, m, h at theory (2 / 1); f at the nodes
+    below the surface at theory (2); the surface closure's defect (see above): surface nodes at
+    order 1, f L2 at 1.5; and f H1 at 0.5 on the last refinement."""
     errs, orders = _box_study(scene, m_top)
-    record_property("errors", errs)
     expected = {"f_node_below": 2.0, "f_node_surface": 1.0, "f_L2": 1.5}
     if scene == "coupled":
         expected.update({"u_L2": 2.0, "u_H1": 1.0, "m_L2": 2.0, "h_L2": 2.0, "h_max": 2.0})
-    check_orders(orders, expected, record_property, "orders", start=1)
-    assert abs(orders["f_H1"][-1] - 0.5) <= TOL_ORDER, orders["f_H1"]
-    assert errs[-1]["f_L2"] < 1e-3
+    check_orders(figures, orders, expected, start=1)
+    figures.order("f H1 order (last refinement)", orders["f_H1"][-1], 0.5)
+    pin_finest(figures, errs, ["f_L2", "f_node_below", "f_node_surface"], (128, 64))
 
 
 @pytest.mark.parametrize("scene", ["segregation", "coupled"])
-def test_mms_box_species_regular_surface_trace(scene, monkeypatch, record_property):
-    """The cause of the box scheme's order 1 at the surface: the packed-top closure. With the surface
-    trace f(1) = f_N (monkeypatched into fem/box.py: the outflow of a surface where S is bounded),
-    on the regular surface m_top = 0.3 the same scheme converges at theory from the second refinement
-    on: f L2 2, H1 1, the nodes below the surface 2, and the segregation scene's surface nodes reach 2
-    on the last (the coupled surface nodes: 1.48, 1.72 rising, not asserted)."""
+def test_mms_box_species_regular_surface_trace(scene, monkeypatch, figures):
+    """The cause of the box scheme's order 1 at the surface, the packed-top closure: with the trace f(1) = f_N it is
+    at theory.
+
+    f(1) = f_N, monkeypatched into fem/box.py, is the outflow of a surface where S is bounded;
+    on the regular surface m_top = 0.3 the same scheme converges at theory from the second
+    refinement on: f L2 2, H1 1, the nodes below the surface 2, and the segregation scene's
+    surface nodes reach 2 on the last refinement (the coupled ones still rising: not asserted)."""
     monkeypatch.setattr(box, "surface_trace", lambda f_top: f_top)
     errs, orders = _box_study(scene, 0.3)
-    record_property("errors", errs)
-    check_orders(orders, {"f_L2": 2.0, "f_H1": 1.0, "f_node_below": 2.0}, record_property, "orders", start=1)
-    if scene == "segregation":  # 1.38, 1.62, 1.83, 1.93: second order reached on the last refinement
-        assert abs(orders["f_node_surface"][-1] - 2.0) <= TOL_ORDER, orders["f_node_surface"]
+    check_orders(figures, orders, {"f_L2": 2.0, "f_H1": 1.0, "f_node_below": 2.0}, start=1)
+    if scene == "segregation":
+        figures.order("f at the surface nodes (max) order (last refinement)", orders["f_node_surface"][-1], 2.0)
+    else:
+        figures.note("f at the surface nodes (max) orders", orders["f_node_surface"], "still rising on these meshes")
+    pin_finest(figures, errs, ["f_L2"], (128, 64))
 
 
-@pytest.mark.xfail(strict=True, raises=AssertionError, reason=(
-    "known discretisation defect of the box scheme, coupled with the physical free surface m(1) = 0: f "
-    "converges to 64x32 (nodes below the surface at 2.03) and then stalls, the error below the surface "
-    "rising from 4.5e-4 to 1.3e-3 at 128x64. Like the logit-Galerkin xfail below, consistent with the "
-    "discrete S = |gd_h| / (mu P_h) of the top cell, unbounded as P_h -> 0 where the manufactured S is "
-    "bounded: the segregation scene (exact P and gd prescribed) and m_top = 0.3 converge"))
-def test_mms_box_species_q1_coupled_free_surface():
+def test_mms_box_species_q1_coupled_free_surface(figures):
+    """A defect, pinned: the box scheme, coupled, with the physical free surface m(1) = 0 converges to 64 x 32, then
+    stalls.
+
+    The error below the surface rises again at 128 x 64. Like the logit-Galerkin defect below,
+    consistent with the discrete S = |gd_h| / (mu P_h) of the top cell, unbounded as P_h -> 0
+    where the manufactured S is bounded: the segregation scene (exact P and gd prescribed) and
+    m_top = 0.3 converge. The errors of every level are pinned, so that a change of the defect
+    (a fix included) fails here and asks for the page to be updated."""
     errs, orders = _box_study("coupled", 0.0)
-    check_orders(orders, {"f_node_below": 2.0, "f_node_surface": 1.0, "f_L2": 1.5}, lambda *a: None, "orders", start=1)
+    for key in ("f_node_below", "f_node_surface", "f_L2"):
+        figures.pin(f"{label(key)} error, 16 x 8 .. 128 x 64", [e[key] for e in errs])
+    figures.note("f at the nodes below the surface (max) orders", orders["f_node_below"], "the pins hold the stall")
 
 
 @pytest.mark.parametrize("scene", ["flow", "coupled"])
-def test_mms_conservative_transport_q1(scene, record_property):
-    """model.transport = conservative: the W field of continuity, W u_xi in the momentum, the species
-    equation in divergence form (x-term by parts with the column rule), h from the volume flux.
+def test_mms_conservative_transport_q1(scene, figures):
+    """Conservative transport (logit Galerkin): u, h, m at theory; W, from the x-derivative of u_h, at 1.5.
 
-    The manufactured flow has a constant volume flux (W(1) = 0, the kinematic condition). u, h, m
-    at theory (2 / 1). W below theory: 1.5 (1.49-1.50), because W = -int_0^xi (h u_h)_x dxi carries
-    the x-derivative of the Galerkin u_h (its L2 error is first order; the column integral gains a
+    model.transport = conservative: the W field of continuity, W u_xi in the momentum, the
+    species equation in divergence form (x-term by parts with the column rule), h from the
+    volume flux. The manufactured flow has a constant volume flux (W(1) = 0, the kinematic
+    condition). W is below theory, at 1.5, because W = -int_0^xi (h u_h)_x dxi carries the
+    x-derivative of the Galerkin u_h (its L2 error is first order; the column integral gains a
     half): test_mms_continuity_alone_q1 gives the same continuity form with the exact u at 2.
-    f, transported by W, converges at least at W's order (L2 1.35, 1.42, 1.49 on these meshes, still
-    rising: 1.55, 1.60 on 128x64, 256x128; its max nodal error is first order): asserted >= 1.5 -
-    0.15 on the last two refinements."""
+    f, transported by W, converges at least at W's order (still rising on these meshes; its max
+    nodal error is first order): at least 1.5 - 0.15 on the last two refinements."""
     errs, orders = study(scene, Q1_MESHES, m_top=0.3 if scene == "coupled" else 0.0, transport="conservative")
-    record_property("errors", errs)
     keys = {"u_L2": 2.0, "u_H1": 1.0, "h_L2": 2.0, "om_L2": 1.5}
     if scene == "coupled":
         keys["m_L2"] = 2.0
-    check_orders(orders, keys, record_property, "orders")
+    check_orders(figures, orders, keys)
     if scene == "coupled":
-        assert np.all(orders["f_L2"][1:] >= 1.5 - TOL_ORDER), orders["f_L2"]
+        figures.above("f L2 orders (from refinement 2)", orders["f_L2"][1:], 1.5 - TOL_ORDER)
+        pin_finest(figures, errs, ["f_L2"], Q1_MESHES[-1])
+    pin_finest(figures, errs, ["u_L2", "om_L2"], Q1_MESHES[-1])
 
 
-def test_mms_continuity_alone_q1(record_property):
-    """forms.continuity with u and h exact: W at theory (L2 2), so the order 1.5 of W in the coupled
-    conservative MMS comes from the x-derivative of u_h, not from the continuity projection."""
+def test_mms_continuity_alone_q1(figures):
+    """Continuity alone, from the exact u and h: W at theory (L2 2), so the 1.5 above comes from u_h's x-derivative."""
     errs, orders = study("continuity", Q1_MESHES, transport="conservative")
-    record_property("errors", errs)
-    check_orders(orders, {"om_L2": 2.0}, record_property, "orders")
+    check_orders(figures, orders, {"om_L2": 2.0})
+    pin_finest(figures, errs, ["om_L2"], Q1_MESHES[-1])
 
 
-@pytest.mark.xfail(strict=True, raises=AssertionError, reason=(
-    "known discretisation defect: with m = 0 at the free surface the discrete S = |gd_h|/(mu P_h) is "
-    "unbounded in the top cell (Q1: u_h,xi is constant across the cell while P_h -> 0 linearly), "
-    "even though the manufactured S is bounded; f does not converge there (orders ~2, 0.3, 0)"))
-def test_mms_coupled_h_free_q1_free_surface():
-    _, orders = study("coupled", [(8, 4), (16, 8), (32, 16)], m_top=0.0)
-    assert np.all(np.abs(orders["f_L2"] - 2.0) <= TOL_ORDER)
+def test_mms_coupled_h_free_q1_free_surface(figures):
+    """A defect, pinned: logit Galerkin, coupled, with m(1) = 0 at the free surface, f does not converge.
+
+    The discrete S = |gd_h|/(mu P_h) is unbounded in the top cell (Q1: u_h,xi is constant
+    across the cell while P_h -> 0 linearly), even though the manufactured S is bounded. The
+    errors of every level are pinned (a change of the defect fails here)."""
+    errs, orders = study("coupled", [(8, 4), (16, 8), (32, 16)], m_top=0.0)
+    figures.pin("f L2 error, 8 x 4 .. 32 x 16", [e["f_L2"] for e in errs])
+    figures.pin("u L2 error, 8 x 4 .. 32 x 16", [e["u_L2"] for e in errs])
+    figures.note("f L2 orders", orders["f_L2"], "the pins hold the defect")
 
 
-@pytest.mark.xfail(strict=True, raises=AssertionError, reason=(
-    "model property, not a coding error: where the layer thickens (h' > 0) the mapped transport "
-    "velocity (h u, -xi h' u) enters the domain through xi = 1, where D = b|gd| -> 0; the free "
-    "surface is then an inflow boundary carrying only the natural zero-flux condition and the "
-    "Galerkin f converges far below order 2 on 8x4 .. 64x32 (L2 orders 0.36, 0.12, 0.38)"))
-def test_mms_segregation_thickening_layer_q1():
-    _, orders = study("segregation", Q1_MESHES, thickening=True)
-    assert np.all(np.abs(orders["f_L2"] - 2.0) <= TOL_ORDER)
+def test_mms_segregation_thickening_layer_q1(figures):
+    """A model property, pinned: on a thickening layer (h' > 0) the surface is an inflow boundary and f converges far
+    below order 2.
+
+    The mapped transport velocity (h u, -xi h' u) enters the domain through xi = 1, where
+    D = b|gd| -> 0; the free surface then carries only the natural zero-flux condition. The
+    errors of every level are pinned (a change fails here)."""
+    errs, orders = study("segregation", Q1_MESHES, thickening=True)
+    figures.pin("f L2 error, 8 x 4 .. 64 x 32", [e["f_L2"] for e in errs])
+    figures.note("f L2 orders", orders["f_L2"], "the pins hold the defect")
 
 
 @pytest.mark.parametrize("scene,m_top,keys", [
     ("flow", 0.0, {"u_L2": 2.0, "u_H1": 1.0, "h_L2": 2.0}),
     ("coupled", 0.3, {"u_L2": 2.0, "u_H1": 1.0, "f_L2": 2.0, "f_H1": 1.0, "h_L2": 2.0}),
 ])
-def test_mms_supg_q1(scene, m_top, keys, record_property):
-    """numerics.supg: the stabilised forms are consistent, so the orders are unchanged."""
+def test_mms_supg_q1(scene, m_top, keys, figures):
+    """SUPG (numerics.supg): the stabilised forms are consistent, so the orders are theory's."""
     errs, orders = study(scene, Q1_MESHES, m_top=m_top, supg=True)
-    record_property("errors", errs)
-    check_orders(orders, keys, record_property, "orders")
+    check_orders(figures, orders, keys)
+    pin_finest(figures, errs, ["u_L2"], Q1_MESHES[-1])
 
 
 def test_mesh_reference_axes_align_with_x_and_xi():
@@ -461,22 +485,21 @@ Q2_X_MESHES = [(2, 8), (4, 16), (8, 32), (16, 64)]  # x-error dominated
 
 @pytest.mark.slow
 @pytest.mark.parametrize("scene,keys", [("momentum", ("u_L2", "u_H1")), ("segregation", ("f_L2", "f_H1"))])
-def test_mms_q2_cross_stream_order_three(scene, keys, record_property):
-    """Q2, meshes 64x4 .. 512x32 (xi error dominant): least-squares orders L2 3, H1 2."""
+def test_mms_q2_cross_stream_order_three(scene, keys, figures):
+    """Q2 across the layer, meshes 64 x 4 .. 512 x 32 (the xi error dominant): least-squares orders L2 3, H1 2."""
     errs, orders = study(scene, Q2_XI_MESHES, degree=2)
-    record_property("errors", errs)
-    record_property("orders", {k: [round(float(o), 3) for o in v] for k, v in orders.items()})
     for key in keys:
-        theory = 3.0 if key.endswith("L2") else 2.0
-        assert abs(slope(errs, key) - theory) <= TOL_ORDER, (key, slope(errs, key), orders[key])
+        figures.order(f"{label(key)} least-squares order", slope(errs, key), 3.0 if key.endswith("L2") else 2.0)
+        figures.note(f"{label(key)} orders", orders[key], "the least-squares order is")
+    pin_finest(figures, errs, keys[:1], Q2_XI_MESHES[-1])
 
 
 @pytest.mark.slow
-def test_mms_q2_along_stream_order_two_galerkin_transport(record_property):
-    """In x the equations are pure transport: even-degree Galerkin is second order in L2 (documented)."""
+def test_mms_q2_along_stream_order_two_galerkin_transport(figures):
+    """Q2 along the layer (2 x 8 .. 16 x 64): pure transport in x, so even-degree Galerkin is second order in L2."""
     errs, orders = study("momentum", Q2_X_MESHES, degree=2)
-    record_property("errors", errs)
-    check_orders(orders, {"u_L2": 2.0}, record_property, "orders")
+    check_orders(figures, orders, {"u_L2": 2.0})
+    pin_finest(figures, errs, ["u_L2"], Q2_X_MESHES[-1])
 
 
 # -- the mapped weak forms ARE the physical equations ------------------------------
@@ -507,8 +530,16 @@ def _physical_state(X, Y, H):
     return u, f, m
 
 
-@pytest.mark.parametrize("operator", ["momentum", "segregation"])
-def test_weak_forms_are_the_mapped_physical_equations(operator, record_property):
+# the degree-12 rule's own error on these non-polynomial integrands sets the mismatch (measured 1.6e-12
+# momentum, 4.1e-11 segregation); the bounds 1.5x of it
+STRONG_MISMATCH = {"momentum": 2.4e-12, "segregation": 6e-11}
+
+
+@pytest.mark.parametrize("operator", list(STRONG_MISMATCH))
+def test_weak_forms_are_the_mapped_physical_equations(operator, figures):
+    """The weak forms against the physical strong equations written independently in UFL, and a mutant.
+
+    The mutant drops the -xi h'/h d/dxi part of d/dx at fixed y: the check must see it."""
     laws = load_case(None, []).laws()
     msh, _ = create_mesh(MeshSpec(L_MMS, 8, 4), MPI.COMM_SELF)
     x, xi = ufl.SpatialCoordinate(msh)
@@ -546,11 +577,8 @@ def test_weak_forms_are_the_mapped_physical_equations(operator, record_property)
     mutant = fem.assemble_vector(fem.form(op(_NoSlope(**kw), v, laws, measure))).array
     rel = np.linalg.norm(weak - strong) / np.linalg.norm(strong)
     rel_mutant = np.linalg.norm(mutant - strong) / np.linalg.norm(strong)
-    record_property("relative_mismatch", (float(rel), float(rel_mutant)))
-    # measured 1.6e-12 (momentum) and 4.1e-11 (segregation): the error of the degree-12 rule on these
-    # non-polynomial integrands; the bounds add 3x for round-off and the platform's libm
-    assert rel < (5e-12 if operator == "momentum" else 1.2e-10), rel
-    assert rel_mutant > 1e-3, rel_mutant  # the check is able to fail
+    figures.below("relative mismatch, weak against strong", rel, STRONG_MISMATCH[operator])
+    figures.pin("relative mismatch of the mutant", rel_mutant)  # the check is able to fail
 
 
 # -- backward Euler in x (numerics.species_x: euler, the default) ----------------------------
@@ -568,19 +596,34 @@ def test_weak_forms_are_the_mapped_physical_equations(operator, record_property)
 #   where S is infinite, against a manufactured surface where it is bounded (with Galerkin in x the
 #   same closure gives order 1 there; the physical cases are checked against the marching solver).
 
-def test_mms_conservative_box_q1(record_property):
+def test_mms_conservative_box_q1(figures):
+    """Conservative transport on its box scheme (the default; backward Euler in x), coupled, m(1) = 0.3: first order
+    in x.
+
+    16 x 8 .. 128 x 64 (x and xi halved together). The surface nodes converge slowly, below
+    order 1 (not understood): their errors are pinned level by level, a change fails."""
     errs, orders = study("coupled", BOX_COUPLED_MESHES, m_top=0.3, transport="conservative", scheme="box")
-    record_property("errors", errs)
-    check_orders(orders, {"f_L2": 1.0, "omf_L2": 1.0, "m_L2": 1.0, "u_L2": 1.0}, record_property, "orders", start=1)
-    assert errs[-1]["f_L2"] < 2e-2
+    check_orders(figures, orders, {"f_L2": 1.0, "omf_L2": 1.0, "m_L2": 1.0, "u_L2": 1.0}, start=1)
+    figures.pin("f at the surface nodes (max) error, 16 x 8 .. 128 x 64", [e["f_node_surface"] for e in errs])
+    figures.note("f at the surface nodes (max) orders", orders["f_node_surface"], "the pins hold them")
+    pin_finest(figures, errs, ["f_L2"], (128, 64))
 
 
-def test_mms_box_species_euler_regular_surface_trace(monkeypatch, record_property):
+def test_mms_box_species_euler_regular_surface_trace(monkeypatch, figures):
+    """The paper's box scheme with backward Euler in x and the regular trace f(1) = f_N, coupled, m(1) = 0.3: first
+    order in x.
+
+    16 x 8 .. 64 x 32. With the packed-top closure instead the surface nodes do not converge in
+    this manufactured state (the closure, built for a surface where S is infinite, against one
+    where it is bounded): those errors are pinned too."""
     euler = box.species
-    monkeypatch.setattr(box, "surface_trace", lambda f_top: f_top)
-    monkeypatch.setattr(box, "species", lambda fl, w, laws, mesh, ds_top, x_scheme="galerkin":
-                        euler(fl, w, laws, mesh, ds_top, "euler"))
-    errs, orders = study("coupled", BOX_COUPLED_MESHES[:-1], m_top=0.3, scheme="box")
-    record_property("errors", errs)
-    check_orders(orders, {"f_L2": 1.0, "f_node_below": 1.0, "f_node_surface": 1.0}, record_property, "orders",
-                 start=1)
+    with monkeypatch.context() as patch:
+        patch.setattr(box, "species", lambda fl, w, laws, mesh, ds_top, x_scheme="galerkin":
+                      euler(fl, w, laws, mesh, ds_top, "euler"))
+        closure = study("coupled", BOX_COUPLED_MESHES[:-1], m_top=0.3, scheme="box")[0]
+        patch.setattr(box, "surface_trace", lambda f_top: f_top)
+        errs, orders = study("coupled", BOX_COUPLED_MESHES[:-1], m_top=0.3, scheme="box")
+    check_orders(figures, orders, {"f_L2": 1.0, "f_node_below": 1.0, "f_node_surface": 1.0}, start=1)
+    pin_finest(figures, errs, ["f_L2"], (64, 32))
+    figures.pin("packed-top closure: f at the surface nodes (max) error, 16 x 8 .. 64 x 32",
+                [e["f_node_surface"] for e in closure])

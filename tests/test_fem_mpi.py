@@ -1,10 +1,16 @@
 """The FEM solve gives the same result on 1 and 2 MPI ranks.
 
 ``mpiexec -n N python -m chutefem.cli run CASE --out DIR`` as a user runs it;
-h(x), v_avg(x) and dycom(x) of profiles.csv must agree to TOL. With 2 ranks
-the mesh is partitioned by dolfinx, so columns are split across ranks: this
-exercises the distributed column reduction T (global column indices), the
-ghost updates and the gathered diagnostics.
+h(x), v_avg(x) and dycom(x) of profiles.csv must agree. With 2 ranks the mesh
+is partitioned by dolfinx, and the nodes of a column (one x) may lie on both
+ranks: that exercises the distributed column reduction T (global column
+indices), the ghost updates and the gathered diagnostics. How many columns are
+split is checked, not assumed (tests/mpi_partition.py: the solver's own mesh
+and partition): one on the meshes cut across x, every one on the tall mesh.
+
+The partition changes the order of the sums and of the factorisation: the
+rank-to-rank differences are round-off (measured <= 4.1e-14 d, 4.2e-14 relative
+in the derivatives), asserted at 1e-13.
 """
 
 from __future__ import annotations
@@ -19,10 +25,10 @@ import numpy as np
 import pytest
 from conftest import CASES, ROOT, mpiexec
 
-# measured: <= 3.6e-14 (absolute, in d or sqrt(g d)) on every run below. The partition changes the
-# order of the sums and of the factorisation, so Newton stops at another point within its tolerance;
-# 1e-12 leaves 30x for that, and is still 1e-13 relative to h
-TOL = 1e-12
+RANKS = 1e-13  # the largest 1-vs-2-rank difference of h, v_avg, Delta y_com (absolute, in d or sqrt(g d))
+# the mass flux of the default case on 100 x 10: Newton's last step leaves 7.9e-14 (not round-off); the rest <= 6e-15
+FLUX_NEWTON = {"default": 1.15e-13}
+SPLIT = {"default_split_columns": 21}  # columns split across the two ranks (the others: one, at the cut)
 
 pytestmark = pytest.mark.mpi
 
@@ -54,10 +60,25 @@ def run_mpi(n: int, case, overrides, out: Path) -> dict:
     return {"summary": summary, "profiles": prof}
 
 
+def split_columns(case, overrides) -> int:
+    """How many columns of the case's FEM mesh have nodes on both of 2 ranks (tests/mpi_partition.py)."""
+    cmd = [mpiexec(), "-n", "2", sys.executable, str(ROOT / "tests" / "mpi_partition.py")]
+    cmd += [str(case)] if case is not None else []
+    for o in overrides:
+        cmd += ["--set", o]
+    proc = subprocess.run(cmd, capture_output=True, text=True, cwd=ROOT, timeout=300)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    return json.loads(proc.stdout.strip().splitlines()[-1])["split"]
+
+
 @pytest.mark.slow
 @pytest.mark.parametrize("name", list(RUNS))
-def test_one_and_two_ranks_agree(name, tmp_path, record_property):
+def test_one_and_two_ranks_agree(name, tmp_path, figures):
+    """1 against 2 MPI ranks: h, v_avg, Delta y_com of every column, the columns split across the ranks."""
     case, overrides = RUNS[name]
+    split = split_columns(case, overrides)
+    figures.note("columns split across the 2 ranks", split, "counted, then held below")
+    assert split == SPLIT.get(name, 1), split
     one = run_mpi(1, case, overrides, tmp_path / "np1")
     two = run_mpi(2, case, overrides, tmp_path / "np2")
     assert one["summary"]["mpi_ranks"] == 1 and two["summary"]["mpi_ranks"] == 2
@@ -71,13 +92,17 @@ def test_one_and_two_ranks_agree(name, tmp_path, record_property):
         a, b = p1[key], p2[key]
         assert np.isfinite(a).all() and np.isfinite(b).all()
         diffs[key] = float(np.max(np.abs(a - b)))
-        assert diffs[key] <= TOL, (key, diffs[key])
-    record_property("max_abs_diff", diffs)
+    figures.roundoff("max |1 rank - 2 ranks| of h, v_avg(, Delta y_com)", list(diffs.values()), RANKS,
+                     "≤ 1e-13 (round-off)")
     s1, s2 = one["summary"], two["summary"]
     assert s2["unknowns"] == s1["unknowns"]
     for key in ("h_outlet", "v_avg_outlet", "flux_error"):
-        assert s2[key] == pytest.approx(s1[key], rel=0, abs=TOL), key
-    assert s1["flux_error"] <= (1e-11 if name != "segregation" else 1e-4)
+        assert s2[key] == pytest.approx(s1[key], rel=0, abs=RANKS), key
+    fluxes = [s1["flux_error"], s2["flux_error"]]
+    if name in FLUX_NEWTON:
+        figures.below("mass flux at every column, 1 and 2 ranks (relative; Newton)", fluxes, FLUX_NEWTON[name])
+    else:
+        figures.roundoff("mass flux at every column, 1 and 2 ranks (relative)", fluxes)
     m1, m2 = s1.get("marching_difference"), s2.get("marching_difference")
     assert (m1 is None) == (m2 is None) == (s1["scene"] != "coupled")
     if m1 is not None:  # the same cross-check, whichever rank solved its marching solution
@@ -93,7 +118,7 @@ def _same_record(a, b, where: str) -> None:
             if key != "reused_marching_start":
                 _same_record(a[key], b[key], f"{where}.{key}")
     elif isinstance(a, float):
-        assert b == pytest.approx(a, rel=1e-9, abs=TOL), where
+        assert b == pytest.approx(a, rel=1e-9, abs=1e-12), where
     else:
         assert a == b, where
 
@@ -116,10 +141,12 @@ SENSITIVITY = {  # the 2-rank partition splits columns; forward and adjoint both
 
 @pytest.mark.slow
 @pytest.mark.parametrize("name", list(SENSITIVITY))
-def test_sensitivity_one_and_two_ranks_agree(name, tmp_path, record_property):
-    """``chutefem sensitivity`` under mpiexec -n 1 and -n 2: the same values and derivatives, up to
-    the solves' own differences (the partition changes the order of the sums: ~1e-12 relative in
-    the state, amplified by no more than the conditioning of J_r)."""
+def test_sensitivity_one_and_two_ranks_agree(name, tmp_path, figures):
+    """`chutefem sensitivity` under mpiexec -n 1 and -n 2: the same values and derivatives, to the solves' own
+    differences.
+
+    The partition changes the order of the sums (~1e-12 relative in the state), amplified by no
+    more than the conditioning of J_r."""
     case, overrides, keys, mode = SENSITIVITY[name]
     args = ["sensitivity", *([case] if case else []), "--mode", mode]
     for k in keys:
@@ -142,5 +169,4 @@ def test_sensitivity_one_and_two_ranks_agree(name, tmp_path, record_property):
         sel = a["parameter"] == k
         scale = np.max(np.abs(a["derivative"][sel]))
         worst = max(worst, float(np.max(np.abs(b["derivative"][sel] - a["derivative"][sel])) / scale))
-    record_property("max_relative_difference", worst)
-    assert worst <= 1e-10
+    figures.roundoff("max |1 rank - 2 ranks| of the derivatives (relative to each parameter's largest)", worst)

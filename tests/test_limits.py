@@ -25,14 +25,15 @@ def fully_developed(case):
     return of_model(build_model(case))
 
 
-def test_bagnold_closed_form_against_quadrature():
+def test_bagnold_closed_form_against_quadrature(figures):
+    """Bagnold's closed form against adaptive quadrature of u: the flux, and tau/P = tan(theta)."""
     case = load_case(None, ["scene=flow", "chute.theta_deg=29"])
     laws = case.laws()
     Q, _ = inlet_fluxes(case)
     assert Q == pytest.approx(0.58 * 5.0 * 25.0, rel=1e-14)
     h = bagnold_height(Q, laws)
     flux = laws.phi * quad(lambda y: bagnold_velocity(y, h, laws), 0, h, epsabs=0, epsrel=1e-13)[0]
-    assert flux == pytest.approx(Q, rel=1e-11)
+    figures.roundoff("flux against the quadrature (relative)", abs(flux / Q - 1))  # measured 6.7e-16
     # shear rate of the profile is I* sqrt(P) with P = K phi (h - y): tau/P = tan(theta)
     y = 0.37 * h
     gd = (bagnold_velocity(y + 1e-6, h, laws) - bagnold_velocity(y - 1e-6, h, laws)) / 2e-6
@@ -49,12 +50,13 @@ def test_bagnold_with_slip_conserves_flux():
     assert h < bagnold_height(Q, laws)
 
 
-def test_limit_theta29_matches_closed_form_h_inf():
+def test_limit_theta29_matches_closed_form_h_inf(figures):
+    """The monodisperse fully developed state at 29 deg against the closed form of h_inf."""
     case = load_case(None, ["scene=flow", "chute.theta_deg=29"])
     laws = case.laws()
     I = laws.rheology.I0 * (math.tan(laws.theta) - laws.rheology.mu_s) / (laws.rheology.mu_m - math.tan(laws.theta))
     h_closed = (72.5 / (0.4 * 0.58 * I * math.sqrt(math.cos(laws.theta) * 0.58))) ** 0.4
-    assert fully_developed(case).h_inf == pytest.approx(h_closed, abs=1e-9)
+    figures.roundoff("h_inf against the closed form (relative)", abs(fully_developed(case).h_inf / h_closed - 1))
 
 
 def _shoot_in_y(laws, f_base, M, slip=0.0):
@@ -77,33 +79,42 @@ def _shoot_in_y(laws, f_base, M, slip=0.0):
     return sol.t_events[0][0], sol.y_events[0][0]
 
 
-@pytest.mark.parametrize("r,theta", [(2.0, 25.0), (1.5, 29.0), (2.7, 31.0)])
-def test_binary_state_against_shooting_in_y(r, theta):
+# the shooting's Radau tolerance (rtol 1e-11) sets the difference: measured 1.86e-11, 1.76e-11, 2.13e-11
+SHOOTING = {(2.0, 25.0): 2.5e-11, (1.5, 29.0): 2.5e-11, (2.7, 31.0): 3e-11}
+
+
+@pytest.mark.parametrize("r,theta", list(SHOOTING))
+def test_binary_state_against_shooting_in_y(r, theta, figures):
+    """The coupled fully developed boundary-value problem against an independent Radau shooting in y.
+
+    The relative differences of h, Q and Q_H; heavy grains at the base, a power-law depleted top."""
     case = load_case(None, [f"material.density_ratio={r}", f"chute.theta_deg={theta}"])
     laws = case.laws()
     Q, QH = inlet_fluxes(case)
     st = binary_state(laws, Q, QH)
     M = st.profiles["P"][0] / (laws.K * laws.phi)
     h, z = _shoot_in_y(laws, st.f_base, M)
-    assert h == pytest.approx(st.h_inf, rel=1e-8)
-    assert z[3] == pytest.approx(Q, rel=1e-8)
-    assert z[4] == pytest.approx(QH, rel=1e-8)
+    diffs = [abs(h / st.h_inf - 1), abs(z[3] / Q - 1), abs(z[4] / QH - 1)]
+    figures.below("h / Q / Q_H (relative)", diffs, SHOOTING[(r, theta)])
     # heavy grains at the base, light at the top; f -> 0 at the surface as a power law
     assert st.profiles["f"][0] > 0.9 and st.profiles["f"][-2] < 0.05
     assert st.dycom_inf > 0
 
 
-def test_binary_state_with_r_one_is_bagnold():
+def test_binary_state_with_r_one_is_bagnold(figures):
+    """The binary state at r = 1 is Bagnold's: h_inf, v_inf, and Delta y_com = 0."""
     case = load_case(None, ["material.density_ratio=1.0", "chute.theta_deg=29"])
     st = fully_developed(case)
     mono = monodisperse_state(case.laws(), 72.5)
-    assert st.h_inf == pytest.approx(mono.h_inf, rel=1e-10)
-    assert st.v_inf == pytest.approx(mono.v_inf, rel=1e-10)
-    assert st.dycom_inf == pytest.approx(0.0, abs=1e-9)
+    figures.roundoff("h_inf / v_inf against Bagnold's (relative)",
+                     [abs(st.h_inf / mono.h_inf - 1), abs(st.v_inf / mono.v_inf - 1)])  # 3.7e-14, 3.6e-14
+    figures.below("|Delta y_com_inf| [d]", abs(st.dycom_inf), 3e-12)  # the shooting's tolerance: 2.08e-12
 
 
-def test_segregation_limit_is_zero_flux_equilibrium():
-    """Frozen Bagnold flow: tau = sin(theta) phi rho_T (h - y), so the zero-flux
+def test_segregation_limit_is_zero_flux_equilibrium(figures):
+    """The segregation scene's far field is the zero-flux equilibrium of the frozen Bagnold flow.
+
+    Frozen Bagnold flow: tau = sin(theta) phi rho_T (h - y), so the zero-flux
     equilibrium is logit f = g0 + A ln(1 - y/h), A = B / (sin(theta) phi rho_T)."""
     case = load_case(None, ["scene=segregation"])
     st = fully_developed(case)
@@ -112,11 +123,12 @@ def test_segregation_limit_is_zero_flux_equilibrium():
     A = laws.B / (laws.sin * laws.phi * laws.rho(0.5))
     g0 = math.log(st.f_base / (1 - st.f_base))
     exact = 1.0 / (1.0 + np.exp(-(g0 + A * np.log1p(-y[:-1] / st.h_inf))))
-    assert np.allclose(f[:-1], exact, rtol=1e-7, atol=1e-10)
+    figures.below("max |f - f_exact|", np.max(np.abs(f[:-1] - exact)), 3e-13)  # measured 2.2e-13
     # the prescribed flow conserves int u f dy: the far field carries the inlet's
     heavy = quad(lambda yy: np.interp(yy, y, u) / (1 + math.exp(-(g0 + A * math.log1p(-yy / st.h_inf)))),
                  0, st.h_inf, limit=200)[0]
-    assert heavy == pytest.approx(st.Q_H / (laws.phi * laws.r), rel=1e-5)
+    # the linear interpolation of u between the 401 profile points sets it (deterministic): -1.0074e-6
+    figures.pin("heavy flux of the closed form against Q_H (relative)", heavy / (st.Q_H / (laws.phi * laws.r)) - 1)
 
 
 @pytest.mark.parametrize("theta", [20.0, 19.0, 37.7, 38.0, 60.0])

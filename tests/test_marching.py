@@ -24,8 +24,6 @@ from chutefem.model.limits import binary_state, fully_developed, segregation_lim
 from chutefem.runs.dispatch import run_case
 
 QUIET = lambda *a: None
-TOL_ORDER = 0.15  # observed orders against theory (the suite's MMS convention)
-PIN = 0.01  # deterministic discretisation errors pinned at the figures of docs/verification.md
 
 
 def successive_orders(values):
@@ -82,8 +80,8 @@ def test_species_flux_detailed_balance_and_bounds():
 
 # -- orders ------------------------------------------------------------------------
 
-def test_order_in_dx_is_two_flow_scene():
-    """BDF2 in x: fixed steps 4, 2, 1 against dx = 1/8 (Bagnold-shaped inlet: smooth in x)."""
+def test_order_in_dx_is_two_flow_scene(figures):
+    """Order in dx, flow scene, Bagnold inlet: BDF2 in x, fixed steps 4, 2, 1 against dx = 1/8."""
     case = load_case(None, ["scene=flow", "chute.length=200", "inlet.velocity.profile=bagnold"])
     ref = _outlet(case, n=30, dx=0.125)[2]
     errs = []
@@ -91,69 +89,72 @@ def test_order_in_dx_is_two_flow_scene():
         c = _outlet(case, n=30, dx=dx)[2]
         errs.append([abs(c.h[-1] - ref.h[-1]), abs(c.v_avg[-1] - ref.v_avg[-1])])
     orders = np.log2(np.array(errs[:-1]) / np.array(errs[1:]))
-    assert np.all(np.abs(orders - 2.0) <= TOL_ORDER), orders
+    figures.order("h(L), v_avg(L): orders 4-2-1", orders.ravel(), 2.0)
 
 
-def test_order_in_nxi_is_two_flow_scene():
-    """Finite volumes in xi: h and v_avg at x = L, N = 25 .. 200 (adaptive x, rtol 1e-8): every
-    successive order at 2 within 0.15 (measured 2.00)."""
+def test_order_in_nxi_is_two_flow_scene(figures):
+    """Order in nxi, flow scene: finite volumes in xi, h and v_avg at x = L, N = 25 .. 200 (adaptive x, rtol 1e-8)."""
     case = load_case(None, ["scene=flow", "chute.length=1000"])
     vals = [[c.h[-1], c.v_avg[-1]] for c in (_outlet(case, n=n, rtol=1e-8)[2] for n in (25, 50, 100, 200))]
     orders = successive_orders(vals)
-    assert np.all(np.abs(orders - 2.0) <= TOL_ORDER), orders
+    figures.order("h(L) orders 25-50-100-200", orders[:, 0], 2.0)
+    figures.order("v_avg(L) orders 25-50-100-200", orders[:, 1], 2.0)
 
 
-def test_order_in_nxi_segregation_scene():
-    """Species transport on the frozen fully developed flow: Delta y_com at x = L, N = 50 .. 400:
-    every successive order at 2 within 0.15 (measured 2.13, 2.09)."""
+def test_order_in_nxi_segregation_scene(figures):
+    """Order in nxi, segregation scene: species transport on the frozen flow, Delta y_com at x = L, N = 50 .. 400."""
     case = load_case(None, ["scene=segregation", "chute.length=1000"])
     orders = successive_orders([_outlet(case, n=n, rtol=1e-8)[2].dycom[-1] for n in (50, 100, 200, 400)])
-    assert np.all(np.abs(orders - 2.0) <= TOL_ORDER), orders
+    figures.order("Delta y_com(L) orders 50-100-200-400", orders, 2.0)
 
 
 # -- far-field limits -------------------------------------------------------------
 
-def test_flow_tends_to_bagnold_state():
-    """29 deg, L = 20000, nxi = 50: h(L) / h_inf - 1 = -4.855e-5 (the xi-discretisation error,
-    pinned within 1 %), saturated."""
+def test_flow_tends_to_bagnold_state(figures):
+    """Marching flow far field, 29 deg, L = 20000, nxi = 50: h(L) / h_inf - 1, the xi-discretisation error,
+    saturated."""
     case = load_case(None, ["scene=flow", "chute.length=20000", "numerics.nxi=50"])
     c = _outlet(case)[2]
     h_inf = fully_developed(build_model(case)).h_inf
-    assert c.h[-1] / h_inf - 1 == pytest.approx(-4.855e-5, rel=PIN)
-    assert abs(c.h[-1] - c.h[-20]) < 1e-8 * h_inf  # saturated, not passing through
+    figures.pin("h(L) / h_inf - 1", c.h[-1] / h_inf - 1)
+    figures.below("saturation: |h(L) - h 19 stations before| / h_inf", abs(c.h[-1] - c.h[-20]) / h_inf, 1e-12)
 
 
-def test_coupled_tends_to_fully_developed_state_of_the_outlet_heavy_flux():
-    """29 deg, L = 1e5, nxi = 50, against the fully developed state of the outlet heavy flux: h
-    relative -5.65e-5, max |f - f_inf| 8.71e-5, Delta y_com relative -2.86e-4, pinned within 1 %."""
+def test_coupled_tends_to_fully_developed_state_of_the_outlet_heavy_flux(figures):
+    """Marching coupled far field, 29 deg, L = 1e5, nxi = 50, against the fully developed state of the outlet heavy
+    flux."""
     case = load_case(None, ["chute.theta_deg=29", "chute.length=100000", "numerics.nxi=50",
                             "numerics.surface_grading=1"])  # uniform cells, as pinned
     pb, res, c = _outlet(case)
     fd = binary_state(case.laws(), pb.column.Q, float(c.q_H[-1]))
     f = pb.column.split(res.z[-1])[0]["f"]
     f_exact = np.interp(pb.column.grid.xi, fd.profiles["xi"], fd.profiles["f"])
-    assert c.h[-1] / fd.h_inf - 1 == pytest.approx(-5.65e-5, rel=PIN)
-    assert np.abs(f - f_exact).max() == pytest.approx(8.71e-5, rel=PIN)
-    assert c.dycom[-1] / fd.dycom_inf - 1 == pytest.approx(-2.86e-4, rel=PIN)
+    figures.pin("h(L) / h_inf - 1", c.h[-1] / fd.h_inf - 1)
+    figures.pin("max |f - f_inf| at L", np.abs(f - f_exact).max())
+    figures.pin("Delta y_com(L) / Delta y_com_inf - 1", c.dycom[-1] / fd.dycom_inf - 1)
 
 
-def test_segregation_conserves_heavy_flux_and_tends_to_equilibrium():
+def test_segregation_conserves_heavy_flux_and_tends_to_equilibrium(figures):
+    """Marching segregation scene, L = 1e5, nxi = 50: the heavy flux conserved, the far field the zero-flux equilibrium.
+
+    The prescribed u is x-independent, so the heavy flux is conserved to round-off."""
     case = load_case(None, ["scene=segregation", "chute.length=100000", "numerics.nxi=50"])
     pb, res, c = _outlet(case)
-    assert np.abs(c.q_H / c.q_H[0] - 1).max() < 1e-11  # prescribed u: exactly conserved
+    figures.roundoff("heavy flux at every station (relative)", np.abs(c.q_H / c.q_H[0] - 1).max())  # prescribed u
     lim = segregation_limit(build_model(case).kinematics)
     f = pb.column.split(res.z[-1])[0]["f"]
     f_exact = np.interp(pb.column.grid.xi, lim.profiles["xi"], lim.profiles["f"])
-    assert np.abs(f - f_exact).max() < 1e-3
-    assert abs(c.dycom[-1] / lim.dycom_inf - 1) < 1e-3
+    figures.pin("max |f - f_inf| at L", np.abs(f - f_exact).max())
+    figures.pin("Delta y_com(L) / Delta y_com_inf - 1", c.dycom[-1] / lim.dycom_inf - 1)
 
 
 # -- invariants at every station ---------------------------------------------------
 
-def test_flux_constraint_and_bounds_at_every_station():
+def test_flux_constraint_and_bounds_at_every_station(figures):
+    """Marching, default case, nxi = 40: the mass flux at every station, f in [0, 1]."""
     case = load_case(None, ["numerics.nxi=40"])  # the default case: coupled r = 2, 25 deg, L = 1000
     pb, res, c = _outlet(case)
-    assert np.abs(c.q / pb.column.Q - 1).max() < 1e-10
+    figures.roundoff("mass flux at every station (relative)", np.abs(c.q / pb.column.Q - 1).max())
     F = pb.column.split(res.z)[0]["f"]
     assert F.min() >= 0.0 and F.max() <= 1.0
     assert np.isfinite(res.z).all()
@@ -195,17 +196,17 @@ def test_baseline_runs_and_is_labelled(tmp_path):
 
 
 @pytest.mark.slow
-def test_order_in_nxi_coupled_scene_with_surface_grading():
-    """Coupled r = 2, 25 deg, L = 1000 on cells graded 30:1 toward the surface, N = 50 .. 400.
+def test_order_in_nxi_coupled_scene_with_surface_grading(figures):
+    """Order in nxi, coupled scene, cells graded 30 towards the surface, N = 50 .. 400.
 
-    Measured successive orders: h 1.85, 1.96; Delta y_com 1.92, 2.06 (from N = 25: 1.87 first); v_avg
-    2.70, 2.67 (superconvergent). Asserted: the least-squares order of h and Delta y_com at 2 within
-    0.15, every v_avg order at least 2 - 0.15. On uniform cells the surface boundary layer under the
-    receding inlet surface (thickness ~ C/(u |h'|) ~ 0.1 d) is unresolved and the order is only ~1.2.
-    """
+    The least-squares order of h and Delta y_com at 2; v_avg superconvergent (each at least
+    2 - 0.15). On uniform cells the surface boundary layer under the receding inlet surface
+    (thickness ~ C/(u |h'|) ~ 0.1 d) is unresolved and the order is only ~1.2."""
     case = load_case(None, ["numerics.surface_grading=30"])
     runs = (_outlet(case, n=n, rtol=1e-8)[2] for n in (50, 100, 200, 400))
     vals = [[c.h[-1], c.dycom[-1], c.v_avg[-1]] for c in runs]
     fit = fitted_order(vals)
-    assert np.all(np.abs(fit[:2] - 2.0) <= TOL_ORDER), (fit, successive_orders(vals))
-    assert np.all(successive_orders(vals)[:, 2] >= 2.0 - TOL_ORDER), successive_orders(vals)
+    orders = successive_orders(vals)
+    figures.order("h(L), Delta y_com(L): least-squares order", fit[:2], 2.0)
+    figures.note("h(L), Delta y_com(L): successive orders", orders[:, :2].T.ravel(), "the least-squares order is")
+    figures.above("v_avg(L): successive orders (superconvergent)", orders[:, 2], 2.0 - 0.15)

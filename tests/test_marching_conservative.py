@@ -27,9 +27,15 @@ from chutefem.runs.dispatch import run_case
 
 QUIET = lambda *a: None
 CONS = "model.transport=conservative"
-# every flux at every station: the per-station Newton tolerance, accumulated along x, sets the drift
-# (measured on the default case: volume 7.5e-12, mass 6.7e-11, heavy 2.0e-10); 1e-9 asserted
-FLUX_TOL = 1e-9
+
+
+# the per-station Newton tolerance, accumulated along x, sets these: bounds within 1.5x of the figures measured
+# (default case: volume 9.8e-13, mass 2.5e-12, heavy 7.6e-12; W(1) 1.9e-11 of max |W|; the flow scene's
+# volume flux 8.2e-12; the far field's heavy flux 1.40e-10 / 1.26e-10 at nxi 25 / 50)
+DEFAULT_FLUXES = {"volume": 1.4e-12, "mass": 3.8e-12, "heavy": 1.1e-11}
+W_SURFACE = 2.8e-11
+FLOW_VOLUME = 1.2e-11
+FAR_HEAVY = {25: 2e-10, 50: 1.8e-10}
 
 
 def _outlet(case, **kw):
@@ -55,92 +61,93 @@ def test_coloured_jacobian_with_vertical_velocity_matches_finite_differences(sce
     assert np.abs(J.toarray() - Jfd).max() <= 1e-7 * np.abs(Jfd).max()
 
 
-def test_default_case_conserves_volume_mass_and_heavy_flux_at_every_station(tmp_path):
-    """Default case (coupled r = 2, 25 deg, L = 1000, nxi = 25): every flux within FLUX_TOL (the
-    paper's model: heavy flux drifts by 3.5 %, volume flux by 1.8 %)."""
+def test_default_case_conserves_volume_mass_and_heavy_flux_at_every_station(tmp_path, figures):
+    """Marching conservative transport, default case (nxi = 25): the volume, mass and heavy fluxes at every station.
+
+    The per-station Newton tolerance, accumulated along x, sets them; the paper's model on the
+    same case drifts by percents (what the conservative transport removes)."""
     case = load_case(None, [CONS])
     out = run_case(case, "marching", tmp_path / "run", False, QUIET)
     s = json.loads((out / "summary.json").read_text())
     assert s["transport"] == "conservative" and s["converged"]
-    assert max(s["species_flux_drift"], s["flux_error"], s["volume_flux_error"]) <= FLUX_TOL, s
     assert 0.0 <= s["f_min"] and s["f_max"] <= 1.0
-    # the same from the profiles of every station, in the solver's quadrature
+    # from the profiles of every station, in the solver's quadrature (summary.json says the same)
     pb, res, c = _outlet(case)
     laws = case.laws()
     qV = c.h * c.v_avg
-    for q in (qV, c.q, c.q_H):
-        assert np.abs(q / q[0] - 1).max() <= FLUX_TOL
+    drifts = [float(np.abs(q / q[0] - 1).max()) for q in (qV, c.q, c.q_H)]
+    assert drifts == pytest.approx([s["volume_flux_error"], s["flux_error"], s["species_flux_drift"]], rel=1e-6)
+    for (name, limit), d in zip(DEFAULT_FLUXES.items(), drifts):
+        figures.below(f"{name} flux at every station (relative; Newton)", d, limit)
     # mass = phi (volume + (r - 1) heavy volume): conserved because both parts are
-    assert np.abs(c.q - (laws.phi * qV + (laws.r - 1) / laws.r * c.q_H)).max() < 1e-12 * c.q[0]
+    figures.roundoff("mass - phi (volume + (r - 1)/r heavy) (relative)",
+                     np.abs(c.q - (laws.phi * qV + (laws.r - 1) / laws.r * c.q_H)).max() / c.q[0])
     F = pb.column.split(res.z)[0]["f"]
     assert F.min() >= 0.0 and F.max() <= 1.0
     # W at the surface is -d(Q_V)/dx: zero to the Newton tolerance at every station
     w = pb.column.split(res.z)[0]["w"]
-    assert np.abs(w[1:, -1]).max() < 1e-8 * np.abs(w[1:]).max()
-    # and the paper's model on the same case does drift (what this variant removes)
+    figures.below("max |W(1)| / max |W| (Newton)", np.abs(w[1:, -1]).max() / np.abs(w[1:]).max(), W_SURFACE)
     cp = _outlet(load_case(None, []))[2]
-    assert np.abs(cp.q_H / cp.q_H[0] - 1).max() > 1e-2
+    figures.pin("the paper's transport: heavy-flux drift", np.abs(cp.q_H / cp.q_H[0] - 1).max())
 
 
-def test_flow_scene_conserves_and_tends_to_bagnold_state():
-    """Monodisperse 29 deg, L = 20000, nxi = 50: h(L) / h_inf - 1 measured 1e-6 (paper form: < 1e-4 asserted)."""
+def test_flow_scene_conserves_and_tends_to_bagnold_state(figures):
+    """Marching conservative flow scene, 29 deg, L = 20000, nxi = 50: the volume flux, and the Bagnold far field."""
     case = load_case(None, ["scene=flow", "chute.length=20000", "numerics.nxi=50", "chute.theta_deg=29", CONS])
     c = _outlet(case)[2]
-    assert np.abs(c.h * c.v_avg / (c.h[0] * c.v_avg[0]) - 1).max() <= FLUX_TOL
+    figures.below("volume flux at every station (relative; Newton)",
+                  np.abs(c.h * c.v_avg / (c.h[0] * c.v_avg[0]) - 1).max(), FLOW_VOLUME)
     h_inf = fully_developed(build_model(case)).h_inf
-    assert abs(c.h[-1] / h_inf - 1) < 1e-4
+    figures.pin("h(L) / h_inf - 1", c.h[-1] / h_inf - 1)
 
 
-def test_segregation_scene_paper_and_conservative_forms_coincide():
-    """Prescribed x-independent flow: W = 0 and d(h u f)/dx = h u f_x, so the two forms agree to round-off."""
-    zs = []
+def test_segregation_scene_paper_and_conservative_forms_coincide(figures):
+    """Marching segregation scene: the paper and conservative forms coincide (W = 0, d(h u f)/dx = h u f_x)."""
+    zs, drifts = [], []
     for t in ("paper", "conservative"):
         case = load_case(None, ["scene=segregation", f"model.transport={t}"])
         pb, res, c = _outlet(case)
-        assert np.abs(c.q_H / c.q_H[0] - 1).max() < 1e-11
+        drifts.append(np.abs(c.q_H / c.q_H[0] - 1).max())
         zs.append(res.z)
+    figures.roundoff("heavy flux at every station, paper / conservative (relative)", drifts)
     assert zs[0].shape == zs[1].shape
-    assert np.abs(zs[0] - zs[1]).max() < 1e-12
+    figures.roundoff("max difference of the two states", np.abs(zs[0] - zs[1]).max(), asserted="≤ 1e-13 (round-off)")
 
 
-# relative h and Delta y_com defects and max |f - f_inf| at x = L, measured at commit 8f16d34
-FAR_FIELD = {25: [-4.209e-4, -1.700e-3, 2.661e-3], 50: [-1.030e-4, -4.201e-4, 6.382e-4]}
+def test_far_field_is_fully_developed_state_of_inlet_fluxes(figures):
+    """Marching conservative far field, 25 deg, L = 1e5, graded 10: the fully developed state of the inlet fluxes.
 
-
-def test_far_field_is_fully_developed_state_of_inlet_fluxes():
-    """Default case on a long chute (L = 10^5 ~ 3.5 L_seg), cells graded 10:1, nxi = 25 and 50,
-    against chutefem.model.limits.fully_developed (inlet Q, Q_H): h / h_inf - 1, Delta y_com /
-    Delta y_com,inf - 1 and max |f - f_inf| at FAR_FIELD within 1 % (the remaining approach to the
-    limit at x = L is ~1e-5, below both), at order 2 in nxi within 0.15 (2.03, 2.02, 2.06)."""
+    h / h_inf - 1, Delta y_com / Delta y_com,inf - 1 and max |f - f_inf| at x = L (the remaining
+    approach to the limit there is ~1e-5, below all three) at order 2 in nxi."""
     errs = {}
-    for n in FAR_FIELD:
+    for n in (25, 50):
         case = load_case(None, ["chute.length=100000", f"numerics.nxi={n}", "numerics.surface_grading=10", CONS])
         pb, res, c = _outlet(case)
-        assert np.abs(c.q_H / c.q_H[0] - 1).max() <= FLUX_TOL
         fd = fully_developed(build_model(case))
         f = pb.column.split(res.z[-1])[0]["f"]
         f_exact = np.interp(pb.column.grid.xi, fd.profiles["xi"], fd.profiles["f"])
         errs[n] = np.array([c.h[-1] / fd.h_inf - 1, c.dycom[-1] / fd.dycom_inf - 1, np.abs(f - f_exact).max()])
-    for n, stated in FAR_FIELD.items():
-        assert errs[n] == pytest.approx(np.array(stated), rel=0.01), errs
-    orders = np.log2(errs[25] / errs[50])
-    assert np.all(np.abs(orders - 2.0) <= 0.15), orders
+        figures.pin(f"h / h_inf - 1, Delta y_com / Delta y_com_inf - 1, max |f - f_inf|; nxi = {n}", errs[n])
+        figures.below(f"heavy flux at every station, nxi = {n} (relative; Newton)",
+                      np.abs(c.q_H / c.q_H[0] - 1).max(), FAR_HEAVY[n])
+    figures.order("orders 25-50 (h, Delta y_com, f)", np.log2(errs[25] / errs[50]), 2.0)
 
 
-def test_order_in_nxi_coupled_conservative_graded():
-    """L = 500, cells graded 10:1, N = 25 .. 200: successive differences of h(L) and Delta y_com(L),
-    every successive order at 2 within 0.15 (measured h 2.03, 2.01; Delta y_com 2.08, 2.03)."""
+def test_order_in_nxi_coupled_conservative_graded(figures):
+    """Marching conservative, order in nxi, L = 500, graded 10, N = 25 .. 200: h(L) and Delta y_com(L)."""
     case = load_case(None, ["chute.length=500", "numerics.surface_grading=10", CONS])
     vals = np.array([[c.h[-1], c.dycom[-1]] for c in (_outlet(case, n=n, rtol=1e-8)[2] for n in (25, 50, 100, 200))])
     d = np.abs(np.diff(vals, axis=0))
     orders = np.log2(d[:-1] / d[1:])
-    assert np.all(np.abs(orders - 2.0) <= 0.15), orders
+    figures.order("h(L) orders 25-50-100-200", orders[:, 0], 2.0)
+    figures.order("Delta y_com(L) orders 25-50-100-200", orders[:, 1], 2.0)
 
 
-def test_order_in_dx_from_a_developed_station():
-    """BDF2 in x, fixed steps 4, 2, 1 against 1/8, coupled, Bagnold-shaped inlet, started at
-    x0 = 20 from an accurate adaptive solution to x = 120. Measured 2.01-2.02 in h, v_avg and
-    Delta y_com (2.00 with nxi = 50 and steps down to 1/2 against 1/32).
+def test_order_in_dx_from_a_developed_station(figures):
+    """Marching conservative, order in dx from a developed station: BDF2, fixed steps 4, 2, 1 against 1/8.
+
+    Coupled, Bagnold-shaped inlet, started at x0 = 20 from an accurate adaptive solution to
+    x = 120 (2.00 with nxi = 50 and steps down to 1/2 against 1/32).
 
     (Started at x = 0, fixed steps >= 1/64 do not resolve the inlet layer, x-scale
     ~1e-3 d, where |W| reaches ~10: that leaves an error ~1e-8 h that fixed steps
@@ -160,7 +167,7 @@ def test_order_in_dx_from_a_developed_station():
     ref = outlet(0.125)
     errs = np.array([np.abs(outlet(dx) - ref) for dx in (4.0, 2.0, 1.0)])
     orders = np.log2(errs[:-1] / errs[1:])
-    assert np.all(np.abs(orders - 2.0) < 0.15), orders
+    figures.order("h(L), v_avg(L), Delta y_com(L): orders 4-2-1", orders.T.ravel(), 2.0)
 
 
 def test_baseline_refuses_conservative_transport(tmp_path):

@@ -9,7 +9,9 @@ The step: e = E_REL |p|. The difference has a truncation error ~ e^2 |o'''| / 6 
 ~ delta |o| / e, delta the relative accuracy of a converged solve (Newton stops at |F| ~ 1e-10
 after a quadratic step, so delta ~ 1e-12). Measured on these cases the error falls as e^2 down
 to e = 1e-5 |p| (2e-5 -> 1e-7 relative for theta and mu_s from e = 1e-4 |p| to 1e-5 |p|), where
-both terms are ~1e-7, two decades below the 1e-5 the derivatives are held to.
+both terms are ~1e-7. That difference is the figure each comparison holds, within 1.5x of the
+one measured (FD_AGREEMENT): a derivative off by more than the central difference's own error
+fails.
 """
 
 from __future__ import annotations
@@ -26,7 +28,12 @@ from chutefem.runs.dispatch import solve as solve_case
 from chutefem.runs.sensitivity import sensitivity, station_requests
 
 E_REL = 1e-5
-TOL = 1e-5  # |derivative - difference| / max over the stations of |difference|, per quantity and parameter
+# max |derivative - difference| / max over the stations of |difference|, over the quantities and parameters;
+# the central difference's own truncation error and noise set it
+# (measured 2.9e-8, 1.1e-9, 3.2e-8; 9.9e-10, 5.9e-9, 1.45e-8)
+FD_AGREEMENT = {"coupled": 4.3e-8, "flow": 1.6e-9, "segregation": 4.7e-8, "model.transport=conservative": 1.45e-9,
+                "numerics.species_scheme=galerkin": 8.7e-9, "numerics.degree=2": 2.1e-8}
+FORWARD_ADJOINT = 1.25e-13  # the tangent and adjoint solves' relative residual 1e-14 sets it (measured 8.5e-14)
 
 SMALL = ["numerics.nx=30", "numerics.nxi=6", "chute.length=200"]
 SCENES = {
@@ -70,11 +77,18 @@ def _table(res, keys, requests):
 
 
 @pytest.mark.slow
-def test_derivatives_match_central_differences(scene_result, record_property):
+def test_derivatives_match_central_differences(scene_result, figures):
+    """Every derivative against central differences of two independent solves, every quantity at every station.
+
+    One CI-sized case per scene: coupled (c, r, a, theta, h0, U, f0, u_b), flow (mu_s, theta,
+    h0, u_b), segregation (b, c; h and v_avg are exactly independent of them there)."""
     scene, case, keys, res = scene_result
     requests = station_requests(case)
     values, D = _table(res, keys, requests)
-    np.testing.assert_allclose(values, _profiles(case, requests), rtol=1e-10, atol=1e-12)  # the same solution
+    # the same solution: the parameters as DG0 fields (differentiable) against a plain solve's Constants
+    plain = _profiles(case, requests)
+    figures.roundoff("fields against Constants: max relative difference of the values",
+                     np.max(np.abs(values - plain) / np.maximum(np.abs(plain), 1.0)))
     worst = {}
     for j, key in enumerate(keys):
         fd = _central_difference(case, key, requests)
@@ -85,13 +99,13 @@ def test_derivatives_match_central_differences(scene_result, record_property):
                 assert scale == 0.0 and np.all(D[sel, j] == 0.0), (key, q)
                 continue
             assert scale > 0.0, (key, q)
-            err = np.max(np.abs(D[sel, j] - fd[sel])) / scale
-            worst[f"{key}:{q}"] = float(err)
-            assert err <= TOL, (key, q, D[sel, j], fd[sel])
-    record_property("max_relative_difference", worst)
+            worst[f"{key}:{q}"] = float(np.max(np.abs(D[sel, j] - fd[sel])) / scale)
+    figures.below("max relative difference, derivative against central difference", max(worst.values()),
+                  FD_AGREEMENT[scene])
 
 
-def test_forward_and_adjoint_agree_to_round_off():
+def test_forward_and_adjoint_agree_to_round_off(figures):
+    """Forward and adjoint derivatives agree (every tangent and adjoint solve to a relative residual of 1e-14)."""
     path, sets, keys = SCENES["coupled"]
     case = load_case(path, sets)
     fwd = sensitivity(case, keys, "forward", MPI.COMM_SELF, quiet)
@@ -103,7 +117,7 @@ def test_forward_and_adjoint_agree_to_round_off():
     _, Df = _table(fwd, keys, requests)
     _, Da = _table(adj, keys, requests)
     scale = np.max(np.abs(Df), axis=0)
-    assert np.max(np.abs(Df - Da) / scale) < 1e-11
+    figures.below("max |forward - adjoint| / max |forward|", np.max(np.abs(Df - Da) / scale), FORWARD_ADJOINT)
 
 
 def test_auto_mode_takes_fewer_solves():
@@ -190,15 +204,18 @@ def test_command_writes_csv_and_json(cli, tmp_path):
 @pytest.mark.slow
 @pytest.mark.parametrize("variant", ["model.transport=conservative", "numerics.species_scheme=galerkin",
                                      "numerics.degree=2"])
-def test_other_discretisations_differentiate_exactly_too(variant):
-    """The derivatives go through the forms, whatever the species scheme, transport or degree."""
+def test_other_discretisations_differentiate_exactly_too(variant, figures):
+    """The derivatives go through the forms, whatever the species scheme, transport or degree: against central
+    differences."""
     keys = ("material.c", "inlet.velocity.mean")
     case = load_case("cases/default.yaml", SMALL + [variant])
     res = sensitivity(case, keys, "forward", MPI.COMM_SELF, quiet)
     requests = station_requests(case)
     _, D = _table(res, keys, requests)
+    worst = 0.0
     for j, key in enumerate(keys):
         fd = _central_difference(case, key, requests)
         for q in params.quantities(case.scene):
             sel = np.array([r[0] == q for r in requests])
-            assert np.max(np.abs(D[sel, j] - fd[sel])) <= TOL * np.max(np.abs(fd[sel])), (variant, key, q)
+            worst = max(worst, float(np.max(np.abs(D[sel, j] - fd[sel])) / np.max(np.abs(fd[sel]))))
+    figures.below("max relative difference, derivative against central difference", worst, FD_AGREEMENT[variant])
