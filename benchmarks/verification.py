@@ -27,7 +27,7 @@ sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / "tests"))
 from figures import COLUMNS, escape, format_values
 
-from chutefem.provenance import write_table
+from chutefem.provenance import table_note
 
 # section -> the tests whose figures its table holds (a file, or file::test)
 SECTIONS = {
@@ -184,13 +184,14 @@ def main() -> None:
             print(name, *SECTIONS[name], sep="\n  ")
         return
     chosen = {n: SECTIONS[n] for n in names}
+    note = table_note(sys.argv, ROOT)  # the code that measures: the tree as the tests start
     records = run_tests([s for sel in chosen.values() for s in sel])
     for name in names:
         mine = [r for r in records if section_of(r["test"], chosen) == name]
         if not mine:
             raise SystemExit(f"section {name}: its tests recorded no figure")
         target = ROOT / "docs" / "results" / f"verification_{name}.md"
-        write_table(target, table_rows(mine), sys.argv, ROOT, REMARK)
+        target.write_text(f"{note} {REMARK}\n\n" + "\n".join(table_rows(mine)) + "\n")
         print(f"wrote {target.relative_to(ROOT)} ({len(mine)} figures)")
 
 
