@@ -1,4 +1,4 @@
-"""Sensitivity of the published quantities to the regularisation (issue: stiff cases).
+"""Sensitivity of the published quantities to the regularisation, the shear-rate floor delta.
 
 The model's only regularisation is the shear-rate floor delta in
 |gd| -> sqrt(gd^2 + delta^2) (physics.py). The free surface P -> 0 needs none

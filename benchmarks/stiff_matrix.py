@@ -137,7 +137,7 @@ def rows(root: Path, res: dict):
 
 
 def combinations(plug_sets: list[str], res: dict) -> list:
-    """The combinations that bite (issue #14, item 4), each with the paper's and the conservative transport:
+    """The combinations that bite, each with the paper's and the conservative transport:
     r in {1.01, 2.7, 5, 10, 20} at 25 and 29 deg; r = 5 at both ends of the flowing window, with f_T near
     0 and 1, behind the near-plug inlet, on a 40000 d chute and with slip 4.9."""
     both = ("fem", "marching")

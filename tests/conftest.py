@@ -80,6 +80,22 @@ def cli():
     return run_cli
 
 
+# the tiny cases the tests repeat: a 200 d chute on 30 x 6 cells (sensitivities, calibration), a 100 d
+# chute on 12 x 4 (the forms' structure)
+SMALL = ["numerics.nx=30", "numerics.nxi=6", "chute.length=200"]
+TINY = ["numerics.nx=12", "numerics.nxi=4", "chute.length=100.0"]
+
+
+def march_profiles(case, **kw):
+    """The marching solver on ``case`` (``kw``: march's n, grading, rtol, dx), quietly: (problem, result,
+    column profiles at every station)."""
+    from chutefem.marching.solve import column_profiles, march
+    from chutefem.runs.dispatch import quiet
+
+    pb, res = march(case, log=quiet, **kw)
+    return pb, res, column_profiles(pb.column, res.x, res.z)
+
+
 # 160 x 60 = 9600 cells: two sequencing levels (strategy.MAX_COARSE_CELLS = 8000), so that the
 # finest mesh is tried first (strategy._direct); below the columns start's and the lean thresholds
 TWO_LEVELS = ["numerics.nx=160", "numerics.nxi=60"]

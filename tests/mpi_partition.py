@@ -16,7 +16,9 @@ import numpy as np
 from dolfinx import fem
 from mpi4py import MPI
 
+from chutefem.case_model import build_model
 from chutefem.fem import strategy
+from chutefem.fem.discretisation import Discretisation
 from chutefem.fem.mesh import create_mesh
 from chutefem.loading import load_case
 
@@ -26,7 +28,7 @@ def main(argv: list[str]) -> None:
     overrides = [argv[i + 1] for i, a in enumerate(argv) if a == "--set"]
     case = load_case(case_path, overrides)
     comm = MPI.COMM_WORLD
-    mesh, _ = create_mesh(strategy.target_grid(case), comm)
+    mesh, _ = create_mesh(strategy.target_grid(case, build_model(case), Discretisation.of_case(case)), comm)
     V = fem.functionspace(mesh, ("Lagrange", 1))
     x = V.tabulate_dof_coordinates()[: V.dofmap.index_map.size_local, 0]
     owned = np.unique(np.round(x, 9))

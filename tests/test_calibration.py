@@ -11,6 +11,7 @@ import json
 
 import numpy as np
 import pytest
+from conftest import SMALL
 from mpi4py import MPI
 
 from chutefem import parameters as params
@@ -20,7 +21,6 @@ from chutefem.runs import calibration as cal
 from chutefem.runs.dispatch import quiet
 from chutefem.runs.dispatch import solve as solve_case
 
-SMALL = ["numerics.nx=30", "numerics.nxi=6", "chute.length=200"]
 TRUE = {"material.a": 0.07, "material.b": 0.05, "material.c": 0.8}
 # the recovered values' relative error, the solves' precision over the fit's conditioning (measured <= 1.0e-10)
 RECOVERY = 1.45e-10

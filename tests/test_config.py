@@ -179,7 +179,7 @@ def test_missing_case_file():
     assert res.returncode == 2 and "does not exist" in res.stderr
 
 
-# Malformed values that the schema alone let through (issue #17): each must stop `validate` and `run` with
+# Malformed values that the schema alone would let through: each must stop `validate` and `run` with
 # exit 2 and the key path before any solve. (description, case text, words the message must contain)
 STRICT = [
     ("length inf", GOOD.replace("length: 1000.0", "length: .inf"), ["chute.length", "not a finite number", "line 3"]),

@@ -8,10 +8,10 @@ computed from theta, phi, mu(I), a and r: only b and c are coefficients of its f
 import math
 
 import pytest
+from conftest import TINY
 
 from chutefem.loading import load_case
 
-TINY = ["numerics.nx=12", "numerics.nxi=4", "chute.length=100.0"]
 OTHER = ["chute.theta_deg=27.5", "material.solids_fraction=0.6", "material.mu_s=0.38", "material.mu_m=0.75",
          "material.I0=0.4", "material.a=0.01", "material.b=0.05", "material.c=2.5", "material.density_ratio=2.5"]
 

@@ -1,4 +1,4 @@
-"""Cells across the layer that carry the inlet profile's mass flux (fem/inlet_grid.py, issue 14 item 2)."""
+"""Cells across the layer that carry the inlet profile's mass flux (fem/inlet_grid.py)."""
 
 from pathlib import Path
 

@@ -11,19 +11,17 @@ import json
 import numpy as np
 import pytest
 import scipy.sparse as sp
-from conftest import central_difference_jacobian
+from conftest import central_difference_jacobian, march_profiles
 
 from chutefem.case_model import build_model
 from chutefem.errors import SolverError
 from chutefem.loading import load_case
 from chutefem.marching.jacobian import ColouredJacobian
 from chutefem.marching.problem import build_problem
-from chutefem.marching.solve import column_profiles, march
+from chutefem.marching.solve import march
 from chutefem.model.closures import bernoulli, exclusion_flux
 from chutefem.model.limits import binary_state, fully_developed, segregation_limit
-from chutefem.runs.dispatch import run_case
-
-QUIET = lambda *a: None
+from chutefem.runs.dispatch import quiet, run_case
 
 
 def successive_orders(values):
@@ -38,10 +36,6 @@ def fitted_order(values):
     d = np.log2(np.abs(np.diff(np.asarray(values), axis=0)))
     return -np.polyfit(np.arange(d.shape[0]), d, 1)[0]
 
-
-def _outlet(case, **kw):
-    pb, res = march(case, log=QUIET, **kw)
-    return pb, res, column_profiles(pb.column, res.x, res.z)
 
 
 # -- building blocks -------------------------------------------------------------
@@ -83,10 +77,10 @@ def test_species_flux_detailed_balance_and_bounds():
 def test_order_in_dx_is_two_flow_scene(figures):
     """Order in dx, flow scene, Bagnold inlet: BDF2 in x, fixed steps 4, 2, 1 against dx = 1/8."""
     case = load_case(None, ["scene=flow", "chute.length=200", "inlet.velocity.profile=bagnold"])
-    ref = _outlet(case, n=30, dx=0.125)[2]
+    ref = march_profiles(case, n=30, dx=0.125)[2]
     errs = []
     for dx in (4.0, 2.0, 1.0):
-        c = _outlet(case, n=30, dx=dx)[2]
+        c = march_profiles(case, n=30, dx=dx)[2]
         errs.append([abs(c.h[-1] - ref.h[-1]), abs(c.v_avg[-1] - ref.v_avg[-1])])
     orders = np.log2(np.array(errs[:-1]) / np.array(errs[1:]))
     figures.order("h(L), v_avg(L): orders 4-2-1", orders.ravel(), 2.0)
@@ -95,7 +89,7 @@ def test_order_in_dx_is_two_flow_scene(figures):
 def test_order_in_nxi_is_two_flow_scene(figures):
     """Order in nxi, flow scene: finite volumes in xi, h and v_avg at x = L, N = 25 .. 200 (adaptive x, rtol 1e-8)."""
     case = load_case(None, ["scene=flow", "chute.length=1000"])
-    vals = [[c.h[-1], c.v_avg[-1]] for c in (_outlet(case, n=n, rtol=1e-8)[2] for n in (25, 50, 100, 200))]
+    vals = [[c.h[-1], c.v_avg[-1]] for c in (march_profiles(case, n=n, rtol=1e-8)[2] for n in (25, 50, 100, 200))]
     orders = successive_orders(vals)
     figures.order("h(L) orders 25-50-100-200", orders[:, 0], 2.0)
     figures.order("v_avg(L) orders 25-50-100-200", orders[:, 1], 2.0)
@@ -104,7 +98,7 @@ def test_order_in_nxi_is_two_flow_scene(figures):
 def test_order_in_nxi_segregation_scene(figures):
     """Order in nxi, segregation scene: species transport on the frozen flow, Delta y_com at x = L, N = 50 .. 400."""
     case = load_case(None, ["scene=segregation", "chute.length=1000"])
-    orders = successive_orders([_outlet(case, n=n, rtol=1e-8)[2].dycom[-1] for n in (50, 100, 200, 400)])
+    orders = successive_orders([march_profiles(case, n=n, rtol=1e-8)[2].dycom[-1] for n in (50, 100, 200, 400)])
     figures.order("Delta y_com(L) orders 50-100-200-400", orders, 2.0)
 
 
@@ -114,7 +108,7 @@ def test_flow_tends_to_bagnold_state(figures):
     """Marching flow far field, 29 deg, L = 20000, nxi = 50: h(L) / h_inf - 1, the xi-discretisation error,
     saturated."""
     case = load_case(None, ["scene=flow", "chute.length=20000", "numerics.nxi=50"])
-    c = _outlet(case)[2]
+    c = march_profiles(case)[2]
     h_inf = fully_developed(build_model(case)).h_inf
     figures.pin("h(L) / h_inf - 1", c.h[-1] / h_inf - 1)
     figures.below("saturation: |h(L) - h 19 stations before| / h_inf", abs(c.h[-1] - c.h[-20]) / h_inf, 1e-12)
@@ -125,7 +119,7 @@ def test_coupled_tends_to_fully_developed_state_of_the_outlet_heavy_flux(figures
     flux."""
     case = load_case(None, ["chute.theta_deg=29", "chute.length=100000", "numerics.nxi=50",
                             "numerics.surface_grading=1"])  # uniform cells, as pinned
-    pb, res, c = _outlet(case)
+    pb, res, c = march_profiles(case)
     fd = binary_state(case.laws(), pb.column.Q, float(c.q_H[-1]))
     f = pb.column.split(res.z[-1])[0]["f"]
     f_exact = np.interp(pb.column.grid.xi, fd.profiles["xi"], fd.profiles["f"])
@@ -139,7 +133,7 @@ def test_segregation_conserves_heavy_flux_and_tends_to_equilibrium(figures):
 
     The prescribed u is x-independent, so the heavy flux is conserved to round-off."""
     case = load_case(None, ["scene=segregation", "chute.length=100000", "numerics.nxi=50"])
-    pb, res, c = _outlet(case)
+    pb, res, c = march_profiles(case)
     figures.roundoff("heavy flux at every station (relative)", np.abs(c.q_H / c.q_H[0] - 1).max())  # prescribed u
     lim = segregation_limit(build_model(case).kinematics)
     f = pb.column.split(res.z[-1])[0]["f"]
@@ -153,7 +147,7 @@ def test_segregation_conserves_heavy_flux_and_tends_to_equilibrium(figures):
 def test_flux_constraint_and_bounds_at_every_station(figures):
     """Marching, default case, nxi = 40: the mass flux at every station, f in [0, 1]."""
     case = load_case(None, ["numerics.nxi=40"])  # the default case: coupled r = 2, 25 deg, L = 1000
-    pb, res, c = _outlet(case)
+    pb, res, c = march_profiles(case)
     figures.roundoff("mass flux at every station (relative)", np.abs(c.q / pb.column.Q - 1).max())
     F = pb.column.split(res.z)[0]["f"]
     assert F.min() >= 0.0 and F.max() <= 1.0
@@ -164,7 +158,7 @@ def test_flux_constraint_and_bounds_at_every_station(figures):
 
 def test_marching_run_writes_the_shared_outputs(tmp_path):
     case = load_case(None, ["chute.length=200", "numerics.nxi=20"])
-    out = run_case(case, "marching", tmp_path / "run", False, QUIET)
+    out = run_case(case, "marching", tmp_path / "run", False, quiet)
     s = json.loads((out / "summary.json").read_text())
     for key in ("case", "scene", "method", "mesh", "unknowns", "newton_iterations", "continuation_steps",
                 "wall_time_s", "converged", "h_outlet", "v_avg_outlet", "L_flow", "L_seg", "flux_error",
@@ -183,12 +177,12 @@ def test_marching_run_writes_the_shared_outputs(tmp_path):
 def test_newton_failure_raises_solver_error_naming_station():
     case = load_case(None, ["chute.length=100", "numerics.nxi=10", "numerics.dx=50", "numerics.newton_max_it=1"])
     with pytest.raises(SolverError, match="station x ="):
-        march(case, log=QUIET)
+        march(case, log=quiet)
 
 
 def test_baseline_runs_and_is_labelled(tmp_path):
     case = load_case(None, ["chute.length=5"])
-    out = run_case(case, "baseline", tmp_path / "baseline", False, QUIET)
+    out = run_case(case, "baseline", tmp_path / "baseline", False, quiet)
     s = json.loads((out / "summary.json").read_text())
     assert s["method"] == "baseline" and s["mesh"]["nxi"] == 200 and s["mesh"]["steps"] == 5
     assert s["flux_error"] < 1e-6
@@ -203,7 +197,7 @@ def test_order_in_nxi_coupled_scene_with_surface_grading(figures):
     2 - 0.15). On uniform cells the surface boundary layer under the receding inlet surface
     (thickness ~ C/(u |h'|) ~ 0.1 d) is unresolved and the order is only ~1.2."""
     case = load_case(None, ["numerics.surface_grading=30"])
-    runs = (_outlet(case, n=n, rtol=1e-8)[2] for n in (50, 100, 200, 400))
+    runs = (march_profiles(case, n=n, rtol=1e-8)[2] for n in (50, 100, 200, 400))
     vals = [[c.h[-1], c.dycom[-1], c.v_avg[-1]] for c in runs]
     fit = fitted_order(vals)
     orders = successive_orders(vals)

@@ -13,7 +13,7 @@ import json
 
 import numpy as np
 import pytest
-from conftest import central_difference_jacobian
+from conftest import central_difference_jacobian, march_profiles
 
 from chutefem.case_model import build_model
 from chutefem.errors import InputError
@@ -23,9 +23,8 @@ from chutefem.marching.problem import build_problem
 from chutefem.marching.solve import column_profiles, march
 from chutefem.marching.stepper import Marcher, MarchSettings
 from chutefem.model.limits import fully_developed
-from chutefem.runs.dispatch import run_case
+from chutefem.runs.dispatch import quiet, run_case
 
-QUIET = lambda *a: None
 CONS = "model.transport=conservative"
 
 
@@ -37,10 +36,6 @@ W_SURFACE = 2.8e-11
 FLOW_VOLUME = 1.2e-11
 FAR_HEAVY = {25: 2e-10, 50: 1.8e-10}
 
-
-def _outlet(case, **kw):
-    pb, res = march(case, log=QUIET, **kw)
-    return pb, res, column_profiles(pb.column, res.x, res.z)
 
 
 @pytest.mark.parametrize("scene", ["coupled", "flow", "segregation"])
@@ -67,12 +62,12 @@ def test_default_case_conserves_volume_mass_and_heavy_flux_at_every_station(tmp_
     The per-station Newton tolerance, accumulated along x, sets them; the paper's model on the
     same case drifts by percents (what the conservative transport removes)."""
     case = load_case(None, [CONS])
-    out = run_case(case, "marching", tmp_path / "run", False, QUIET)
+    out = run_case(case, "marching", tmp_path / "run", False, quiet)
     s = json.loads((out / "summary.json").read_text())
     assert s["transport"] == "conservative" and s["converged"]
     assert 0.0 <= s["f_min"] and s["f_max"] <= 1.0
     # from the profiles of every station, in the solver's quadrature (summary.json says the same)
-    pb, res, c = _outlet(case)
+    pb, res, c = march_profiles(case)
     laws = case.laws()
     qV = c.h * c.v_avg
     drifts = [float(np.abs(q / q[0] - 1).max()) for q in (qV, c.q, c.q_H)]
@@ -87,14 +82,14 @@ def test_default_case_conserves_volume_mass_and_heavy_flux_at_every_station(tmp_
     # W at the surface is -d(Q_V)/dx: zero to the Newton tolerance at every station
     w = pb.column.split(res.z)[0]["w"]
     figures.below("max |W(1)| / max |W| (Newton)", np.abs(w[1:, -1]).max() / np.abs(w[1:]).max(), W_SURFACE)
-    cp = _outlet(load_case(None, []))[2]
+    cp = march_profiles(load_case(None, []))[2]
     figures.pin("the paper's transport: heavy-flux drift", np.abs(cp.q_H / cp.q_H[0] - 1).max())
 
 
 def test_flow_scene_conserves_and_tends_to_bagnold_state(figures):
     """Marching conservative flow scene, 29 deg, L = 20000, nxi = 50: the volume flux, and the Bagnold far field."""
     case = load_case(None, ["scene=flow", "chute.length=20000", "numerics.nxi=50", "chute.theta_deg=29", CONS])
-    c = _outlet(case)[2]
+    c = march_profiles(case)[2]
     figures.below("volume flux at every station (relative; Newton)",
                   np.abs(c.h * c.v_avg / (c.h[0] * c.v_avg[0]) - 1).max(), FLOW_VOLUME)
     h_inf = fully_developed(build_model(case)).h_inf
@@ -106,7 +101,7 @@ def test_segregation_scene_paper_and_conservative_forms_coincide(figures):
     zs, drifts = [], []
     for t in ("paper", "conservative"):
         case = load_case(None, ["scene=segregation", f"model.transport={t}"])
-        pb, res, c = _outlet(case)
+        pb, res, c = march_profiles(case)
         drifts.append(np.abs(c.q_H / c.q_H[0] - 1).max())
         zs.append(res.z)
     figures.roundoff("heavy flux at every station, paper / conservative (relative)", drifts)
@@ -122,7 +117,7 @@ def test_far_field_is_fully_developed_state_of_inlet_fluxes(figures):
     errs = {}
     for n in (25, 50):
         case = load_case(None, ["chute.length=100000", f"numerics.nxi={n}", "numerics.surface_grading=10", CONS])
-        pb, res, c = _outlet(case)
+        pb, res, c = march_profiles(case)
         fd = fully_developed(build_model(case))
         f = pb.column.split(res.z[-1])[0]["f"]
         f_exact = np.interp(pb.column.grid.xi, fd.profiles["xi"], fd.profiles["f"])
@@ -136,7 +131,8 @@ def test_far_field_is_fully_developed_state_of_inlet_fluxes(figures):
 def test_order_in_nxi_coupled_conservative_graded(figures):
     """Marching conservative, order in nxi, L = 500, graded 10, N = 25 .. 200: h(L) and Delta y_com(L)."""
     case = load_case(None, ["chute.length=500", "numerics.surface_grading=10", CONS])
-    vals = np.array([[c.h[-1], c.dycom[-1]] for c in (_outlet(case, n=n, rtol=1e-8)[2] for n in (25, 50, 100, 200))])
+    runs = (march_profiles(case, n=n, rtol=1e-8)[2] for n in (25, 50, 100, 200))
+    vals = np.array([[c.h[-1], c.dycom[-1]] for c in runs])
     d = np.abs(np.diff(vals, axis=0))
     orders = np.log2(d[:-1] / d[1:])
     figures.order("h(L) orders 25-50-100-200", orders[:, 0], 2.0)
@@ -156,7 +152,7 @@ def test_order_in_dx_from_a_developed_station(figures):
     """
     case = load_case(None, ["chute.length=20", "inlet.velocity.profile=bagnold", "numerics.nxi=20",
                             "numerics.surface_grading=10", CONS])
-    pb, res = march(case, log=QUIET, rtol=1e-10)
+    pb, res = march(case, log=quiet, rtol=1e-10)
     col = pb.column
 
     def outlet(dx):
@@ -173,4 +169,4 @@ def test_order_in_dx_from_a_developed_station(figures):
 def test_baseline_refuses_conservative_transport(tmp_path):
     case = load_case(None, ["chute.length=5", CONS])
     with pytest.raises(InputError, match="transport"):
-        run_case(case, "baseline", tmp_path / "p", False, QUIET)
+        run_case(case, "baseline", tmp_path / "p", False, quiet)

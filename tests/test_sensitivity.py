@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from conftest import SMALL
 from mpi4py import MPI
 
 from chutefem import parameters as params
@@ -35,7 +36,6 @@ FD_AGREEMENT = {"coupled": 4.3e-8, "flow": 1.6e-9, "segregation": 4.7e-8, "model
                 "numerics.species_scheme=galerkin": 8.7e-9, "numerics.degree=2": 2.1e-8}
 FORWARD_ADJOINT = 1.25e-13  # the tangent and adjoint solves' relative residual 1e-14 sets it (measured 8.5e-14)
 
-SMALL = ["numerics.nx=30", "numerics.nxi=6", "chute.length=200"]
 SCENES = {
     # coupled: every class; slip 0.5 so that a central difference in it stays in the schema (u_b >= 0)
     "coupled": ("cases/default.yaml", SMALL + ["base.slip_velocity=0.5", "material.a=0.05"],

@@ -1,5 +1,5 @@
 """Stage decisions of the FEM Newton (fem/stopping.py): PETSc's default test kept, stagnation and
-the residual floor added (issue 14)."""
+the residual floor added."""
 
 import warnings
 

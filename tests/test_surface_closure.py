@@ -15,21 +15,20 @@ import sys
 
 import numpy as np
 import pytest
-from conftest import ROOT, central_difference_jacobian
+from conftest import ROOT, central_difference_jacobian, march_profiles
 
 from chutefem.errors import InputError
 from chutefem.loading import load_case
 from chutefem.marching.jacobian import ColouredJacobian
 from chutefem.marching.problem import build_problem
-from chutefem.marching.solve import column_profiles, march
-from chutefem.runs.dispatch import run_case
+from chutefem.runs.dispatch import quiet, run_case
 
 sys.path.insert(0, str(ROOT / "postprocess"))
-from surface_closure import ISSUE_OVERRIDES, probe  # the script's case and probes, so that the two cannot drift
+from surface_closure import RECEDING_OVERRIDES, probe  # the script's case and probes, so that the two cannot drift
 
-QUIET = lambda *a: None
-# the case of issue #19 on its first 200 d, where the layer thins fastest (h' from -0.025 to -0.003)
-RECEDING = ISSUE_OVERRIDES + ["chute.length=200"]
+# the receding case (postprocess/surface_closure.py) on its first 200 d, where the layer thins fastest
+# (h' from -0.025 to -0.003)
+RECEDING = RECEDING_OVERRIDES + ["chute.length=200"]
 # an inlet faster and thinner than the far field: the layer thickens from 10 to 12.4 d in 200 d
 THICKENING = ["chute.theta_deg=25", "inlet.height=10", "inlet.velocity.mean=8", "chute.length=200"]
 
@@ -38,9 +37,9 @@ LEVELS = (100, 200, 400)
 
 
 def _solve(sets, closure, n, rtol=1e-7):
-    case = load_case(None, sets + [f"numerics.surface_closure={closure}"])
-    pb, res = march(case, log=QUIET, n=n, grading=10.0, rtol=rtol)
-    return pb.column, res, column_profiles(pb.column, res.x, res.z)
+    pb, res, profiles = march_profiles(load_case(None, sets + [f"numerics.surface_closure={closure}"]), n=n,
+                                       grading=10.0, rtol=rtol)
+    return pb.column, res, profiles
 
 
 @pytest.fixture(scope="module")
@@ -74,7 +73,7 @@ def test_zero_flux_jacobian_matches_finite_differences(hdot_sign):
 
 @pytest.mark.slow
 def test_zero_flux_converges_at_order_one_to_the_limit_of_the_trace_closure(receding, figures):
-    """Receding layer (the issue's case on its first 200 d), nxi 100, 200, 400 graded 10: both closures converge to
+    """Receding layer (the receding case on its first 200 d), nxi 100, 200, 400 graded 10: both closures converge to
     one limit.
 
     At a receding surface the converged profile tends to f = 1 like 1 - f ~ (h - y)^(1/2)
@@ -85,7 +84,7 @@ def test_zero_flux_converges_at_order_one_to_the_limit_of_the_trace_closure(rece
     h through the mass-flux constraint. The trace closure (f_N^20 = phi) needs only its top
     cell at f_N ~ 0.89, a ~10x smaller deficit: a higher order on this range. The two
     Richardson limits then agree to a small fraction of the closures' gap at nxi 400 (the
-    issue's claim, limits 0.5 % apart, would fail it). At x = 100 (h' = -0.006) the top cells
+    reported claim, limits 0.5 % apart, would fail it). At x = 100 (h' = -0.006) the top cells
     differ by O(1), yet 0.1 d below the surface the profiles agree. Every figure is a
     deterministic discretisation figure: pinned."""
     h = {c: [r[2].h[-1] for r in rs] for c, rs in receding.items()}
@@ -151,8 +150,8 @@ def test_forced_traces_have_no_bounded_or_no_positive_solution(tmp_path, figures
 
 
 @pytest.mark.slow
-def test_conservative_transport_converges_at_order_two_on_the_issue_case(figures):
-    """Conservative transport on the issue's case (L = 1000), nxi 100, 200, 400 graded 10: order 2 to its own limit.
+def test_conservative_transport_converges_at_order_two_on_the_receding_case(figures):
+    """Conservative transport on the receding case (L = 1000), nxi 100, 200, 400 graded 10: order 2 to its own limit.
 
     Nothing crosses the surface (W(1) = 0), so there is no closure: the heavy flux is conserved
     to the marching solver's Newton tolerance, and h(L) converges at order 2 to a limit about
@@ -170,10 +169,9 @@ CONSERVATIVE_HEAVY = 1e-9  # the per-station Newton tolerance accumulated along 
 
 
 def _conservative(n):
-    """The issue's case with the conservative transport (no closure), marching, rtol 1e-8: its column profiles."""
-    case = load_case(None, ISSUE_OVERRIDES + ["chute.length=1000", "model.transport=conservative"])
-    pb, res = march(case, log=QUIET, n=n, grading=10.0, rtol=1e-8)
-    return column_profiles(pb.column, res.x, res.z)
+    """The receding case with the conservative transport (no closure), marching, rtol 1e-8: its column profiles."""
+    case = load_case(None, RECEDING_OVERRIDES + ["chute.length=1000", "model.transport=conservative"])
+    return march_profiles(case, n=n, grading=10.0, rtol=1e-8)[2]
 
 
 def test_closures_agree_on_a_thickening_layer(figures):
@@ -213,7 +211,7 @@ def test_closures_agree_on_a_thickening_layer(figures):
 def test_summary_reports_the_closure(tmp_path, method, sets, expected):
     """summary.json names the surface closure a coupled paper-transport run used (None where nothing crosses)."""
     short = ["chute.length=20", "numerics.nxi=8", "numerics.nx=10"]
-    out = run_case(load_case(None, short + sets), method, tmp_path / "run", force=True, log=QUIET)
+    out = run_case(load_case(None, short + sets), method, tmp_path / "run", force=True, log=quiet)
     assert json.loads((out / "summary.json").read_text())["surface_closure"] == expected
 
 
@@ -221,7 +219,7 @@ def test_summary_reports_the_closure(tmp_path, method, sets, expected):
 def test_other_methods_refuse_zero_flux(method, tmp_path):
     case = load_case(None, ["numerics.surface_closure=zero_flux"])
     with pytest.raises(InputError, match=r"numerics.surface_closure = 'zero_flux' is not available with --method"):
-        run_case(case, method, tmp_path / "run", force=True, log=QUIET)
+        run_case(case, method, tmp_path / "run", force=True, log=quiet)
     assert not (tmp_path / "run").exists()
 
 
