@@ -25,7 +25,7 @@ from chutefem.runs.folder import read_run
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
-from chutefem.provenance import write_table
+from chutefem.provenance import table_note
 
 # what the tables' figures depend on (the profiles' changes with the shear-rate floor): tests/test_results_current.py
 # fails when a table is older than the last commit that changed one of these
@@ -65,6 +65,7 @@ def main() -> None:
     ap.add_argument("--case", type=Path, default=ROOT / "cases" / "default.yaml")
     ap.add_argument("--table", type=Path, default=ROOT / "docs" / "results" / "regularisation.md")
     a = ap.parse_args()
+    note = table_note(sys.argv, ROOT)  # the code measured: the tree as the runs start
     tmp = Path(tempfile.mkdtemp(prefix="chutefem_reg_"))
     deltas = (1e-6, 5e-7, 2.5e-7)
     lines = ["| method | delta | " + " | ".join(f"max change {q}" for q in QUANTITIES) + " | f_min | f_max |",
@@ -82,9 +83,9 @@ def main() -> None:
             lines.append(f"| {label} | {d:g} | " + " | ".join(f"{c:.1e}" for c in ch)
                          + f" | {s['f_min']:.2e} | {s['f_max']:.4f} |")
             print(lines[-1], flush=True)
-    write_table(a.table, lines, sys.argv, ROOT, (
-        "Largest change of each profile over x against delta = 1e-6; relative for h and v_avg, absolute (in d) "
-        "for y_com and Delta y_com."))
+    a.table.parent.mkdir(parents=True, exist_ok=True)
+    a.table.write_text(note + " Largest change of each profile over x against delta = 1e-6; relative for h and v_avg, "
+                       "absolute (in d) for y_com and Delta y_com.\n\n" + "\n".join(lines) + "\n")
     print(f"wrote {a.table}")
 
 

@@ -443,6 +443,7 @@ def main() -> None:
     ap.add_argument("--tables", type=Path, default=ROOT / "docs" / "results")
     ap.add_argument("--out", type=Path, default=HERE / "figures")
     a = ap.parse_args()
+    stamp = table_note(sys.argv, ROOT)  # the code measured: the tree as the runs start
     q = a.quick
     receding_levels = [50, 100, 200] if q else [100, 200, 400, 800, 1600]
     paper_levels = [25, 50, 100] if q else [100, 200, 400, 800]
@@ -494,7 +495,7 @@ def main() -> None:
     tables_dir, figures_dir = (runs, runs) if q else (a.tables, a.out)
     for d in (tables_dir, figures_dir):
         d.mkdir(parents=True, exist_ok=True)
-    note = table_note(sys.argv, ROOT) + (
+    note = stamp + (
         f" Marching solver, paper transport, rtol {RTOL:g}; cells graded {GRADING:g} unless stated."
     )
     for name, body in tables.items():

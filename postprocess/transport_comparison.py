@@ -75,6 +75,7 @@ def main() -> None:
     ap.add_argument("--tables", type=Path, default=ROOT / "docs" / "results")
     ap.add_argument("--runs", type=Path, default=ROOT / "runs" / "transport")
     a = ap.parse_args()
+    stamp = table_note(sys.argv, ROOT)  # the code measured: the tree as the runs start
     a.out.mkdir(parents=True, exist_ok=True)
     a.tables.mkdir(parents=True, exist_ok=True)
     rows = []
@@ -113,7 +114,7 @@ def main() -> None:
                      f"{fmt(row['v_avg_outlet'], '.4f')} | {fmt(row['dycom_outlet'], '.3f')} | "
                      f"{fmt(row['L_flow'], '.0f')} | {fmt(row['L_seg'], '.0f')} | "
                      f"{fmt(row['species_flux_outlet_change'], '+.2e')} |")
-    note = table_note(sys.argv, ROOT) + (
+    note = stamp + (
         f" Method {a.method}, nxi {a.nxi} graded {a.grading:g}, L = {a.length:g}; h0 = 25, linear inlet mean 5, "
         "f0 = 0.5, c = 3, a = 0. The heavy-flux drift is the outlet change q_H(L)/q_H(0) - 1.")
     (a.tables / "transport_comparison.md").write_text(note + "\n\n" + "\n".join(lines) + "\n")
