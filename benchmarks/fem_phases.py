@@ -38,6 +38,7 @@ ROOT = Path(__file__).resolve().parents[1]
 MEASURES = (
     "chutefem/fem",
     "chutefem/model",
+    "chutefem/case_model.py",
     "chutefem/grids.py",
     "chutefem/schema.py",
 )

@@ -32,6 +32,7 @@ from chutefem.provenance import write_table
 MEASURES = (
     "chutefem/marching",
     "chutefem/model",
+    "chutefem/case_model.py",
     "chutefem/grids.py",
     "chutefem/schema.py",
     "chutefem/tables.py",

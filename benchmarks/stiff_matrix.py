@@ -41,6 +41,7 @@ MEASURES = (
     "chutefem/fem",
     "chutefem/marching",
     "chutefem/model",
+    "chutefem/case_model.py",
     "chutefem/grids.py",
     "chutefem/schema.py",
     "chutefem/tables.py",

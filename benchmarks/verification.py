@@ -87,44 +87,48 @@ SECTIONS = {
 # (tests/test_results_current.py: a table older than the last commit that changed one is stale)
 MEASURES = {
     "verification_exact": (
-        "chutefem/model", "chutefem/fem", "chutefem/marching", "chutefem/schema.py", "chutefem/grids.py",
-        "tests/figures.py", "tests/test_limits.py", "tests/test_fem_limits.py", "tests/test_fem_conservative.py",
-        "tests/test_marching.py", "tests/test_marching_conservative.py",
+        "chutefem/model", "chutefem/case_model.py", "chutefem/fem", "chutefem/marching", "chutefem/schema.py",
+        "chutefem/grids.py", "tests/figures.py", "tests/test_limits.py", "tests/test_fem_limits.py",
+        "tests/test_fem_conservative.py", "tests/test_marching.py", "tests/test_marching_conservative.py",
     ),
-    "verification_mms": ("chutefem/fem", "chutefem/model", "chutefem/schema.py", "tests/figures.py",
-                         "tests/test_fem_mms.py"),
+    "verification_mms": (
+        "chutefem/fem", "chutefem/model", "chutefem/case_model.py", "chutefem/schema.py", "tests/figures.py",
+        "tests/test_fem_mms.py",
+    ),
     "verification_conservation": (
-        "chutefem/model", "chutefem/fem", "chutefem/marching", "chutefem/schema.py", "chutefem/grids.py",
-        "chutefem/tables.py", "chutefem/runs", "tests/figures.py", "tests/test_fem_limits.py",
+        "chutefem/model", "chutefem/case_model.py", "chutefem/fem", "chutefem/marching", "chutefem/schema.py",
+        "chutefem/grids.py", "chutefem/tables.py", "chutefem/runs", "tests/figures.py", "tests/test_fem_limits.py",
         "tests/test_fem_conservative.py", "tests/test_fem_drift.py", "tests/test_marching.py",
         "tests/test_marching_conservative.py",
     ),
     "verification_marching_orders": (
-        "chutefem/marching", "chutefem/model", "chutefem/schema.py", "chutefem/grids.py", "tests/figures.py",
-        "tests/test_marching.py", "tests/test_marching_conservative.py",
+        "chutefem/marching", "chutefem/model", "chutefem/case_model.py", "chutefem/schema.py", "chutefem/grids.py",
+        "tests/figures.py", "tests/test_marching.py", "tests/test_marching_conservative.py",
     ),
     "verification_lengths": (
-        "chutefem/marching", "chutefem/model", "chutefem/schema.py", "chutefem/grids.py", "chutefem/runs",
-        "tests/figures.py", "tests/test_development_lengths.py",
+        "chutefem/marching", "chutefem/model", "chutefem/case_model.py", "chutefem/schema.py", "chutefem/grids.py",
+        "chutefem/runs", "tests/figures.py", "tests/test_development_lengths.py",
     ),
     "verification_fem_marching": (
-        "chutefem/fem", "chutefem/marching", "chutefem/model", "chutefem/schema.py", "chutefem/grids.py",
-        "chutefem/runs", "chutefem/cli.py", "tests/figures.py", "tests/test_fem_surface.py", "tests/test_compare.py",
-        "tests/test_crosscheck.py", "tests/test_fem_limits.py", "tests/test_fem_mpi.py", "tests/mpi_partition.py",
+        "chutefem/fem", "chutefem/marching", "chutefem/model", "chutefem/case_model.py", "chutefem/schema.py",
+        "chutefem/grids.py", "chutefem/runs", "chutefem/cli.py", "tests/figures.py", "tests/test_fem_surface.py",
+        "tests/test_compare.py", "tests/test_crosscheck.py", "tests/test_fem_limits.py", "tests/test_fem_mpi.py",
+        "tests/mpi_partition.py",
     ),
     "verification_stiff": (
-        "chutefem/fem", "chutefem/marching", "chutefem/model", "chutefem/schema.py", "chutefem/grids.py",
-        "chutefem/tables.py", "chutefem/runs", "chutefem/cli.py", "chutefem/errors.py", "tests/figures.py",
-        "tests/test_stiff.py",
+        "chutefem/fem", "chutefem/marching", "chutefem/model", "chutefem/case_model.py", "chutefem/schema.py",
+        "chutefem/grids.py", "chutefem/tables.py", "chutefem/runs", "chutefem/cli.py", "chutefem/errors.py",
+        "tests/figures.py", "tests/test_stiff.py",
     ),
     "verification_surface_closure": (
-        "chutefem/marching", "chutefem/fem", "chutefem/model", "chutefem/schema.py", "chutefem/grids.py",
-        "chutefem/runs", "postprocess/surface_closure.py", "tests/figures.py", "tests/test_surface_closure.py",
+        "chutefem/marching", "chutefem/fem", "chutefem/model", "chutefem/case_model.py", "chutefem/schema.py",
+        "chutefem/grids.py", "chutefem/runs", "postprocess/surface_closure.py", "tests/figures.py",
+        "tests/test_surface_closure.py",
     ),
     "verification_sensitivity": (
-        "chutefem/fem", "chutefem/marching", "chutefem/model", "chutefem/schema.py", "chutefem/grids.py",
-        "chutefem/runs", "chutefem/cli.py", "tests/figures.py", "tests/test_sensitivity.py",
-        "tests/test_calibration.py", "tests/test_fem_mpi.py",
+        "chutefem/parameters.py", "chutefem/fem", "chutefem/marching", "chutefem/model", "chutefem/case_model.py",
+        "chutefem/schema.py", "chutefem/grids.py", "chutefem/runs", "chutefem/cli.py", "tests/figures.py",
+        "tests/test_sensitivity.py", "tests/test_calibration.py", "tests/test_fem_mpi.py",
     ),
 }
 REMARK = ("Every figure the tests named measured in that run (`pytest --record-figures`, tests/figures.py): "

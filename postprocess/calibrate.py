@@ -67,6 +67,7 @@ sys.path.insert(0, str(ROOT))
 MEASURES = (
     "chutefem/marching",
     "chutefem/model",
+    "chutefem/case_model.py",
     "chutefem/grids.py",
     "chutefem/schema.py",
     "chutefem/runs",

@@ -57,6 +57,8 @@ MEASURES = (
     "chutefem/fem",
     "chutefem/marching",
     "chutefem/model",
+    "chutefem/case_model.py",
+    "chutefem/parameters.py",
     "chutefem/grids.py",
     "chutefem/schema.py",
     "chutefem/tables.py",

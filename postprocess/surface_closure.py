@@ -68,6 +68,7 @@ from chutefem.runs.summary import summary_of
 MEASURES = (
     "chutefem/marching",
     "chutefem/model",
+    "chutefem/case_model.py",
     "chutefem/grids.py",
     "chutefem/schema.py",
     "chutefem/runs/summary.py",

@@ -41,6 +41,7 @@ MEASURES = (
     "chutefem/marching",
     "chutefem/fem",
     "chutefem/model",
+    "chutefem/case_model.py",
     "chutefem/grids.py",
     "chutefem/schema.py",
     "chutefem/runs",

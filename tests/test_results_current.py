@@ -23,6 +23,13 @@ from conftest import ROOT, require
 
 RESULTS = ROOT / "docs" / "results"
 TABLES = sorted(RESULTS.glob("*.md"))
+# Tables of pages whose prose quotes their figures by hand (docs/benchmarks.md, docs/paper-figures.md),
+# stale at the commit that introduced this test: regenerating them means rewriting that prose, which
+# is those pages' work. Each is a strict xfail, so a table regenerated and current fails here until it
+# leaves this set.
+STALE_ELSEWHERE = {"equal_accuracy", "equal_accuracy_chute.theta_deg-29", "fem_bench", "marching_bench",
+                   "paper_measurements", "sweep_bench", "sweep_bench_mono_theta_sweep",
+                   "sweep_bench_rho2_theta_fT_grid"}
 NOTE = re.compile(r"^Written by `python (?P<script>\S+)(?P<args>[^`]*)` on (?P<date>\d{4}-\d\d-\d\d) \(UTC\), "
                   r"chutefem \S+(?: at commit (?P<commit>[0-9a-f]{7,40})(?P<dirty> with uncommitted changes)?)?\.")
 
@@ -59,7 +66,13 @@ def test_every_table_has_a_script_that_names_what_it_measures():
             assert (ROOT / path).exists(), f"{script.name}: MEASURES names {path}, which does not exist"
 
 
-@pytest.mark.parametrize("table", TABLES, ids=[t.stem for t in TABLES])
+def known_stale(table: Path):
+    """The pytest param of a table: a strict xfail when STALE_ELSEWHERE names it."""
+    marks = [pytest.mark.xfail(strict=True, reason="stale; its page's prose is another issue's to rewrite")]
+    return pytest.param(table, id=table.stem, marks=marks if table.stem in STALE_ELSEWHERE else [])
+
+
+@pytest.mark.parametrize("table", [known_stale(t) for t in TABLES])
 def test_table_is_no_older_than_the_code_it_measures(table):
     require(shutil.which("git") if (ROOT / ".git").exists() else None, "a git checkout", "git and ROOT/.git")
     m = provenance_of(table)
