@@ -139,7 +139,8 @@ class Figures:
             return
         doc = self.documented(name)
         assert len(doc) == len(values), (name, doc, values)
-        off = [abs(v / d - 1.0) if d != 0 else abs(v) for v, d in zip(values, doc)]
+        # a documented zero (a difference that vanishes, e.g. of a prescribed flow) holds at round-off
+        off = [abs(v / d - 1.0) if d != 0 else (0.0 if abs(v) <= ROUNDOFF else math.inf) for v, d in zip(values, doc)]
         assert max(off) <= rel, (f"{name}: measured {format_values('pin', values)}, documented "
                                  f"{format_values('pin', doc)} ({max(off):.2%} off): if the change is meant, "
                                  f"rerun {REGENERATE}")
