@@ -109,8 +109,8 @@ def documented() -> dict[tuple[str, str], tuple[float, ...]]:
 def check_text(doc: str | None) -> str:
     """What a test checks: the first sentence of its docstring."""
     text = " ".join((doc or "").split("\n\n")[0].split())
-    m = re.match(r"(.+?[.:])(\s|$)", text)
-    return (m.group(1) if m else text).rstrip(".:")
+    m = re.match(r"(.+?)(?<!\.)\.(?!\.)(\s|$)", text)  # a range "25 .. 200" does not end it
+    return m.group(1) if m else text.rstrip(".")
 
 
 class Figures:
