@@ -42,8 +42,9 @@ def test_the_classes_are_the_documented_ones():
 
 
 def test_summary_holds_the_marching_difference_and_false_turns_it_off(tmp_path, figures):
-    """The CI class (50 x 20): summary.json holds the record, within its bounds; numerics.cross_check false removes
-    it."""
+    """A CI-class run (50 x 20): summary.json holds the cross-check's record, within the class's bounds.
+
+    numerics.cross_check false removes it."""
     out = tmp_path / "run"
     sets = [a for s in SMALL for a in ("--set", s)]
     res = run_cli("run", CASES / "default.yaml", "--method", "fem", *sets, "--out", out, "--force", timeout=300)

@@ -76,9 +76,9 @@ def split_columns(case, overrides) -> int:
 def test_one_and_two_ranks_agree(name, tmp_path, figures):
     """1 against 2 MPI ranks: h, v_avg, Delta y_com of every column, the columns split across the ranks."""
     case, overrides = RUNS[name]
-    split = split_columns(case, overrides)
-    figures.note("columns split across the 2 ranks", split, "counted, then held below")
-    assert split == SPLIT.get(name, 1), split
+    expected = SPLIT.get(name, 1)
+    figures.within("columns split across the 2 ranks", split_columns(case, overrides), expected, expected,
+                   f"= {expected}")
     one = run_mpi(1, case, overrides, tmp_path / "np1")
     two = run_mpi(2, case, overrides, tmp_path / "np2")
     assert one["summary"]["mpi_ranks"] == 1 and two["summary"]["mpi_ranks"] == 2
