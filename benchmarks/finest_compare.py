@@ -56,7 +56,7 @@ def compare(overrides: list[str], work: Path) -> dict:
     if res.returncode != 0:
         raise SystemExit(f"chutefem compare {' '.join(overrides)} failed (exit {res.returncode}):\n"
                          f"{res.stderr[-3000:]}")
-    return json.loads(next(work.glob("runs/*/compare/compare.json")).read_text())
+    return json.loads(next(work.glob("runs/*/compare*/compare.json")).read_text())
 
 
 def rows(reports: dict[str, dict]) -> list[str]:

@@ -88,7 +88,8 @@ SECTIONS = {
 MEASURES = {
     "verification_exact": (
         "chutefem/model", "chutefem/case_model.py", "chutefem/fem", "chutefem/marching", "chutefem/schema.py",
-        "chutefem/grids.py", "tests/figures.py", "tests/test_limits.py", "tests/test_fem_limits.py",
+        "chutefem/grids.py", "tests/figures.py",
+        "tests/conftest.py", "tests/test_limits.py", "tests/test_fem_limits.py",
         "tests/test_fem_conservative.py", "tests/test_marching.py", "tests/test_marching_conservative.py",
     ),
     "verification_mms": (
@@ -97,28 +98,33 @@ MEASURES = {
     ),
     "verification_conservation": (
         "chutefem/model", "chutefem/case_model.py", "chutefem/fem", "chutefem/marching", "chutefem/schema.py",
-        "chutefem/grids.py", "chutefem/tables.py", "chutefem/runs", "tests/figures.py", "tests/test_fem_limits.py",
+        "chutefem/grids.py", "chutefem/tables.py", "chutefem/runs", "tests/figures.py",
+        "tests/conftest.py", "tests/test_fem_limits.py",
         "tests/test_fem_conservative.py", "tests/test_fem_drift.py", "tests/test_marching.py",
         "tests/test_marching_conservative.py",
     ),
     "verification_marching_orders": (
         "chutefem/marching", "chutefem/model", "chutefem/case_model.py", "chutefem/schema.py", "chutefem/grids.py",
-        "tests/figures.py", "tests/test_marching.py", "tests/test_marching_conservative.py",
+        "tests/figures.py",
+        "tests/conftest.py", "tests/test_marching.py", "tests/test_marching_conservative.py",
     ),
     "verification_lengths": (
         "chutefem/marching", "chutefem/model", "chutefem/case_model.py", "chutefem/schema.py", "chutefem/grids.py",
-        "chutefem/runs", "tests/figures.py", "tests/test_development_lengths.py",
+        "chutefem/runs", "tests/figures.py",
+        "tests/conftest.py", "tests/test_development_lengths.py",
     ),
     "verification_fem_marching": (
         "chutefem/fem", "chutefem/marching", "chutefem/model", "chutefem/case_model.py", "chutefem/schema.py",
-        "chutefem/grids.py", "chutefem/runs", "chutefem/cli.py", "tests/figures.py", "tests/test_fem_surface.py",
+        "chutefem/grids.py", "chutefem/runs", "chutefem/cli.py", "tests/figures.py",
+        "tests/conftest.py", "tests/test_fem_surface.py",
         "tests/test_compare.py", "tests/test_crosscheck.py", "tests/test_fem_limits.py", "tests/test_fem_mpi.py",
         "tests/mpi_partition.py",
     ),
     "verification_stiff": (
         "chutefem/fem", "chutefem/marching", "chutefem/model", "chutefem/case_model.py", "chutefem/schema.py",
         "chutefem/grids.py", "chutefem/tables.py", "chutefem/runs", "chutefem/cli.py", "chutefem/errors.py",
-        "tests/figures.py", "tests/test_stiff.py",
+        "tests/figures.py",
+        "tests/conftest.py", "tests/test_stiff.py",
     ),
     "verification_surface_closure": (
         "chutefem/marching", "chutefem/fem", "chutefem/model", "chutefem/case_model.py", "chutefem/schema.py",
