@@ -59,7 +59,7 @@ def test_no_tracked_file_points_outside_the_repository():
 # docs/design-notes.md and CHANGELOG.md. Pages still being rewritten into reference form are
 # exempt until they are: drop each from REWRITE_PENDING when it carries no history any more.
 HISTORY_PAGE = "design-notes.md"
-REWRITE_PENDING = {"verification.md", "stiff-cases.md", "accuracy-and-cost.md", "surface-closure.md"}
+REWRITE_PENDING: set[str] = set()
 ISSUE = re.compile(r"\bissues?\s+#?\d+\b|(?<![\w&/])#\d+(?![\w-])", re.I)
 DATE = re.compile(r"\b20\d\d-[01]\d-[0-3]\d\b")
 HEX = re.compile(r"\b[0-9a-f]{7,40}\b")
