@@ -30,6 +30,7 @@ TABLES = sorted(RESULTS.glob("*.md"))
 STALE_ELSEWHERE = {"equal_accuracy", "equal_accuracy_chute.theta_deg-29", "fem_bench", "marching_bench",
                    "paper_measurements", "sweep_bench", "sweep_bench_mono_theta_sweep",
                    "sweep_bench_rho2_theta_fT_grid"}
+REGENERATE_ALL = "`make results` (Makefile)"
 NOTE = re.compile(r"^Written by `python (?P<script>\S+)(?P<args>[^`]*)` on (?P<date>\d{4}-\d\d-\d\d) \(UTC\), "
                   r"chutefem \S+(?: at commit (?P<commit>[0-9a-f]{7,40})(?P<dirty> with uncommitted changes)?)?\.")
 
@@ -90,4 +91,4 @@ def test_table_is_no_older_than_the_code_it_measures(table):
     changed = git("log", "--format=%h %s", f"{m['commit']}..HEAD", "--", *paths).stdout.strip().splitlines()
     assert current, (f"{table.name} was written at commit {m['commit']}, and what it measures ({', '.join(paths)}) "
                      f"changed since, last in {last[:10]} ({len(changed)} commits, e.g. {changed[:1]}): rerun "
-                     f"`{command}` and commit the table")
+                     f"`{command}` and commit the table ({REGENERATE_ALL} rewrites every table in order)")
