@@ -165,7 +165,7 @@ def test_conservative_transport_converges_at_order_two_on_the_receding_case(figu
                   np.abs(runs[-1].q_H / runs[-1].q_H[0] - 1).max(), CONSERVATIVE_HEAVY)
 
 
-CONSERVATIVE_HEAVY = 1e-9  # the per-station Newton tolerance accumulated along x
+CONSERVATIVE_HEAVY = 1.2e-13  # measured 8.6e-14 (Newton at each station, rtol 1e-8): within 1.5x of it
 
 
 def _conservative(n):
