@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import re
 import subprocess
 import sys
 import tempfile
@@ -25,7 +26,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / "tests"))
-from figures import COLUMNS, escape, format_values
+from figures import COLUMNS, TIGHT, escape, format_values
 
 from chutefem.provenance import table_note
 
@@ -180,6 +181,21 @@ def run_tests(selections: list[str]) -> list[dict]:
         return json.loads(target.read_text())
 
 
+def loose_bounds(records: list[dict]) -> list[str]:
+    """The recorded bounds more than 1.5x from the figure they hold (the pinned tests reject them
+    against the table; a recording run checks them here, so that no table documents one)."""
+    out = []
+    for r in records:
+        m = re.match(r"^([≤>]) ([0-9.eE+-]+)$", r["asserted"])
+        if not m or r["kind"] not in ("below", "above"):
+            continue
+        limit, values = float(m.group(2)), [abs(v) for v in r["values"]]
+        loose = limit > TIGHT * max(values) if m.group(1) == "≤" else limit < min(values) / TIGHT
+        if loose:
+            out.append(f"{r['test']}: {r['figure']} = {format_values('below', r['values'])}, {r['asserted']}")
+    return out
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--only", default=",".join(SECTIONS), help="comma-separated sections")
@@ -196,6 +212,10 @@ def main() -> None:
     chosen = {n: SECTIONS[n] for n in names}
     note = table_note(sys.argv, ROOT)  # the code that measures: the tree as the tests start
     records = run_tests([s for sel in chosen.values() for s in sel])
+    loose = loose_bounds(records)
+    if loose:
+        raise SystemExit("bounds more than 1.5x from the figures they hold; tighten them (no table written):\n"
+                         + "\n".join(loose))
     for name in names:
         mine = [r for r in records if section_of(r["test"], chosen) == name]
         if not mine:
