@@ -5,6 +5,14 @@
 # `make reference` rewrites docs/case-reference.md from the case schema;
 # `make lint` runs ruff (installs the dev tools: ruff, pre-commit);
 # `make demos` runs the demos (demos/*.py) at full size and renders them into docs/demos/ (dev tools).
+# `make results` rewrites every table in docs/results that tests/test_results_current.py checks
+# (all but the benchmark and paper-figure tables its STALE_ELSEWHERE names), each script from
+# fresh runs under runs/results/ (deleted first: no run of older code is reused). Commit first:
+# a table written from uncommitted changes is not traceable, and the staleness test fails it.
+# `make results-ci` is the cheaper part (the verification tables the tests pin against, the
+# CI-sized stiff matrix, the nxi ladder, the accuracy studies, regularisation, sensitivities);
+# `make results-long` the rest (the paper-resolution stiff matrix, the finest compare, the
+# surface-closure study, the transport comparison, the calibration).
 SHELL := /bin/bash
 VENV  := .venv
 STAMP := $(VENV)/.installed
@@ -15,7 +23,7 @@ CASE ?= cases/default.yaml
 # your package"): not a warning about this project, so it is filtered out of the install's output
 QUIET_INSTALL := PYTHONWARNINGS="ignore:Editable installation"
 
-.PHONY: run test venv docs reference lint demos clean
+.PHONY: run test venv docs reference lint demos clean results results-ci results-long
 
 venv: $(STAMP)
 
@@ -47,6 +55,30 @@ lint: $(DEV_STAMP)
 
 demos: $(DEV_STAMP)
 	$(VENV)/bin/python demos/render.py
+
+RESULTS_RUNS := runs/results
+PY := $(VENV)/bin/python
+
+results: results-ci results-long
+
+results-ci: $(STAMP)
+	$(PY) benchmarks/verification.py
+	rm -rf $(RESULTS_RUNS)/stiff_coarse
+	$(PY) benchmarks/stiff_matrix.py --resolution coarse --root $(RESULTS_RUNS)/stiff_coarse
+	$(PY) benchmarks/nxi_ladder.py
+	$(PY) benchmarks/accuracy_studies.py --force
+	$(PY) benchmarks/regularisation.py
+	$(PY) postprocess/sensitivity_example.py
+
+results-long: $(STAMP)
+	rm -rf $(RESULTS_RUNS)/stiff_paper $(RESULTS_RUNS)/surface_closure $(RESULTS_RUNS)/transport \
+	  $(RESULTS_RUNS)/calibration
+	$(PY) benchmarks/stiff_matrix.py --resolution paper --root $(RESULTS_RUNS)/stiff_paper
+	$(PY) benchmarks/finest_compare.py
+	$(PY) postprocess/surface_closure.py --runs $(RESULTS_RUNS)/surface_closure
+	$(PY) postprocess/transport_comparison.py --runs $(RESULTS_RUNS)/transport
+	$(PY) postprocess/calibrate.py --a 0,0.05,0.1 --c 0.33,0.4,0.56,0.6,0.76,1,3 --jobs 1 \
+	  --out $(RESULTS_RUNS)/calibration
 
 clean:
 	rm -rf $(VENV) runs site

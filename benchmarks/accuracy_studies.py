@@ -17,7 +17,22 @@ import argparse
 import shutil
 import sys
 
-from harness import ROOT, chutefem, write_table
+from harness import ROOT, chutefem
+
+from chutefem.provenance import table_note
+
+# what the tables' figures depend on (the studies' errors, Newton counts and run times): tests/test_results_current.py
+# fails when a table is older than the last commit that changed one of these
+MEASURES = (
+    "chutefem/fem",
+    "chutefem/marching",
+    "chutefem/model",
+    "chutefem/case_model.py",
+    "chutefem/grids.py",
+    "chutefem/schema.py",
+    "chutefem/tables.py",
+    "chutefem/runs",
+)
 
 STUDIES = {
     "graded": ["--methods", "fem,fem-logit,marching", "--levels", "3", "--fem-coarse", "250x25",
@@ -37,6 +52,7 @@ def main() -> None:
     ap.add_argument("--only", default=",".join(STUDIES))
     ap.add_argument("--force", action="store_true", help="rerun every level")
     a = ap.parse_args()
+    stamp = table_note(sys.argv, ROOT)  # the code measured: the tree as the studies start
     for name in a.only.split(","):
         out = ROOT / "runs" / "rho2_theta25" / f"study_{name}"
         args = ["study", "cases/default.yaml", *STUDIES[name], "--out", str(out)]
@@ -47,7 +63,7 @@ def main() -> None:
         table = [line for line in res.stdout.splitlines() if line.startswith("|")]
         command = ["chutefem study cases/default.yaml", *STUDIES[name]]
         target = ROOT / "docs" / "results" / f"study_{name}.md"
-        write_table(target, table, sys.argv, ROOT, f"It ran `{' '.join(command)}`. {EXPLAINED}")
+        target.write_text(f"{stamp} It ran `{' '.join(command)}`. {EXPLAINED}\n\n" + "\n".join(table) + "\n")
         # the page's work-precision figure plots these run times: it is rewritten with the table
         figure = ROOT / "postprocess" / "figures" / f"work_precision_{name}.png"  # docs/figures links here
         shutil.copyfile(out / "work_precision.png", figure)

@@ -31,6 +31,16 @@ from chutefem.fem import strategy
 from chutefem.loading import load_case
 from chutefem.runs.dispatch import marching_start
 
+# what the tables' figures depend on (the FEM phases' times): tests/test_results_current.py
+# fails when a table is older than the last commit that changed one of these
+MEASURES = (
+    "chutefem/fem",
+    "chutefem/model",
+    "chutefem/case_model.py",
+    "chutefem/grids.py",
+    "chutefem/schema.py",
+)
+
 T = defaultdict(float)
 
 

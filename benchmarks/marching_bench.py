@@ -24,6 +24,18 @@ from chutefem.loading import load_case
 from chutefem.marching.baseline import BaselineMarcher, baseline_profiles
 from chutefem.marching.solve import column_profiles, march
 
+# what the tables' figures depend on (the marching and baseline outlets, errors and wall times):
+# tests/test_results_current.py
+# fails when a table is older than the last commit that changed one of these
+MEASURES = (
+    "chutefem/marching",
+    "chutefem/model",
+    "chutefem/case_model.py",
+    "chutefem/grids.py",
+    "chutefem/schema.py",
+    "chutefem/tables.py",
+)
+
 QUIET = lambda *a: None
 
 

@@ -1,4 +1,4 @@
-"""Sensitivity of the published quantities to the regularisation (issue: stiff cases).
+"""Sensitivity of the published quantities to the regularisation, the shear-rate floor delta.
 
 The model's only regularisation is the shear-rate floor delta in
 |gd| -> sqrt(gd^2 + delta^2) (physics.py). The free surface P -> 0 needs none
@@ -19,9 +19,23 @@ import tempfile
 from pathlib import Path
 
 import numpy as np
-from harness import ROOT, chutefem, write_table
+from harness import ROOT, chutefem
 
+from chutefem.provenance import table_note
 from chutefem.runs.folder import read_run
+
+# what the tables' figures depend on (the profiles' changes with the shear-rate floor): tests/test_results_current.py
+# fails when a table is older than the last commit that changed one of these
+MEASURES = (
+    "chutefem/fem",
+    "chutefem/marching",
+    "chutefem/model",
+    "chutefem/case_model.py",
+    "chutefem/grids.py",
+    "chutefem/schema.py",
+    "chutefem/tables.py",
+    "chutefem/runs",
+)
 
 QUANTITIES = ("h", "v_avg", "ycom_H", "ycom_L", "dycom")
 
@@ -46,6 +60,7 @@ def main() -> None:
     ap.add_argument("--case", type=Path, default=ROOT / "cases" / "default.yaml")
     ap.add_argument("--table", type=Path, default=ROOT / "docs" / "results" / "regularisation.md")
     a = ap.parse_args()
+    note = table_note(sys.argv, ROOT)  # the code measured: the tree as the runs start
     tmp = Path(tempfile.mkdtemp(prefix="chutefem_reg_"))
     deltas = (1e-6, 5e-7, 2.5e-7)
     lines = ["| method | delta | " + " | ".join(f"max change {q}" for q in QUANTITIES) + " | f_min | f_max |",
@@ -63,9 +78,9 @@ def main() -> None:
             lines.append(f"| {label} | {d:g} | " + " | ".join(f"{c:.1e}" for c in ch)
                          + f" | {s['f_min']:.2e} | {s['f_max']:.4f} |")
             print(lines[-1], flush=True)
-    write_table(a.table, lines, sys.argv, ROOT, (
-        "Largest change of each profile over x against delta = 1e-6; relative for h and v_avg, absolute (in d) "
-        "for y_com and Delta y_com."))
+    a.table.parent.mkdir(parents=True, exist_ok=True)
+    a.table.write_text(note + " Largest change of each profile over x against delta = 1e-6; relative for h and v_avg, "
+                       "absolute (in d) for y_com and Delta y_com.\n\n" + "\n".join(lines) + "\n")
     print(f"wrote {a.table}")
 
 

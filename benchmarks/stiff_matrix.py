@@ -5,7 +5,10 @@ timeout), records converged / the named cause of failure, and writes
 docs/results/stiff_matrix.{md,csv} (``--resolution paper``, the default:
 meshes as accurate as the paper's 1000 x 100, see docs/accuracy-and-cost.md)
 or docs/results/stiff_matrix_coarse.{md,csv} (``--resolution coarse``: the
-CI-sized meshes of tests/test_stiff.py); docs/stiff-cases.md includes them. Resumable: a row whose
+CI-sized meshes of tests/test_stiff.py), and beside each table its summary
+(``*_summary.md``: per method and transport the outcomes and the contract's
+figures) and the FEM runs' built-in cross-checks per resolution class
+(``*_crosscheck.md``); docs/stiff-cases.md includes them. Resumable: a row whose
 ``summary.json`` exists (or whose failure record ``failure.json`` exists) is
 not run again; pass ``--rerun-failed`` to retry failures, ``--only SUBSTR`` to
 restrict the rows.
@@ -29,6 +32,22 @@ from harness import chutefem
 from chutefem.provenance import table_note
 
 RESULTS = REPO / "docs" / "results"
+
+# what the tables' figures depend on (every row's outcome, Newton counts, fluxes and FEM-marching differences):
+# tests/test_results_current.py
+# fails when a table is older than the last commit that changed one of these
+MEASURES = (
+    "chutefem/fem",
+    "chutefem/marching",
+    "chutefem/model",
+    "chutefem/case_model.py",
+    "chutefem/grids.py",
+    "chutefem/schema.py",
+    "chutefem/tables.py",
+    "chutefem/runs",
+    "chutefem/cli.py",
+    "chutefem/errors.py",
+)
 
 BASE = REPO / "cases" / "default.yaml"
 FLOW = REPO / "cases" / "flow.yaml"
@@ -118,7 +137,7 @@ def rows(root: Path, res: dict):
 
 
 def combinations(plug_sets: list[str], res: dict) -> list:
-    """The combinations that bite (issue #14, item 4), each with the paper's and the conservative transport:
+    """The combinations that bite, each with the paper's and the conservative transport:
     r in {1.01, 2.7, 5, 10, 20} at 25 and 29 deg; r = 5 at both ends of the flowing window, with f_T near
     0 and 1, behind the near-plug inlet, on a 40000 d chute and with slip 4.9."""
     both = ("fem", "marching")
@@ -238,6 +257,147 @@ def next_utc(hhmm: str) -> float:
     return at if at > now else at + 86400
 
 
+PROBE_REFERENCE = {"probe_base_grading10": "base", "probe_r5_grading10": "r5", "probe_plug_it300": "plug",
+                   "probe_flow_theta20.36_it300": "flow_theta20.36", "probe_theta20.36_it300": "theta20.36",
+                   "probe_bagnold_h5_it300": "bagnold_h5", "probe_r10_it100": "r10", "probe_r10_grading10": "r10"}
+
+
+def run_row(row, root, args, res_spec, deadline) -> dict:
+    """The row's runs by method (run, reused, or skipped when --no-run / --only / --stop-at say so)."""
+    rid, _axis, _value, _case, _sets, methods, _mesh = row
+    res = {}
+    for m in methods:
+        stop = deadline is not None and time.time() >= deadline
+        have = (root / rid / m / "summary.json").is_file() or (root / rid / f"{m}.failure.json").is_file()
+        if args.no_run or (args.only and args.only not in rid) or (stop and not have):
+            if have:
+                res[m] = run_one(row, m, root, args.timeout, args.python, False, res_spec)
+            continue
+        res[m] = run_one(row, m, root, args.timeout, args.python, args.rerun_failed, res_spec)
+        print(f"{rid:18s} {m:9s} {res[m]['_status'][:90]}", flush=True)
+    return res
+
+
+def outlet_differences(rid, res, root) -> tuple[float | None, float | None]:
+    """|h_FEM / h_march - 1| and |Delta y_com FEM - march| at the outlet, when both converged (a probe
+    row has no marching run of its own: its reference row's)."""
+    ref = PROBE_REFERENCE.get(rid)
+    if ref and "marching" not in res and (root / ref / "marching" / "summary.json").is_file():
+        res_m = json.loads((root / ref / "marching" / "summary.json").read_text()) | {"_status": "converged"}
+    else:
+        res_m = res.get("marching")
+    if res.get("fem", {}).get("_status") != "converged" or (res_m or {}).get("_status") != "converged":
+        return None, None
+    fem = res["fem"]
+    dh = ddy = None
+    if fem.get("h_outlet") is not None and res_m.get("h_outlet") is not None:
+        dh = abs(fem["h_outlet"] - res_m["h_outlet"]) / abs(res_m["h_outlet"])
+    if fem.get("dycom_outlet") is not None and res_m.get("dycom_outlet") is not None:
+        ddy = abs(fem["dycom_outlet"] - res_m["dycom_outlet"])
+    return dh, ddy
+
+
+def table_record(row, m, s, dh, ddy) -> dict:
+    rid, axis, value = row[:3]
+    ok = s["_status"] == "converged"
+    return {
+        "case": rid, "axis": axis, "value": value, "method": m,
+        "result": "converged" if ok else s["_status"],
+        "exit": s.get("_exit"),
+        "newton": s.get("newton_iterations") if ok else (s.get("_newton_log") or None),
+        "cont.": s.get("continuation_steps") if ok else None,
+        "wall [s]": s.get("wall_time_s") if ok else s.get("_wall"),
+        "f_min": s.get("f_min"), "f_max": s.get("f_max"),
+        "flux_error": s.get("flux_error"), "species_drift": s.get("species_flux_drift"),
+        "h_outlet": s.get("h_outlet"), "dycom_outlet": s.get("dycom_outlet"),
+        "dh_rel (fem-march)": dh, "ddycom_abs (fem-march)": ddy,
+        "_transport": s.get("transport") or ("conservative" if rid.endswith("_cons") else "paper"),
+        "_crosscheck": s.get("marching_difference") if ok and m == "fem" else None,
+    }
+
+
+def markdown_rows(table: list[dict]) -> list[str]:
+    lines = ["| " + " | ".join(COLS) + " |", "|" + "---|" * len(COLS)]
+    for t in table:
+        cells = []
+        for c in COLS:
+            v = t[c]
+            if c in ("flux_error", "dh_rel (fem-march)", "ddycom_abs (fem-march)"):
+                cells.append(fmt(v, ".1e"))
+            elif c == "wall [s]":
+                cells.append(fmt(v, ".1f"))
+            elif c == "result":
+                cells.append(str(v).replace("|", "\\|"))
+            else:
+                cells.append(fmt(v))
+        lines.append("| " + " | ".join(cells) + " |")
+    return lines
+
+
+def span(values, spec=".2g") -> str:
+    v = [x for x in values if x is not None]
+    return "-" if not v else (format(min(v), spec) if min(v) == max(v) else f"{min(v):{spec}} .. {max(v):{spec}}")
+
+
+def summary_rows(table: list[dict]) -> list[str]:
+    """Per method and transport, over the matrix's rows (probes aside): outcomes and the contract's figures."""
+    head = ("| method | transport | rows | converged | failed (exit 1 / 2) | Newton its | wall [s] | "
+            "f below 0 / above 1, largest | mass flux error, largest | heavy-flux drift (conservative), largest | "
+            "FEM - marching at the outlet: h (relative) | Delta y_com [d] |")
+    lines = [head, "|" + "---|" * (head.count("|") - 1)]
+    for m in ("fem", "marching"):
+        for transport in ("paper", "conservative"):
+            rows = [t for t in table if t["method"] == m and t["_transport"] == transport
+                    and not t["case"].startswith("probe")]
+            ok = [t for t in rows if t["result"] == "converged"]
+            if not rows:
+                continue
+            fails = [t for t in rows if t["result"] != "converged"]
+            below = max([0.0] + [-t["f_min"] for t in ok if t["f_min"] is not None])
+            above = max([0.0] + [t["f_max"] - 1.0 for t in ok if t["f_max"] is not None])
+            drift = "-" if transport == "paper" else fmt(max(abs(t["species_drift"]) for t in ok), ".1e")
+            lines.append(
+                f"| {m} | {transport} | {len(rows)} | {len(ok)} | {sum(t['exit'] == 1 for t in fails)} / "
+                f"{sum(t['exit'] == 2 for t in fails)} | {span([t['newton'] for t in ok], 'd')} | "
+                f"{span([t['wall [s]'] for t in ok], '.1f')} | {below:.1e} / {above:.1e} | "
+                f"{max(t['flux_error'] for t in ok):.1e} | {drift} | {span([t['dh_rel (fem-march)'] for t in ok])} | "
+                f"{span([t['ddycom_abs (fem-march)'] for t in ok])} |")
+    return lines
+
+
+def crosscheck_rows(table: list[dict]) -> list[str]:
+    """The FEM runs' built-in cross-checks (runs/crosscheck.py) per resolution class: the largest
+    differences from the marching solution on the same cells, and the runs over the class's bounds."""
+    head = ("| class | bounds: h, v_avg / Delta y_com | FEM runs | largest h (run) | largest v_avg (run) | "
+            "largest Delta y_com [d] (run) | over the bounds |")
+    lines = [head, "|" + "---|" * (head.count("|") - 1)]
+    checked = [t for t in table if t["_crosscheck"] and "differences" in t["_crosscheck"]]
+    for cls in sorted({t["_crosscheck"]["resolution_class"] for t in checked}, key=str):
+        runs = [t for t in checked if t["_crosscheck"]["resolution_class"] == cls]
+        bounds = runs[0]["_crosscheck"].get("bounds")
+        cells = []
+        for key, spec in (("h", ".1e"), ("v_avg", ".1e"), ("dycom", ".2f")):
+            top = max(runs, key=lambda t: t["_crosscheck"]["differences"][key])
+            cells.append(f"{top['_crosscheck']['differences'][key]:{spec}} ({top['case']})")
+        over = [f"{t['case']}" for t in runs if t["_crosscheck"].get("within_bounds") is False]
+        bound = "-" if bounds is None else f"{bounds['h']:g} / {bounds['dycom']:g} d"
+        lines.append(f"| {cls or 'none (coarser than CI)'} | {bound} | {len(runs)} | " + " | ".join(cells)
+                     + f" | {', '.join(over) or 'none'} |")
+    return lines
+
+
+def write_tables(table: list[dict], suffix: str, note: str) -> None:
+    RESULTS.mkdir(parents=True, exist_ok=True)
+    with open(RESULTS / f"stiff_matrix{suffix}.csv", "w", newline="") as fh:
+        w = csv.DictWriter(fh, fieldnames=COLS, extrasaction="ignore")
+        w.writeheader()
+        w.writerows(table)
+    parts = {"": markdown_rows(table), "_summary": summary_rows(table), "_crosscheck": crosscheck_rows(table)}
+    for part, lines in parts.items():
+        (RESULTS / f"stiff_matrix{suffix}{part}.md").write_text(note + "\n\n" + "\n".join(lines) + "\n")
+        print(f"wrote {RESULTS / f'stiff_matrix{suffix}{part}.md'}")
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--resolution", choices=sorted(RESOLUTIONS), default="paper")
@@ -254,87 +414,18 @@ def main(argv=None):
     root = (args.root or REPO / "runs" / f"stiff_matrix_{args.resolution}").resolve()
     suffix = "" if args.resolution == "paper" else f"_{args.resolution}"
     root.mkdir(parents=True, exist_ok=True)
-
+    note = (table_note([sys.argv[0], *(sys.argv[1:] if argv is None else argv)], REPO) + " "
+            "One axis at a time from cases/default.yaml (coupled r = 2, theta = 25, L = 1000, h0 = 25, "
+            "linear inlet mean 5, f0 = 0.5; `theta (flow)` rows from cases/flow.yaml), then the combinations "
+            "that bite, each with the paper's and the conservative transport (`_cons` rows). "
+            f"Resolution '{args.resolution}': {res_spec['text']}. Timeout {args.timeout:g} s per run.")
     deadline = next_utc(args.stop_at) if args.stop_at else None
     table = []
     for row in rows(root, res_spec):
-        rid, axis, value, _case, _sets, methods, _mesh = row
-        res = {}
-        for m in methods:
-            stop = deadline is not None and time.time() >= deadline
-            have = (root / rid / m / "summary.json").is_file() or (root / rid / f"{m}.failure.json").is_file()
-            if args.no_run or (args.only and args.only not in rid) or (stop and not have):
-                if have:
-                    res[m] = run_one(row, m, root, args.timeout, args.python, False, res_spec)
-                continue
-            res[m] = run_one(row, m, root, args.timeout, args.python, args.rerun_failed, res_spec)
-            print(f"{rid:18s} {m:9s} {res[m]['_status'][:90]}", flush=True)
-        ref = {"probe_base_grading10": "base", "probe_r5_grading10": "r5", "probe_plug_it300": "plug",
-               "probe_flow_theta20.36_it300": "flow_theta20.36", "probe_theta20.36_it300": "theta20.36",
-               "probe_bagnold_h5_it300": "bagnold_h5", "probe_r10_it100": "r10", "probe_r10_grading10": "r10"}.get(rid)
-        if ref and "marching" not in res and (root / ref / "marching" / "summary.json").is_file():
-            res_m = json.loads((root / ref / "marching" / "summary.json").read_text()) | {"_status": "converged"}
-        else:
-            res_m = res.get("marching")
-        both_ok = res.get("fem", {}).get("_status") == "converged" and (res_m or {}).get("_status") == "converged"
-        if res_m is not None:
-            res_c = dict(res, marching=res_m)
-        else:
-            res_c = res
-        dh = ddy = None
-        if both_ok:
-            hf, hm = res_c["fem"].get("h_outlet"), res_c["marching"].get("h_outlet")
-            if hf is not None and hm is not None:
-                dh = abs(hf - hm) / abs(hm)
-            yf, ym = res_c["fem"].get("dycom_outlet"), res_c["marching"].get("dycom_outlet")
-            if yf is not None and ym is not None:
-                ddy = abs(yf - ym)
-        for m in methods:
-            if m not in res:
-                continue
-            s = res[m]
-            ok = s["_status"] == "converged"
-            table.append({
-                "case": rid, "axis": axis, "value": value, "method": m,
-                "result": "converged" if ok else s["_status"],
-                "exit": s.get("_exit"),
-                "newton": s.get("newton_iterations") if ok else (s.get("_newton_log") or None),
-                "cont.": s.get("continuation_steps") if ok else None,
-                "wall [s]": s.get("wall_time_s") if ok else s.get("_wall"),
-                "f_min": s.get("f_min"), "f_max": s.get("f_max"),
-                "flux_error": s.get("flux_error"), "species_drift": s.get("species_flux_drift"),
-                "h_outlet": s.get("h_outlet"), "dycom_outlet": s.get("dycom_outlet"),
-                "dh_rel (fem-march)": dh, "ddycom_abs (fem-march)": ddy,
-            })
-
-    RESULTS.mkdir(parents=True, exist_ok=True)
-    with open(RESULTS / f"stiff_matrix{suffix}.csv", "w", newline="") as fh:
-        w = csv.DictWriter(fh, fieldnames=COLS)
-        w.writeheader()
-        w.writerows(table)
-    lines = ["| " + " | ".join(COLS) + " |", "|" + "---|" * len(COLS)]
-    for t in table:
-        cells = []
-        for c in COLS:
-            v = t[c]
-            if c == "flux_error" or c == "dh_rel (fem-march)" or c == "ddycom_abs (fem-march)":
-                cells.append(fmt(v, ".1e"))
-            elif c == "wall [s]":
-                cells.append(fmt(v, ".1f"))
-            elif c == "result":
-                cells.append(str(v).replace("|", "\\|"))
-            else:
-                cells.append(fmt(v))
-        lines.append("| " + " | ".join(cells) + " |")
-    (RESULTS / f"stiff_matrix{suffix}.md").write_text(
-        table_note([sys.argv[0], *(sys.argv[1:] if argv is None else argv)], REPO) + " "
-        "One axis at a time from cases/default.yaml (coupled r = 2, theta = 25, L = 1000, h0 = 25, "
-        "linear inlet mean 5, f0 = 0.5; `theta (flow)` rows from cases/flow.yaml), then the combinations "
-        "that bite, each with the paper's and the conservative transport (`_cons` rows). "
-        f"Resolution '{args.resolution}': {res_spec['text']}. "
-        f"Timeout {args.timeout:g} s per run.\n\n"
-        + "\n".join(lines) + "\n")
-    print(f"wrote {RESULTS / f'stiff_matrix{suffix}.md'} ({len(table)} rows)")
+        res = run_row(row, root, args, res_spec, deadline)
+        dh, ddy = outlet_differences(row[0], res, root)
+        table += [table_record(row, m, res[m], dh, ddy) for m in row[5] if m in res]
+    write_tables(table, suffix, note)
 
 
 if __name__ == "__main__":

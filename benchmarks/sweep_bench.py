@@ -29,6 +29,21 @@ from pathlib import Path
 import numpy as np
 from harness import ROOT, add_arguments, chutefem, interleaved, median, sources, summary, write_table
 
+# what the tables' figures depend on (the sweeps' wall times, Newton counts and differences):
+# tests/test_results_current.py
+# fails when a table is older than the last commit that changed one of these
+MEASURES = (
+    "chutefem/fem",
+    "chutefem/marching",
+    "chutefem/model",
+    "chutefem/case_model.py",
+    "chutefem/grids.py",
+    "chutefem/schema.py",
+    "chutefem/tables.py",
+    "chutefem/runs",
+    "chutefem/cli.py",
+)
+
 KEYS = ("h_outlet", "v_avg_outlet", "dycom_outlet")
 
 

@@ -62,6 +62,17 @@ import numpy as np
 HERE = Path(__file__).resolve().parent
 ROOT = HERE.parent
 sys.path.insert(0, str(ROOT))
+# what the tables' figures depend on (the calibration's scan): tests/test_results_current.py
+# fails when a table is older than the last commit that changed one of these
+MEASURES = (
+    "chutefem/marching",
+    "chutefem/model",
+    "chutefem/case_model.py",
+    "chutefem/grids.py",
+    "chutefem/schema.py",
+    "chutefem/runs",
+)
+
 CASES = ROOT / "cases"
 
 from chutefem.provenance import table_note

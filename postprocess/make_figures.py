@@ -41,6 +41,19 @@ from chutefem.provenance import table_note
 from chutefem.runs.overview import CONTOURS, f_colormap
 from chutefem.runs.overview import load_run as read_folder
 
+# what the tables' figures depend on (the paper sweeps' measurements): tests/test_results_current.py
+# fails when a table is older than the last commit that changed one of these
+MEASURES = (
+    "chutefem/fem",
+    "chutefem/marching",
+    "chutefem/model",
+    "chutefem/case_model.py",
+    "chutefem/grids.py",
+    "chutefem/schema.py",
+    "chutefem/tables.py",
+    "chutefem/runs",
+)
+
 PAPER = ROOT / "cases" / "paper"
 # sweep files in the order they are run (cheap first)
 SWEEPS = [

@@ -51,6 +51,20 @@ from chutefem.provenance import table_note
 from chutefem.runs.dispatch import quiet
 from chutefem.runs.dispatch import solve as solve_case
 
+# what the tables' figures depend on (the derivatives, differences, fits and their cost): tests/test_results_current.py
+# fails when a table is older than the last commit that changed one of these
+MEASURES = (
+    "chutefem/fem",
+    "chutefem/marching",
+    "chutefem/model",
+    "chutefem/case_model.py",
+    "chutefem/parameters.py",
+    "chutefem/grids.py",
+    "chutefem/schema.py",
+    "chutefem/tables.py",
+    "chutefem/runs",
+)
+
 CASE = ROOT / "cases" / "default.yaml"
 
 
@@ -80,13 +94,9 @@ def comm_self():
     return MPI.COMM_SELF
 
 
-def note(argv) -> str:
-    return table_note([sys.argv[0], *argv], ROOT)
-
-
 # -- sensitivities and cost ------------------------------------------------------------------
 
-def part_sensitivities(args, argv) -> None:
+def part_sensitivities(args, stamp: str) -> None:
     from chutefem.fem.sensitivity import Sensitivity
     from chutefem.runs.sensitivity import solve_for_derivatives
 
@@ -114,7 +124,7 @@ def part_sensitivities(args, argv) -> None:
     agree = float(np.max(np.abs(fwd.derivatives - adj.derivatives) / np.max(np.abs(fwd.derivatives), axis=0)))
     D, V = first["outlet"], first["values"]
     p = np.array([params.value(case, k) for k in SIX])
-    lines = [note(argv) + f" Case {CASE.relative_to(ROOT)} (coupled, r = 2, θ = 25°, {cells(case)}), "
+    lines = [stamp + f" Case {CASE.relative_to(ROOT)} (coupled, r = 2, θ = 25°, {cells(case)}), "
              "derivatives at the outlet x = L = 1000 d, per unit of the parameter as the case writes it "
              "(θ per degree); the last column is the change per 1 % of the parameter (a: per 0.01).", "",
              "| parameter | value | ∂h/∂p | ∂v_avg/∂p | ∂Δy_com/∂p | Δh, Δv_avg, Δy_com per 1 % |",
@@ -149,7 +159,7 @@ def part_sensitivities(args, argv) -> None:
     rep = first["report"]
     med = statistics.median
     c_f, c_a = fwd.cost, adj.cost
-    cost = [note(argv) + f" Case {CASE.relative_to(ROOT)}, {first['unknowns']} unknowns, one rank; wall times "
+    cost = [stamp + f" Case {CASE.relative_to(ROOT)}, {first['unknowns']} unknowns, one rank; wall times "
             f"are medians of {args.repeats} repetitions on a shared machine (indicative), the counts exact. The "
             "solve is what `chutefem run` does (marching start, Newton); the derivatives are all 6 parameters "
             f"({', '.join(SIX)}) for all 20 outputs (5 quantities at 4 stations).", "",
@@ -169,7 +179,7 @@ def part_sensitivities(args, argv) -> None:
 
 # -- finite differences ----------------------------------------------------------------------
 
-def part_fd(args, argv) -> None:
+def part_fd(args, stamp: str) -> None:
     from chutefem.runs.sensitivity import sensitivity, station_requests
 
     case = load_case(CASE)
@@ -186,7 +196,7 @@ def part_fd(args, argv) -> None:
         e = FD_STEP * abs(p)
         plus, minus = profiles(params.with_values(case, {k: p + e})), profiles(params.with_values(case, {k: p - e}))
         fd.update({(q, x, k): (plus[(q, x)] - minus[(q, x)]) / (2 * e) for q, x in requests})
-    lines = [note(argv) + " `chutefem sensitivity cases/default.yaml --wrt material.c --wrt material.density_ratio "
+    lines = [stamp + " `chutefem sensitivity cases/default.yaml --wrt material.c --wrt material.density_ratio "
              "--wrt chute.theta_deg` (in process), against central differences (o(p + e) - o(p - e)) / 2e of "
              f"two `chutefem run` solves, e = {FD_STEP:g} |p|.", "",
              "| quantity | x | parameter | value | derivative | finite difference | relative difference |",
@@ -248,7 +258,7 @@ def scan(case, rows):
     return best, failed, n, time.perf_counter() - t0
 
 
-def part_calibration(args, argv) -> None:
+def part_calibration(args, stamp: str) -> None:
     from chutefem.runs.calibration import run_calibration
 
     case = load_case(CASE)
@@ -268,7 +278,7 @@ def part_calibration(args, argv) -> None:
         shutil.rmtree(work, ignore_errors=True)
     a_true, c_true = TRUE["material.a"], TRUE["material.c"]
     fa, fc = fit["fitted"]["material.a"], fit["fitted"]["material.c"]
-    lines = [note(argv) + f" Case {CASE.relative_to(ROOT)} ({cells(case)}); data: h, v_avg and Δy_com at 20 stations "
+    lines = [stamp + f" Case {CASE.relative_to(ROOT)} ({cells(case)}); data: h, v_avg and Δy_com at 20 stations "
              f"each, from a solve at (a, c) = ({a_true:g}, {c_true:g}); start (a, c) = (0, 3). Wall times on a shared "
              "machine (indicative); the solve counts are exact.", "",
              "| method | solves | wall time (s) | fitted a | fitted c | relative error a, c | misfit (cost) |",
@@ -304,11 +314,12 @@ def main(argv=None) -> int:
     ap.add_argument("--repeats", type=int, default=3, help="repetitions for the median wall times of the cost table")
     args = ap.parse_args(argv)
     argv = sys.argv[1:] if argv is None else list(argv)
+    stamp = table_note([sys.argv[0], *argv], ROOT)  # the tables' provenance: the tree as the runs start
     args.tables.mkdir(parents=True, exist_ok=True)
     args.figures.mkdir(parents=True, exist_ok=True)
     parts = {"sensitivities": part_sensitivities, "fd": part_fd, "calibration": part_calibration}
     for name in args.part:
-        parts[name](args, argv)
+        parts[name](args, stamp)
     return 0
 
 

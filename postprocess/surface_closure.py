@@ -1,4 +1,4 @@
-"""Issue #19: how grains leave a receding free surface, converged under both closures.
+"""How grains leave a receding free surface: the receding case converged under both closures.
 
     python postprocess/surface_closure.py [--quick] [--runs runs/surface_closure] [--tables docs/results]
                                           [--out postprocess/figures]
@@ -6,13 +6,13 @@
 Marching solver, paper transport, cells graded 10 towards the surface, rtol 1e-8 (x is
 not the limit: rtol 1e-9 moves h(L) by 5e-6 relative on the r = 2, 29 deg case):
 
-1. the issue's case (coupled, r = 1.8, 27 deg, c = 1.5, f_T = 0.3, h0 = 20, linear inlet
+1. the receding case (coupled, r = 1.8, 27 deg, c = 1.5, f_T = 0.3, h0 = 20, linear inlet
    mean 4.5, L = 1000) on a ladder in nxi under ``numerics.surface_closure`` trace and
    zero_flux, plus zero_flux on the independent marcher's grid (surface cells 3x finer)
    and ``model.transport: conservative`` (no flow through the surface);
 2. the paper's cases (h0 = 25, linear inlet mean 5, f0 = 0.5, c = 3, L = 40000; r = 1.5, 2,
    2.7 at 29 deg, r = 2 at 25 and 31 deg) on a ladder under both closures;
-3. the inner layer under the receding surface at x = 100 of the issue's case (cells graded
+3. the inner layer under the receding surface at x = 100 of the receding case (cells graded
    1000): the exponent of 1 - f, its amplitude gamma, the outflow fraction phi it implies
    and the one each closure's top cell delivers;
 4. probes of the closure function itself (a subclass of the column equations that
@@ -23,9 +23,9 @@ the Richardson estimate of the finest level's error |Q_N - Q_N/2| / (2^p - 1); w
 three levels are not monotone the error is |Q_N - Q_N/2| and no order is given.
 
 Writes into --tables the five tables docs/surface-closure.md includes
-(surface_closure_{issue_ladder,limits,converged,inner_layer,probes}.md, each opening with the command,
+(surface_closure_{receding_ladder,limits,converged,inner_layer,probes}.md, each opening with the command,
 date and commit that made it) and surface_closure.json (every run's numbers), and into --out
-surface_closure.png (the near-surface profiles and the issue-case ladders). Runs are cached as
+surface_closure.png (the near-surface profiles and the receding-case ladders). Runs are cached as
 JSON under --runs (delete it to redo them). About 40 min on one core (--quick: coarser
 ladders, a few minutes, written under --runs only: for checking the script).
 """
@@ -63,9 +63,21 @@ from chutefem.runs.dispatch import quiet
 from chutefem.runs.dispatch import solve as solve_case
 from chutefem.runs.summary import summary_of
 
-# issue #19's case but its length (the one definition: tests/test_surface_closure.py imports it);
-# ISSUE runs it to L = 1000, the probes on its first 200 d, where the layer thins fastest
-ISSUE_OVERRIDES = [
+# what the tables' figures depend on (the marching ladders, inner layer and probes): tests/test_results_current.py
+# fails when a table is older than the last commit that changed one of these
+MEASURES = (
+    "chutefem/marching",
+    "chutefem/model",
+    "chutefem/case_model.py",
+    "chutefem/grids.py",
+    "chutefem/schema.py",
+    "chutefem/runs/summary.py",
+)
+
+# the receding case (a strongly receding binary case, on which an independent marcher was reported to
+# converge elsewhere) but its length (the one definition: tests/test_surface_closure.py imports it);
+# RECEDING_CASE runs it to L = 1000, the probes on its first 200 d, where the layer thins fastest
+RECEDING_OVERRIDES = [
     "material.density_ratio=1.8",
     "chute.theta_deg=27",
     "material.c=1.5",
@@ -73,7 +85,7 @@ ISSUE_OVERRIDES = [
     "inlet.height=20",
     "inlet.velocity.mean=4.5",
 ]
-ISSUE = ISSUE_OVERRIDES + ["chute.length=1000"]
+RECEDING_CASE = RECEDING_OVERRIDES + ["chute.length=1000"]
 PAPER = [(1.5, 29.0), (2.0, 29.0), (2.7, 29.0), (2.0, 25.0), (2.0, 31.0)]
 CLOSURES = ("trace", "zero_flux")
 GRADING = 10.0
@@ -86,7 +98,7 @@ QUANTITIES = [
     ("L_seg", "L_seg", ".0f"),
     ("species_flux_outlet_change", "heavy-flux drift", "+.3e"),
 ]
-# issue #19 as filed: the independent finite-volume marcher (zero flux, upwinded mesh motion,
+# as reported: the independent finite-volume marcher (zero flux, upwinded mesh motion,
 # surface cells 3x finer), quoted so that the figure can show it beside chutefem's ladders
 INDEPENDENT = {"N": [200, 400, 800, 1600, 3200], "h": [17.677, 17.658, 17.644, 17.634, 17.626]}
 
@@ -221,8 +233,8 @@ def limit(values) -> tuple[float | None, float | None, float | None]:
     return p, (values[-1] if p is None else values[-1] + math.copysign(err, values[-1] - values[-2])), err
 
 
-def limits_table(issue: dict[str, list[dict]]) -> str:
-    """The closing figures: per series on the issue's case, h(L) and Delta y_com(L) at the finest level,
+def limits_table(receding: dict[str, list[dict]]) -> str:
+    """The closing figures: per series on the receding case, h(L) and Delta y_com(L) at the finest level,
     the observed order of the last three levels, the Richardson limit and the gap to the trace closure's."""
     keys = [("h_outlet", "h(L)", ".5f"), ("dycom_outlet", "Delta y_com(L)", ".4f")]
     head = (
@@ -232,9 +244,10 @@ def limits_table(issue: dict[str, list[dict]]) -> str:
     )
     lines = [head, "|" + "---|" * (head.count("|") - 1)]
     series = {
-        label: {k: [r[k] for r in rows] for k, _, _ in keys} | {"nxi": rows[-1]["nxi"]} for label, rows in issue.items()
+        label: {k: [r[k] for r in rows] for k, _, _ in keys} | {"nxi": rows[-1]["nxi"]}
+        for label, rows in receding.items()
     }
-    series["independent marcher (issue #19 as filed, not run here)"] = {
+    series["independent marcher (as reported, not run here)"] = {
         "h_outlet": INDEPENDENT["h"],
         "dycom_outlet": None,
         "nxi": INDEPENDENT["N"][-1],
@@ -261,7 +274,7 @@ def limits_table(issue: dict[str, list[dict]]) -> str:
 
 
 def inner_layer(closure: str, n: int, g: float, x: float, runs: Path) -> dict:
-    """Near-surface structure of the issue's case at station x (cached).
+    """Near-surface structure of the receding case at station x (cached).
 
     1 - f = gamma s^(1/2) + gamma2 s is fitted over the cells between the discrete surface
     sublayer (the top 4 cells) and depth 3e-3 d; A = B/(mu K phi rho), d1 = D/s^(1/2) and
@@ -271,7 +284,7 @@ def inner_layer(closure: str, n: int, g: float, x: float, runs: Path) -> dict:
     path = runs / f"inner_{closure}_n{n}_g{g:g}_x{x:g}.json"
     if path.exists():
         return json.loads(path.read_text())
-    case = load_case(None, ISSUE + [f"chute.length={x}", f"numerics.surface_closure={closure}"])
+    case = load_case(None, RECEDING_CASE + [f"chute.length={x}", f"numerics.surface_closure={closure}"])
     pb, res = march(case, log=quiet, n=n, grading=g, rtol=RTOL)
     col, laws = pb.column, pb.column.laws
     fields, h = col.split(res.z[-1])
@@ -388,7 +401,7 @@ def probe_table(rows: list[dict]) -> str:
 # -- figure and page ---------------------------------------------------------------
 
 
-def figure(inner: list[dict], issue: dict[str, list[dict]], path: Path) -> None:
+def figure(inner: list[dict], receding: dict[str, list[dict]], path: Path) -> None:
     fig, ax = plt.subplots(1, 2, figsize=(11, 4.2))
     for r in inner:
         s, f = np.array(r["profile"]["s"]), np.array(r["profile"]["f"])
@@ -401,12 +414,12 @@ def figure(inner: list[dict], issue: dict[str, list[dict]], path: Path) -> None:
     ax[0].loglog(ss, r0["gamma"] * np.sqrt(ss), "k:", lw=1.5, label=r"$\gamma\, s^{1/2}$")
     ax[0].set_xlabel("depth below the surface s = h - y  [d]")
     ax[0].set_ylabel("1 - f")
-    ax[0].set_title(f"x = {r0['x']:g} d, issue case, cells graded 1000", fontsize=9)
+    ax[0].set_title(f"x = {r0['x']:g} d, receding case, cells graded 1000", fontsize=9)
     ax[0].legend(fontsize=7)
-    for label, rows in issue.items():
+    for label, rows in receding.items():
         ax[1].semilogx([r["nxi"] for r in rows], [r["h_outlet"] for r in rows], "o-", ms=4, label=label)
-    ax[1].semilogx(INDEPENDENT["N"], INDEPENDENT["h"], "ks--", ms=4, label="independent marcher (issue #19, quoted)")
-    trace = next(rows for label, rows in issue.items() if label.startswith("trace"))
+    ax[1].semilogx(INDEPENDENT["N"], INDEPENDENT["h"], "ks--", ms=4, label="independent marcher (as reported, quoted)")
+    trace = next(rows for label, rows in receding.items() if label.startswith("trace"))
     vals = [r["h_outlet"] for r in trace]
     p, err = richardson(vals)
     if p is not None:
@@ -432,26 +445,28 @@ def main() -> None:
     ap.add_argument("--tables", type=Path, default=ROOT / "docs" / "results")
     ap.add_argument("--out", type=Path, default=HERE / "figures")
     a = ap.parse_args()
+    stamp = table_note(sys.argv, ROOT)  # the code measured: the tree as the runs start
     q = a.quick
-    issue_levels = [50, 100, 200] if q else [100, 200, 400, 800, 1600]
+    receding_levels = [50, 100, 200] if q else [100, 200, 400, 800, 1600]
     paper_levels = [25, 50, 100] if q else [100, 200, 400, 800]
     independent_levels = [100, 200, 400] if q else INDEPENDENT["N"]
     inner_levels = [400] if q else [400, 800, 1600]
     runs = a.runs / ("quick" if q else "full")
 
-    print("issue case")
-    issue = {
-        f"{c}, graded {GRADING:g}": ladder(ISSUE + [f"numerics.surface_closure={c}"], issue_levels, GRADING, runs)
+    print("receding case")
+    receding = {
+        f"{c}, graded {GRADING:g}": ladder(RECEDING_CASE + [f"numerics.surface_closure={c}"], receding_levels, GRADING,
+                                           runs)
         for c in CLOSURES
     }
-    issue["zero_flux, graded 3 (the independent marcher's grid)"] = ladder(
-        ISSUE + ["numerics.surface_closure=zero_flux"], independent_levels, 3.0, runs
+    receding["zero_flux, graded 3 (the independent marcher's grid)"] = ladder(
+        RECEDING_CASE + ["numerics.surface_closure=zero_flux"], independent_levels, 3.0, runs
     )
-    issue[f"conservative transport, graded {GRADING:g}"] = ladder(
-        ISSUE + ["model.transport=conservative"], issue_levels[:-1], GRADING, runs
+    receding[f"conservative transport, graded {GRADING:g}"] = ladder(
+        RECEDING_CASE + ["model.transport=conservative"], receding_levels[:-1], GRADING, runs
     )
     print("paper cases")
-    cases = {"issue case": {c: issue[f"{c}, graded {GRADING:g}"] for c in CLOSURES}}
+    cases = {"receding case": {c: receding[f"{c}, graded {GRADING:g}"] for c in CLOSURES}}
     for r, theta in PAPER:
         sets = [f"material.density_ratio={r}", f"chute.theta_deg={theta}", "chute.length=40000"]
         cases[f"r = {r:g}, {theta:g} deg"] = {
@@ -460,21 +475,21 @@ def main() -> None:
     print("inner layer")
     inner = [inner_layer(c, n, 1000.0, 100.0, runs) for c in CLOSURES for n in inner_levels]
     print("probes")
-    short = ISSUE_OVERRIDES + ["chute.length=200"]
+    short = RECEDING_OVERRIDES + ["chute.length=200"]
     probes = [
-        probe(f"f_N^{p:g}", (lambda fN, p=p: fN**p), ISSUE, n, GRADING, runs)
+        probe(f"f_N^{p:g}", (lambda fN, p=p: fN**p), RECEDING_CASE, n, GRADING, runs)
         for p in (1, 5, 20, 80)
-        for n in issue_levels[1:4]
+        for n in receding_levels[1:4]
     ]
     probes += [
         probe(f"forced {v} (L = 200)", (lambda fN, v=v: np.full_like(fN, float(v))), short, n, GRADING, runs)
         for v in (0, 1)
-        for n in issue_levels[:3]
+        for n in receding_levels[:3]
     ]
 
     tables = {
-        "issue_ladder": ladder_table(issue),
-        "limits": limits_table(issue),
+        "receding_ladder": ladder_table(receding),
+        "limits": limits_table(receding),
         "converged": converged_table(cases),
         "inner_layer": inner_table(inner),
         "probes": probe_table(probes),
@@ -482,15 +497,15 @@ def main() -> None:
     tables_dir, figures_dir = (runs, runs) if q else (a.tables, a.out)
     for d in (tables_dir, figures_dir):
         d.mkdir(parents=True, exist_ok=True)
-    note = table_note(sys.argv, ROOT) + (
+    note = stamp + (
         f" Marching solver, paper transport, rtol {RTOL:g}; cells graded {GRADING:g} unless stated."
     )
     for name, body in tables.items():
         (tables_dir / f"surface_closure_{name}.md").write_text(note + "\n\n" + body + "\n")
     (tables_dir / "surface_closure.json").write_text(
-        json.dumps({"issue": issue, "cases": cases, "inner": inner, "probes": probes}, indent=1)
+        json.dumps({"receding": receding, "cases": cases, "inner": inner, "probes": probes}, indent=1)
     )
-    figure(inner, {k: v for k, v in issue.items() if "conservative" not in k}, figures_dir / "surface_closure.png")
+    figure(inner, {k: v for k, v in receding.items() if "conservative" not in k}, figures_dir / "surface_closure.png")
     print("\n\n".join(tables.values()))
 
 

@@ -35,6 +35,18 @@ from chutefem.provenance import table_note
 from chutefem.runs.dispatch import run_case
 from chutefem.runs.folder import read_run
 
+# what the tables' figures depend on (the two transports' outlets and lengths): tests/test_results_current.py
+# fails when a table is older than the last commit that changed one of these
+MEASURES = (
+    "chutefem/marching",
+    "chutefem/fem",
+    "chutefem/model",
+    "chutefem/case_model.py",
+    "chutefem/grids.py",
+    "chutefem/schema.py",
+    "chutefem/runs",
+)
+
 CASES = [(1.5, 29.0), (2.0, 29.0), (2.7, 29.0), (2.0, 25.0), (2.0, 31.0)]
 TRANSPORTS = ("paper", "conservative")
 KEYS = ("h_outlet", "v_avg_outlet", "dycom_outlet", "L_flow", "L_seg", "species_flux_drift",
@@ -64,6 +76,7 @@ def main() -> None:
     ap.add_argument("--tables", type=Path, default=ROOT / "docs" / "results")
     ap.add_argument("--runs", type=Path, default=ROOT / "runs" / "transport")
     a = ap.parse_args()
+    stamp = table_note(sys.argv, ROOT)  # the code measured: the tree as the runs start
     a.out.mkdir(parents=True, exist_ok=True)
     a.tables.mkdir(parents=True, exist_ok=True)
     rows = []
@@ -102,7 +115,7 @@ def main() -> None:
                      f"{fmt(row['v_avg_outlet'], '.4f')} | {fmt(row['dycom_outlet'], '.3f')} | "
                      f"{fmt(row['L_flow'], '.0f')} | {fmt(row['L_seg'], '.0f')} | "
                      f"{fmt(row['species_flux_outlet_change'], '+.2e')} |")
-    note = table_note(sys.argv, ROOT) + (
+    note = stamp + (
         f" Method {a.method}, nxi {a.nxi} graded {a.grading:g}, L = {a.length:g}; h0 = 25, linear inlet mean 5, "
         "f0 = 0.5, c = 3, a = 0. The heavy-flux drift is the outlet change q_H(L)/q_H(0) - 1.")
     (a.tables / "transport_comparison.md").write_text(note + "\n\n" + "\n".join(lines) + "\n")
