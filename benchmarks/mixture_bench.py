@@ -24,6 +24,20 @@ from pathlib import Path
 
 from harness import ROOT, chutefem, median, summary, write_table
 
+# what the table's figures depend on (both solvers' wall times): tests/test_results_current.py fails when the
+# table is older than the last commit that changed one of these
+MEASURES = (
+    "chutefem/fem",
+    "chutefem/marching",
+    "chutefem/model",
+    "chutefem/case_model.py",
+    "chutefem/grids.py",
+    "chutefem/schema.py",
+    "chutefem/tables.py",
+    "chutefem/runs",
+    "chutefem/cli.py",
+)
+
 QUATERNARY = ["--set", "material.species=[{name: glass, density: 1.0}, {name: alumina, density: 1.6}, "
               "{name: zirconia, density: 2.4}, {name: steel, density: 3.1}]",
               "--set", "inlet.concentration.values={glass: 0.25, alumina: 0.25, zirconia: 0.25, steel: 0.25}"]

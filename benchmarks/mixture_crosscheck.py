@@ -26,6 +26,19 @@ from harness import ROOT, chutefem, summary, write_table
 
 from chutefem.runs.sweep import load_sweep
 
+# what the table's figures depend on (both solvers' solutions and the cross-check's record): tests/test_results_current.py fails when the
+# table is older than the last commit that changed one of these
+MEASURES = (
+    "chutefem/fem",
+    "chutefem/marching",
+    "chutefem/model",
+    "chutefem/case_model.py",
+    "chutefem/grids.py",
+    "chutefem/schema.py",
+    "chutefem/tables.py",
+    "chutefem/runs",
+)
+
 MESHES = {"default": ("125 x 50 graded 10/10", []),
           "ci": ("100 x 20 graded 10/10", ["--set", "numerics.nx=100", "--set", "numerics.nxi=20"])}
 SWEEP = ROOT / "cases" / "paper" / "ternary_compositions.yaml"
