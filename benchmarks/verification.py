@@ -83,6 +83,16 @@ SECTIONS = {
         "tests/test_calibration.py",
         "tests/test_fem_mpi.py::test_sensitivity_one_and_two_ranks_agree",
     ),
+    "mixtures": (
+        "tests/test_mixture_closures.py",
+        "tests/test_limits.py::test_ternary_state_against_shooting_in_y",
+        "tests/test_limits.py::test_mixture_state_fractions_are_exponentials_of_one_function_of_depth",
+        "tests/test_limits.py::test_mixture_state_of_two_equal_densities_is_the_binary",
+        "tests/test_limits.py::test_segregation_limit_of_a_ternary_conserves_every_species_flux",
+        "tests/test_mixture_solvers.py",
+        "tests/test_mixture_convergence.py",
+        "tests/test_mixture_mms.py",
+    ),
 }
 # what each table measures: the modules whose figures it shows and the tests that measure them
 # (tests/test_results_current.py: a table older than the last commit that changed one is stale)
@@ -136,6 +146,12 @@ MEASURES = {
         "chutefem/parameters.py", "chutefem/fem", "chutefem/marching", "chutefem/model", "chutefem/case_model.py",
         "chutefem/schema.py", "chutefem/grids.py", "chutefem/runs", "chutefem/cli.py", "tests/figures.py",
         "tests/test_sensitivity.py", "tests/test_calibration.py", "tests/test_fem_mpi.py",
+    ),
+    "verification_mixtures": (
+        "chutefem/model", "chutefem/case_model.py", "chutefem/fem", "chutefem/marching", "chutefem/schema.py",
+        "chutefem/grids.py", "chutefem/runs", "chutefem/solution.py", "tests/figures.py",
+        "tests/conftest.py", "tests/test_mixture_closures.py", "tests/test_limits.py", "tests/test_mixture_solvers.py",
+        "tests/test_mixture_convergence.py", "tests/test_mixture_mms.py", "tests/test_fem_mms.py",
     ),
 }
 REMARK = ("Every figure the tests named measured in that run (`pytest --record-figures`, tests/figures.py): "
@@ -217,7 +233,8 @@ def main() -> None:
         raise SystemExit("bounds more than 1.5x from the figures they hold; tighten them (no table written):\n"
                          + "\n".join(loose))
     for name in names:
-        mine = [r for r in records if section_of(r["test"], chosen) == name]
+        # a test belongs to the section whose selection names it most closely, whichever sections ran
+        mine = [r for r in records if section_of(r["test"], SECTIONS) == name]
         if not mine:
             raise SystemExit(f"section {name}: its tests recorded no figure")
         target = ROOT / "docs" / "results" / f"verification_{name}.md"

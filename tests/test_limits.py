@@ -90,6 +90,10 @@ def _shoot_in_y(laws, f_base, M, slip=0.0):
 
 # the shooting's Radau tolerance (rtol 1e-11) sets the difference: measured 1.86e-11, 1.76e-11, 2.13e-11
 SHOOTING = {(2.0, 25.0): 2.5e-11, (1.5, 29.0): 2.5e-11, (2.7, 31.0): 3e-11}
+# the mixtures' limits against their independent checks, set by the solvers' tolerances (Radau, the column
+# shooting): bounds within 1.5x of the figures measured
+TERNARY_SHOOTING = 3e-11
+EQUAL_DENSITIES_F = 6e-13
 
 
 @pytest.mark.parametrize("r,theta", list(SHOOTING))
@@ -111,7 +115,7 @@ def test_binary_state_against_shooting_in_y(r, theta, figures):
     assert list(np.argsort(st.ycom_inf)) == list(np.argsort(-np.array([1.0, *laws.ratios])))
 
 
-def test_ternary_state_against_shooting_in_y():
+def test_ternary_state_against_shooting_in_y(figures):
     """The N-species fully developed state against the independent Radau shooting in y (the ternary at
     27 deg): h, Q and every species' flux; the heaviest species at the base, the lightest at the top."""
     case = load_case(None, [*TERNARY, "chute.theta_deg=27"])
@@ -120,15 +124,14 @@ def test_ternary_state_against_shooting_in_y():
     st = mixture_state(laws, Q, Qs)
     M = st.profiles["P"][0] / (laws.K * laws.phi)
     h, z, n = _shoot_in_y(laws, st.f_base_species, M)
-    assert h == pytest.approx(st.h_inf, rel=1e-8)
-    assert z[2 + n] == pytest.approx(Q, rel=1e-8)
-    assert z[3 + n:] == pytest.approx(np.array(Qs), rel=1e-8)
+    diffs = [abs(h / st.h_inf - 1), abs(z[2 + n] / Q - 1), *np.abs(z[3 + n:] / np.array(Qs) - 1)]
+    figures.below("h / Q / the solved species' fluxes (relative)", diffs, TERNARY_SHOOTING)
     f = st.solved_fractions
     assert f[-1][0] > 0.9 and sum(fk[-2] for fk in f) < 0.05
     assert list(np.argsort(st.ycom_inf)) == list(np.argsort(-np.array([1.0, *laws.ratios])))
 
 
-def test_mixture_state_fractions_are_exponentials_of_one_function_of_depth():
+def test_mixture_state_fractions_are_exponentials_of_one_function_of_depth(figures):
     """f_i = w_i exp(-r_i Lambda) / sum_j w_j exp(-r_j Lambda): ln(f_i / f_j) are all linear in one
     function of depth, with slopes -(r_i - r_j)."""
     case = load_case(None, [*TERNARY, "chute.theta_deg=27"])
@@ -139,22 +142,25 @@ def test_mixture_state_fractions_are_exponentials_of_one_function_of_depth():
     g2, g3 = (np.log(f[f"f_{n}"][inner] / f["f_glass"][inner]) for n in ("alumina", "steel"))
     r2, r3 = laws.ratios
     Lambda = -g3 / (r3 - 1.0)
-    assert np.allclose(g2 - g2[0], -(r2 - 1.0) * (Lambda - Lambda[0]), rtol=1e-7, atol=1e-8)
+    off = np.abs((g2 - g2[0]) + (r2 - 1.0) * (Lambda - Lambda[0])).max() / np.abs(g2 - g2[0]).max()
+    figures.roundoff("ln(f_alumina / f_glass) against -(r_2 - 1) Lambda (relative)", off)
 
 
-def test_mixture_state_of_two_equal_densities_is_the_binary():
+def test_mixture_state_of_two_equal_densities_is_the_binary(figures):
     """Two species of equal density behave as one: the ternary [L 1, A 2, B 2] with 0.3 + 0.2 of the heavy
     ones is the binary r = 2 with 0.5, and the heavy ones' ratio is their inlet ratio at every depth."""
     binary = fully_developed(load_case(None, ["material.density_ratio=2.0"]))
     ternary = fully_developed(load_case(None, [
         "material.species=[{name: L, density: 1.0}, {name: A, density: 2.0}, {name: B, density: 2.0}]",
         "inlet.concentration.values={L: 0.5, A: 0.3, B: 0.2}"]))
-    assert ternary.h_inf == pytest.approx(binary.h_inf, rel=1e-10)
-    assert ternary.dycom_inf == pytest.approx(binary.dycom_inf, rel=1e-9)
     fA, fB = ternary.solved_fractions
-    assert np.allclose(fA + fB, binary.profiles["f"], rtol=1e-8, atol=1e-12)
     inner = slice(0, -1)
-    assert np.abs(fA[inner] / fB[inner] - 1.5).max() < 1e-10
+    figures.roundoff("h_inf (relative)", abs(ternary.h_inf / binary.h_inf - 1))
+    figures.roundoff("Delta y_com_inf (relative)", abs(ternary.dycom_inf / binary.dycom_inf - 1))
+    # the column shootings' tolerance, not round-off: two integrations of one state
+    figures.below("f_A + f_B against the binary's f (max)", np.abs(fA + fB - binary.profiles["f"]).max(),
+                  EQUAL_DENSITIES_F)
+    figures.roundoff("f_A / f_B against 1.5 (max)", np.abs(fA[inner] / fB[inner] - 1.5).max())
 
 
 def test_binary_state_with_r_one_is_bagnold(figures):
@@ -189,7 +195,7 @@ def test_segregation_limit_is_zero_flux_equilibrium(figures):
                 heavy / (st.Q_species[0] / (laws.phi * laws.r)) - 1)
 
 
-def test_segregation_limit_of_a_ternary_conserves_every_species_flux():
+def test_segregation_limit_of_a_ternary_conserves_every_species_flux(figures):
     """Frozen flow, three species: each species' volume flux int u f_i dy is the inlet's, and the log-ratios
     are linear in ln(1 - y/h) with slopes (r_i - 1) B_1 / (sin(theta) phi rho_T)."""
     case = load_case(None, ["scene=segregation", *TERNARY])
@@ -198,14 +204,15 @@ def test_segregation_limit_of_a_ternary_conserves_every_species_flux():
     laws, kin = case.laws(), model.kinematics
     y, u = st.profiles["y"], st.profiles["u"]
     f = st.solved_fractions
-    for fk, q in zip(f, kin.volume_fluxes):
-        carried = quad(lambda yy, fk=fk: np.interp(yy, y, u * fk), 0, st.h_inf, limit=400)[0]
-        assert carried == pytest.approx(q, rel=2e-4)
+    carried = [quad(lambda yy, fk=fk: np.interp(yy, y, u * fk), 0, st.h_inf, limit=400)[0] / q - 1.0
+               for fk, q in zip(f, kin.volume_fluxes)]
+    # the linear interpolation of u f_i between the profile points sets it (deterministic): pinned
+    figures.pin("each solved species' flux against the inlet's (relative)", carried)
     rest = 1.0 - f[0] - f[1]
     s = np.log1p(-y[1:-20] / st.h_inf)
-    for fk, r in zip(f, laws.ratios):
-        slope = np.polyfit(s, np.log(fk[1:-20] / rest[1:-20]), 1)[0]
-        assert slope == pytest.approx(laws.exclusion_B(r - 1.0) / (laws.sin * laws.phi * kin.rho_T), rel=1e-6)
+    slopes = [np.polyfit(s, np.log(fk[1:-20] / rest[1:-20]), 1)[0]
+              / (laws.exclusion_B(r - 1.0) / (laws.sin * laws.phi * kin.rho_T)) - 1.0 for fk, r in zip(f, laws.ratios)]
+    figures.roundoff("the log-ratios' slopes against the closed form (relative)", np.abs(slopes))
 
 
 @pytest.mark.parametrize("theta", [20.0, 19.0, 37.7, 38.0, 60.0])

@@ -22,14 +22,6 @@ FAR = ["material.species=[{name: a, density: 1.0}, {name: b, density: 2.0}, {nam
        "inlet.concentration.values={a: 0.4, b: 0.3, c: 0.3}", "chute.theta_deg=29", "material.c=1.0",
        "model.transport=conservative", "chute.length=20000", "numerics.surface_grading=10",
        "numerics.cross_check=false"]
-# measured (the FEM on 125 columns graded 10 along x): relative h and Delta y_com defects, then every
-# species' y_com defect (d), at x = L
-MEASURED = {"fem": {25: [6.918e-4, 1.943e-3, 1.705e-2, 2.645e-2, -4.409e-3],
-                    50: [1.712e-4, 4.793e-4, 4.210e-3, 6.433e-3, -1.084e-3]},
-            "marching": {25: [-4.500e-4, -1.017e-3, -1.459e-2, -2.567e-2, -3.363e-3],
-                         50: [-1.092e-4, -2.490e-4, -3.570e-3, -6.241e-3, -8.194e-4]}}
-
-
 def defects(method: str, nxi: int) -> np.ndarray:
     case = load_case(None, [*FAR, f"numerics.nxi={nxi}"])
     exact = fully_developed(build_model(case))
@@ -42,25 +34,27 @@ def defects(method: str, nxi: int) -> np.ndarray:
 
 @pytest.mark.slow
 @pytest.mark.parametrize("method", ["fem", "marching"])
-def test_far_field_error_halves_at_second_order_in_nxi(method, record_property):
+def test_far_field_error_halves_at_second_order_in_nxi(method, figures):
+    """The far field of a long chute, three species, conservative transport, against the exact fully
+    developed state of the inlet fluxes, at nxi 25 and 50: the defects halve at order 2.
+
+    Relative h and Delta y_com defects, then every species' y_com defect (d), at x = L; the FEM
+    on 125 columns graded 10 along x. The defects are discretisation errors: pinned."""
     errs = {nxi: defects(method, nxi) for nxi in (25, 50)}
-    record_property("defects", {n: [float(v) for v in e] for n, e in errs.items()})
-    orders = np.log2(np.abs(errs[25] / errs[50]))
-    record_property("orders", [round(float(o), 3) for o in orders])
-    assert np.all(np.abs(orders - 2.0) <= 0.15), orders
-    for nxi, stated in MEASURED[method].items():  # the figures quoted in docs/verification.md
-        assert errs[nxi] == pytest.approx(np.array(stated), rel=0.02), (nxi, errs[nxi])
+    for nxi, e in errs.items():
+        figures.pin(f"h, Delta y_com (relative), y_com a, b, c [d] at nxi {nxi}", e)
+    figures.order("their orders 25 -> 50", np.log2(np.abs(errs[25] / errs[50])), 2.0)
 
 
 @pytest.mark.slow
-def test_marching_order_in_nxi_ternary():
-    """The marching solver on the ternary (cases/ternary.yaml), cells graded 30:1 to the surface, nxi = 25
-    .. 200, rtol 1e-8: the outlet h, v_avg, Delta y_com and every species' y_com at order 2 (successive
-    differences; measured 2.10, 2.00 (h); 2.16, 2.33 (v_avg); 2.16, 2.08 (Delta y_com); 2.16, 2.05 / 2.05,
-    2.13 / 2.18, 2.13 (y_com glass / alumina / steel)). Asserted as the binary's (test_marching.py): the
-    least-squares order of h and Delta y_com at 2 within 0.15, and every successive order of every
-    quantity at least 2 - 0.15 (v_avg and the steel's y_com converge from above 2, least-squares 2.24
-    and 2.15, as the binary's v_avg does)."""
+def test_marching_order_in_nxi_ternary(figures):
+    """The marching solver on the ternary (cases/ternary.yaml) converges at order 2 in nxi: outlet h, v_avg,
+    Delta y_com and every species' y_com.
+
+    Cells graded 30:1 to the surface, nxi = 25 .. 200, rtol 1e-8; successive differences of the
+    outlet values. Asserted as the binary's (test_marching.py): the least-squares order of h and
+    Delta y_com at 2 within 0.15, and every successive order of every quantity at least 2 - 0.15
+    (v_avg and the heaviest species' y_com converge from above 2, as the binary's v_avg does)."""
     case = load_case(CASES / "ternary.yaml", ["numerics.surface_grading=30"])
     vals = []
     for n in (25, 50, 100, 200):
@@ -69,5 +63,7 @@ def test_marching_order_in_nxi_ternary():
     d = np.abs(np.diff(np.array(vals), axis=0))
     successive = np.log2(d[:-1] / d[1:])
     fit = -np.polyfit(np.arange(d.shape[0]), np.log2(d), 1)[0]
-    assert np.all(np.abs(fit[[0, 2]] - 2.0) <= 0.15), (fit, successive)  # h, Delta y_com
-    assert np.all(successive >= 2.0 - 0.15), (fit, successive)
+    figures.order("least-squares order of h, Delta y_com", fit[[0, 2]], 2.0)
+    names = ("h", "v_avg", "Delta y_com", "y_com glass", "y_com alumina", "y_com steel")
+    for k, name in enumerate(names):
+        figures.above(f"{name}: successive orders 25-50-100-200", successive[:, k], 2.0 - 0.15)

@@ -31,7 +31,7 @@ import pytest
 import ufl
 from dolfinx import fem
 from mpi4py import MPI
-from test_fem_mms import L_MMS, TOL_ORDER, manufactured
+from test_fem_mms import L_MMS, manufactured
 
 from chutefem.fem import box, forms
 from chutefem.fem.columns import Reduction
@@ -173,11 +173,12 @@ def study(scene, meshes, **kw):
                   for k in errs[0]}
 
 
-def check(orders, expected, record, start=0):
-    record("orders", {k: [round(float(o), 3) for o in v] for k, v in orders.items()})
+def check(figures, errs, orders, expected, start=0):
+    """Each key's observed orders (from refinement ``start`` on) at ``expected`` within 0.15, and
+    its errors on every mesh pinned (the figures of docs/results/verification_mixtures.md)."""
     for key, theory in expected.items():
-        obs = orders[key][start:]
-        assert np.all(np.abs(obs - theory) <= TOL_ORDER), (key, np.round(orders[key], 3), theory)
+        figures.pin(f"{key} errors", [e[key] for e in errs])
+        figures.order(f"{key} orders" + (f" from refinement {start + 1}" if start else ""), orders[key][start:], theory)
 
 
 MESHES = [(8, 4), (16, 8), (32, 16), (64, 32)]
@@ -189,56 +190,53 @@ def regular_trace(monkeypatch):
     monkeypatch.setattr(box, "surface_traces", lambda f_top, groups: tuple(f_top))
 
 
-def test_mms3_box_galerkin_x_second_order(regular_trace, record_property):
+def test_mms3_box_galerkin_x_second_order(regular_trace, figures):
     """species_x galerkin, the species equations on a prescribed flow: every species at order 2 below the
     surface and in L2, 1 in H1, the reference (the remainder) at 2 too; the surface nodes approach 2 from
-    below as the binary's do (measured 1.33, 1.66, 1.86 for f: asserted rising, the last above 1.7)."""
+    below as the binary's do (asserted rising, the last above 1.7)."""
     errs, orders = study("segregation", MESHES, x_scheme="galerkin")
-    record_property("errors", errs)
     keys = (("L2", 2.0), ("H1", 1.0), ("node_below", 2.0))
-    check(orders, {**{f"{c}_{k}": o for c in SPECIES for k, o in keys}, "rest_L2": 2.0}, record_property, start=1)
+    check(figures, errs, orders, {**{f"{c}_{k}": o for c in SPECIES for k, o in keys}, "rest_L2": 2.0}, start=1)
     for c in SPECIES:
         surface = orders[f"{c}_node_surface"]
+        figures.pin(f"{c}_node_surface errors", [e[f"{c}_node_surface"] for e in errs])
+        figures.note(f"{c}_node_surface orders", surface, "rising towards 2 (asserted: rising, the last above 1.7)")
         assert np.all(np.diff(surface) > 0) and surface[-1] > 1.7, (c, surface)
 
 
-def test_mms3_box_galerkin_x_packed_top_closure(record_property):
+def test_mms3_box_galerkin_x_packed_top_closure(figures):
     """The same with the paper's packed-top closure: the nodes below the surface at order 2, the surface
     nodes first order (the closure's documented defect at a surface where S is bounded)."""
     errs, orders = study("segregation", MESHES, x_scheme="galerkin")
-    record_property("errors", errs)
-    check(orders, {f"{c}_node_below": 2.0 for c in SPECIES}, record_property, start=1)
-    assert all(orders[f"{c}_node_surface"][-1] >= 1.0 - TOL_ORDER for c in SPECIES), orders
+    check(figures, errs, orders, {f"{c}_node_below": 2.0 for c in SPECIES}, start=1)
+    for c in SPECIES:  # the closure's defect: first order, its size pinned
+        figures.pin(f"{c}_node_surface errors", [e[f"{c}_node_surface"] for e in errs])
+        figures.order(f"{c}_node_surface order on the last refinement", orders[f"{c}_node_surface"][-1:], 1.0)
 
 
-def test_mms3_coupled_galerkin_x_h_free(regular_trace, record_property):
+def test_mms3_coupled_galerkin_x_h_free(regular_trace, figures):
     """The whole coupled residual (momentum, three species, overburden, flux constraint, h free) with
     species_x galerkin: f, u, m, h at order 2."""
     errs, orders = study("coupled", COUPLED_MESHES, x_scheme="galerkin")
-    record_property("errors", errs)
-    check(orders, {"f_L2": 2.0, "f2_L2": 2.0, "u_L2": 2.0, "m_L2": 2.0, "h_max": 2.0}, record_property)
+    check(figures, errs, orders, {"f_L2": 2.0, "f2_L2": 2.0, "u_L2": 2.0, "m_L2": 2.0, "h_max": 2.0})
 
 
-def test_mms3_coupled_euler_first_order(regular_trace, record_property):
+def test_mms3_coupled_euler_first_order(regular_trace, figures):
     """species_x euler (the default): backward Euler in x, first order (x and xi halved together),
-    approached from below as the binary's (measured f L2 0.87, 0.95, nodes below 0.78, 0.92; the
-    binary 0.89, 0.96 and 0.81, 0.92): asserted on the last refinement."""
+    approached from below as the binary's: asserted from the second refinement."""
     errs, orders = study("coupled", COUPLED_MESHES, x_scheme="euler")
-    record_property("errors", errs)
-    check(orders, {"f_L2": 1.0, "f2_L2": 1.0, "f_node_below": 1.0, "f2_node_below": 1.0, "f_node_surface": 1.0},
-          record_property, start=1)
+    check(figures, errs, orders,
+          {"f_L2": 1.0, "f2_L2": 1.0, "f_node_below": 1.0, "f2_node_below": 1.0, "f_node_surface": 1.0}, start=1)
 
 
-def test_mms3_conservative_first_order(record_property):
+def test_mms3_conservative_first_order(figures):
     """model.transport conservative (its control volumes, backward Euler in x, face velocities omf), on
     16x8 .. 128x64 as the binary's: u, m, f at order 1 below the surface from the second refinement on
-    (u on the last). The surface nodes do not converge on these meshes (orders 0.45, 0.31, 0.21 for f,
-    0.17, 0.09, 0.07 for f2, both errors ~1.9e-2), as the binary's (0.55, 0.40, 0.28; its
-    test_mms_conservative_box_q1, left open there): the heavier species' L2 error, whose interior part
-    is smaller, shows it first (orders 0.86, 0.82, 0.76; the reference's 0.92, 0.90, 0.85); its nodes
-    below the surface are at 0.97-0.98."""
+    (u on the last). The surface nodes do not converge on these meshes, as the binary's do not
+    (test_fem_mms.py::test_mms_conservative_box_q1): their errors are pinned, the defect's size."""
     errs, orders = study("coupled", COUPLED_MESHES + [(128, 64)], x_scheme="euler", transport="conservative")
-    record_property("errors", errs)
-    check(orders, {"f_L2": 1.0, "f2_node_below": 1.0, "m_L2": 1.0}, record_property, start=1)
-    assert abs(orders["u_L2"][-1] - 1.0) <= TOL_ORDER, orders["u_L2"]
-    assert max(e["f2_node_surface"] for e in errs) < 2.5e-2  # bounded where it does not converge
+    check(figures, errs, orders, {"f_L2": 1.0, "f2_node_below": 1.0, "m_L2": 1.0}, start=1)
+    figures.pin("u_L2 errors", [e["u_L2"] for e in errs])
+    figures.order("u_L2 order on the last refinement", orders["u_L2"][-1:], 1.0)
+    for c in SPECIES:  # the defect: bounded, not converging on these meshes; its size pinned
+        figures.pin(f"{c}_node_surface errors", [e[f"{c}_node_surface"] for e in errs])

@@ -22,6 +22,13 @@ HEAVY_PAIR = ["material.species=[{name: L, density: 1.0}, {name: A, density: 2.0
 LIGHT_PAIR = ["material.species=[{name: P, density: 1.0}, {name: Q, density: 1.0}, {name: H, density: 2.0}]",
               "inlet.concentration.values={P: 0.2, Q: 0.3, H: 0.5}"]
 METHODS = ("fem", "marching")
+# (profiles, y_com, f, ratio) bounds of the equal-density reductions, within 1.5x of the figures measured
+EQUAL_DENSITY_LIMITS = {("fem", "heavy"): (6.5e-13, 4.5e-13, 1.8e-12, 1.9e-13),
+                        ("fem", "light"): (3e-13, 1.7e-13, 9e-14, 2e-12),
+                        ("marching", "heavy"): (1.5e-12, 8e-13, 1.4e-11, 1.3e-14),
+                        ("marching", "light"): (2.3e-13, 7e-14, 1.2e-13, 5.5e-14)}
+# the marching solver's mass flux at every station: its per-station Newton tolerance accumulated along x
+MARCHING_FLUX = 1.6e-13
 
 
 def _solve(overrides, method, fixed=False):
@@ -38,41 +45,47 @@ def binary_fixed_steps():
     return _solve([], "marching", fixed=True)
 
 
-def test_binary_species_list_is_the_density_ratio_case(binary):
+def test_binary_species_list_is_the_density_ratio_case(binary, figures):
     """N = 2 given as a species list [light, heavy] solves for the heavy fraction exactly as density_ratio:
-    h_outlet and every profile column to 1e-12."""
+    h_outlet and every profile column, relative to the column's largest value."""
     method, ref = binary
     listed = _solve(SPECIES_BINARY, method)
-    assert listed.summary["h_outlet"] == pytest.approx(ref.summary["h_outlet"], rel=1e-12, abs=0)
-    cols = ref.profiles.columns()
-    for key, values in cols.items():
+    diffs = [abs(listed.summary["h_outlet"] / ref.summary["h_outlet"] - 1.0)]
+    for key, values in ref.profiles.columns().items():
         if values is not None:
-            assert np.abs(listed.profiles.column(key) - values).max() <= 1e-12 * np.abs(values).max(), key
+            diffs.append(np.abs(listed.profiles.column(key) - values).max() / np.abs(values).max())
+    figures.roundoff("h_outlet and every profile column (largest relative difference)", max(diffs))
     assert np.array_equal(listed.profiles.column("ycom_steel"), listed.profiles.ycom_H)
 
 
 @pytest.mark.parametrize("pair", ["heavy", "light"])
-def test_two_species_of_equal_density_are_the_binary(binary, binary_fixed_steps, pair):
-    """N = 3 with two species of equal density equals the binary with their summed fraction to 1e-10,
-    and their fraction ratio stays at its inlet value to 1e-10, at every node of both solvers (the
-    marching solver on fixed steps, FIXED_STEPS)."""
+def test_two_species_of_equal_density_are_the_binary(binary, binary_fixed_steps, pair, figures):
+    """N = 3 with two species of equal density equals the binary with their summed fraction, and their
+    fraction ratio stays at its inlet value, at every node of both solvers.
+
+    The marching solver on fixed steps (FIXED_STEPS). What is left is each solver's Newton
+    tolerance, not round-off: bounded within 1.5x."""
     method, ref = binary
     fixed = method == "marching"
     ref = binary_fixed_steps if fixed else ref
     sol = _solve(HEAVY_PAIR if pair == "heavy" else LIGHT_PAIR, method, fixed)
     f = sol.species_fields()
-    for key in ("h", "v_avg", "dycom"):
-        a, b = sol.profiles.column(key), ref.profiles.column(key)
-        assert np.abs(a - b).max() <= 1e-10 * np.abs(b).max(), key
+    profiles = [np.abs(sol.profiles.column(k) - ref.profiles.column(k)).max() / np.abs(ref.profiles.column(k)).max()
+                for k in ("h", "v_avg", "dycom")]
     if pair == "heavy":
         together, ratio, inlet_ratio = f["A"] + f["B"], f["A"] / f["B"], 1.5
-        assert np.abs(sol.profiles.column("ycom_A") - ref.profiles.ycom_H).max() < 1e-10
-        assert np.abs(sol.profiles.column("ycom_L") - ref.profiles.ycom_L).max() < 1e-10
+        ycom = max(np.abs(sol.profiles.column("ycom_A") - ref.profiles.ycom_H).max(),
+                   np.abs(sol.profiles.column("ycom_L") - ref.profiles.ycom_L).max())
     else:
         together, ratio, inlet_ratio = f["H"], f["Q"] / f["P"], 1.5
-        assert np.abs(sol.profiles.column("ycom_Q") - ref.profiles.ycom_L).max() < 1e-10
-    assert np.abs(together - ref.fields["f"]).max() < 1e-10
-    assert np.abs(ratio - inlet_ratio).max() < 1e-10
+        ycom = np.abs(sol.profiles.column("ycom_Q") - ref.profiles.ycom_L).max()
+    limits = EQUAL_DENSITY_LIMITS[(method, pair)]
+    figures.below("h, v_avg, Delta y_com (largest relative difference)", max(profiles), limits[0])
+    figures.below("y_com [d]", ycom, limits[1])
+    figures.below("f of the pair against the binary's f, every node", np.abs(together - ref.fields["f"]).max(),
+                  limits[2])
+    figures.below("the pair's fraction ratio against its inlet value, every node", np.abs(ratio - inlet_ratio).max(),
+                  limits[3])
 
 
 @pytest.fixture(scope="module", params=METHODS)
@@ -81,18 +94,23 @@ def ternary(request):
     return request.param, solve(case, request.param, log=quiet)
 
 
-def test_fractions_sum_to_one_and_stay_in_the_unit_interval(ternary):
-    """sum f_i = 1 to 1e-12 at every node, every f_i in [0, 1] to 1e-12, the summary's ranges the fields'."""
+def test_fractions_sum_to_one_and_stay_in_the_unit_interval(ternary, figures):
+    """sum f_i = 1 at every node and every f_i in [0, 1], to round-off; the summary's ranges are the fields'."""
     method, sol = ternary
     f = sol.species_fields()
     assert list(f) == ["glass", "alumina", "steel"]
-    assert np.abs(sum(f.values()) - 1.0).max() <= 1e-12
+    figures.roundoff("max |sum f_i - 1|", np.abs(sum(f.values()) - 1.0).max())
+    figures.roundoff("largest excursion out of [0, 1]",
+                     max(max(-fi.min(), fi.max() - 1.0, 0.0) for fi in f.values()))
     for name, fi in f.items():
-        assert fi.min() >= -1e-12 and fi.max() <= 1.0 + 1e-12, (method, name, fi.min(), fi.max())
         entry = sol.summary["species"][name]
         assert (entry["f_min"], entry["f_max"]) == (float(fi.min()), float(fi.max()))
-    # each species' mass flux: the three sum to the imposed total, conserved to the solver's tolerance
-    assert sol.summary["flux_error"] < 1e-10
+    # the mass flux at every column (FEM) or station (marching): the FEM's telescoping sums at
+    # round-off, the marching solver's per-station Newton tolerance accumulated along x
+    if method == "fem":
+        figures.roundoff("mass flux at every column (relative)", sol.summary["flux_error"])
+    else:
+        figures.below("mass flux at every station (relative; Newton)", sol.summary["flux_error"], MARCHING_FLUX)
 
 
 def test_ternary_outputs(ternary, tmp_path):
@@ -135,13 +153,20 @@ def test_ternary_outputs(ternary, tmp_path):
 
 
 @pytest.mark.parametrize("ternary", ["fem"], indirect=True)
-def test_fem_and_marching_agree_on_the_ternary(ternary):
-    """The built-in cross-check: the FEM against the marching solution on the same cells across the
-    layer, every species' y_com included, within the bounds documented for the mesh's class."""
+def test_fem_and_marching_agree_on_the_ternary(ternary, figures):
+    """The built-in cross-check on the ternary: the FEM against the marching solution on the same cells
+    across the layer, every species' y_com included, within the bounds of the mesh's class.
+
+    60 x 20 cells, L = 600; the differences (max over the stations 0.1 L .. L) are those of two
+    discretisations: pinned."""
     _, sol = ternary
-    diff = sol.summary["marching_difference"]["differences"]
+    record = sol.summary["marching_difference"]
+    diff = record["differences"]
     assert {"ycom_glass", "ycom_alumina", "ycom_steel", "f_steel@1L"} <= set(diff)
-    assert diff["h"] < 1e-2 and diff["v_avg"] < 1e-2 and max(diff[k] for k in diff if k.startswith("ycom")) < 0.5
+    assert record["within_bounds"] is True, record
+    figures.pin("h, v_avg (relative)", [diff["h"], diff["v_avg"]])
+    figures.pin("Delta y_com, y_com glass, alumina, steel [d]",
+                [diff["dycom"], diff["ycom_glass"], diff["ycom_alumina"], diff["ycom_steel"]])
 
 
 QUATERNARY = ["material.species=[{name: a, density: 1.0}, {name: b, density: 1.4}, {name: c, density: 2.0}, "
@@ -149,19 +174,23 @@ QUATERNARY = ["material.species=[{name: a, density: 1.0}, {name: b, density: 1.4
               "chute.theta_deg=27"]
 
 
-def test_quaternary_in_both_solvers():
+def test_quaternary_in_both_solvers(figures):
     """Four species: both solvers converge with every fraction in [0, 1] summing to 1, the far field's
     centres of mass ordered by density (the heavier, the lower; in the developing layer, which thins at
     27 deg, the receding surface carries the heaviest up), and the FEM within its class's bounds of the
     marching solution."""
     fem, march = (_solve(QUATERNARY, m) for m in METHODS)
-    for sol in (fem, march):
+    for method, sol in zip(METHODS, (fem, march)):
         f = sol.species_fields()
         assert list(f) == ["a", "b", "c", "d"]
-        assert np.abs(sum(f.values()) - 1.0).max() <= 1e-12
-        assert min(v.min() for v in f.values()) >= -1e-12 and max(v.max() for v in f.values()) <= 1 + 1e-12
+        figures.roundoff(f"{method}: max |sum f_i - 1|", np.abs(sum(f.values()) - 1.0).max())
+        figures.roundoff(f"{method}: largest excursion out of [0, 1]",
+                         max(max(-v.min(), v.max() - 1.0, 0.0) for v in f.values()))
         far = [sol.summary["species"][n]["ycom_inf"] for n in "abcd"]
         assert far == sorted(far, reverse=True)
     diff = fem.summary["marching_difference"]
     assert diff["within_bounds"], diff
     assert {f"ycom_{n}" for n in "abcd"} <= set(diff["differences"])
+    d = diff["differences"]
+    figures.pin("cross-check h, v_avg (relative)", [d["h"], d["v_avg"]])
+    figures.pin("cross-check Delta y_com, y_com a .. d [d]", [d["dycom"], *(d[f"ycom_{n}"] for n in "abcd")])
