@@ -12,7 +12,7 @@
 # `make results-ci` is the cheaper part (the verification tables the tests pin against, the
 # CI-sized stiff matrix, the nxi ladder, the accuracy studies, regularisation, sensitivities);
 # `make results-long` the rest (the paper-resolution stiff matrix, the finest compare, the
-# surface-closure study, the transport comparison, the calibration).
+# surface-closure study, the transport comparison, the calibration, the mixtures' cross-check and cost).
 SHELL := /bin/bash
 VENV  := .venv
 STAMP := $(VENV)/.installed
@@ -79,6 +79,8 @@ results-long: $(STAMP)
 	$(PY) postprocess/transport_comparison.py --runs $(RESULTS_RUNS)/transport
 	$(PY) postprocess/calibrate.py --a 0,0.05,0.1 --c 0.33,0.4,0.56,0.6,0.76,1,3 --jobs 1 \
 	  --out $(RESULTS_RUNS)/calibration
+	$(PY) benchmarks/mixture_crosscheck.py
+	$(PY) benchmarks/mixture_bench.py
 
 clean:
 	rm -rf $(VENV) runs site
