@@ -9,6 +9,8 @@
 # (all but the benchmark and paper-figure tables its STALE_ELSEWHERE names), each script from
 # fresh runs under runs/results/ (deleted first: no run of older code is reused). Commit first:
 # a table written from uncommitted changes is not traceable, and the staleness test fails it.
+# Each part ends by rewriting docs/results/measured.json (what every table measures, as it was when
+# the table was written: benchmarks/results_manifest.py), which the staleness test reads.
 # `make results-ci` is the cheaper part (the verification tables the tests pin against, the
 # CI-sized stiff matrix, the nxi ladder, the accuracy studies, regularisation, sensitivities);
 # `make results-long` the rest (the paper-resolution stiff matrix, the finest compare, the
@@ -69,6 +71,7 @@ results-ci: $(STAMP)
 	$(PY) benchmarks/accuracy_studies.py --force
 	$(PY) benchmarks/regularisation.py
 	$(PY) postprocess/sensitivity_example.py
+	$(PY) benchmarks/results_manifest.py
 
 results-long: $(STAMP)
 	rm -rf $(RESULTS_RUNS)/stiff_paper $(RESULTS_RUNS)/surface_closure $(RESULTS_RUNS)/transport \
@@ -81,6 +84,7 @@ results-long: $(STAMP)
 	  --out $(RESULTS_RUNS)/calibration
 	$(PY) benchmarks/mixture_crosscheck.py
 	$(PY) benchmarks/mixture_bench.py
+	$(PY) benchmarks/results_manifest.py
 
 clean:
 	rm -rf $(VENV) runs site
