@@ -33,7 +33,7 @@ E_REL = 1e-5
 # the central difference's own truncation error and noise set it
 # (measured 2.9e-8, 1.1e-9, 3.2e-8; 9.9e-10, 5.9e-9, 1.45e-8)
 FD_AGREEMENT = {"coupled": 4.3e-8, "flow": 1.6e-9, "segregation": 4.7e-8, "model.transport=conservative": 1.45e-9,
-                "numerics.species_scheme=galerkin": 8.7e-9, "numerics.degree=2": 2.1e-8}
+                "numerics.species_scheme=galerkin": 8.7e-9, "numerics.degree=2": 2.1e-8, "ternary": 1.6e-8}
 FORWARD_ADJOINT = 1.25e-13  # the tangent and adjoint solves' relative residual 1e-14 sets it (measured 8.5e-14)
 
 SCENES = {
@@ -85,7 +85,8 @@ def test_derivatives_match_central_differences(scene_result, figures):
     """Every derivative against central differences of two independent solves, every quantity at every station.
 
     One CI-sized case per scene: coupled (c, r, a, theta, h0, U, f0, u_b), flow (mu_s, theta,
-    h0, u_b), segregation (b, c; h and v_avg are exactly independent of them there)."""
+    h0, u_b), segregation (b, c; h and v_avg are exactly independent of them there), a ternary (a
+    solved species' density, the reference's, an inlet fraction)."""
     scene, case, keys, res = scene_result
     requests = station_requests(case)
     values, D = _table(res, keys, requests)
