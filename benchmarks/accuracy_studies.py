@@ -24,6 +24,7 @@ from chutefem.provenance import table_note
 # what the tables' figures depend on (the studies' errors, Newton counts and run times): tests/test_results_current.py
 # fails when a table is older than the last commit that changed one of these
 MEASURES = (
+    "cases",
     "chutefem/fem",
     "chutefem/marching",
     "chutefem/model",

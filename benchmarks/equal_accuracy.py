@@ -33,6 +33,7 @@ from chutefem.runs.folder import read_run
 # what the tables' figures depend on (the runs' errors, wall times and memory): tests/test_results_current.py
 # fails when a table is older than the last commit that changed one of these
 MEASURES = (
+    "cases",
     "chutefem/fem",
     "chutefem/marching",
     "chutefem/model",

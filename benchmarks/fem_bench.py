@@ -31,6 +31,7 @@ from harness import ROOT, Source, add_arguments, chutefem, interleaved, median, 
 # what the tables' figures depend on (the FEM runs' wall times, Newton counts and memory): tests/test_results_current.py
 # fails when a table is older than the last commit that changed one of these
 MEASURES = (
+    "cases",
     "chutefem/fem",
     "chutefem/marching",
     "chutefem/model",

@@ -34,6 +34,7 @@ from chutefem.runs.dispatch import marching_start
 # what the tables' figures depend on (the FEM phases' times): tests/test_results_current.py
 # fails when a table is older than the last commit that changed one of these
 MEASURES = (
+    "cases",
     "chutefem/fem",
     "chutefem/model",
     "chutefem/case_model.py",

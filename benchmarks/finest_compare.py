@@ -30,6 +30,7 @@ from chutefem.provenance import table_note
 # what the table's figures depend on (both solvers' solutions and compare's table): tests/test_results_current.py
 # fails when the table is older than the last commit that changed one of these
 MEASURES = (
+    "cases",
     "chutefem/fem",
     "chutefem/marching",
     "chutefem/model",

@@ -28,6 +28,7 @@ from chutefem.marching.solve import column_profiles, march
 # tests/test_results_current.py
 # fails when a table is older than the last commit that changed one of these
 MEASURES = (
+    "cases",
     "chutefem/marching",
     "chutefem/model",
     "chutefem/case_model.py",

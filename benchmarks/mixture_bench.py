@@ -27,6 +27,7 @@ from harness import ROOT, chutefem, median, summary, write_table
 # what the table's figures depend on (both solvers' wall times): tests/test_results_current.py fails when the
 # table is older than the last commit that changed one of these
 MEASURES = (
+    "cases",
     "chutefem/fem",
     "chutefem/marching",
     "chutefem/model",

@@ -29,6 +29,7 @@ from chutefem.runs.sweep import load_sweep
 # what the table's figures depend on (both solvers' solutions and the cross-check's record):
 # tests/test_results_current.py fails when the table is older than the last commit that changed one of these
 MEASURES = (
+    "cases",
     "chutefem/fem",
     "chutefem/marching",
     "chutefem/model",

@@ -34,6 +34,7 @@ from chutefem.runs.dispatch import quiet, solve
 # what the table's figures depend on (the FEM's and the marching solver's errors and work):
 # tests/test_results_current.py fails when the table is older than the last commit that changed one of these
 MEASURES = (
+    "cases",
     "chutefem/fem",
     "chutefem/marching",
     "chutefem/model",

@@ -27,6 +27,7 @@ from chutefem.runs.folder import read_run
 # what the tables' figures depend on (the profiles' changes with the shear-rate floor): tests/test_results_current.py
 # fails when a table is older than the last commit that changed one of these
 MEASURES = (
+    "cases",
     "chutefem/fem",
     "chutefem/marching",
     "chutefem/model",

@@ -37,6 +37,7 @@ RESULTS = REPO / "docs" / "results"
 # tests/test_results_current.py
 # fails when a table is older than the last commit that changed one of these
 MEASURES = (
+    "cases",
     "chutefem/fem",
     "chutefem/marching",
     "chutefem/model",

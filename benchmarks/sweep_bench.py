@@ -33,6 +33,7 @@ from harness import ROOT, add_arguments, chutefem, interleaved, median, sources,
 # tests/test_results_current.py
 # fails when a table is older than the last commit that changed one of these
 MEASURES = (
+    "cases",
     "chutefem/fem",
     "chutefem/marching",
     "chutefem/model",

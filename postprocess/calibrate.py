@@ -65,6 +65,7 @@ sys.path.insert(0, str(ROOT))
 # what the tables' figures depend on (the calibration's scan): tests/test_results_current.py
 # fails when a table is older than the last commit that changed one of these
 MEASURES = (
+    "cases",
     "chutefem/marching",
     "chutefem/model",
     "chutefem/case_model.py",

@@ -44,6 +44,7 @@ from chutefem.runs.overview import load_run as read_folder
 # what the tables' figures depend on (the paper sweeps' measurements): tests/test_results_current.py
 # fails when a table is older than the last commit that changed one of these
 MEASURES = (
+    "cases",
     "chutefem/fem",
     "chutefem/marching",
     "chutefem/model",

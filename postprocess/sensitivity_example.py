@@ -54,6 +54,7 @@ from chutefem.runs.dispatch import solve as solve_case
 # what the tables' figures depend on (the derivatives, differences, fits and their cost): tests/test_results_current.py
 # fails when a table is older than the last commit that changed one of these
 MEASURES = (
+    "cases",
     "chutefem/fem",
     "chutefem/marching",
     "chutefem/model",

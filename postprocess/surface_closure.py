@@ -66,6 +66,7 @@ from chutefem.runs.summary import summary_of
 # what the tables' figures depend on (the marching ladders, inner layer and probes): tests/test_results_current.py
 # fails when a table is older than the last commit that changed one of these
 MEASURES = (
+    "cases",
     "chutefem/marching",
     "chutefem/model",
     "chutefem/case_model.py",

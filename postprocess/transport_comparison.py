@@ -38,6 +38,7 @@ from chutefem.runs.folder import read_run
 # what the tables' figures depend on (the two transports' outlets and lengths): tests/test_results_current.py
 # fails when a table is older than the last commit that changed one of these
 MEASURES = (
+    "cases",
     "chutefem/marching",
     "chutefem/fem",
     "chutefem/model",
