@@ -54,6 +54,7 @@ from chutefem.runs.dispatch import solve as solve_case
 # what the tables' figures depend on (the derivatives, differences, fits and their cost): tests/test_results_current.py
 # fails when a table is older than the last commit that changed one of these
 MEASURES = (
+    "cases",
     "chutefem/fem",
     "chutefem/marching",
     "chutefem/model",
@@ -103,7 +104,7 @@ def part_sensitivities(args, stamp: str) -> None:
     case = load_case(CASE)
     L = case.chute.length
     requests = [(q, L) for q in OUTLET_QUANTITIES]
-    all_requests = [(q, f * L) for q in params.quantities(case.scene) for f in (0.1, 0.25, 0.5, 1.0)]
+    all_requests = [(q, f * L) for q in params.quantities(case) for f in (0.1, 0.25, 0.5, 1.0)]
     solve_walls, fwd_walls, adj_walls, first = [], [], [], None
     for _ in range(args.repeats):
         nw, report, wall = solve_for_derivatives(case, SIX, comm_self(), quiet)
