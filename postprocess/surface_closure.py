@@ -15,8 +15,8 @@ not the limit: rtol 1e-9 moves h(L) by 5e-6 relative on the r = 2, 29 deg case):
 3. the inner layer under the receding surface at x = 100 of the receding case (cells graded
    1000): the exponent of 1 - f, its amplitude gamma, the outflow fraction phi it implies
    and the one each closure's top cell delivers;
-4. probes of the closure function itself (a subclass of the column equations that
-   replaces its surface trace f_N^20): f_N^p for p = 1 .. 80, and traces forced to 0 or 1.
+4. probes of the closure function itself (the column equations with another surface trace in
+   place of f_N^20): f_N^p for p = 1 .. 80, and traces forced to 0 or 1.
 
 Discretisation errors: from the last three levels of a ladder, the observed order p and
 the Richardson estimate of the finest level's error |Q_N - Q_N/2| / (2^p - 1); where the
@@ -33,7 +33,7 @@ ladders, a few minutes, written under --runs only: for checking the script).
 from __future__ import annotations
 
 import argparse
-import dataclasses
+import contextlib
 import hashlib
 import json
 import math
@@ -53,7 +53,7 @@ sys.path.insert(0, str(ROOT))
 
 from chutefem.errors import SolverError
 from chutefem.loading import load_case
-from chutefem.marching.column import Column
+from chutefem.marching import column as column_equations
 from chutefem.marching.problem import build_problem
 from chutefem.marching.solve import column_profiles, march
 from chutefem.marching.stepper import Marcher, MarchSettings
@@ -347,14 +347,17 @@ def inner_table(rows: list[dict]) -> str:
 # -- probes of the closure function --------------------------------------------------
 
 
-@dataclasses.dataclass
-class ProbeColumn(Column):
-    """The column equations with another surface trace (a probe, not a solver option)."""
-
-    trace_fn: object = None
-
-    def _surface_trace(self, f):
-        return self.trace_fn(f[..., -1])
+@contextlib.contextmanager
+def surface_trace(trace_fn):
+    """The column equations with another surface trace for the duration (a probe, not a solver option):
+    every species' trace t(f_N) becomes ``trace_fn(f_N)``. The column reads its traces from
+    marching/column.py's ``surface_traces``; the probe replaces that name there, and restores it."""
+    original = column_equations.surface_traces
+    column_equations.surface_traces = lambda tops, groups: tuple(trace_fn(t) for t in tops)
+    try:
+        yield
+    finally:
+        column_equations.surface_traces = original
 
 
 def probe(label: str, trace_fn, sets, n, g, runs: Path) -> dict:
@@ -363,10 +366,10 @@ def probe(label: str, trace_fn, sets, n, g, runs: Path) -> dict:
         return json.loads(path.read_text())
     case = load_case(None, sets)
     pb = build_problem(case, n=n, grading=g)
-    init = {fl.name: getattr(pb.column, fl.name) for fl in dataclasses.fields(Column) if fl.init}
-    col = ProbeColumn(**init, trace_fn=trace_fn)
+    col = pb.column
     try:
-        res = Marcher(col, pb.z0, case.chute.length, MarchSettings.of_case(case, dx=None, rtol=RTOL)).run()
+        with surface_trace(trace_fn):
+            res = Marcher(col, pb.z0, case.chute.length, MarchSettings.of_case(case, dx=None, rtol=RTOL)).run()
     except SolverError as exc:
         out = {"label": label, "nxi": n, "failed": str(exc).split(";")[0]}
     else:
