@@ -71,7 +71,7 @@ def test_table_is_no_older_than_the_code_it_measures(table, manifest):
                             f"`{command}`")
     paths = measures(ROOT / m["script"], table.stem)
     entry = manifest.get(table.name)
-    assert entry and entry["commit"].startswith(m["commit"]) and tuple(entry["measures"]) == paths, (
+    assert entry and entry["commit"].startswith(m["commit"]) and sorted(entry["measures"]) == sorted(paths), (
         f"{MANIFEST.name} does not record {table.name} as written at {m['commit']} measuring {paths}: "
         f"run {REMANIFEST}")
     now = object_ids("HEAD", paths)
