@@ -22,17 +22,9 @@ from harness import ROOT, chutefem
 from chutefem.provenance import table_note
 
 # what the tables' figures depend on (the studies' errors, Newton counts and run times): tests/test_results_current.py
-# fails when a table is older than the last commit that changed one of these
+# fails when one of these changed after the table was written ("@case": benchmarks/results_manifest.py)
 MEASURES = (
-    "cases",
-    "chutefem/fem",
-    "chutefem/marching",
-    "chutefem/model",
-    "chutefem/case_model.py",
-    "chutefem/grids.py",
-    "chutefem/schema.py",
-    "chutefem/tables.py",
-    "chutefem/runs",
+    "@case", "chutefem/fem", "chutefem/marching", "chutefem/runs",
 )
 
 STUDIES = {

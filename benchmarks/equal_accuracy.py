@@ -31,18 +31,9 @@ from harness import ROOT, add_arguments, chutefem, median, summary, write_table
 from chutefem.runs.folder import read_run
 
 # what the tables' figures depend on (the runs' errors, wall times and memory): tests/test_results_current.py
-# fails when a table is older than the last commit that changed one of these
+# fails when one of these changed after the table was written ("@case": benchmarks/results_manifest.py)
 MEASURES = (
-    "cases",
-    "chutefem/fem",
-    "chutefem/marching",
-    "chutefem/model",
-    "chutefem/case_model.py",
-    "chutefem/grids.py",
-    "chutefem/schema.py",
-    "chutefem/tables.py",
-    "chutefem/runs",
-    "chutefem/cli.py",
+    "@case", "chutefem/fem", "chutefem/marching", "chutefem/runs", "chutefem/cli.py",
 )
 
 STATIONS = np.array([100.0, 250.0, 500.0, 1000.0])

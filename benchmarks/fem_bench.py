@@ -29,18 +29,9 @@ from pathlib import Path
 from harness import ROOT, Source, add_arguments, chutefem, interleaved, median, sources, summary, write_table
 
 # what the tables' figures depend on (the FEM runs' wall times, Newton counts and memory): tests/test_results_current.py
-# fails when a table is older than the last commit that changed one of these
+# fails when one of these changed after the table was written ("@case": benchmarks/results_manifest.py)
 MEASURES = (
-    "cases",
-    "chutefem/fem",
-    "chutefem/marching",
-    "chutefem/model",
-    "chutefem/case_model.py",
-    "chutefem/grids.py",
-    "chutefem/schema.py",
-    "chutefem/tables.py",
-    "chutefem/runs",
-    "chutefem/cli.py",
+    "@case", "chutefem/fem", "chutefem/marching", "chutefem/runs", "chutefem/cli.py",
 )
 
 def run_once(nx: int, nxi: int, ranks: int, out: Path, src: Source) -> dict:

@@ -32,14 +32,9 @@ from chutefem.loading import load_case
 from chutefem.runs.dispatch import marching_start
 
 # what the tables' figures depend on (the FEM phases' times): tests/test_results_current.py
-# fails when a table is older than the last commit that changed one of these
+# fails when one of these changed after the table was written ("@case": benchmarks/results_manifest.py)
 MEASURES = (
-    "cases",
-    "chutefem/fem",
-    "chutefem/model",
-    "chutefem/case_model.py",
-    "chutefem/grids.py",
-    "chutefem/schema.py",
+    "@case", "chutefem/fem",
 )
 
 T = defaultdict(float)

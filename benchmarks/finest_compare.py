@@ -28,16 +28,9 @@ sys.path.insert(0, str(ROOT))
 from chutefem.provenance import table_note
 
 # what the table's figures depend on (both solvers' solutions and compare's table): tests/test_results_current.py
-# fails when the table is older than the last commit that changed one of these
+# fails when one of these changed after the table was written ("@case": benchmarks/results_manifest.py)
 MEASURES = (
-    "cases",
-    "chutefem/fem",
-    "chutefem/marching",
-    "chutefem/model",
-    "chutefem/case_model.py",
-    "chutefem/grids.py",
-    "chutefem/schema.py",
-    "chutefem/runs",
+    "@case", "chutefem/fem", "chutefem/marching", "chutefem/runs",
 )
 
 FINE = ["numerics.nxi=400", "numerics.surface_grading=10", "numerics.inlet_grading=100", "numerics.rtol=1e-8"]

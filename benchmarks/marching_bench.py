@@ -26,15 +26,9 @@ from chutefem.marching.solve import column_profiles, march
 
 # what the tables' figures depend on (the marching and baseline outlets, errors and wall times):
 # tests/test_results_current.py
-# fails when a table is older than the last commit that changed one of these
+# fails when one of these changed after the table was written ("@case": benchmarks/results_manifest.py)
 MEASURES = (
-    "cases",
-    "chutefem/marching",
-    "chutefem/model",
-    "chutefem/case_model.py",
-    "chutefem/grids.py",
-    "chutefem/schema.py",
-    "chutefem/tables.py",
+    "@case", "chutefem/marching",
 )
 
 QUIET = lambda *a: None

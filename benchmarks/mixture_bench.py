@@ -24,19 +24,10 @@ from pathlib import Path
 
 from harness import ROOT, chutefem, median, summary, write_table
 
-# what the table's figures depend on (both solvers' wall times): tests/test_results_current.py fails when the
-# table is older than the last commit that changed one of these
+# what the table's figures depend on (both solvers' wall times): tests/test_results_current.py fails when one
+# of these changed after the table was written ("@case": benchmarks/results_manifest.py)
 MEASURES = (
-    "cases",
-    "chutefem/fem",
-    "chutefem/marching",
-    "chutefem/model",
-    "chutefem/case_model.py",
-    "chutefem/grids.py",
-    "chutefem/schema.py",
-    "chutefem/tables.py",
-    "chutefem/runs",
-    "chutefem/cli.py",
+    "@case", "chutefem/fem", "chutefem/marching", "chutefem/runs", "chutefem/cli.py",
 )
 
 QUATERNARY = ["--set", "material.species=[{name: glass, density: 1.0}, {name: alumina, density: 1.6}, "

@@ -27,17 +27,9 @@ from harness import ROOT, chutefem, summary, write_table
 from chutefem.runs.sweep import load_sweep
 
 # what the table's figures depend on (both solvers' solutions and the cross-check's record):
-# tests/test_results_current.py fails when the table is older than the last commit that changed one of these
+# tests/test_results_current.py fails when one of these changed after the table was written ("@case": results_manifest)
 MEASURES = (
-    "cases",
-    "chutefem/fem",
-    "chutefem/marching",
-    "chutefem/model",
-    "chutefem/case_model.py",
-    "chutefem/grids.py",
-    "chutefem/schema.py",
-    "chutefem/tables.py",
-    "chutefem/runs",
+    "@case", "chutefem/fem", "chutefem/marching", "chutefem/runs",
 )
 
 MESHES = {"default": ("125 x 50 graded 10/10", []),

@@ -32,17 +32,9 @@ from chutefem.provenance import table_note
 from chutefem.runs.dispatch import quiet, solve
 
 # what the table's figures depend on (the FEM's and the marching solver's errors and work):
-# tests/test_results_current.py fails when the table is older than the last commit that changed one of these
+# tests/test_results_current.py fails when one of these changed after the table was written ("@case": results_manifest)
 MEASURES = (
-    "cases",
-    "chutefem/fem",
-    "chutefem/marching",
-    "chutefem/model",
-    "chutefem/case_model.py",
-    "chutefem/grids.py",
-    "chutefem/schema.py",
-    "chutefem/runs/dispatch.py",
-    "chutefem/solution.py",
+    "@case", "chutefem/fem", "chutefem/marching", "chutefem/runs/dispatch.py", "chutefem/solution.py",
 )
 
 STATIONS = np.array([0.1, 0.25, 0.5, 1.0])

@@ -25,17 +25,9 @@ from chutefem.provenance import table_note
 from chutefem.runs.folder import read_run
 
 # what the tables' figures depend on (the profiles' changes with the shear-rate floor): tests/test_results_current.py
-# fails when a table is older than the last commit that changed one of these
+# fails when one of these changed after the table was written ("@case": benchmarks/results_manifest.py)
 MEASURES = (
-    "cases",
-    "chutefem/fem",
-    "chutefem/marching",
-    "chutefem/model",
-    "chutefem/case_model.py",
-    "chutefem/grids.py",
-    "chutefem/schema.py",
-    "chutefem/tables.py",
-    "chutefem/runs",
+    "@case", "chutefem/fem", "chutefem/marching", "chutefem/runs",
 )
 
 QUANTITIES = ("h", "v_avg", "ycom_H", "ycom_L", "dycom")

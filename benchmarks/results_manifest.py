@@ -3,11 +3,12 @@
 A table opens with the sentence chutefem.provenance.table_note writes: the script that wrote it, the
 date and the commit. The script names what its figures depend on in a module-level ``MEASURES``: a
 tuple of repository paths (files or folders) for all its tables, or a dict from a table's name (its
-file stem) to such a tuple. This writes, for every table, its commit and the git object id of each of
-those paths at that commit. tests/test_results_current.py compares them with the object ids at HEAD:
-a table is current while nothing it measures has changed since it was written, which the test can
-tell in any clone, a shallow one too (it needs no commit but HEAD). `make results` runs this last;
-run it after regenerating a table by hand.
+file stem) to such a tuple; "@case" stands for CASE, what every table's figures depend on. This
+writes, for every table, its commit and the git object id of each of those paths at that commit.
+tests/test_results_current.py compares them with the object ids at HEAD: a table is current while
+nothing it measures has changed since it was written, which the test can tell in any clone, a
+shallow one too (it needs no commit but HEAD). `make results` runs this last; run it after
+regenerating a table by hand.
 
     python benchmarks/results_manifest.py
 """
@@ -24,6 +25,11 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 RESULTS = ROOT / "docs" / "results"
 MANIFEST = RESULTS / "measured.json"
+# what turns a case file into the model both solvers solve: the case files, the schema and its CSV
+# tables, the grids, the model; every script's MEASURES names it as "@case"
+CASE = ("cases", "chutefem/schema.py", "chutefem/tables.py", "chutefem/case_model.py", "chutefem/grids.py",
+        "chutefem/model")
+GROUPS = {"@case": CASE}
 NOTE = re.compile(r"^Written by `python (?P<script>\S+)(?P<args>[^`]*)` on (?P<date>\d{4}-\d\d-\d\d) \(UTC\), "
                   r"chutefem \S+(?: at commit (?P<commit>[0-9a-f]{7,40})(?P<dirty> with uncommitted changes)?)?\.")
 
@@ -43,7 +49,8 @@ def measures(script: Path, table: str) -> tuple[str, ...] | None:
     for node in ast.parse(script.read_text()).body:
         if isinstance(node, ast.Assign) and any(getattr(t, "id", None) == "MEASURES" for t in node.targets):
             value = ast.literal_eval(node.value)
-            return tuple(value.get(table, ()) if isinstance(value, dict) else value)
+            named = value.get(table, ()) if isinstance(value, dict) else value
+            return tuple(dict.fromkeys(p for name in named for p in GROUPS.get(name, (name,))))
     return None
 
 

@@ -35,19 +35,9 @@ RESULTS = REPO / "docs" / "results"
 
 # what the tables' figures depend on (every row's outcome, Newton counts, fluxes and FEM-marching differences):
 # tests/test_results_current.py
-# fails when a table is older than the last commit that changed one of these
+# fails when one of these changed after the table was written ("@case": benchmarks/results_manifest.py)
 MEASURES = (
-    "cases",
-    "chutefem/fem",
-    "chutefem/marching",
-    "chutefem/model",
-    "chutefem/case_model.py",
-    "chutefem/grids.py",
-    "chutefem/schema.py",
-    "chutefem/tables.py",
-    "chutefem/runs",
-    "chutefem/cli.py",
-    "chutefem/errors.py",
+    "@case", "chutefem/fem", "chutefem/marching", "chutefem/runs", "chutefem/cli.py", "chutefem/errors.py",
 )
 
 BASE = REPO / "cases" / "default.yaml"

@@ -4,8 +4,8 @@ Runs the tests of each section with ``pytest --record-figures`` (tests/figures.p
 assert everything but their pins, which read these very tables, and record every figure) and
 writes docs/results/verification_<section>.md: check, figure, measured, how it is asserted,
 test. The pages include them; the pinned tests read their documented figures from them; and
-tests/test_results_current.py fails when a table is older than the last commit that changed
-what its section measures (MEASURES). Nothing is written unless every test of the sections run
+tests/test_results_current.py fails when what its section measures (MEASURES) changed after
+the table was written. Nothing is written unless every test of the sections run
 passes.
 
     python benchmarks/verification.py [--only exact,mms,...] [--list]
@@ -95,64 +95,51 @@ SECTIONS = {
     ),
 }
 # what each table measures: the modules whose figures it shows and the tests that measure them
-# (tests/test_results_current.py: a table older than the last commit that changed one is stale)
+# (tests/test_results_current.py: a table is stale once one of them changed; "@case": results_manifest.py)
 MEASURES = {
     "verification_exact": (
-        "cases", "chutefem/model", "chutefem/case_model.py", "chutefem/fem", "chutefem/marching", "chutefem/schema.py",
-        "chutefem/grids.py", "tests/figures.py",
-        "tests/conftest.py", "tests/test_limits.py", "tests/test_fem_limits.py",
-        "tests/test_fem_conservative.py", "tests/test_marching.py", "tests/test_marching_conservative.py",
+        "@case", "chutefem/fem", "chutefem/marching", "tests/figures.py", "tests/conftest.py",
+        "tests/test_limits.py", "tests/test_fem_limits.py", "tests/test_fem_conservative.py",
+        "tests/test_marching.py", "tests/test_marching_conservative.py",
     ),
     "verification_mms": (
-        "cases", "chutefem/fem", "chutefem/model", "chutefem/case_model.py", "chutefem/schema.py", "tests/figures.py",
-        "tests/test_fem_mms.py",
+        "@case", "chutefem/fem", "tests/figures.py", "tests/test_fem_mms.py",
     ),
     "verification_conservation": (
-        "cases", "chutefem/model", "chutefem/case_model.py", "chutefem/fem", "chutefem/marching", "chutefem/schema.py",
-        "chutefem/grids.py", "chutefem/tables.py", "chutefem/runs", "tests/figures.py",
-        "tests/conftest.py", "tests/test_fem_limits.py",
-        "tests/test_fem_conservative.py", "tests/test_fem_drift.py", "tests/test_marching.py",
-        "tests/test_marching_conservative.py",
+        "@case", "chutefem/fem", "chutefem/marching", "chutefem/runs", "tests/figures.py", "tests/conftest.py",
+        "tests/test_fem_limits.py", "tests/test_fem_conservative.py", "tests/test_fem_drift.py",
+        "tests/test_marching.py", "tests/test_marching_conservative.py",
     ),
     "verification_marching_orders": (
-        "cases", "chutefem/marching", "chutefem/model", "chutefem/case_model.py", "chutefem/schema.py",
-        "chutefem/grids.py", "tests/figures.py",
-        "tests/conftest.py", "tests/test_marching.py", "tests/test_marching_conservative.py",
+        "@case", "chutefem/marching", "tests/figures.py", "tests/conftest.py", "tests/test_marching.py",
+        "tests/test_marching_conservative.py",
     ),
     "verification_lengths": (
-        "cases", "chutefem/marching", "chutefem/model", "chutefem/case_model.py", "chutefem/schema.py",
-        "chutefem/grids.py", "chutefem/runs", "tests/figures.py",
-        "tests/conftest.py", "tests/test_development_lengths.py",
+        "@case", "chutefem/marching", "chutefem/runs", "tests/figures.py", "tests/conftest.py",
+        "tests/test_development_lengths.py",
     ),
     "verification_fem_marching": (
-        "cases", "chutefem/fem", "chutefem/marching", "chutefem/model", "chutefem/case_model.py", "chutefem/schema.py",
-        "chutefem/grids.py", "chutefem/runs", "chutefem/cli.py", "tests/figures.py",
-        "tests/conftest.py", "tests/test_fem_surface.py",
-        "tests/test_compare.py", "tests/test_crosscheck.py", "tests/test_fem_limits.py", "tests/test_fem_mpi.py",
-        "tests/mpi_partition.py",
+        "@case", "chutefem/fem", "chutefem/marching", "chutefem/runs", "chutefem/cli.py", "tests/figures.py",
+        "tests/conftest.py", "tests/test_fem_surface.py", "tests/test_compare.py", "tests/test_crosscheck.py",
+        "tests/test_fem_limits.py", "tests/test_fem_mpi.py", "tests/mpi_partition.py",
     ),
     "verification_stiff": (
-        "cases", "chutefem/fem", "chutefem/marching", "chutefem/model", "chutefem/case_model.py", "chutefem/schema.py",
-        "chutefem/grids.py", "chutefem/tables.py", "chutefem/runs", "chutefem/cli.py", "chutefem/errors.py",
-        "tests/figures.py",
-        "tests/conftest.py", "tests/test_stiff.py",
+        "@case", "chutefem/fem", "chutefem/marching", "chutefem/runs", "chutefem/cli.py", "chutefem/errors.py",
+        "tests/figures.py", "tests/conftest.py", "tests/test_stiff.py",
     ),
     "verification_surface_closure": (
-        "cases", "chutefem/marching", "chutefem/fem", "chutefem/model", "chutefem/case_model.py", "chutefem/schema.py",
-        "chutefem/grids.py", "chutefem/runs", "postprocess/surface_closure.py", "tests/figures.py",
-        "tests/test_surface_closure.py",
+        "@case", "chutefem/marching", "chutefem/fem", "chutefem/runs", "postprocess/surface_closure.py",
+        "tests/figures.py", "tests/test_surface_closure.py",
     ),
     "verification_sensitivity": (
-        "cases", "chutefem/parameters.py", "chutefem/fem", "chutefem/marching", "chutefem/model",
-        "chutefem/case_model.py", "chutefem/schema.py", "chutefem/grids.py", "chutefem/runs", "chutefem/cli.py",
-        "tests/figures.py",
-        "tests/test_sensitivity.py", "tests/test_calibration.py", "tests/test_fem_mpi.py",
+        "@case", "chutefem/parameters.py", "chutefem/fem", "chutefem/marching", "chutefem/runs", "chutefem/cli.py",
+        "tests/figures.py", "tests/test_sensitivity.py", "tests/test_calibration.py", "tests/test_fem_mpi.py",
     ),
     "verification_mixtures": (
-        "cases", "chutefem/model", "chutefem/case_model.py", "chutefem/fem", "chutefem/marching", "chutefem/schema.py",
-        "chutefem/grids.py", "chutefem/runs", "chutefem/solution.py", "tests/figures.py",
-        "tests/conftest.py", "tests/test_mixture_closures.py", "tests/test_limits.py", "tests/test_mixture_solvers.py",
-        "tests/test_mixture_convergence.py", "tests/test_mixture_mms.py", "tests/test_fem_mms.py",
+        "@case", "chutefem/fem", "chutefem/marching", "chutefem/runs", "chutefem/solution.py", "tests/figures.py",
+        "tests/conftest.py", "tests/test_mixture_closures.py", "tests/test_limits.py",
+        "tests/test_mixture_solvers.py", "tests/test_mixture_convergence.py", "tests/test_mixture_mms.py",
+        "tests/test_fem_mms.py",
     ),
 }
 REMARK = ("Every figure the tests named measured in that run (`pytest --record-figures`, tests/figures.py): "

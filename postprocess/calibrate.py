@@ -63,15 +63,9 @@ HERE = Path(__file__).resolve().parent
 ROOT = HERE.parent
 sys.path.insert(0, str(ROOT))
 # what the tables' figures depend on (the calibration's scan): tests/test_results_current.py
-# fails when a table is older than the last commit that changed one of these
+# fails when one of these changed after the table was written ("@case": benchmarks/results_manifest.py)
 MEASURES = (
-    "cases",
-    "chutefem/marching",
-    "chutefem/model",
-    "chutefem/case_model.py",
-    "chutefem/grids.py",
-    "chutefem/schema.py",
-    "chutefem/runs",
+    "@case", "chutefem/marching", "chutefem/runs",
 )
 
 CASES = ROOT / "cases"

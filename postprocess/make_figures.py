@@ -42,17 +42,9 @@ from chutefem.runs.overview import CONTOURS, f_colormap
 from chutefem.runs.overview import load_run as read_folder
 
 # what the tables' figures depend on (the paper sweeps' measurements): tests/test_results_current.py
-# fails when a table is older than the last commit that changed one of these
+# fails when one of these changed after the table was written ("@case": benchmarks/results_manifest.py)
 MEASURES = (
-    "cases",
-    "chutefem/fem",
-    "chutefem/marching",
-    "chutefem/model",
-    "chutefem/case_model.py",
-    "chutefem/grids.py",
-    "chutefem/schema.py",
-    "chutefem/tables.py",
-    "chutefem/runs",
+    "@case", "chutefem/fem", "chutefem/marching", "chutefem/runs",
 )
 
 PAPER = ROOT / "cases" / "paper"

@@ -52,18 +52,9 @@ from chutefem.runs.dispatch import quiet
 from chutefem.runs.dispatch import solve as solve_case
 
 # what the tables' figures depend on (the derivatives, differences, fits and their cost): tests/test_results_current.py
-# fails when a table is older than the last commit that changed one of these
+# fails when one of these changed after the table was written ("@case": benchmarks/results_manifest.py)
 MEASURES = (
-    "cases",
-    "chutefem/fem",
-    "chutefem/marching",
-    "chutefem/model",
-    "chutefem/case_model.py",
-    "chutefem/parameters.py",
-    "chutefem/grids.py",
-    "chutefem/schema.py",
-    "chutefem/tables.py",
-    "chutefem/runs",
+    "@case", "chutefem/fem", "chutefem/marching", "chutefem/parameters.py", "chutefem/runs",
 )
 
 CASE = ROOT / "cases" / "default.yaml"

@@ -64,15 +64,9 @@ from chutefem.runs.dispatch import solve as solve_case
 from chutefem.runs.summary import summary_of
 
 # what the tables' figures depend on (the marching ladders, inner layer and probes): tests/test_results_current.py
-# fails when a table is older than the last commit that changed one of these
+# fails when one of these changed after the table was written ("@case": benchmarks/results_manifest.py)
 MEASURES = (
-    "cases",
-    "chutefem/marching",
-    "chutefem/model",
-    "chutefem/case_model.py",
-    "chutefem/grids.py",
-    "chutefem/schema.py",
-    "chutefem/runs/summary.py",
+    "@case", "chutefem/marching", "chutefem/runs/summary.py",
 )
 
 # the receding case (a strongly receding binary case, on which an independent marcher was reported to

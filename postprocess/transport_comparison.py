@@ -36,16 +36,9 @@ from chutefem.runs.dispatch import run_case
 from chutefem.runs.folder import read_run
 
 # what the tables' figures depend on (the two transports' outlets and lengths): tests/test_results_current.py
-# fails when a table is older than the last commit that changed one of these
+# fails when one of these changed after the table was written ("@case": benchmarks/results_manifest.py)
 MEASURES = (
-    "cases",
-    "chutefem/marching",
-    "chutefem/fem",
-    "chutefem/model",
-    "chutefem/case_model.py",
-    "chutefem/grids.py",
-    "chutefem/schema.py",
-    "chutefem/runs",
+    "@case", "chutefem/marching", "chutefem/fem", "chutefem/runs",
 )
 
 CASES = [(1.5, 29.0), (2.0, 29.0), (2.7, 29.0), (2.0, 25.0), (2.0, 31.0)]

@@ -21,7 +21,7 @@ import pytest
 from conftest import ROOT, require
 
 sys.path.insert(0, str(ROOT / "benchmarks"))
-from results_manifest import MANIFEST, measures, object_ids, provenance_of, tables
+from results_manifest import CASE, MANIFEST, measures, object_ids, provenance_of, tables
 
 TABLES = tables()
 # Tables of pages whose prose quotes their figures by hand (docs/benchmarks.md, docs/paper-figures.md),
@@ -46,6 +46,12 @@ def test_every_table_has_a_script_that_names_what_it_measures():
         assert paths, f"{script.relative_to(ROOT)} names nothing {table.stem} measures (a module-level MEASURES)"
         for path in paths:
             assert (ROOT / path).exists(), f"{script.name}: MEASURES names {path}, which does not exist"
+
+
+def test_a_group_in_measures_stands_for_its_paths():
+    """"@case" in a script's MEASURES stands for every path of results_manifest.CASE, once each."""
+    paths = measures(ROOT / "benchmarks" / "stiff_matrix.py", "stiff_matrix")
+    assert "@case" not in paths and set(CASE) <= set(paths) and len(paths) == len(set(paths))
 
 
 def known_stale(table):
