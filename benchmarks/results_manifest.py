@@ -17,12 +17,14 @@ from __future__ import annotations
 
 import ast
 import json
-import re
 import subprocess
 import sys
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+from chutefem.provenance import read_table_note  # the checkout's, as the scripts import it
+
 RESULTS = ROOT / "docs" / "results"
 MANIFEST = RESULTS / "measured.json"
 # what turns a case file into the model both solvers solve: the case files, the schema and its CSV
@@ -30,17 +32,15 @@ MANIFEST = RESULTS / "measured.json"
 CASE = ("cases", "chutefem/schema.py", "chutefem/tables.py", "chutefem/case_model.py", "chutefem/grids.py",
         "chutefem/model")
 GROUPS = {"@case": CASE}
-NOTE = re.compile(r"^Written by `python (?P<script>\S+)(?P<args>[^`]*)` on (?P<date>\d{4}-\d\d-\d\d) \(UTC\), "
-                  r"chutefem \S+(?: at commit (?P<commit>[0-9a-f]{7,40})(?P<dirty> with uncommitted changes)?)?\.")
 
 
 def tables() -> list[Path]:
     return sorted(RESULTS.glob("*.md"))
 
 
-def provenance_of(table: Path) -> re.Match | None:
+def provenance_of(table: Path):
     """The table's provenance sentence (script, args, date, commit, dirty), or None without one."""
-    return NOTE.match(table.read_text())
+    return read_table_note(table.read_text())
 
 
 def measures(script: Path, table: str) -> tuple[str, ...] | None:

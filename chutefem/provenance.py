@@ -17,6 +17,7 @@ version or a commit that cannot be found is ``None``.
 from __future__ import annotations
 
 import importlib.metadata
+import re
 import subprocess
 import sys
 from datetime import UTC, datetime
@@ -146,6 +147,18 @@ def table_note(argv: list[str], root: Path, when: datetime | None = None) -> str
     if git["git_commit"]:
         code += f" at commit {git['git_commit'][:10]}" + (" with uncommitted changes" if git["git_dirty"] else "")
     return f"Written by `{command}` on {when:%Y-%m-%d} (UTC), {code}."
+
+
+# table_note's sentence read back: the script, its arguments, the date, the commit and the dirty flag
+_TABLE_NOTE = re.compile(r"^Written by `python (?P<script>\S+)(?P<args>[^`]*)` on (?P<date>\d{4}-\d\d-\d\d) \(UTC\), "
+                         r"chutefem \S+(?: at commit (?P<commit>[0-9a-f]{7,40})"
+                         r"(?P<dirty> with uncommitted changes)?)?\.")
+
+
+def read_table_note(text: str) -> re.Match | None:
+    """The provenance of a results table from its text (the sentence :func:`table_note` wrote, at its
+    start): groups ``script``, ``args``, ``date``, ``commit`` and ``dirty``; None without one."""
+    return _TABLE_NOTE.match(text)
 
 
 def write_table(path: Path, rows: list[str], argv: list[str], root: Path, remark: str = "") -> None:

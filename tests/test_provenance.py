@@ -11,7 +11,7 @@ import scipy
 from conftest import ROOT
 
 import chutefem
-from chutefem.provenance import git_state, provenance, table_note, write_table
+from chutefem.provenance import git_state, provenance, read_table_note, table_note, write_table
 
 
 def test_provenance_names_the_versions_the_command_and_the_start():
@@ -78,6 +78,16 @@ def test_table_note_names_the_command_without_machine_paths():
     assert note.startswith("Written by `python benchmarks/x.py --case cases/default.yaml --ref .../ref_run "
                            "--repeat 3 --src .../a,cases` on 2026-12-02 (UTC), chutefem ")
     assert str(ROOT) not in note and "/somewhere" not in note
+
+
+def test_read_table_note_reads_back_what_table_note_writes():
+    argv = [str(ROOT / "benchmarks" / "x.py"), "--repeat", "3"]
+    m = read_table_note(table_note(argv, ROOT, datetime(2026, 12, 1, tzinfo=UTC)) + " Median of 3.")
+    assert (m["script"], m["args"], m["date"]) == ("benchmarks/x.py", " --repeat 3", "2026-12-01")
+    git = git_state()
+    assert m["commit"] == (git["git_commit"][:10] if git["git_commit"] else None)
+    assert bool(m["dirty"]) == bool(git["git_dirty"])
+    assert read_table_note("| a | b |") is None
 
 
 def test_write_table_puts_the_note_and_remark_above_the_rows(tmp_path):
