@@ -21,11 +21,16 @@ factors and J_r; every step then runs FGMRES behind the LU.
 ``linear_solve(b, transpose=False)`` solves with J_r (or J_r^T) at the converged state for the
 tangent predictor and the sensitivities: GMRES preconditioned by the last factors, J_r factorised
 afresh at the state when they are too far from it.
+
+A solver no longer referenced is freed like any Python object (its SNES, matrices, mesh and their
+MPI communicators; ``release`` frees them at once): PETSc keeps the callbacks it is handed in C,
+where the garbage collector cannot see them, so the solver hands it only weak references to itself.
 """
 
 from __future__ import annotations
 
 import time
+import weakref
 from dataclasses import dataclass
 
 import dolfinx_solver  # noqa: F401
@@ -94,6 +99,26 @@ def set_krylov(ksp, krylov: bool, kind: str = PETSc.KSP.Type.FGMRES) -> None:
         ksp.setNormType(PETSc.KSP.NormType.UNPRECONDITIONED)
 
 
+def _weak(method):
+    """``method`` as a callback that does not keep its object alive (a bound method held by PETSc,
+    in C, would: the solver and its communicators would outlive their last reference; MPI runs out
+    of communicators after a few thousand)."""
+    ref = weakref.WeakMethod(method)
+
+    def call(*args):
+        return ref()(*args)
+
+    return call
+
+
+def _remove_prefixed(prefix: str, keys: tuple[str, ...]) -> None:
+    """Remove ``prefix + key`` from PETSc's options database for each key present."""
+    opts = PETSc.Options()
+    for k in keys:
+        if opts.hasName(prefix + k):
+            opts.delValue(prefix + k)
+
+
 class NewtonSolver:
     """Newton on ``problem``: ``options`` override PETSC_OPTIONS under ``prefix``; ``monitor(it, |F|)``
     per iteration; ``final_exact``: a stage ends with an exact last step (lagging.LagPolicy)."""
@@ -113,18 +138,25 @@ class NewtonSolver:
         self.policy = LagPolicy(self._single_precision(options or {}), self.lean, float(self.options["ksp_rtol"]),
                                 final_exact)
         self.limiter = StepLimiter.of(problem)
-        self.test = stopping.StageTest(lambda: self.history, problem.field_dofs(), comm)
+        self.test = stopping.StageTest(_weak(self._history), problem.field_dofs(), comm)
         self.jacobian = FullJacobian(problem.jacobian_form, comm, fast=self.lean)
-        self.operator = ReducedJacobian(problem, lambda: None if self.jacobian is None else self.jacobian.mat,
-                                        self.stats)
+        self.operator = ReducedJacobian(problem, _weak(self._full_matrix), self.stats)
         self.x, self.F = red.create_reduced_vector(), red.create_reduced_vector()
         self._prebuilt = False     # J_r and its LU were made at the solve's start point (its first step's)
         self._at_state = False     # the operator is J_r at the state x (after a linear_solve assembled it)
         self._lu_at_state = False  # ... and the LU is of that J_r
         self._op = None            # the Python Mat of the operator, made with J_r
         self.snes = self._create_snes(comm)
-        self.snes.setMonitor(self._monitor)
+        self.snes.setMonitor(_weak(self._monitor))
         self._set_callbacks()
+        # an unreleased solver's options leave the database with it (release removes them at once)
+        weakref.finalize(self, _remove_prefixed, self.prefix, tuple(self.options))
+
+    def _history(self) -> list[float]:
+        return self.history
+
+    def _full_matrix(self):
+        return None if self.jacobian is None else self.jacobian.mat
 
     def _single_precision(self, user: dict) -> bool:
         """Whether MUMPS factorises J_r in single precision (``pc_precision``; default: single on a lean
@@ -155,20 +187,15 @@ class NewtonSolver:
         return snes
 
     def _remove_options(self, keep_late: bool = False) -> None:
-        opts = PETSc.Options()
-        for k in self.options:
-            if keep_late and k.startswith(LATE_OPTIONS):
-                continue
-            if opts.hasName(self.prefix + k):
-                opts.delValue(self.prefix + k)
+        _remove_prefixed(self.prefix, tuple(k for k in self.options if not (keep_late and k.startswith(LATE_OPTIONS))))
 
     def _set_callbacks(self):
         """Residual, step limiter, stage test and (once J_r exists) Jacobian: set again after a reset."""
-        self.snes.setFunction(self._residual, self.F)
-        self.snes.setLineSearchPreCheck(self._precheck)
+        self.snes.setFunction(_weak(self._residual), self.F)
+        self.snes.setLineSearchPreCheck(_weak(self._precheck))
         self.snes.setConvergenceTest(self.test)
         if self._op is not None:
-            self.snes.setJacobian(self._jacobian, self._op, self.problem.red.Jr)
+            self.snes.setJacobian(_weak(self._jacobian), self._op, self.problem.red.Jr)
 
     # -- SNES callbacks -----------------------------------------------------------------------
     def _monitor(self, snes, it, rnorm):
@@ -261,7 +288,7 @@ class NewtonSolver:
             self.assemble_jacobian(self.x)
             self.reduce()  # creates J_r: the symbolic product, once per mesh
             self._op = self.operator.mat()
-            self.snes.setJacobian(self._jacobian, self._op, self.problem.red.Jr)
+            self.snes.setJacobian(_weak(self._jacobian), self._op, self.problem.red.Jr)
             self._prebuilt = True  # SNES's first Jacobian is at this very x: reuse it
         self.history = []
         self.policy.start_stage()
