@@ -12,7 +12,8 @@
 # Each part ends by rewriting docs/results/measured.json (what every table measures, as it was when
 # the table was written: benchmarks/results_manifest.py), which the staleness test reads.
 # `make results-ci` is the cheaper part (the verification tables the tests pin against, the
-# CI-sized stiff matrix, the nxi ladder, the accuracy studies, regularisation, sensitivities);
+# CI-sized stiff matrix, both solvers at their defaults on stiff cases, the nxi ladder, the
+# accuracy studies, regularisation, sensitivities);
 # `make results-long` the rest (the paper-resolution stiff matrix, the finest compare, the
 # surface-closure study, the transport comparison, the calibration, the mixtures' cross-check and cost).
 SHELL := /bin/bash
@@ -65,8 +66,9 @@ results: results-ci results-long
 
 results-ci: $(STAMP)
 	$(PY) benchmarks/verification.py
-	rm -rf $(RESULTS_RUNS)/stiff_coarse
+	rm -rf $(RESULTS_RUNS)/stiff_coarse $(RESULTS_RUNS)/stiff_accuracy
 	$(PY) benchmarks/stiff_matrix.py --resolution coarse --root $(RESULTS_RUNS)/stiff_coarse
+	$(PY) benchmarks/stiff_accuracy.py --runs $(RESULTS_RUNS)/stiff_accuracy
 	$(PY) benchmarks/nxi_ladder.py
 	$(PY) benchmarks/accuracy_studies.py --force
 	$(PY) benchmarks/regularisation.py
