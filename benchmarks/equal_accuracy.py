@@ -25,9 +25,9 @@ import sys
 import tempfile
 from pathlib import Path
 
-import numpy as np
 from harness import ROOT, add_arguments, chutefem, median, summary, write_table
 
+from chutefem.runs.difference import differences
 from chutefem.runs.folder import read_run
 
 # what the tables' figures depend on (the runs' errors, wall times and memory): tests/test_results_current.py
@@ -35,8 +35,6 @@ from chutefem.runs.folder import read_run
 MEASURES = (
     "@case", "chutefem/fem", "chutefem/marching", "chutefem/runs", "chutefem/cli.py",
 )
-
-STATIONS = np.array([100.0, 250.0, 500.0, 1000.0])
 
 CONFIGS = {
     "fem-1000x100": ("fem", {"nx": 1000, "nxi": 100, "surface_grading": 1, "inlet_grading": 1}),
@@ -91,14 +89,10 @@ def run(method: str, numerics: dict, out: Path, case_sets: tuple = ()) -> tuple[
 
 
 def errors(run_dir: Path, ref: Path) -> dict:
-    z, r = read_run(run_dir), read_run(ref)
-
-    def at(p, key):
-        return p.profile(key, STATIONS)
-
-    return {"h": float(np.max(np.abs(at(z, "h") / at(r, "h") - 1))),
-            "v_avg": float(np.max(np.abs(at(z, "v_avg") / at(r, "v_avg") - 1))),
-            "dycom": float(np.max(np.abs(at(z, "dycom") - at(r, "dycom"))))}
+    """The run's difference from the reference at x = 0.1 L .. L (runs/difference.py, compare's table)."""
+    r = read_run(ref)
+    table, _ = differences(read_run(run_dir), r, float(r.x[-1]))
+    return {k: table[k] for k in ("h", "v_avg", "dycom")}
 
 
 def equal_accuracy_ratios(results: dict) -> list[str]:

@@ -23,10 +23,10 @@ import sys
 import tempfile
 from pathlib import Path
 
-import numpy as np
 from harness import ROOT, add_arguments, chutefem, interleaved, median, summary, write_table
 from stiff_matrix import plug_table
 
+from chutefem.runs.difference import differences
 from chutefem.runs.folder import read_run
 
 # what the table's figures depend on (the runs' errors and wall times): tests/test_results_current.py
@@ -68,16 +68,11 @@ def run(method: str, sets: list[str], out: Path) -> dict:
 
 
 def errors(run_dir: Path, ref_dir: Path) -> dict[str, float]:
-    """Max over the four stations of the relative h and v_avg errors and the absolute Delta y_com error."""
-    z, r = read_run(run_dir), read_run(ref_dir)
-    stations = np.array([0.1, 0.25, 0.5, 1.0]) * float(r.x[-1])
-
-    def at(p, key):
-        return p.profile(key, stations)
-
-    return {"h": float(np.max(np.abs(at(z, "h") / at(r, "h") - 1))),
-            "v_avg": float(np.max(np.abs(at(z, "v_avg") / at(r, "v_avg") - 1))),
-            "dycom": float(np.max(np.abs(at(z, "dycom") - at(r, "dycom"))))}
+    """The run's difference from the reference at x = 0.1 L .. L (runs/difference.py, compare's table):
+    max relative in h and v_avg, max absolute in Delta y_com."""
+    ref = read_run(ref_dir)
+    table, _ = differences(read_run(run_dir), ref, float(ref.x[-1]))
+    return {q: table[q] for q in QUANTITIES}
 
 
 def measure(sets: list[str], fem_sets: list[str], ref: Path, work: Path, repeat: int) -> dict:
@@ -127,16 +122,16 @@ def main() -> None:
     unknown = [rid for rid in ids if rid not in every]
     if unknown:
         raise SystemExit(f"--only: no row {', '.join(unknown)}; the rows are {', '.join(every)}")
-    work = Path(tempfile.mkdtemp(prefix="chutefem_stiffacc_"))
     results = {}
-    for rid in ids:
-        sets = every[rid][1]
-        ref = store / rid / "reference"
-        if not (ref / "summary.json").exists():
-            print(f"{rid}: the reference (marching nxi 400 graded 10, rtol 1e-8) ...", flush=True)
-            run("marching", sets + REFERENCE, ref)
-        results[rid] = measure(sets, a.fem_sets, ref, work / rid, a.repeat)
-        print(rid, results[rid], flush=True)
+    with tempfile.TemporaryDirectory(prefix="chutefem_stiffacc_") as work:  # the timed runs' folders
+        for rid in ids:
+            sets = every[rid][1]
+            ref = store / rid / "reference"
+            if not (ref / "summary.json").exists():
+                print(f"{rid}: the reference (marching nxi 400 graded 10, rtol 1e-8) ...", flush=True)
+                run("marching", sets + REFERENCE, ref)
+            results[rid] = measure(sets, a.fem_sets, ref, Path(work) / rid, a.repeat)
+            print(rid, results[rid], flush=True)
     lines = table_rows(results, {rid: every[rid][0] for rid in ids})
     print("\n".join(lines))
     variant = f" FEM with {', '.join(a.fem_sets)}." if a.fem_sets else ""
