@@ -16,9 +16,11 @@ import numpy as np
 import pytest
 from conftest import CASES, ROOT, run_cli
 
+from chutefem.case_model import build_model
 from chutefem.loading import load_case
+from chutefem.marching.solve import solve as solve_marching
 from chutefem.runs import crosscheck
-from chutefem.runs.dispatch import quiet, solve
+from chutefem.runs.dispatch import START_MAX_STEP, START_RTOL, quiet, solve
 
 SMALL = ["numerics.nx=50", "numerics.nxi=20"]
 STATIONS = np.array([0.1, 0.25, 0.5, 1.0])
@@ -67,14 +69,19 @@ def _at_stations(sol, key, length):
 
 
 def test_the_record_is_the_stations_difference_and_a_contradiction_warns():
-    """The record's h, v_avg and Delta y_com rows against the two solutions' profiles at the stations, computed here.
+    """The record's h, v_avg and Delta y_com rows against the two solutions' profiles at the stations,
+    computed here, the marching one marched with the FEM start's step control, which the record names.
 
     Against the marching solution of another case (r = 6 instead of 2) the bounds are exceeded
     and the run warns."""
     case = load_case(CASES / "default.yaml", SMALL)
     fem = solve(case, "fem", log=quiet)
-    march = solve(case, "marching", log=quiet)  # nxi 20: the FEM's cells across the layer
-    record = fem.stats["marching_difference"]["differences"]
+    # nxi 20: the FEM's cells across the layer; the start's loose steps
+    march = solve_marching(case, build_model(case), quiet, rtol=START_RTOL, dx_max=START_MAX_STEP * case.chute.length)
+    full = fem.stats["marching_difference"]
+    assert full["marching_step_control"] == f"adaptive, rtol {START_RTOL:g}"
+    assert full["marching_steps"] == march.stats["mesh"]["steps"]
+    record = full["differences"]
     L = case.chute.length
     for key in ("h", "v_avg"):
         a, b = _at_stations(fem, key, L), _at_stations(march, key, L)

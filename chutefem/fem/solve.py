@@ -30,10 +30,10 @@ def solve(case: Case, model: ChuteModel, comm=None, log: Callable = print, start
     """Solve ``case`` (its ``model``) on ``comm`` (default COMM_WORLD); ``start``: nxi -> a Solution to
     start a coupled case from (the marching solution, runs/dispatch.marching_start); ``warm``: the
     ``state``s of neighbouring cases' Solutions, tried first in turn."""
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     nw, report = converged_solver(case, model, comm, log, start, warm=warm)
     try:
-        return solution_of(case, nw, report, time.perf_counter() - t0)
+        return solution_of(case, nw, report, time.perf_counter() - t0, time.process_time() - c0)
     finally:
         nw.release()
 
@@ -64,8 +64,9 @@ def mesh_stats(case: Case, nw: NewtonSolver) -> dict:
             "xi_cells": "adapted to the inlet profile" if target_is_adapted(nw.problem.grid) else "graded"}
 
 
-def solution_of(case: Case, nw: NewtonSolver, report: SolveReport, wall: float) -> Solution:
-    """The converged solver's state as a Solution (collective: every rank gets every array)."""
+def solution_of(case: Case, nw: NewtonSolver, report: SolveReport, wall: float, cpu: float | None = None) -> Solution:
+    """The converged solver's state as a Solution (collective: every rank gets every array); ``wall``
+    and ``cpu``: the solve's wall-clock and processor time (s; this rank's)."""
     pb = nw.problem
     columns = Columns(pb)
     cols = columns.integrals(nw.x)
@@ -78,7 +79,7 @@ def solution_of(case: Case, nw: NewtonSolver, report: SolveReport, wall: float) 
         "unknowns": pb.unknowns(), "newton_iterations": report.newton_iterations,
         "continuation_steps": report.continuation_steps,
         "stages": [{k: v for k, v in s.items() if k != "residuals"} for s in report.stages],
-        "wall_time_s": wall, "peak_memory_mb": peak_memory_mb(pb.comm), "mpi_ranks": pb.comm.size,
+        "wall_time_s": wall, "cpu_time_s": cpu, "peak_memory_mb": peak_memory_mb(pb.comm), "mpi_ranks": pb.comm.size,
         # how grains leave a moving surface (docs/surface-closure.md): the box scheme's packed-top
         # trace, or the logit-Galerkin form's own surface node (non-conservative, no surface term)
         "surface_closure": case.surface_closure and ("trace" if pb.disc.box else "nodal"),

@@ -43,22 +43,25 @@ def column_profiles(col: Column, x: np.ndarray, zs: np.ndarray, names=None) -> P
 
 
 def march(case: Case, model: ChuteModel | None = None, log: Callable = print, n: int | None = None,
-          grading: float | None = None, dx: float | None = "case", rtol: float | None = None):
+          grading: float | None = None, dx: float | None = "case", rtol: float | None = None,
+          dx_max: float | None = None):
     """March ``case`` (its ``model``, built here when not given); returns (problem, MarchResult).
-    Overrides are for convergence studies."""
+    Overrides are for convergence studies and the FEM's start (``solve``)."""
     model = model if model is not None else build_model(case)
     pb = build_problem(case, model, n=n, grading=grading)
-    settings = MarchSettings.of_case(case, dx=dx, rtol=rtol)
+    settings = MarchSettings.of_case(case, dx=dx, rtol=rtol, dx_max=dx_max)
     return pb, Marcher(pb.column, pb.z0, model.length, settings, log=log).run()
 
 
-def solve(case: Case, model: ChuteModel, log: Callable = print, n: int | None = None) -> Solution:
-    """The marching Solution of ``case`` (its ``model``; ``n``: cells per column instead of numerics.nxi)."""
+def solve(case: Case, model: ChuteModel, log: Callable = print, n: int | None = None, rtol: float | None = None,
+          dx_max: float | None = None) -> Solution:
+    """The marching Solution of ``case`` (its ``model``; ``n``: cells per column instead of numerics.nxi;
+    ``rtol`` and ``dx_max``: the step control instead of numerics.rtol and L/200, as for the FEM's start)."""
     log(f"marching {case.name}: scene {case.scene}, L = {case.chute.length:g}, nxi = {n or case.numerics.nxi}")
     if case.scene != "flow" and case.numerics.surface_grading == 1.0 and case.model.transport == "paper":
         log("  note: binary scenes converge in nxi at order ~2 only on cells graded toward the surface "
             "(e.g. --set numerics.surface_grading=30); uniform cells give order ~1")
-    pb, res = march(case, model, log, n=n)
+    pb, res = march(case, model, log, n=n, rtol=rtol, dx_max=dx_max)
     col = pb.column
     u, f, _, _, h = col.state(res.z)
     x = np.asarray(res.x, float)
@@ -69,19 +72,20 @@ def solve(case: Case, model: ChuteModel, log: Callable = print, n: int | None = 
         f"{res.wall_time_s:.2f} s")
     return Solution(method="marching", scene=case.scene, x=x, xi=col.grid.xi,
                     h=np.broadcast_to(np.asarray(h, float), (len(x),)).copy(), fields=fields, profiles=profiles,
-                    stats=_stats(case, pb, res), case=case, model=model,
+                    stats=_stats(case, pb, res, case.numerics.rtol if rtol is None else rtol), case=case, model=model,
                     write_fields=lambda folder: write_vtu(folder, col, res.x, res.z, pb.kinematics, names))
 
 
-def _stats(case: Case, pb, res: MarchResult) -> dict:
+def _stats(case: Case, pb, res: MarchResult, rtol: float) -> dict:
     """The march's statistics for summary.json: grid, steps, Newton iterations, wall time."""
     col, num = pb.column, case.numerics
     return {
         "mesh": {"nxi": col.grid.n, "surface_grading": float(col.grid.dxi[0] / col.grid.dxi[-1]), "steps": res.steps,
                  "dx_min": float(res.dx.min()), "dx_max": float(res.dx.max()),
-                 "step_control": "fixed" if num.dx is not None else f"adaptive, rtol {num.rtol:g}"},
+                 "step_control": "fixed" if num.dx is not None else f"adaptive, rtol {rtol:g}"},
         "unknowns": int(col.size), "newton_iterations": int(res.newton_iterations),
         "rejected_steps": int(res.rejected_steps), "continuation_steps": 0,
-        "wall_time_s": float(res.wall_time_s), "inlet_flux_rescale": pb.inlet_flux_rescale,
+        "wall_time_s": float(res.wall_time_s), "cpu_time_s": res.cpu_time_s,
+        "inlet_flux_rescale": pb.inlet_flux_rescale,
         "surface_closure": case.surface_closure,  # docs/surface-closure.md
     }

@@ -51,6 +51,7 @@ class MarchResult:
     rejected_steps: int
     wall_time_s: float
     dx: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    cpu_time_s: float | None = None  # processor time of the march (s)
 
     @property
     def steps(self) -> int:
@@ -181,11 +182,12 @@ class MarchSettings:
     dx_max: float | None = None
 
     @classmethod
-    def of_case(cls, case, dx="case", rtol: float | None = None) -> MarchSettings:
-        """The case's numerics; ``dx`` (None: adaptive) and ``rtol`` override them (studies)."""
+    def of_case(cls, case, dx="case", rtol: float | None = None, dx_max: float | None = None) -> MarchSettings:
+        """The case's numerics; ``dx`` (None: adaptive), ``rtol`` and ``dx_max`` override them (studies,
+        the FEM's start)."""
         num = case.numerics
         return cls(dx=num.dx if dx == "case" else dx, rtol=num.rtol if rtol is None else rtol,
-                   newton_tol=num.newton_rtol, newton_max_it=num.newton_max_it)
+                   newton_tol=num.newton_rtol, newton_max_it=num.newton_max_it, dx_max=dx_max)
 
 
 class Marcher:
@@ -233,7 +235,7 @@ class Marcher:
         return z, ok, err
 
     def run(self) -> MarchResult:
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         col = self.col
         xs, zs = [0.0], [self.z0.copy()]
         rejected = 0
@@ -279,7 +281,7 @@ class Marcher:
                     next_log += 0.1
         xs_a = np.array(xs)
         return MarchResult(xs_a, np.array(zs), self.newton.iterations, rejected,
-                           time.perf_counter() - t0, np.diff(xs_a))
+                           time.perf_counter() - t0, np.diff(xs_a), time.process_time() - c0)
 
     def _check(self, z, x):
         flds, h = self.col.split(z)

@@ -1,12 +1,13 @@
 """The FEM's built-in cross-check: the marching solution on the same cells across the layer.
 
 Every coupled FEM run (``numerics.cross_check``, on by default) is compared with the
-marching solver's solution of the same case at the FEM's nxi and surface grading,
-with compare's table (difference.py: h and v_avg max relative, y_com and Delta y_com max
-absolute, the fields, at the stations 0.1 L .. L), reported in summary.json under
-``marching_difference``. The marching solve the FEM's strategy made for its start is
-reused when it has that nxi (a single-level run, or a failed level's last resort);
-otherwise it costs one more marching solve (~1-2 s at nxi = 50).
+marching solver's solution of the same case at the FEM's nxi and surface grading, marched
+with the FEM start's loose step control (runs/dispatch.START_RTOL: its step error is far
+below the difference across the layer), with compare's table (difference.py: h and v_avg max
+relative, y_com and Delta y_com max absolute, the fields, at the stations 0.1 L .. L),
+reported in summary.json under ``marching_difference``. The march the FEM's strategy made
+for its start is reused when it has that nxi (a single-level run, or a failed level's last
+resort); otherwise it costs one more such march (~0.3-0.6 s at nxi = 50).
 
 The two discretisations share the model and nothing else (finite volumes in xi
 cell-centred against vertex-centred, adaptive BDF2 in x against the FEM's fixed
@@ -75,6 +76,9 @@ def marching_difference(fem: Solution, march: Solution | None, reused: bool, err
         return record, [f"the built-in cross-check could not run: the marching solver failed on this case at "
                         f"nxi = {n.nxi} ({error})"]
     table, _ = differences(fem, march, fem.case.chute.length)
+    record["marching_steps"] = march.stats["mesh"]["steps"]
+    record["marching_step_control"] = march.stats["mesh"]["step_control"]
+    record["marching_wall_time_s"] = march.stats["wall_time_s"]
     record["differences"] = table
     cls = resolution_class(n)
     if cls is None:

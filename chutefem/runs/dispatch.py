@@ -158,13 +158,24 @@ def cross_check(sol: Solution, start, comm=None) -> None:
     sol.stats["marching_difference"] = record
 
 
+# The FEM's start marches with loose step control: BDF2 steps to a local error of START_RTOL, at
+# most START_MAX_STEP L long (the marching method's own defaults are 1e-6 and L/200)
+START_RTOL = 1e-3
+START_MAX_STEP = 1.0 / 100
+
+
 def marching_start(case: Case, model: ChuteModel, log: Callable = print) -> Callable[[int], Solution | None]:
     """The FEM's start provider: nxi -> the marching solution of ``case`` with nxi cells per
-    column (None when the marching solver fails on it), solved once per nxi.
+    column (None when the marching solver fails on it), solved once per nxi, with the step
+    control START_RTOL and START_MAX_STEP.
 
-    The marching method converged on every row of the stiff-case matrix (inlets far from
+    The marching method converges on every row of the stiff-case matrix (inlets far from
     equilibrium, r = 10, both ends of the flowing window) where Newton from the naive start
-    did not. Called on rank 0 only (fem/strategy.py broadcasts what it makes of it)."""
+    does not. Called on rank 0 only (fem/strategy.py broadcasts what it makes of it).
+
+    Why loose steps: a start only has to be within Newton's reach, and the cross-check (which
+    reuses it) compares the discretisations across the layer, whose difference is far above this
+    march's step error; ~120 steps instead of 300-600 (docs/numerics.md, "The marching start")."""
     from ..marching.solve import solve as solve_marching
 
     cache: dict[int, Solution | None] = {}
@@ -173,7 +184,8 @@ def marching_start(case: Case, model: ChuteModel, log: Callable = print) -> Call
     def start(nxi: int) -> Solution | None:
         if nxi not in cache:
             try:
-                cache[nxi] = solve_marching(case, model, quiet, n=nxi)
+                cache[nxi] = solve_marching(case, model, quiet, n=nxi, rtol=START_RTOL,
+                                            dx_max=START_MAX_STEP * case.chute.length)
             except ChutefemError as exc:
                 log(f"  marching start unavailable: {exc}")
                 cache[nxi], errors[nxi] = None, str(exc)
