@@ -69,6 +69,8 @@ results-ci: $(STAMP)
 	rm -rf $(RESULTS_RUNS)/stiff_coarse $(RESULTS_RUNS)/stiff_accuracy
 	$(PY) benchmarks/stiff_matrix.py --resolution coarse --root $(RESULTS_RUNS)/stiff_coarse
 	$(PY) benchmarks/stiff_accuracy.py --runs $(RESULTS_RUNS)/stiff_accuracy
+	$(PY) benchmarks/stiff_accuracy.py --runs $(RESULTS_RUNS)/stiff_accuracy --fem-set numerics.nx=63 \
+	  --fem-set numerics.nxi=100 --table docs/results/stiff_accuracy_63x100.md
 	$(PY) benchmarks/nxi_ladder.py
 	$(PY) benchmarks/accuracy_studies.py --force
 	$(PY) benchmarks/regularisation.py

@@ -4,12 +4,12 @@ Rows: density ratios 4-7, a low inclination, a near-plug table inlet, the conser
 (each a few ``--set`` on cases/default.yaml). Per row, ``chutefem run`` with the FEM at its defaults
 and with the marching solver at its defaults, interleaved, ``--repeat`` times; wall time: the
 median of summary.json's ``wall_time_s`` (the solve, as each run reports it; the FEM's includes its
-marching start and cross-check). The FEM's start on a coupled case is the marching solution at the
-FEM's own nxi, the same solve the marching run makes, so "FEM beyond its start" (FEM wall minus
-marching wall, same session) is what the FEM's own Newton solve and set-up cost. Errors: max over
-x = 0.1 L, 0.25 L, 0.5 L, L of |h / h_ref - 1|, |v_avg / v_ref - 1| and |Delta y_com - ref| (d),
-against marching nxi 400 graded 10, rtol 1e-8 (computed once per row, kept under
-RUNS/<row>/reference, RUNS = ``--runs``, default runs/stiff_accuracy).
+marching start, which its cross-check reuses); "of it the start": the median of that start's own
+wall time (summary.json ``marching_difference.marching_wall_time_s``: a march at the FEM's nxi
+with loose steps). Errors: max over x = 0.1 L, 0.25 L, 0.5 L, L of |h / h_ref - 1|,
+|v_avg / v_ref - 1| and |Delta y_com - ref| (d), against marching nxi 400 graded 10, rtol 1e-8
+(computed once per row, kept under RUNS/<row>/reference, RUNS = ``--runs``, default
+runs/stiff_accuracy).
 
     python benchmarks/stiff_accuracy.py [--repeat 3] [--only r5_25,plug_r3_27] [--fem-set KEY=VALUE] [--runs DIR]
 
@@ -77,15 +77,17 @@ def errors(run_dir: Path, ref_dir: Path) -> dict[str, float]:
 
 def measure(sets: list[str], fem_sets: list[str], ref: Path, work: Path, repeat: int) -> dict:
     """Both methods, taking turns run by run: the median wall time, the errors, the FEM's Newton count."""
-    last = {}
+    last, starts = {}, []
 
     def one(method: str, _: int) -> float:
         last[method] = run(method, sets + (fem_sets if method == "fem" else []), work / method)
+        if method == "fem":
+            starts.append(last[method]["marching_difference"]["marching_wall_time_s"])
         return last[method]["wall_time_s"]
 
     walls = interleaved(METHODS, repeat, one)
     out = {m: {"wall": median(walls[m])} | errors(work / m, ref) for m in METHODS}
-    out["fem"]["newton"] = last["fem"]["newton_iterations"]
+    out["fem"] |= {"newton": last["fem"]["newton_iterations"], "start": median(starts)}
     return out
 
 
@@ -95,15 +97,15 @@ def cell(err: dict, key: str) -> str:
 
 def table_rows(results: dict, labels: dict) -> list[str]:
     lines = ["| case | FEM: h, v_avg, Delta y_com | marching: h, v_avg, Delta y_com | FEM as accurate in | "
-             "FEM wall s (Newton its) | marching wall s | FEM beyond its start s | wall ratio |",
+             "FEM wall s (Newton its) | of it the start s | marching wall s | wall ratio |",
              "|---|---|---|---|---|---|---|---|"]
     for rid, res in results.items():
         fem, march = res["fem"], res["marching"]
         ok = sum(fem[q] <= march[q] for q in QUANTITIES)
         lines.append(f"| {labels[rid]} | {', '.join(cell(fem, q) for q in QUANTITIES)} | "
                      f"{', '.join(cell(march, q) for q in QUANTITIES)} | {ok} of 3 | "
-                     f"{fem['wall']:.2f} ({fem['newton']}) | {march['wall']:.2f} | "
-                     f"{fem['wall'] - march['wall']:.2f} | {fem['wall'] / march['wall']:.2f} |")
+                     f"{fem['wall']:.2f} ({fem['newton']}) | {fem['start']:.2f} | {march['wall']:.2f} | "
+                     f"{fem['wall'] / march['wall']:.2f} |")
     return lines
 
 
@@ -139,8 +141,8 @@ def main() -> None:
         f"Both solvers at their defaults (FEM 125 x 50 graded 10 in xi and x, marching nxi 50 graded 10); wall: "
         f"median of {a.repeat} interleaved runs of summary.json wall_time_s; errors max over x = 0.1 L, 0.25 L, "
         "0.5 L, L against marching nxi 400 graded 10, rtol 1e-8 (relative in h and v_avg, absolute in d for "
-        "Delta y_com). FEM beyond its start: FEM wall minus marching wall (its start is that marching solve)."
-        + variant))
+        "Delta y_com). Of it the start: the FEM's marching start (nxi of the FEM, loose steps), which its "
+        "cross-check reuses." + variant))
     print(f"wrote {a.table.relative_to(ROOT) if a.table.is_relative_to(ROOT) else a.table}")
 
 
