@@ -126,7 +126,8 @@ def main() -> None:
     if not (a.ref / "summary.json").exists():
         print("computing the reference (marching nxi 800, graded 30, rtol 1e-8) ...", flush=True)
         run("marching", {"nxi": 800, "surface_grading": 30, "rtol": 1e-8}, a.ref, tuple(a.sets))
-    tmp = Path(tempfile.mkdtemp(prefix="chutefem_eqacc_"))
+    work = tempfile.TemporaryDirectory(prefix="chutefem_eqacc_")  # the runs' folders, removed at exit
+    tmp = Path(work.name)
     print(f"{'configuration':22s} {'unknowns':>9s} {'wall s (median)':>15s} {'peak MB':>8s} "
           f"{'err h':>9s} {'err v_avg':>9s} {'err dycom':>9s}", flush=True)
     rows = ["| configuration | unknowns | wall s | peak MB | error h | error v_avg | error Delta y_com |",

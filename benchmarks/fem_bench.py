@@ -51,7 +51,8 @@ def main() -> None:
     add_arguments(ap, repeat=3, table=ROOT / "docs" / "results" / "fem_bench.md")
     a = ap.parse_args()
     srcs = sources(a.src)
-    tmp = Path(tempfile.mkdtemp(prefix="chutefem_bench_"))
+    work = tempfile.TemporaryDirectory(prefix="chutefem_bench_")  # the runs' folders, removed at exit
+    tmp = Path(work.name)
     print(f"{'source':>24s} {'mesh':>9s} {'ranks':>5s} {'unknowns':>9s} {'newton':>6s} {'wall s (median)':>16s} "
           f"{'peak MB':>8s} {'h(L)':>18s} {'dycom(L)':>18s} {'flux_error':>10s}")
     medians = {}

@@ -58,7 +58,8 @@ def main() -> None:
     ap.add_argument("--table", type=Path, default=ROOT / "docs" / "results" / "mixture_bench.md")
     a = ap.parse_args()
     ns = [int(n) for n in a.cases.split(",")]
-    tmp = Path(tempfile.mkdtemp(prefix="chutefem_mixture_bench_"))
+    work = tempfile.TemporaryDirectory(prefix="chutefem_mixture_bench_")  # the runs' folders, removed at exit
+    tmp = Path(work.name)
     rows = ["| method | mixture | N | unknowns | Newton its | solve s | ratio | command s | ratio | peak MB |",
             "|---|---|---|---|---|---|---|---|---|---|"]
     for method in a.methods.split(","):

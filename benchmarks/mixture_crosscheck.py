@@ -17,7 +17,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import shutil
 import sys
 import tempfile
 from pathlib import Path
@@ -59,7 +58,8 @@ def main() -> None:
     ap.add_argument("--meshes", default="default,ci")
     ap.add_argument("--table", type=Path, default=ROOT / "docs" / "results" / "mixture_crosscheck.md")
     a = ap.parse_args()
-    tmp = Path(tempfile.mkdtemp(prefix="chutefem_mixture_crosscheck_"))
+    work = tempfile.TemporaryDirectory(prefix="chutefem_mixture_crosscheck_")  # the runs' folders, removed at exit
+    tmp = Path(work.name)
     rows = ["| case | FEM mesh | h | v_avg | Δy_com [d] | y_com glass [d] | alumina [d] | steel [d] | class bounds |",
             "|---|---|---|---|---|---|---|---|---|"]
     for k, (label, overrides) in enumerate(cases()):
@@ -77,7 +77,6 @@ def main() -> None:
         "case and the composition sweep's points: the largest difference over x = 0.1 L, 0.25 L, 0.5 L and L, h and "
         "v_avg relative, the centres of mass absolute; class bounds: runs/crosscheck.py's for the mesh's class."))
     print(f"wrote {a.table}")
-    shutil.rmtree(tmp, ignore_errors=True)
 
 
 if __name__ == "__main__":

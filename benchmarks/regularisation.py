@@ -54,7 +54,8 @@ def main() -> None:
     ap.add_argument("--table", type=Path, default=ROOT / "docs" / "results" / "regularisation.md")
     a = ap.parse_args()
     note = table_note(sys.argv, ROOT)  # the code measured: the tree as the runs start
-    tmp = Path(tempfile.mkdtemp(prefix="chutefem_reg_"))
+    work = tempfile.TemporaryDirectory(prefix="chutefem_reg_")  # the runs' folders, removed at exit
+    tmp = Path(work.name)
     deltas = (1e-6, 5e-7, 2.5e-7)
     lines = ["| method | delta | " + " | ".join(f"max change {q}" for q in QUANTITIES) + " | f_min | f_max |",
              "|---|---|" + "---|" * (len(QUANTITIES) + 2)]

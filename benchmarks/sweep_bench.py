@@ -79,7 +79,8 @@ def main() -> None:
     trees = sources(a.src)
     variants = [("this tree", ROOT, False)] + ([] if a.no_cold else [("this tree --cold", ROOT, True)])
     variants += [(t.name, t.path, False) for t in trees[1:]]
-    tmp = Path(tempfile.mkdtemp(prefix="chutefem_sweep_bench_"))
+    work = tempfile.TemporaryDirectory(prefix="chutefem_sweep_bench_")  # the runs' folders, removed at exit
+    tmp = Path(work.name)
 
     def measure(variant, i):
         name, src, cold = variant
