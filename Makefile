@@ -88,6 +88,7 @@ results-long: $(STAMP)
 	  --out $(RESULTS_RUNS)/calibration
 	$(PY) benchmarks/mixture_crosscheck.py
 	$(PY) benchmarks/mixture_bench.py
+	$(PY) benchmarks/stiff_equal_accuracy.py --runs $(RESULTS_RUNS)/stiff_accuracy
 	$(PY) benchmarks/results_manifest.py
 
 clean:
