@@ -111,11 +111,12 @@ def test_one_and_two_ranks_agree(name, tmp_path, figures):
 
 def _same_record(a, b, where: str) -> None:
     """Equal records, their numbers to the 1-vs-2-rank tolerance (differences of two solutions:
-    relative 1e-9 of values that are themselves ~1e-2), whether the start was reused aside."""
+    relative 1e-9 of values that are themselves ~1e-2), whether the start was reused and its march's
+    wall time aside."""
     if isinstance(a, dict):
         assert set(a) == set(b), where
         for key in a:
-            if key != "reused_marching_start":
+            if key not in ("reused_marching_start", "marching_wall_time_s"):  # how it was had, not what
                 _same_record(a[key], b[key], f"{where}.{key}")
     elif isinstance(a, float):
         assert b == pytest.approx(a, rel=1e-9, abs=1e-12), where

@@ -24,7 +24,7 @@ LIGHT_PAIR = ["material.species=[{name: P, density: 1.0}, {name: Q, density: 1.0
 METHODS = ("fem", "marching")
 # (profiles, y_com, f, ratio) bounds of the equal-density reductions, within 1.5x of the figures measured
 EQUAL_DENSITY_LIMITS = {("fem", "heavy"): (6.5e-13, 4.5e-13, 1.8e-12, 1.9e-13),
-                        ("fem", "light"): (3e-13, 1.7e-13, 9e-14, 2e-12),
+                        ("fem", "light"): (2.7e-13, 1.7e-13, 6.9e-14, 1.8e-12),
                         ("marching", "heavy"): (1.5e-12, 8e-13, 1.4e-11, 1.2e-14),
                         ("marching", "light"): (2.3e-13, 7e-14, 1.2e-13, 5.5e-14)}
 # the marching solver's mass flux at every station: its per-station Newton tolerance accumulated along x

@@ -31,9 +31,9 @@ from chutefem.runs.sensitivity import sensitivity, station_requests
 E_REL = 1e-5
 # max |derivative - difference| / max over the stations of |difference|, over the quantities and parameters;
 # the central difference's own truncation error and noise set it
-# (measured 2.9e-8, 1.1e-9, 3.2e-8; 9.9e-10, 5.9e-9, 1.45e-8)
+# (measured 2.9e-8, 1.1e-9, 3.2e-8; 9.9e-10, 5.9e-9, 9.7e-9; ternary 3.2e-9)
 FD_AGREEMENT = {"coupled": 4.3e-8, "flow": 1.6e-9, "segregation": 4.7e-8, "model.transport=conservative": 1.45e-9,
-                "numerics.species_scheme=galerkin": 8.7e-9, "numerics.degree=2": 2.1e-8, "ternary": 1.6e-8}
+                "numerics.species_scheme=galerkin": 8.7e-9, "numerics.degree=2": 1.4e-8, "ternary": 4.8e-9}
 FORWARD_ADJOINT = 1.25e-13  # the tangent and adjoint solves' relative residual 1e-14 sets it (measured 8.5e-14)
 
 SCENES = {

@@ -142,11 +142,11 @@ def test_slip_at_the_mean_velocity_is_an_input_error(tmp_path):
 def test_density_ratio_10_on_a_small_graded_mesh_converges(tmp_path, figures):
     """r = 10 on 60 x 12 graded 10 towards the surface: converges (once a zero pivot in the r continuation).
 
-    Its mass flux is Newton's (measured 2.2e-12), not round-off: the last step stops short."""
+    Its mass flux is Newton's (measured 2.0e-12), not round-off: the last step stops short."""
     res, out = run(CASES / "default.yaml", tmp_path,
                    ["--method", "fem", "--set", "numerics.nx=60", "--set", "numerics.nxi=12"],
                    "material.density_ratio=10", "numerics.surface_grading=10")
-    assert check_outcome(res, out, figures, 3.2e-12) is not None, res.stderr
+    assert check_outcome(res, out, figures, 2.9e-12) is not None, res.stderr
 
 
 def converged_and_agreeing(res, out, figures):
