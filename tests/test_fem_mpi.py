@@ -27,7 +27,7 @@ from conftest import CASES, ROOT, mpiexec
 
 RANKS = 1e-13  # the largest 1-vs-2-rank difference of h, v_avg, Delta y_com (absolute, in d or sqrt(g d))
 # the mass flux of the default case on 100 x 10: Newton's last step leaves 7.9e-14 (not round-off); the rest <= 6e-15
-FLUX_NEWTON = {"default": 1.15e-13}
+FLUX_NEWTON = {"default": 1.05e-13}
 SPLIT = {"default_split_columns": 21}  # columns split across the two ranks (the others: one, at the cut)
 
 pytestmark = pytest.mark.mpi
