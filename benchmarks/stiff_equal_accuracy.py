@@ -83,7 +83,7 @@ def measure_row(sets: list[str], configs: list[str], ref: Path, work: Path, repe
         try:
             s = run(method, sets + extra, work / c)
         except SystemExit as exc:  # the harness's report of a failed run
-            recs[c] = {"failed": str(exc).strip().splitlines()[-1][-200:]}
+            recs[c] = {"failed": failure_cause(str(exc))}
             return
         walls[c].append(s["wall_time_s"])
         cpus[c].append(s["cpu_time_s"])
@@ -94,6 +94,13 @@ def measure_row(sets: list[str], configs: list[str], ref: Path, work: Path, repe
         if "failed" not in recs[c]:
             recs[c] |= errors(work / c, ref) | {"wall": median(walls[c]), "cpu": median(cpus[c])}
     return recs
+
+
+def failure_cause(report: str) -> str:
+    """The cause a failed run's error paragraph names first (e.g. "Newton did not converge for case
+    ... on mesh 125x50"), without the run's folder: the table is published, the folder is temporary."""
+    text = " ".join(report.split("error:", 1)[-1].split())
+    return text.split(" (", 1)[0].split(". ", 1)[0][:160]
 
 
 def cheapest(march: dict, fems: dict) -> str | None:
