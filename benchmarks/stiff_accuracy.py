@@ -67,6 +67,15 @@ def run(method: str, sets: list[str], out: Path) -> dict:
     return summary(out)
 
 
+def reference(store: Path, rid: str, sets: list[str]) -> Path:
+    """The row's reference run folder under ``store`` (marching REFERENCE), solved once and kept."""
+    ref = store / rid / "reference"
+    if not (ref / "summary.json").exists():
+        print(f"{rid}: the reference (marching nxi 400 graded 10, rtol 1e-8) ...", flush=True)
+        run("marching", sets + REFERENCE, ref)
+    return ref
+
+
 def errors(run_dir: Path, ref_dir: Path) -> dict[str, float]:
     """The run's difference from the reference at x = 0.1 L .. L (runs/difference.py, compare's table):
     max relative in h and v_avg, max absolute in Delta y_com."""
@@ -128,10 +137,7 @@ def main() -> None:
     with tempfile.TemporaryDirectory(prefix="chutefem_stiffacc_") as work:  # the timed runs' folders
         for rid in ids:
             sets = every[rid][1]
-            ref = store / rid / "reference"
-            if not (ref / "summary.json").exists():
-                print(f"{rid}: the reference (marching nxi 400 graded 10, rtol 1e-8) ...", flush=True)
-                run("marching", sets + REFERENCE, ref)
+            ref = reference(store, rid, sets)
             results[rid] = measure(sets, a.fem_sets, ref, Path(work) / rid, a.repeat)
             print(rid, results[rid], flush=True)
     lines = table_rows(results, {rid: every[rid][0] for rid in ids})

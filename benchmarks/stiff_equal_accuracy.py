@@ -26,7 +26,7 @@ import tempfile
 from pathlib import Path
 
 from harness import ROOT, add_arguments, interleaved, median, write_table
-from stiff_accuracy import QUANTITIES, REFERENCE, errors, run
+from stiff_accuracy import QUANTITIES, errors, reference, run
 from stiff_accuracy import rows as issue_rows
 from stiff_matrix import plug_table
 
@@ -163,10 +163,7 @@ def main() -> None:
     with tempfile.TemporaryDirectory(prefix="chutefem_stiffeq_") as work:  # the timed runs' folders
         for rid in ids:
             sets = every[rid][1]
-            ref = store / rid / "reference"
-            if not (ref / "summary.json").exists():
-                print(f"{rid}: the reference (marching nxi 400 graded 10, rtol 1e-8) ...", flush=True)
-                run("marching", sets + REFERENCE, ref)
+            ref = reference(store, rid, sets)
             results[rid] = measure_row(sets, ["marching", *configs], ref, Path(work) / rid, a.repeat)
             print(rid, results[rid], flush=True)
     ratio, table_all = tables(results, {rid: every[rid][0] for rid in ids})
